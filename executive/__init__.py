@@ -1,0 +1,1 @@
+"""The behaviour-tree executive. Imports skills; never imports cv2 or rtde_*."""

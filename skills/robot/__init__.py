@@ -1,0 +1,1 @@
+"""Robot skill library: UR kinematics, motion maths, arm backends (simulated, ur-rtde)."""

@@ -1,0 +1,1 @@
+"""Vision skill library: coded targets, camera models, detection, decoding, pose, calibration maths."""

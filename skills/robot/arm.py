@@ -1,0 +1,67 @@
+"""The arm interface every backend offers (simulated, ur-rtde): non-blocking motion handles.
+
+Poses are flange-in-base transforms ``F2B`` (4x4, mm). A move returns at once with a
+:class:`MotionHandle` that the caller polls; time passes on the injected clock, never by sleeping
+inside a tick.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Protocol
+
+import numpy as np
+
+
+class MotionStatus(str, Enum):
+    RUNNING = "running"
+    REACHED = "reached"
+    CANCELLED = "cancelled"
+    STOPPED_SHORT = "stopped_short"
+    FAULT = "fault"
+
+
+@dataclass(frozen=True)
+class MotionResult:
+    """How a move ended and where the controller says the flange is."""
+
+    status: MotionStatus
+    F2B_reported: np.ndarray = field(repr=False)
+    message: str = ""
+
+
+class ArmFault(RuntimeError):
+    """A robot fault (protective or emergency stop, lost connection, unreachable pose).
+
+    After a fault no further motion is commanded until the operator resets.
+    """
+
+
+class UnreachablePose(ArmFault):
+    """The pose is outside reach or joint limits; nothing moved."""
+
+
+class MotionHandle(Protocol):
+    def done(self) -> bool:
+        """True once the motion has ended, for whatever reason."""
+
+    def cancel(self) -> None:
+        """Decelerate and stop; ``done()`` becomes true when the arm is still."""
+
+    def result(self) -> MotionResult:
+        """How the move ended. Raises RuntimeError if called before ``done()``."""
+
+
+class Arm(Protocol):
+    def move_linear(self, F2B_target: np.ndarray, speed_mm_s: float, acc_mm_s2: float) -> MotionHandle:
+        """Start a straight-line flange move; returns at once. Raises UnreachablePose or ArmFault."""
+
+    def stop(self) -> None:
+        """Stop any motion (decelerating)."""
+
+    def F2B(self) -> np.ndarray:
+        """The flange pose the controller reports (mm)."""
+
+    def is_moving(self) -> bool:
+        """True while a move is under way."""

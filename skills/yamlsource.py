@@ -109,3 +109,73 @@ def load(path: str | Path) -> Any:
     except OSError as error:
         raise SourceError(Where(str(path), 0, 0), f"cannot read file: {error.strerror}") from None
     return loads(text, str(path))
+
+
+_REQUIRED = object()
+_TYPE_NAMES = {bool: "a boolean", int: "an integer", float: "a number", str: "a string", dict: "a mapping", list: "a list"}
+
+
+def _describe(value: Any) -> str:
+    if isinstance(value, bool):
+        return f"boolean {value}"
+    if isinstance(value, (int, float)):
+        return f"number {value}"
+    if isinstance(value, str):
+        return f"string {value!r}"
+    if isinstance(value, dict):
+        return "a mapping"
+    if isinstance(value, list):
+        return f"a list of {len(value)}"
+    return "nothing" if value is None else type(value).__name__
+
+
+def field(mapping: Any, key: str, kind: type, default: Any = _REQUIRED, context: str = "") -> Any:
+    """Read ``mapping[key]`` checking its type; errors say file:line:column, expected and found.
+
+    ``kind`` float accepts integers too. A missing key takes ``default``, or is an error if none.
+    """
+    prefix = f"{context}: " if context else ""
+    if not isinstance(mapping, dict):
+        raise SourceError(where_of(mapping), f"{prefix}expected a mapping, found {_describe(mapping)}")
+    if key not in mapping:
+        if default is _REQUIRED:
+            known = ", ".join(repr(k) for k in mapping) or "none"
+            raise SourceError(where_of(mapping), f"{prefix}missing key {key!r} (keys found: {known})")
+        return default
+    value = mapping[key]
+    where = mapping.where_of(key) if isinstance(mapping, MarkedDict) else UNKNOWN
+    ok = isinstance(value, kind) and not (kind in (int, float) and isinstance(value, bool))
+    if kind is float and isinstance(value, int) and not isinstance(value, bool):
+        value, ok = float(value), True
+    if not ok:
+        raise SourceError(where, f"{prefix}key {key!r}: expected {_TYPE_NAMES.get(kind, kind.__name__)}, found {_describe(value)}")
+    return value
+
+
+def vector(mapping: Any, key: str, length: int, default: Any = _REQUIRED, context: str = "") -> Any:
+    """Read a list of ``length`` numbers as a float array."""
+    value = field(mapping, key, list, default, context)
+    if value is default and default is not _REQUIRED:
+        return default
+    prefix = f"{context}: " if context else ""
+    where = mapping.where_of(key) if isinstance(mapping, MarkedDict) else UNKNOWN
+    numbers = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+    if len(value) != length or not numbers:
+        found = ", ".join(_describe(v) for v in value)
+        raise SourceError(where, f"{prefix}key {key!r}: expected a list of {length} numbers, found [{found}]")
+    import numpy as np
+
+    return np.asarray(value, dtype=np.float64)
+
+
+def reject_unknown_keys(mapping: Any, allowed: set[str] | tuple[str, ...], context: str = "") -> None:
+    """Refuse keys outside ``allowed``, suggesting the closest known one (a typo must not be ignored)."""
+    import difflib
+
+    prefix = f"{context}: " if context else ""
+    for key in mapping:
+        if key not in allowed:
+            close = difflib.get_close_matches(str(key), list(allowed), n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else f" (known keys: {', '.join(sorted(allowed))})"
+            where = mapping.where_of(key) if isinstance(mapping, MarkedDict) else UNKNOWN
+            raise SourceError(where, f"{prefix}unknown key {key!r}{hint}")

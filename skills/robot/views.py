@@ -32,7 +32,7 @@ def pan_tilt_views(
     camera: CameraModel,
     overlap: float = 0.15,
     max_pan_rad: float = np.radians(100.0),
-    max_tilt_rad: float = np.radians(50.0),
+    max_tilt_rad: float = np.radians(60.0),
 ) -> list[np.ndarray]:
     """Flange poses that turn the global camera about its centre, nearest views first.
 

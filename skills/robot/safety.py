@@ -1,0 +1,165 @@
+"""A safety envelope checked before every commanded move: workspace box, step size, speed, acceleration."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.spatial.transform import Rotation, Slerp
+
+from skills import yamlsource
+from skills.geometry import check_transform
+
+#: Fractions of a move at which the tool point is checked (it follows a curve when the flange turns).
+_TOOL_PATH_FRACTIONS = np.linspace(0.0, 1.0, 9)[1:]
+_AXES = "xyz"
+_KEYS = ("workspace_mm", "max_step_mm", "max_step_deg", "max_speed_mm_s", "max_acc_mm_s2", "tool_point_mm")
+
+
+class EnvelopeViolation(ValueError):
+    """A move that would leave the safety envelope; the message names the limit, its value and the value found."""
+
+
+@dataclass(frozen=True, eq=False)
+class SafetyEnvelope:
+    """Limits on every move, in the base frame (mm, rad).
+
+    Attributes:
+        workspace_min_mm: lower corner of the allowed box for the flange origin, shape (3,).
+        workspace_max_mm: upper corner, shape (3,).
+        max_step_mm: largest flange translation in one move.
+        max_step_rad: largest flange rotation in one move.
+        max_speed_mm_s: largest commanded linear speed.
+        max_acc_mm_s2: largest commanded linear acceleration.
+        tool_point_mm: optional tool point in the flange frame (3,), also kept inside the box.
+    """
+
+    workspace_min_mm: np.ndarray
+    workspace_max_mm: np.ndarray
+    max_step_mm: float
+    max_step_rad: float
+    max_speed_mm_s: float
+    max_acc_mm_s2: float
+    tool_point_mm: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        low = _vector3(self.workspace_min_mm, "workspace_min_mm")
+        high = _vector3(self.workspace_max_mm, "workspace_max_mm")
+        if np.any(low >= high):
+            msg = f"SafetyEnvelope: expected workspace_min_mm < workspace_max_mm on every axis, got min {low.tolist()} and max {high.tolist()}"
+            raise ValueError(msg)
+        object.__setattr__(self, "workspace_min_mm", low)
+        object.__setattr__(self, "workspace_max_mm", high)
+        for name in ("max_step_mm", "max_step_rad", "max_speed_mm_s", "max_acc_mm_s2"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
+                msg = f"SafetyEnvelope: expected a positive finite {name}, got {value!r}"
+                raise ValueError(msg)
+            object.__setattr__(self, name, float(value))
+        if self.tool_point_mm is not None:
+            object.__setattr__(self, "tool_point_mm", _vector3(self.tool_point_mm, "tool_point_mm"))
+
+    def check_move(self, F2B_current: ArrayLike, F2B_target: ArrayLike, speed_mm_s: float, acc_mm_s2: float) -> None:
+        """Refuse a straight-line move that breaks any limit.
+
+        Raises:
+            EnvelopeViolation: naming the limit, its value and the value found.
+            ValueError: on a bad transform.
+        """
+        current = check_transform(F2B_current, "F2B_current")
+        target = check_transform(F2B_target, "F2B_target")
+        _check_limit("speed", float(speed_mm_s), "max_speed_mm_s", self.max_speed_mm_s, "mm/s", positive=True)
+        _check_limit("acceleration", float(acc_mm_s2), "max_acc_mm_s2", self.max_acc_mm_s2, "mm/s^2", positive=True)
+        step = float(np.linalg.norm(target[:3, 3] - current[:3, 3]))
+        _check_limit("step translation", step, "max_step_mm", self.max_step_mm, "mm")
+        turn = float(np.linalg.norm(Rotation.from_matrix(current[:3, :3].T @ target[:3, :3]).as_rotvec()))
+        if turn > self.max_step_rad:
+            msg = (
+                f"safety envelope: step rotation {math.degrees(turn):.3f} deg exceeds max_step_deg "
+                f"{math.degrees(self.max_step_rad):.3f} deg"
+            )
+            raise EnvelopeViolation(msg)
+        # The box is convex and the flange moves on a straight line: its end point decides.
+        self._check_in_box("flange", target[:3, 3], "at the target")
+        if self.tool_point_mm is not None:
+            slerp = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([current[:3, :3], target[:3, :3]])))
+            rotations = slerp(_TOOL_PATH_FRACTIONS).as_matrix()
+            origins = (1.0 - _TOOL_PATH_FRACTIONS)[:, None] * current[:3, 3] + _TOOL_PATH_FRACTIONS[:, None] * target[:3, 3]
+            points = origins + rotations @ self.tool_point_mm
+            for fraction, point in zip(_TOOL_PATH_FRACTIONS, points):
+                self._check_in_box("tool point", point, f"at {fraction:.0%} of the move")
+
+    def _check_in_box(self, what: str, point: np.ndarray, when: str) -> None:
+        for axis in range(3):
+            if point[axis] < self.workspace_min_mm[axis]:
+                msg = (
+                    f"safety envelope: {what} {_AXES[axis]} = {point[axis]:.1f} mm {when} is below the workspace "
+                    f"minimum {self.workspace_min_mm[axis]:.1f} mm"
+                )
+                raise EnvelopeViolation(msg)
+            if point[axis] > self.workspace_max_mm[axis]:
+                msg = (
+                    f"safety envelope: {what} {_AXES[axis]} = {point[axis]:.1f} mm {when} is above the workspace "
+                    f"maximum {self.workspace_max_mm[axis]:.1f} mm"
+                )
+                raise EnvelopeViolation(msg)
+
+    @classmethod
+    def from_mapping(cls, mapping: Any, context: str = "safety") -> SafetyEnvelope:
+        """Build from a mapping in mm and degrees, as written in a task file.
+
+        Keys: ``workspace_mm: {min: [x, y, z], max: [x, y, z]}``, ``max_step_mm``, ``max_step_deg``,
+        ``max_speed_mm_s``, ``max_acc_mm_s2``, and optionally ``tool_point_mm: [x, y, z]`` (flange frame).
+
+        Raises:
+            yamlsource.SourceError: (a ValueError) for a missing, unknown or mistyped key, with
+                file:line:column when the mapping came from :func:`skills.yamlsource.load`.
+        """
+        yamlsource.field(mapping, "workspace_mm", dict, context=context)
+        yamlsource.reject_unknown_keys(mapping, _KEYS, context)
+        box = mapping["workspace_mm"]
+        box_context = f"{context}.workspace_mm"
+        yamlsource.reject_unknown_keys(box, ("min", "max"), box_context)
+        low = yamlsource.vector(box, "min", 3, context=box_context)
+        high = yamlsource.vector(box, "max", 3, context=box_context)
+        if np.any(low >= high):
+            axis = int(np.argmax(low >= high))
+            msg = f"{box_context}: expected min < max on every axis, found {_AXES[axis]}: min {low[axis]} >= max {high[axis]}"
+            raise yamlsource.SourceError(yamlsource.where_of(box), msg)
+        numbers = {}
+        for key in ("max_step_mm", "max_step_deg", "max_speed_mm_s", "max_acc_mm_s2"):
+            value = yamlsource.field(mapping, key, float, context=context)
+            if not (math.isfinite(value) and value > 0):
+                where = mapping.where_of(key) if isinstance(mapping, yamlsource.MarkedDict) else yamlsource.UNKNOWN
+                raise yamlsource.SourceError(where, f"{context}: key {key!r}: expected a positive number, found {value}")
+            numbers[key] = value
+        tool_point = yamlsource.vector(mapping, "tool_point_mm", 3, default=None, context=context)
+        return cls(
+            workspace_min_mm=low,
+            workspace_max_mm=high,
+            max_step_mm=numbers["max_step_mm"],
+            max_step_rad=math.radians(numbers["max_step_deg"]),
+            max_speed_mm_s=numbers["max_speed_mm_s"],
+            max_acc_mm_s2=numbers["max_acc_mm_s2"],
+            tool_point_mm=tool_point,
+        )
+
+
+def _vector3(values: ArrayLike, name: str) -> np.ndarray:
+    array = np.asarray(values, dtype=np.float64).reshape(-1)
+    if array.shape != (3,) or not np.all(np.isfinite(array)):
+        msg = f"SafetyEnvelope: expected {name} as 3 finite numbers (mm), got {np.asarray(values).tolist()}"
+        raise ValueError(msg)
+    return array
+
+
+def _check_limit(what: str, value: float, limit_name: str, limit: float, unit: str, positive: bool = False) -> None:
+    if not math.isfinite(value) or value < 0 or (positive and value == 0):
+        msg = f"safety envelope: expected a {'positive' if positive else 'non-negative'} finite {what}, got {value}"
+        raise EnvelopeViolation(msg)
+    if value > limit:
+        msg = f"safety envelope: {what} {value:.3f} {unit} exceeds {limit_name} {limit:.3f} {unit}"
+        raise EnvelopeViolation(msg)

@@ -1,0 +1,138 @@
+"""Safety envelope: each limit refuses a move with its name, its value and the value found."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from skills import yamlsource
+from skills.geometry import from_rotvec
+from skills.robot.safety import EnvelopeViolation, SafetyEnvelope
+
+YAML = """\
+safety:
+  workspace_mm: {min: [-1200, -1200, 0], max: [1200, 1200, 1500]}
+  max_step_mm: 300
+  max_step_deg: 30
+  max_speed_mm_s: 250.0
+  max_acc_mm_s2: 1200
+  tool_point_mm: [0, 0, 150]
+"""
+
+
+@pytest.fixture
+def envelope() -> SafetyEnvelope:
+    return SafetyEnvelope.from_mapping(yamlsource.loads(YAML, "cell.yaml")["safety"])
+
+
+START = from_rotvec((math.pi, 0.0, 0.0), (-600.0, 200.0, 700.0))  # tool pointing down
+
+
+class TestCheckMove:
+    def test_ordinary_move_passes(self, envelope):
+        """A 100 mm, 10 deg move at moderate speed passes silently."""
+        target = START @ from_rotvec((0.0, math.radians(10), 0.0), (50.0, 50.0, 70.0))
+        envelope.check_move(START, target, 100.0, 500.0)
+
+    def test_speed_limit(self, envelope):
+        """400 mm/s is refused against max_speed_mm_s 250."""
+        with pytest.raises(EnvelopeViolation, match=r"speed 400\.000 mm/s exceeds max_speed_mm_s 250\.000 mm/s"):
+            envelope.check_move(START, START, 400.0, 500.0)
+
+    def test_acceleration_limit(self, envelope):
+        """5000 mm/s^2 is refused against max_acc_mm_s2 1200."""
+        with pytest.raises(EnvelopeViolation, match=r"acceleration 5000\.000 mm/s\^2 exceeds max_acc_mm_s2 1200\.000"):
+            envelope.check_move(START, START, 100.0, 5000.0)
+
+    def test_zero_speed_is_refused(self, envelope):
+        """A zero speed is not a move."""
+        with pytest.raises(EnvelopeViolation, match="expected a positive finite speed, got 0.0"):
+            envelope.check_move(START, START, 0.0, 500.0)
+
+    def test_step_translation_limit(self, envelope):
+        """A 400 mm step is refused against max_step_mm 300."""
+        target = START.copy()
+        target[0, 3] += 400.0
+        with pytest.raises(EnvelopeViolation, match=r"step translation 400\.000 mm exceeds max_step_mm 300\.000 mm"):
+            envelope.check_move(START, target, 100.0, 500.0)
+
+    def test_step_rotation_limit(self, envelope):
+        """A 45 deg turn is refused against max_step_deg 30."""
+        target = START @ from_rotvec((0.0, 0.0, math.radians(45)), (0.0, 0.0, 0.0))
+        with pytest.raises(EnvelopeViolation, match=r"step rotation 45\.000 deg exceeds max_step_deg 30\.000 deg"):
+            envelope.check_move(START, target, 100.0, 500.0)
+
+    def test_flange_leaves_box(self, envelope):
+        """A flange target above z max is refused with the axis, value and limit."""
+        near_top = from_rotvec((math.pi, 0.0, 0.0), (-600.0, 200.0, 1400.0))
+        target = near_top.copy()
+        target[2, 3] = 1550.0
+        with pytest.raises(EnvelopeViolation, match=r"flange z = 1550\.0 mm at the target is above the workspace maximum 1500\.0 mm"):
+            envelope.check_move(near_top, target, 100.0, 500.0)
+
+    def test_tool_point_leaves_box(self, envelope):
+        """The tool point 150 mm below a flange at z = 100 mm is refused though the flange stays inside."""
+        low = from_rotvec((math.pi, 0.0, 0.0), (-600.0, 200.0, 200.0))
+        target = low.copy()
+        target[2, 3] = 100.0
+        with pytest.raises(EnvelopeViolation, match=r"tool point z = -\d+\.\d mm at \d+% of the move is below the workspace minimum 0\.0 mm"):
+            envelope.check_move(low, target, 100.0, 500.0)
+
+    def test_without_tool_point_only_flange_counts(self):
+        """Without a tool point the same low move passes."""
+        plain = SafetyEnvelope(np.array([-1200.0, -1200, 0]), np.array([1200.0, 1200, 1500]), 300.0, math.radians(30), 250.0, 1200.0)
+        low = from_rotvec((math.pi, 0.0, 0.0), (-600.0, 200.0, 200.0))
+        target = low.copy()
+        target[2, 3] = 100.0
+        plain.check_move(low, target, 100.0, 500.0)
+
+
+class TestFromMapping:
+    def test_units_are_converted(self, envelope):
+        """Degrees in the file become radians; the tool point is kept."""
+        assert envelope.max_step_rad == pytest.approx(math.radians(30))
+        np.testing.assert_array_equal(envelope.tool_point_mm, (0.0, 0.0, 150.0))
+        np.testing.assert_array_equal(envelope.workspace_max_mm, (1200.0, 1200.0, 1500.0))
+
+    def test_missing_key_names_it_and_where(self):
+        """Without max_speed_mm_s the error names the key and the file position."""
+        text = YAML.replace("  max_speed_mm_s: 250.0\n", "")
+        with pytest.raises(yamlsource.SourceError, match=r"cell\.yaml:2:3: safety: missing key 'max_speed_mm_s'"):
+            SafetyEnvelope.from_mapping(yamlsource.loads(text, "cell.yaml")["safety"])
+
+    def test_mistyped_value_names_it_and_where(self):
+        """A string step limit is refused at its line and column."""
+        text = YAML.replace("max_step_mm: 300", "max_step_mm: fast")
+        with pytest.raises(yamlsource.SourceError, match=r"cell\.yaml:3:16: safety: key 'max_step_mm': expected a number, found string 'fast'"):
+            SafetyEnvelope.from_mapping(yamlsource.loads(text, "cell.yaml")["safety"])
+
+    def test_short_corner_is_refused(self):
+        """A two-number workspace corner is refused."""
+        text = YAML.replace("min: [-1200, -1200, 0]", "min: [-1200, 0]")
+        with pytest.raises(ValueError, match=r"safety\.workspace_mm: key 'min': expected a list of 3 numbers"):
+            SafetyEnvelope.from_mapping(yamlsource.loads(text, "cell.yaml")["safety"])
+
+    def test_unknown_key_suggests_the_right_one(self):
+        """A typo is not ignored: the closest known key is suggested."""
+        text = YAML.replace("max_acc_mm_s2", "max_accel_mm_s2")
+        with pytest.raises(ValueError, match=r"unknown key 'max_accel_mm_s2' \(did you mean 'max_acc_mm_s2'\?\)"):
+            SafetyEnvelope.from_mapping(yamlsource.loads(text, "cell.yaml")["safety"])
+
+    def test_inverted_box_is_refused(self):
+        """min above max on z is refused, naming the axis."""
+        text = YAML.replace("max: [1200, 1200, 1500]", "max: [1200, 1200, -10]")
+        with pytest.raises(ValueError, match=r"expected min < max on every axis, found z: min 0\.0 >= max -10\.0"):
+            SafetyEnvelope.from_mapping(yamlsource.loads(text, "cell.yaml")["safety"])
+
+    def test_non_positive_limit_is_refused(self):
+        """A zero acceleration limit is refused."""
+        text = YAML.replace("max_acc_mm_s2: 1200", "max_acc_mm_s2: 0")
+        with pytest.raises(ValueError, match=r"key 'max_acc_mm_s2': expected a positive number, found 0"):
+            SafetyEnvelope.from_mapping(yamlsource.loads(text, "cell.yaml")["safety"])
+
+    def test_plain_dict_works(self):
+        """A plain dict (not loaded from YAML) builds the same envelope."""
+        plain = {"workspace_mm": {"min": [0, 0, 0], "max": [1, 1, 1]}, "max_step_mm": 1, "max_step_deg": 1, "max_speed_mm_s": 1, "max_acc_mm_s2": 1}
+        assert SafetyEnvelope.from_mapping(plain).tool_point_mm is None

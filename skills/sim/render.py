@@ -1,0 +1,600 @@
+"""Render camera frames of bright discs: exact conic projection, lens distortion, defocus, noise.
+
+Each disc (a retro-reflective dot, a stray blob) is a flat circle in the world. Its image is the
+exact conic that the plane homography maps the circle to, drawn with anti-aliased coverage at the
+*undistorted* positions of the pixel samples (so lens distortion is exact), blurred by a thin-lens
+pillbox of the diameter ``camera.blur_diameter_px(depth)`` for that disc's own depth, then scaled by
+exposure and a smooth illumination gradient. Shot and read noise and 8-bit saturation finish the
+frame. Only a small patch around each disc is touched; the whole frame costs a handful of
+vectorised passes.
+
+Pixel convention (OpenCV): pixel (row i, column j) has its centre at image coordinates (x=j, y=i).
+"Undistorted pixels" are ideal pinhole pixels ``K @ (x/z, y/z, 1)``; "distorted pixels" are where the
+camera really images a point (``CameraModel.project``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import cv2
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.special import ndtri
+
+from skills.geometry import check_transform, transform_points
+from skills.vision.camera import CameraModel
+from skills.vision.targets import CodedTarget
+
+NEAR_PLANE_MM = 1.0  # a disc with any rim point closer than this (or behind the camera) is not drawn
+EDGE_MARGIN_PX = 1.5  # pixels within this estimated distance of the rim are supersampled
+SMALL_ELLIPSE_PX = 3.0  # ellipses with a minor semi-axis below this are supersampled everywhere
+RIM_SAMPLES = 48  # rim points used to bound a disc's patch
+PATCH_PAD_PX = 2  # pixels added around the bounded rim (polygon sag, ramp width)
+MAX_FIELD_FACTOR = 1.3  # discs beyond this factor of the image corners' field angle are culled
+KERNEL_SUPERSAMPLE = 8  # samples per pixel side when rasterising the defocus pillbox
+
+
+@dataclass(frozen=True)
+class Disc:
+    """A flat bright circle in the world (retro-reflective dot, stray blob, board dot).
+
+    Attributes:
+        centre_W: (3,) centre in mm, world frame.
+        normal_W: (3,) unit normal; the disc is visible only from the side it points to.
+        radius_mm: radius in mm.
+        radiance: relative brightness; 1.0 is a retro-reflective target dot.
+    """
+
+    centre_W: np.ndarray
+    normal_W: np.ndarray
+    radius_mm: float
+    radiance: float = 1.0
+
+    def __post_init__(self) -> None:
+        centre = np.asarray(self.centre_W, dtype=np.float64).reshape(-1)
+        normal = np.asarray(self.normal_W, dtype=np.float64).reshape(-1)
+        if centre.shape != (3,) or not np.all(np.isfinite(centre)):
+            msg = f"disc: expected centre_W with 3 finite values (mm), got {np.asarray(self.centre_W).tolist()}"
+            raise ValueError(msg)
+        norm = float(np.linalg.norm(normal)) if normal.shape == (3,) else 0.0
+        if not abs(norm - 1.0) < 1e-6:
+            msg = f"disc: expected a unit normal_W (3,), got {np.asarray(self.normal_W).tolist()} (norm {norm:.6g})"
+            raise ValueError(msg)
+        if not self.radius_mm > 0:
+            msg = f"disc: expected a positive radius_mm, got {self.radius_mm}"
+            raise ValueError(msg)
+        if not self.radiance >= 0:
+            msg = f"disc: expected a non-negative radiance, got {self.radiance}"
+            raise ValueError(msg)
+        object.__setattr__(self, "centre_W", centre)
+        object.__setattr__(self, "normal_W", normal / norm)
+
+
+@dataclass(frozen=True)
+class RenderSettings:
+    """How a frame is exposed and degraded (grey levels are 8-bit units before clipping).
+
+    Attributes:
+        background: grey level of the dark background.
+        dot_level: grey level of a focused radiance-1 dot before the gradient.
+        gradient: relative amplitude of a linear illumination gradient across the frame (the
+            illumination runs from 1 - gradient/2 to 1 + gradient/2; direction drawn from the rng).
+        read_noise: grey-level sigma of the read noise.
+        photon_gain: shot-noise variance per grey level of signal.
+        exposure: multiplies the whole signal (background and dots).
+        supersample: anti-aliasing samples per pixel side at the ellipse edge.
+        defocus: apply the thin-lens blur of each disc's depth.
+        blur_floor_px: diameter of the in-focus spot (diffraction at f/4 is about 1.5 px on 3.45 um
+            pixels), combined in quadrature with the defocus diameter; 0 gives ideal sharp edges.
+    """
+
+    background: float = 12.0
+    dot_level: float = 200.0
+    gradient: float = 0.25
+    read_noise: float = 2.0
+    photon_gain: float = 0.05
+    exposure: float = 1.0
+    supersample: int = 4
+    defocus: bool = True
+    blur_floor_px: float = 1.0
+
+    def __post_init__(self) -> None:
+        if int(self.supersample) != self.supersample or self.supersample < 1:
+            msg = f"render settings: expected supersample to be an integer >= 1, got {self.supersample}"
+            raise ValueError(msg)
+        for name in ("read_noise", "photon_gain", "exposure", "blur_floor_px"):
+            if not getattr(self, name) >= 0:
+                msg = f"render settings: expected {name} >= 0, got {getattr(self, name)}"
+                raise ValueError(msg)
+        if not 0 <= self.gradient < 2:
+            msg = f"render settings: expected 0 <= gradient < 2 (illumination stays positive), got {self.gradient}"
+            raise ValueError(msg)
+
+
+@dataclass(frozen=True)
+class Ellipse:
+    """An image ellipse in undistorted pixel coordinates.
+
+    Attributes:
+        centre_px: (2,) centre (x, y).
+        semi_axes_px: (2,) semi-major, semi-minor axis.
+        angle_rad: direction of the major axis, from image +x towards +y, in (-pi/2, pi/2].
+        conic: (3, 3) symmetric matrix C with ``[x, y, 1] C [x, y, 1]^T`` zero on the ellipse and
+            negative inside, scaled to unit Frobenius norm.
+    """
+
+    centre_px: np.ndarray
+    semi_axes_px: np.ndarray
+    angle_rad: float
+    conic: np.ndarray = field(repr=False)
+
+
+# --------------------------------------------------------------------------------------------
+# Scenes: targets and clutter as discs
+# --------------------------------------------------------------------------------------------
+
+
+def target_discs(target: CodedTarget, M2W: ArrayLike, radiance: float = 1.0) -> list[Disc]:
+    """The 8 dots of a coded target placed at ``M2W``, in DOT_NAMES order; the normal is +z of {M}."""
+    M2W = check_transform(M2W, "target_discs M2W")
+    centres = transform_points(M2W, target.dots_mm)
+    normal = M2W[:3, 2].copy()
+    radius = target.dot_diameter_mm / 2.0
+    return [Disc(c, normal, radius, radiance) for c in centres]
+
+
+def clutter_discs(
+    rng: np.random.Generator,
+    around_W: ArrayLike,
+    normal_W: ArrayLike,
+    count: int,
+    spread_mm: float,
+    radius_range_mm: tuple[float, float] = (1.0, 6.0),
+) -> list[Disc]:
+    """Stray bright blobs scattered around a point of a surface (reflections, screws, labels).
+
+    Centres are uniform in a disc of radius ``spread_mm`` in the plane through ``around_W`` normal
+    to ``normal_W``, lifted off it by up to 5 % of the spread; normals tilt up to 30 deg from
+    ``normal_W`` (always towards its side); radii are uniform in ``radius_range_mm``; radiance is
+    uniform in [0.3, 1.2] (some blobs are brighter than the targets).
+    """
+    around = np.asarray(around_W, dtype=np.float64).reshape(3)
+    normal = np.asarray(normal_W, dtype=np.float64).reshape(3)
+    normal = normal / np.linalg.norm(normal)
+    lo, hi = float(radius_range_mm[0]), float(radius_range_mm[1])
+    if not 0 < lo <= hi:
+        msg = f"clutter_discs: expected 0 < radius_range_mm[0] <= radius_range_mm[1], got {radius_range_mm}"
+        raise ValueError(msg)
+    u, v = _plane_basis(normal)
+    discs = []
+    for _ in range(int(count)):
+        rho = spread_mm * math.sqrt(rng.random())
+        phi = rng.uniform(0.0, 2.0 * math.pi)
+        lift = rng.uniform(-0.05, 0.05) * spread_mm
+        centre = around + rho * (math.cos(phi) * u + math.sin(phi) * v) + lift * normal
+        tilt = math.radians(30.0) * math.sqrt(rng.random())
+        azimuth = rng.uniform(0.0, 2.0 * math.pi)
+        tilted = math.cos(tilt) * normal + math.sin(tilt) * (math.cos(azimuth) * u + math.sin(azimuth) * v)
+        discs.append(Disc(centre, tilted / np.linalg.norm(tilted), rng.uniform(lo, hi), rng.uniform(0.3, 1.2)))
+    return discs
+
+
+# --------------------------------------------------------------------------------------------
+# Geometry: the exact image conic, projected centre, lens distortion
+# --------------------------------------------------------------------------------------------
+
+
+def _plane_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors spanning the plane normal to ``normal`` (right-handed with it)."""
+    n0, n1, n2 = (float(c) for c in normal)
+    # Cross with the axis least aligned with the normal (written out: np.cross is slow on 3-vectors).
+    k = int(np.argmin(np.abs(normal)))
+    if k == 0:
+        u = np.array([0.0, n2, -n1])
+    elif k == 1:
+        u = np.array([-n2, 0.0, n0])
+    else:
+        u = np.array([n1, -n0, 0.0])
+    u /= math.sqrt(float(u @ u))
+    v = np.array([n1 * u[2] - n2 * u[1], n2 * u[0] - n0 * u[2], n0 * u[1] - n1 * u[0]])
+    return u, v
+
+
+def _disc_homography(camera: CameraModel, W2C: np.ndarray, disc: Disc) -> np.ndarray:
+    """Homography (3, 3) from the disc's plane coordinates (a, b, 1), mm, to undistorted pixels."""
+    u, v = _plane_basis(disc.normal_W)
+    R, t = W2C[:3, :3], W2C[:3, 3]
+    return camera.K @ np.column_stack([R @ u, R @ v, R @ disc.centre_W + t])
+
+
+def _rim_points_C(W2C: np.ndarray, disc: Disc, count: int = RIM_SAMPLES) -> np.ndarray:
+    """Points (count, 3) on the disc's rim in the camera frame."""
+    u, v = _plane_basis(disc.normal_W)
+    phi = np.linspace(0.0, 2.0 * math.pi, count, endpoint=False)
+    rim_W = disc.centre_W + disc.radius_mm * (np.cos(phi)[:, None] * u + np.sin(phi)[:, None] * v)
+    return transform_points(W2C, rim_W)
+
+
+def ellipse_from_conic(conic: ArrayLike) -> Ellipse:
+    """Centre, semi-axes and angle of the real ellipse described by a conic (3, 3).
+
+    Raises:
+        ValueError: if the conic is not a real, non-degenerate ellipse.
+    """
+    C = np.asarray(conic, dtype=np.float64)
+    C = (C + C.T) / 2.0
+    A = C[:2, :2]
+    if np.linalg.det(A) <= 0:
+        msg = f"ellipse_from_conic: expected an ellipse (det of the 2x2 part > 0), got det {np.linalg.det(A):.3g}"
+        raise ValueError(msg)
+    if np.trace(A) < 0:  # make the inside negative
+        C = -C
+        A = -A
+    centre = -np.linalg.solve(A, C[:2, 2])
+    value = float(C[2, 2] + C[:2, 2] @ centre)  # the conic at its centre
+    if value >= 0:
+        msg = f"ellipse_from_conic: the conic has no real points (value {value:.3g} at its centre)"
+        raise ValueError(msg)
+    eigenvalues, eigenvectors = np.linalg.eigh(A)  # ascending: the first belongs to the major axis
+    semi_axes = np.sqrt(-value / eigenvalues)
+    major = eigenvectors[:, 0]
+    angle = math.atan2(major[1], major[0])
+    if angle <= -math.pi / 2:
+        angle += math.pi
+    elif angle > math.pi / 2:
+        angle -= math.pi
+    return Ellipse(centre, semi_axes, angle, C / np.linalg.norm(C))
+
+
+def _in_front(W2C: np.ndarray, disc: Disc) -> bool:
+    return bool(np.min(_rim_points_C(W2C, disc)[:, 2]) > NEAR_PLANE_MM)
+
+
+def _faces_camera(W2C: np.ndarray, disc: Disc) -> bool:
+    """True when the camera centre is on the side the disc's normal points to."""
+    camera_centre_W = -W2C[:3, :3].T @ W2C[:3, 3]
+    return float(disc.normal_W @ (camera_centre_W - disc.centre_W)) > 0.0
+
+
+def projected_ellipse(camera: CameraModel, W2C: ArrayLike, disc: Disc) -> Ellipse:
+    """The exact image conic of the disc's rim, in undistorted pixel coordinates.
+
+    The plane homography H maps the circle ``a^2 + b^2 = r^2`` to ``C = H^-T diag(1, 1, -r^2) H^-1``.
+
+    Raises:
+        ValueError: if part of the disc is behind the camera (its image is then no ellipse).
+    """
+    W2C = check_transform(W2C, "projected_ellipse W2C")
+    if not _in_front(W2C, disc):
+        msg = f"projected_ellipse: expected the whole disc in front of the camera (z > {NEAR_PLANE_MM} mm), it is not"
+        raise ValueError(msg)
+    return ellipse_from_conic(_image_conic(camera, W2C, disc))
+
+
+def _image_conic(camera: CameraModel, W2C: np.ndarray, disc: Disc) -> np.ndarray:
+    H_inv = np.linalg.inv(_disc_homography(camera, W2C, disc))
+    return H_inv.T @ np.diag([1.0, 1.0, -disc.radius_mm**2]) @ H_inv
+
+
+def projected_centre(camera: CameraModel, W2C: ArrayLike, disc: Disc, distorted: bool = False) -> np.ndarray:
+    """The image (2,) of the disc's 3D centre; undistorted pixels (as Ellipse) unless ``distorted``.
+
+    It differs from the ellipse centre by the perspective bias of a tilted circle.
+    """
+    W2C = check_transform(W2C, "projected_centre W2C")
+    centre_C = transform_points(W2C, disc.centre_W)
+    if distorted:
+        return camera.project(centre_C)[0]
+    h = camera.K @ centre_C[0]
+    return h[:2] / h[2]
+
+
+def _distort_with_jacobian(dist: np.ndarray, x: np.ndarray, y: np.ndarray):
+    """Distorted normalised coordinates and the 2x2 Jacobian entries of OpenCV's (k1,k2,p1,p2,k3)."""
+    k1, k2, p1, p2, k3 = dist
+    r2 = x * x + y * y
+    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    dradial = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)  # d radial / d r2
+    xy = x * y
+    xd = x * radial + 2.0 * p1 * xy + p2 * (r2 + 2.0 * x * x)
+    yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * xy
+    j00 = radial + 2.0 * x * x * dradial + 2.0 * p1 * y + 6.0 * p2 * x
+    j01 = 2.0 * xy * dradial + 2.0 * p1 * x + 2.0 * p2 * y
+    j11 = radial + 2.0 * y * y * dradial + 6.0 * p1 * y + 2.0 * p2 * x
+    return xd, yd, j00, j01, j01, j11
+
+
+def _undistort_normalised(dist: np.ndarray, xd: np.ndarray, yd: np.ndarray, tolerance: float = 1e-13):
+    """Invert the distortion by Newton's method; returns x, y and the distortion Jacobian there."""
+    x, y = xd.copy(), yd.copy()
+    for _ in range(20):
+        fx, fy, j00, j01, j10, j11 = _distort_with_jacobian(dist, x, y)
+        ex, ey = fx - xd, fy - yd
+        det = j00 * j11 - j01 * j10
+        dx = (j11 * ex - j01 * ey) / det
+        dy = (j00 * ey - j10 * ex) / det
+        x -= dx
+        y -= dy
+        if max(float(np.max(np.abs(dx), initial=0.0)), float(np.max(np.abs(dy), initial=0.0))) < tolerance:
+            break
+    _, _, j00, j01, j10, j11 = _distort_with_jacobian(dist, x, y)
+    return x, y, (j00, j01, j10, j11)
+
+
+def distort_pixels(camera: CameraModel, uv: ArrayLike) -> np.ndarray:
+    """Map undistorted pixels (N, 2) to where the camera images them (distorted pixels, (N, 2))."""
+    uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+    K = camera.K
+    y = (uv[:, 1] - K[1, 2]) / K[1, 1]
+    x = (uv[:, 0] - K[0, 2] - K[0, 1] * y) / K[0, 0]
+    return camera.normalised_to_pixels(np.column_stack([x, y]))
+
+
+def undistort_pixels(camera: CameraModel, uv: ArrayLike) -> np.ndarray:
+    """Map distorted image pixels (N, 2) to undistorted pixels (N, 2) (Newton, to ~1e-10 px)."""
+    uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+    u, v, _ = _undistort_pixel_grid(camera, uv[:, 0], uv[:, 1])
+    return np.column_stack([u, v])
+
+
+def _undistort_pixel_grid(camera: CameraModel, px: np.ndarray, py: np.ndarray):
+    """Undistorted pixels of distorted pixels and the Jacobian d(undistorted)/d(distorted) (4 arrays)."""
+    K = camera.K
+    fx, fy, skew, cx, cy = K[0, 0], K[1, 1], K[0, 1], K[0, 2], K[1, 2]
+    yd = (py - cy) / fy
+    xd = (px - cx - skew * yd) / fx
+    if not np.any(camera.dist):
+        x, y = xd, yd
+        j = (np.ones_like(x), np.zeros_like(x), np.zeros_like(x), np.ones_like(x))
+    else:
+        x, y, j = _undistort_normalised(camera.dist, xd, yd)
+    u = fx * x + skew * y + cx
+    v = fy * y + cy
+    # d(undistorted normalised)/d(distorted normalised) is the inverse of the distortion Jacobian;
+    # in pixels: K2 @ inv(Jd) @ inv(K2), with K2 the upper-left 2x2 of K.
+    j00, j01, j10, j11 = j
+    det = j00 * j11 - j01 * j10
+    i00, i01, i10, i11 = j11 / det, -j01 / det, -j10 / det, j00 / det
+    K2 = np.array([[fx, skew], [0.0, fy]])
+    K2_inv = np.linalg.inv(K2)
+    # M = K2 @ I @ K2_inv, element-wise for arrays of I.
+    a00 = K2[0, 0] * i00 + K2[0, 1] * i10
+    a01 = K2[0, 0] * i01 + K2[0, 1] * i11
+    a10 = K2[1, 1] * i10
+    a11 = K2[1, 1] * i11
+    m00 = a00 * K2_inv[0, 0]
+    m01 = a00 * K2_inv[0, 1] + a01 * K2_inv[1, 1]
+    m10 = a10 * K2_inv[0, 0]
+    m11 = a10 * K2_inv[0, 1] + a11 * K2_inv[1, 1]
+    return u, v, (m00, m01, m10, m11)
+
+
+def _field_limit(camera: CameraModel) -> float:
+    """Largest undistorted normalised radius of the image corners (for culling far-off discs)."""
+    key = (camera.width, camera.height, camera.K.tobytes(), camera.dist.tobytes())
+    if key not in _FIELD_LIMITS:
+        _FIELD_LIMITS[key] = _field_limit_uncached(camera)
+    return _FIELD_LIMITS[key]
+
+
+_FIELD_LIMITS: dict[tuple, float] = {}
+
+
+def _field_limit_uncached(camera: CameraModel) -> float:
+    corners = np.array([[0, 0], [camera.width - 1, 0], [0, camera.height - 1], [camera.width - 1, camera.height - 1]], float)
+    undistorted = undistort_pixels(camera, corners)
+    K_inv = np.linalg.inv(camera.K)
+    normalised = (K_inv @ np.column_stack([undistorted, np.ones(4)]).T).T
+    return float(np.max(np.hypot(normalised[:, 0], normalised[:, 1])))
+
+
+# --------------------------------------------------------------------------------------------
+# Rasterising: anti-aliased coverage, pillbox blur
+# --------------------------------------------------------------------------------------------
+
+
+def _subsample_offsets(count: int) -> np.ndarray:
+    """Offsets (count^2, 2) of a regular grid of sub-pixel samples, symmetric about the centre."""
+    steps = (np.arange(count) + 0.5) / count - 0.5
+    sx, sy = np.meshgrid(steps, steps)
+    return np.column_stack([sx.ravel(), sy.ravel()])
+
+
+def _conic_terms(conic: np.ndarray, u: np.ndarray, v: np.ndarray):
+    """The conic's value and its gradient (d/du, d/dv) at points (u, v)."""
+    a, b, c = conic[0, 0], conic[0, 1], conic[1, 1]
+    d, e, f = conic[0, 2], conic[1, 2], conic[2, 2]
+    gu = a * u + b * v + d
+    gv = b * u + c * v + e
+    value = gu * u + gv * v + d * u + e * v + f
+    return value, 2.0 * gu, 2.0 * gv
+
+
+def _coverage(camera: CameraModel | None, conic: np.ndarray, x0: int, y0: int, width: int, height: int,
+              supersample: int, everywhere: bool) -> np.ndarray:
+    """Fraction (height, width) float32 of each patch pixel covered by the conic's inside.
+
+    ``camera`` None means no distortion and identity pixel mapping (used for the blur kernel).
+    Each sub-sample's coverage is a linear ramp of its signed distance to the rim over the
+    sub-sample's width (box-filter anti-aliasing); pixels far from the rim are 0 or 1 outright.
+    """
+    px = np.arange(x0, x0 + width, dtype=np.float64)
+    py = np.arange(y0, y0 + height, dtype=np.float64)
+    gx, gy = np.meshgrid(px, py)
+    gx, gy = gx.ravel(), gy.ravel()
+    if camera is None:
+        u, v = gx, gy
+        m00 = m11 = np.ones_like(u)
+        m01 = m10 = np.zeros_like(u)
+    else:
+        u, v, (m00, m01, m10, m11) = _undistort_pixel_grid(camera, gx, gy)
+    value, gu, gv = _conic_terms(conic, u, v)
+    # Gradient with respect to distorted pixels: J^T grad, J = d(undistorted)/d(distorted).
+    gpx = m00 * gu + m10 * gv
+    gpy = m01 * gu + m11 * gv
+    with np.errstate(divide="ignore", invalid="ignore"):
+        distance = value / np.hypot(gpx, gpy)
+    coverage = (value < 0).astype(np.float32)
+    edge = np.ones(value.shape, bool) if everywhere else ~(np.abs(distance) > EDGE_MARGIN_PX)
+    if np.any(edge):
+        offsets = _subsample_offsets(supersample)  # (S, 2) in distorted pixels
+        ox, oy = offsets[:, 0][None, :], offsets[:, 1][None, :]
+        e00, e01, e10, e11 = (m[edge][:, None] for m in (m00, m01, m10, m11))
+        us = u[edge][:, None] + e00 * ox + e01 * oy
+        vs = v[edge][:, None] + e10 * ox + e11 * oy
+        value_s, gu_s, gv_s = _conic_terms(conic, us, vs)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            distance_s = value_s / np.hypot(e00 * gu_s + e10 * gv_s, e01 * gu_s + e11 * gv_s)
+        distance_s = np.nan_to_num(distance_s, nan=-1.0, posinf=1.0, neginf=-1.0)
+        coverage[edge] = np.clip(0.5 - distance_s * supersample, 0.0, 1.0).mean(axis=1)
+    return coverage.reshape(height, width)
+
+
+@lru_cache(maxsize=512)
+def _pillbox_kernel_cached(diameter_key: int) -> np.ndarray:
+    if diameter_key == 0:
+        return np.ones((1, 1), np.float32)
+    diameter = diameter_key / 1000.0
+    radius = diameter / 2.0
+    half = int(math.ceil(radius + 0.5))
+    conic = np.diag([1.0, 1.0, -(radius**2)])
+    kernel = _coverage(None, conic, -half, -half, 2 * half + 1, 2 * half + 1, KERNEL_SUPERSAMPLE, everywhere=True)
+    kernel = kernel.astype(np.float64) / float(kernel.sum())
+    # Area sampling loses the spread of a pillbox narrower than ~2 px (below 1 px it is a delta);
+    # a 4-neighbour cross restores the pillbox's per-axis variance D^2/16, so the blur grows
+    # smoothly with the diameter from zero.
+    offsets = np.arange(-half, half + 1, dtype=np.float64)
+    deficit = diameter**2 / 16.0 - float(kernel.sum(axis=0) @ offsets**2)
+    if deficit > 0:
+        weight = deficit / 2.0  # a cross with weight w per neighbour adds 2 w per axis
+        cross = np.array([[0.0, weight, 0.0], [weight, 1.0 - 4.0 * weight, weight], [0.0, weight, 0.0]])
+        kernel = cv2.filter2D(kernel, cv2.CV_64F, cross, borderType=cv2.BORDER_CONSTANT)
+    return kernel.astype(np.float32)
+
+
+def pillbox_kernel(diameter_px: float) -> np.ndarray:
+    """Anti-aliased thin-lens blur kernel (odd square, sums to 1) of a disc of ``diameter_px``."""
+    # Quantised to 1/1000 px so kernels can be cached; the diameter error is below 0.0005 px.
+    return _pillbox_kernel_cached(int(round(max(float(diameter_px), 0.0) * 1000.0)))
+
+
+# --------------------------------------------------------------------------------------------
+# The frame
+# --------------------------------------------------------------------------------------------
+
+
+_NORMAL_LEVELS = 65536
+# Equiprobable quantiles of the standard normal: a 16-bit uniform integer indexes its Gaussian value.
+_NORMAL_QUANTILES = ndtri((np.arange(_NORMAL_LEVELS) + 0.5) / _NORMAL_LEVELS).astype(np.float32)
+
+
+def standard_normal_fast(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
+    """Standard normal float32 samples by inverse-CDF lookup of 16-bit uniform integers.
+
+    Exact to 1/65536 in probability, tails cut at 4.3 sigma; about 4x faster than
+    ``rng.standard_normal(dtype=np.float32)``, which dominated the frame time.
+    """
+    return _NORMAL_QUANTILES[rng.integers(0, _NORMAL_LEVELS, size=shape, dtype=np.uint16)]
+
+
+def _illumination_plane(settings: RenderSettings, camera: CameraModel, direction: float) -> tuple[float, float, float]:
+    """Coefficients (a, bx, by) of the illumination a + bx x + by y, 1 -/+ gradient/2 over the frame."""
+    c, s = math.cos(direction), math.sin(direction)
+    extent = abs(c) * (camera.width - 1) + abs(s) * (camera.height - 1)
+    xc, yc = (camera.width - 1) / 2.0, (camera.height - 1) / 2.0
+    scale = settings.gradient / max(extent, 1.0)
+    return 1.0 - scale * (c * xc + s * yc), scale * c, scale * s
+
+
+def _disc_patch(camera: CameraModel, W2C: np.ndarray, disc: Disc, settings: RenderSettings):
+    """The disc's blurred coverage patch and its top-left pixel, or None when nothing is drawn."""
+    if disc.radiance <= 0 or not _faces_camera(W2C, disc):
+        return None
+    rim_C = _rim_points_C(W2C, disc)
+    if np.min(rim_C[:, 2]) <= NEAR_PLANE_MM:
+        return None
+    field_radius = np.hypot(rim_C[:, 0] / rim_C[:, 2], rim_C[:, 1] / rim_C[:, 2])
+    if np.min(field_radius) > MAX_FIELD_FACTOR * _field_limit(camera):
+        return None  # far outside the field: distortion polynomials are meaningless out there
+    ellipse = ellipse_from_conic(_image_conic(camera, W2C, disc))
+    rim_px = camera.project(rim_C)
+    depth = float(transform_points(W2C, disc.centre_W)[0, 2])
+    diameter = float(camera.blur_diameter_px(depth)) if settings.defocus else 0.0
+    diameter = math.hypot(diameter, settings.blur_floor_px)
+    kernel = pillbox_kernel(diameter)
+    half = kernel.shape[0] // 2
+    pad = PATCH_PAD_PX + half
+    x0 = int(math.floor(np.min(rim_px[:, 0]))) - pad
+    y0 = int(math.floor(np.min(rim_px[:, 1]))) - pad
+    x1 = int(math.ceil(np.max(rim_px[:, 0]))) + pad + 1
+    y1 = int(math.ceil(np.max(rim_px[:, 1]))) + pad + 1
+    # Clip to the image plus the kernel's reach, so blur from just outside still lands inside.
+    x0, y0 = max(x0, -half), max(y0, -half)
+    x1, y1 = min(x1, camera.width + half), min(y1, camera.height + half)
+    if x1 <= x0 or y1 <= y0 or x1 <= 0 or y1 <= 0 or x0 >= camera.width or y0 >= camera.height:
+        return None
+    everywhere = float(ellipse.semi_axes_px[1]) < SMALL_ELLIPSE_PX
+    coverage = _coverage(camera, ellipse.conic, x0, y0, x1 - x0, y1 - y0, settings.supersample, everywhere)
+    if kernel.shape[0] > 1:
+        coverage = cv2.filter2D(coverage, cv2.CV_32F, kernel, borderType=cv2.BORDER_CONSTANT)
+    return coverage, x0, y0
+
+
+def render(
+    camera: CameraModel,
+    W2C: ArrayLike,
+    discs: Sequence[Disc],
+    rng: np.random.Generator,
+    settings: RenderSettings = RenderSettings(),
+) -> np.ndarray:
+    """Render the discs as a camera frame (height, width) uint8.
+
+    Args:
+        camera: intrinsics, distortion and lens (for the blur of each disc's depth).
+        W2C: (4, 4) world (mm) to camera frame (OpenCV axes: x right, y down, z forward).
+        discs: what to draw; discs facing away, behind the camera or off the image are skipped.
+        rng: the only source of randomness (gradient direction, then the noise): same seed, same image.
+        settings: exposure, noise and blur.
+    """
+    W2C = check_transform(W2C, "render W2C")
+    width, height = camera.width, camera.height
+    direction = float(rng.uniform(0.0, 2.0 * math.pi))
+    a, bx, by = _illumination_plane(settings, camera, direction)
+    base = settings.background * settings.exposure
+    columns = (base * (a + bx * np.arange(width, dtype=np.float64))).astype(np.float32)
+    rows = (base * by * np.arange(height, dtype=np.float64)).astype(np.float32)
+    signal = np.add.outer(rows, columns)  # background * illumination, (height, width) float32
+    gain = settings.dot_level * settings.exposure
+    for disc in discs:
+        patch = _disc_patch(camera, W2C, disc, settings)
+        if patch is None:
+            continue
+        coverage, x0, y0 = patch
+        # Keep the part of the patch that is inside the image.
+        cx0, cy0 = max(x0, 0), max(y0, 0)
+        cx1, cy1 = min(x0 + coverage.shape[1], width), min(y0 + coverage.shape[0], height)
+        if cx1 <= cx0 or cy1 <= cy0:
+            continue
+        part = coverage[cy0 - y0 : cy1 - y0, cx0 - x0 : cx1 - x0]
+        yy = np.arange(cy0, cy1, dtype=np.float64)[:, None]
+        xx = np.arange(cx0, cx1, dtype=np.float64)[None, :]
+        light = (gain * disc.radiance) * (a + bx * xx + by * yy)
+        signal[cy0:cy1, cx0:cx1] += (part * light).astype(np.float32)
+    if settings.read_noise > 0 or settings.photon_gain > 0:
+        noise = standard_normal_fast(rng, (height, width))
+        # Shot noise as Gaussian with variance photon_gain * signal, plus read noise.
+        sigma = signal * np.float32(settings.photon_gain)
+        sigma += np.float32(settings.read_noise**2)
+        np.sqrt(sigma, out=sigma)
+        noise *= sigma
+        del sigma
+        signal += noise
+        del noise
+    # Saturate: clip below at 0, then convertScaleAbs rounds and clips at 255.
+    cv2.threshold(signal, 0.0, 0.0, cv2.THRESH_TOZERO, dst=signal)
+    return cv2.convertScaleAbs(signal)
+

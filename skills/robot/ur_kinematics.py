@@ -271,20 +271,19 @@ def analytic_solutions(dh: DHParameters, F2B: ArrayLike) -> tuple[list[np.ndarra
             for theta3 in (math.acos(cos3), -math.acos(cos3)):
                 theta2 = math.atan2(py, px) - math.atan2(a3 * math.sin(theta3), a2 + a3 * math.cos(theta3))
                 theta4 = theta234 - theta2 - theta3
-                q = np.array([q1, theta2 - offset[1], theta3 - offset[2], theta4 - offset[3], q5, q6])
+                q = (q1, theta2 - offset[1], theta3 - offset[2], theta4 - offset[3], q5, q6)
                 solutions.append(np.array([_wrap(v) for v in q]))
-    verified = [q for q in solutions if _matches(forward(dh, q), T)]
+    # One batched forward pass checks every candidate (and guards the derivation's sign choices).
+    if solutions:
+        poses = forward(dh, np.array(solutions))
+        position_ok = np.max(np.abs(poses[:, :3, 3] - T[:3, 3]), axis=1) <= POSITION_TOLERANCE_MM
+        rotation_ok = np.max(np.abs(poses[:, :3, :3] - T[:3, :3]), axis=(1, 2)) <= ROTATION_TOLERANCE_RAD
+        verified = [q for q, ok in zip(solutions, position_ok & rotation_ok) if ok]
+    else:
+        verified = []
     if solutions and not verified:
         failures.append(_Attempt(reason="analytic solutions did not reproduce the pose"))
     return verified, failures
-
-
-def _matches(A: np.ndarray, B: np.ndarray) -> bool:
-    # Element-wise bounds: cheaper than a rotation vector, and as strict up to a small factor.
-    return bool(
-        np.max(np.abs(A[:3, 3] - B[:3, 3])) <= POSITION_TOLERANCE_MM
-        and np.max(np.abs(A[:3, :3] - B[:3, :3])) <= ROTATION_TOLERANCE_RAD
-    )
 
 
 def _pose_error(A: np.ndarray, B: np.ndarray) -> tuple[float, float]:
@@ -306,20 +305,24 @@ def check_joint_limits(joint_limits: ArrayLike) -> np.ndarray:
 _TURNS = 2.0 * math.pi * np.arange(-2, 3)
 
 
-def _nearest_in_limits(q: np.ndarray, q_near: np.ndarray, limits: np.ndarray) -> tuple[np.ndarray | None, int]:
+def _nearest_in_limits(q: np.ndarray, q_near: np.ndarray, limits: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Shift each joint by multiples of 2 pi to be nearest ``q_near`` inside the limits.
 
+    Args:
+        q: solutions, shape (N, 6).
+
     Returns:
-        (the joints, or None; the first joint index that fits nowhere, or -1).
+        (shifted joints (N, 6); whether each solution fits (N,); first joint that fits nowhere, or -1 (N,)).
     """
     base = q + 2.0 * math.pi * np.round((q_near - q) / (2.0 * math.pi))
-    candidates = base[:, None] + _TURNS[None, :]
+    candidates = base[..., None] + _TURNS  # (N, 6, 5)
     inside = (candidates >= limits[:, :1] - 1e-12) & (candidates <= limits[:, 1:] + 1e-12)
-    fits = inside.any(axis=1)
-    if not fits.all():
-        return None, int(np.argmin(fits))
+    fits = inside.any(axis=2)
     distance = np.where(inside, np.abs(candidates - q_near[:, None]), np.inf)
-    return candidates[np.arange(6), np.argmin(distance, axis=1)], -1
+    shifted = np.take_along_axis(candidates, np.argmin(distance, axis=2)[..., None], axis=2)[..., 0]
+    ok = fits.all(axis=1)
+    bad_joint = np.where(ok, -1, np.argmin(fits, axis=1))
+    return shifted, ok, bad_joint
 
 
 def describe_pose(F2B: np.ndarray) -> str:
@@ -361,25 +364,19 @@ def inverse(
     solutions, failures = analytic_solutions(structured, T)
     if not solutions:
         raise UnreachablePose(_unreachable_message(name, T, failures, []))
-    fitted: list[np.ndarray] = []
-    outside: list[int] = []
-    for q in solutions:
-        shifted, bad = _nearest_in_limits(q, seed, limits)
-        if shifted is None:
-            outside.append(bad)
-        else:
-            fitted.append(shifted)
-    if not fitted:
-        raise UnreachablePose(_unreachable_message(name, T, failures, outside, limits))
-    fitted.sort(key=lambda q: float(np.sum((q - seed) ** 2)))
+    shifted, ok, bad_joint = _nearest_in_limits(np.array(solutions), seed, limits)
+    if not ok.any():
+        raise UnreachablePose(_unreachable_message(name, T, failures, [int(k) for k in bad_joint], limits))
+    fitted = shifted[ok]
+    fitted = fitted[np.argsort(np.sum((fitted - seed) ** 2, axis=1), kind="stable")]
     if structured is dh:
-        return fitted[0]
+        return fitted[0].copy()
     for q in fitted:
         refined = _refine(dh, T, q)
         if refined is not None:
-            shifted, _ = _nearest_in_limits(refined, seed, limits)
-            if shifted is not None:
-                return shifted
+            refined_shifted, refined_ok, _ = _nearest_in_limits(refined[None, :], seed, limits)
+            if refined_ok[0]:
+                return refined_shifted[0]
     raise UnreachablePose(f"{name} unreachable: {describe_pose(T)}: no solution (numeric refinement did not converge)")
 
 

@@ -1,0 +1,448 @@
+"""A simulated UR10 on an injected clock: nominal controller model, perturbed "true" arm, joint noise.
+
+Two arms in one: the controller plans and reports with the nominal DH model (``F2B()`` is the nominal
+forward kinematics of the actual joints), while the physical arm has perturbed parameters
+(``true_F2B()``, for evaluation only), so the reported pose is off by ~1-2 mm like an uncalibrated
+arm. Each move ends with seeded joint noise giving about +/-0.1 mm repeatability (UR10 CB3 spec).
+
+Motion is lazy: ``move_linear`` plans a trapezoidal profile and returns a handle; the pose at any time
+is computed from ``clock.now()`` when asked (straight line in translation, slerp in rotation of the
+commanded flange pose, joints by inverse kinematics) and cached per clock time.
+
+Only one move at a time: ``move_linear`` while a move (or its deceleration after ``cancel()``) is under
+way raises ``RuntimeError``; wait for ``done()`` first. This keeps every motion a plain trapezoid
+from rest to rest, as the controller would run it without blending.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.spatial.transform import Rotation, Slerp
+
+from skills.clock import Clock
+from skills.geometry import check_transform
+from skills.robot.arm import ArmFault, MotionResult, MotionStatus, UnreachablePose
+from skills.robot.ur_kinematics import (
+    DEFAULT_JOINT_LIMITS,
+    DHParameters,
+    check_joint_limits,
+    describe_pose,
+    forward,
+    inverse,
+)
+
+#: Joint noise (rad, per joint, 1 sigma) at the end of a move: ISO 9283 repeatability ~0.1 mm on a UR10.
+DEFAULT_JOINT_NOISE_RAD = 3.9e-5
+#: Spacing of the inverse-kinematics samples checked along a path when it is planned (mm, rad).
+_PATH_SAMPLE_MM = 25.0
+_PATH_SAMPLE_RAD = 0.05
+_MAX_PATH_SAMPLES = 200
+#: A joint that jumps more than this between path samples means a branch flip near a singularity.
+_MAX_JOINT_JUMP_RAD = 1.0
+
+
+@dataclass(frozen=True)
+class _Segment:
+    """Constant acceleration from ``t0``: s(t) = s0 + v0 (t - t0) + acc (t - t0)^2 / 2."""
+
+    t0: float
+    s0: float
+    v0: float
+    acc: float
+
+    def position(self, t: float) -> float:
+        dt = t - self.t0
+        return self.s0 + self.v0 * dt + 0.5 * self.acc * dt * dt
+
+    def velocity(self, t: float) -> float:
+        return self.v0 + self.acc * (t - self.t0)
+
+
+class _Profile:
+    """A piecewise constant-acceleration path parameter s(t), from rest to rest."""
+
+    def __init__(self, segments: list[_Segment], end_time: float, s_end: float, deceleration: float) -> None:
+        self.segments = segments
+        self.end_time = end_time
+        self.s_end = s_end
+        self.deceleration = deceleration  # magnitude used by cancel(), in s units per s^2
+
+    @classmethod
+    def trapezoid(cls, start_time: float, length: float, speed: float, acc: float, s_end: float) -> _Profile:
+        """Rest-to-rest trapezoid over ``length`` at ``speed``/``acc``, mapped onto s in [0, s_end]."""
+        if length <= 0.0:
+            return cls([_Segment(start_time, 0.0, 0.0, 0.0)], start_time, 0.0, 1.0)
+        scale = s_end / length
+        if length >= speed * speed / acc:
+            t_acc = speed / acc
+            t_cruise = (length - speed * t_acc) / speed
+            peak = speed
+        else:
+            t_acc = math.sqrt(length / acc)
+            t_cruise = 0.0
+            peak = acc * t_acc
+        a = acc * scale
+        v = peak * scale
+        s_acc = 0.5 * a * t_acc * t_acc
+        segments = [
+            _Segment(start_time, 0.0, 0.0, a),
+            _Segment(start_time + t_acc, s_acc, v, 0.0),
+            _Segment(start_time + t_acc + t_cruise, s_acc + v * t_cruise, v, -a),
+        ]
+        return cls(segments, start_time + 2.0 * t_acc + t_cruise, s_end, a)
+
+    def _segment(self, t: float) -> _Segment:
+        for segment in reversed(self.segments):
+            if t >= segment.t0:
+                return segment
+        return self.segments[0]
+
+    def position(self, t: float) -> float:
+        if t >= self.end_time:
+            return self.s_end
+        return min(self.s_end, max(0.0, self._segment(t).position(t)))
+
+    def velocity(self, t: float) -> float:
+        if t >= self.end_time:
+            return 0.0
+        return max(0.0, self._segment(t).velocity(t))
+
+    def decelerate_from(self, t: float) -> _Profile:
+        """The same motion until ``t``, then braking at the profile's deceleration to rest."""
+        if t >= self.end_time:
+            return self
+        s, v = self.position(t), self.velocity(t)
+        stop_time = v / self.deceleration
+        s_stop = min(self.s_end, s + 0.5 * v * stop_time)
+        kept = [segment for segment in self.segments if segment.t0 < t]
+        return _Profile([*kept, _Segment(t, s, v, -self.deceleration)], t + stop_time, s_stop, self.deceleration)
+
+    def halt_at(self, t: float) -> _Profile:
+        """The same motion until ``t``, then still at once (a protective stop)."""
+        if t >= self.end_time:
+            return self
+        s = self.position(t)
+        kept = [segment for segment in self.segments if segment.t0 < t]
+        return _Profile([*kept, _Segment(t, s, 0.0, 0.0)], t, s, self.deceleration)
+
+
+class _StraightPath:
+    """Commanded flange poses from ``start`` to ``end``: straight line in translation, slerp in rotation."""
+
+    def __init__(self, start: np.ndarray, end: np.ndarray) -> None:
+        self.start = start
+        self.end = end
+        self.distance_mm = float(np.linalg.norm(end[:3, 3] - start[:3, 3]))
+        self.angle_rad = float(np.linalg.norm(Rotation.from_matrix(start[:3, :3].T @ end[:3, :3]).as_rotvec()))
+        self._slerp = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([start[:3, :3], end[:3, :3]])))
+
+    def pose(self, s: float) -> np.ndarray:
+        """The flange pose a fraction ``s`` in [0, 1] of the way."""
+        out = np.eye(4)
+        out[:3, :3] = self._slerp(s).as_matrix()
+        out[:3, 3] = (1.0 - s) * self.start[:3, 3] + s * self.end[:3, 3]
+        return out
+
+
+class _Move:
+    """One planned straight-line flange move and how it ended."""
+
+    def __init__(self, path: _StraightPath, profile: _Profile, path_joints: np.ndarray, noise: np.ndarray, end_status: MotionStatus) -> None:
+        self.path = path
+        self.profile = profile
+        self.path_joints = path_joints  # (N + 1, 6) IK at s = k / N, seeds for the pose at any s
+        self.noise = noise
+        self.end_status = end_status
+        self.message = ""
+        self.result: MotionResult | None = None
+
+    def seed(self, s: float) -> np.ndarray:
+        count = len(self.path_joints) - 1
+        return self.path_joints[min(count, max(0, round(s * count)))]
+
+
+class SimMotionHandle:
+    """The handle of one simulated move (see :class:`skills.robot.arm.MotionHandle`)."""
+
+    def __init__(self, arm: SimArm, move: _Move) -> None:
+        self._arm = arm
+        self._move = move
+
+    def done(self) -> bool:
+        """True once the motion has ended, for whatever reason."""
+        self._arm._settle()
+        return self._move.result is not None
+
+    def cancel(self) -> None:
+        """Decelerate and stop; ``done()`` becomes true when the arm is still."""
+        self._arm._cancel(self._move)
+
+    def result(self) -> MotionResult:
+        """How the move ended. Raises RuntimeError if called before ``done()``."""
+        if not self.done():
+            msg = f"result(): the move is still running (ends at t = {self._move.profile.end_time:.3f} s); poll done() first"
+            raise RuntimeError(msg)
+        assert self._move.result is not None
+        return self._move.result
+
+
+class SimArm:
+    """A simulated UR10 implementing :class:`skills.robot.arm.Arm` on an injected clock.
+
+    Args:
+        clock: the time source (a SimClock in tests and simulation).
+        rng: seeded generator; draws the true arm (if ``dh_true`` is None) then each move's joint noise.
+        q_start: initial joints (rad), shape (6,).
+        dh_nominal: the controller's model; default the nominal UR10.
+        dh_true: the physical arm; default ``dh_nominal.perturbed(rng, model_error_rms_mm)``.
+        model_error_rms_mm: RMS flange error of the default true arm over the workspace.
+        joint_noise_rad: 1-sigma joint noise added at the end of each move.
+        joint_limits: (6, 2) lower and upper limits (rad).
+        angular_speed_rad_s: cap on the flange's rotation speed.
+        angular_acc_rad_s2: the flange's rotational acceleration.
+    """
+
+    def __init__(
+        self,
+        clock: Clock,
+        rng: np.random.Generator,
+        q_start: ArrayLike,
+        *,
+        dh_nominal: DHParameters | None = None,
+        dh_true: DHParameters | None = None,
+        model_error_rms_mm: float = 1.5,
+        joint_noise_rad: float = DEFAULT_JOINT_NOISE_RAD,
+        joint_limits: ArrayLike = DEFAULT_JOINT_LIMITS,
+        angular_speed_rad_s: float = 1.0,
+        angular_acc_rad_s2: float = 2.0,
+    ) -> None:
+        self._clock = clock
+        self._rng = rng
+        self.dh_nominal = dh_nominal if dh_nominal is not None else DHParameters.ur10()
+        self.dh_true = dh_true if dh_true is not None else self.dh_nominal.perturbed(rng, model_error_rms_mm)
+        self.joint_limits = check_joint_limits(joint_limits)
+        for name, value in (("joint_noise_rad", joint_noise_rad), ("angular_speed_rad_s", angular_speed_rad_s), ("angular_acc_rad_s2", angular_acc_rad_s2)):
+            if not (math.isfinite(value) and value >= 0) or (value == 0 and name != "joint_noise_rad"):
+                msg = f"SimArm: expected a {'non-negative' if name == 'joint_noise_rad' else 'positive'} finite {name}, got {value}"
+                raise ValueError(msg)
+        self.joint_noise_rad = float(joint_noise_rad)
+        self.angular_speed_rad_s = float(angular_speed_rad_s)
+        self.angular_acc_rad_s2 = float(angular_acc_rad_s2)
+        q = np.asarray(q_start, dtype=np.float64).reshape(-1)
+        if q.shape != (6,) or not np.all(np.isfinite(q)):
+            msg = f"SimArm: expected q_start as 6 finite joint angles (rad), got {np.asarray(q_start).tolist()}"
+            raise ValueError(msg)
+        if np.any(q < self.joint_limits[:, 0]) or np.any(q > self.joint_limits[:, 1]):
+            k = int(np.argmax((q < self.joint_limits[:, 0]) | (q > self.joint_limits[:, 1])))
+            msg = f"SimArm: q_start joint {k + 1} = {q[k]:.3f} rad is outside its limits {self.joint_limits[k].tolist()}"
+            raise ValueError(msg)
+        self._q = q  # joints at rest (after the last move ended)
+        self._move: _Move | None = None  # the move under way, if any
+        self._version = 0  # bumped whenever the state changes other than by time
+        self._cache_key: tuple[float, int] | None = None
+        self._cache: dict[str, np.ndarray] = {}
+        self._fault = ""  # protective stop or disconnection message; "" when healthy
+        self._disconnected = False
+        self._stop_short_fraction: float | None = None
+
+    # -- the Arm protocol ---------------------------------------------------------------------------
+
+    def move_linear(self, F2B_target: ArrayLike, speed_mm_s: float, acc_mm_s2: float) -> SimMotionHandle:
+        """Start a straight-line flange move; returns at once.
+
+        Raises:
+            ValueError: bad transform, non-positive speed or acceleration.
+            ArmFault: after a protective stop or disconnection, until ``reset()``.
+            UnreachablePose: the target or the path to it is unreachable; nothing moved.
+            RuntimeError: another move is still under way.
+        """
+        target = check_transform(F2B_target, "move_linear F2B_target")
+        for name, value in (("speed_mm_s", speed_mm_s), ("acc_mm_s2", acc_mm_s2)):
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) or not (math.isfinite(value) and value > 0):
+                msg = f"move_linear: expected a positive finite {name}, got {value!r}"
+                raise ValueError(msg)
+        self._raise_if_faulted()
+        self._settle()
+        if self._move is not None:
+            msg = (
+                f"move_linear: a move is still under way (ends at t = {self._move.profile.end_time:.3f} s, "
+                f"now {self._clock.now():.3f} s); wait for done() or cancel() it first"
+            )
+            raise RuntimeError(msg)
+        start = forward(self.dh_nominal, self._q)
+        fraction = self._stop_short_fraction
+        end_status = MotionStatus.REACHED if fraction is None else MotionStatus.STOPPED_SHORT
+        path = _StraightPath(start, target)
+        if fraction is not None:
+            path = _StraightPath(start, path.pose(fraction))
+        path_joints = self._plan_path(path, target)
+        # One profile in the path fraction s that respects both the linear and the angular limits.
+        inf = math.inf
+        speed = min(speed_mm_s / path.distance_mm if path.distance_mm > 0 else inf, self.angular_speed_rad_s / path.angle_rad if path.angle_rad > 0 else inf)
+        acc = min(acc_mm_s2 / path.distance_mm if path.distance_mm > 0 else inf, self.angular_acc_rad_s2 / path.angle_rad if path.angle_rad > 0 else inf)
+        moving = math.isfinite(speed)
+        profile = _Profile.trapezoid(self._clock.now(), 1.0 if moving else 0.0, speed if moving else 1.0, acc if moving else 1.0, 1.0)
+        noise = self._rng.normal(0.0, self.joint_noise_rad, 6) if moving else np.zeros(6)
+        self._stop_short_fraction = None
+        move = _Move(path, profile, path_joints, noise, end_status)
+        if fraction is not None:
+            move.message = f"stopped short at {fraction:.0%} of the path (injected)"
+        self._move = move
+        self._version += 1
+        handle = SimMotionHandle(self, move)
+        self._settle()  # a zero-length move ends at once
+        return handle
+
+    def stop(self) -> None:
+        """Stop any motion (decelerating); the move's handle ends CANCELLED."""
+        if self._move is not None:
+            self._cancel(self._move)
+
+    def F2B(self) -> np.ndarray:
+        """The flange pose the controller reports: nominal forward kinematics of the actual joints (mm)."""
+        self._raise_if_disconnected()
+        return self._state("F2B").copy()
+
+    def is_moving(self) -> bool:
+        """True while a move is under way (including its deceleration after a cancel)."""
+        self._raise_if_disconnected()
+        self._settle()
+        return self._move is not None
+
+    # -- beyond the protocol --------------------------------------------------------------------------
+
+    def joints(self) -> np.ndarray:
+        """The actual joint angles (rad), shape (6,)."""
+        self._raise_if_disconnected()
+        return self._state("q").copy()
+
+    def true_F2B(self) -> np.ndarray:
+        """Evaluation only: where the flange really is (true forward kinematics of the actual joints)."""
+        return self._state("true_F2B").copy()
+
+    def reset(self) -> None:
+        """Clear a protective stop or a disconnection (the operator's reset and reconnect)."""
+        self._fault = ""
+        self._disconnected = False
+
+    def inject_protective_stop(self, message: str = "protective stop (injected)") -> None:
+        """The current move ends at once with FAULT; further moves raise ArmFault until ``reset()``."""
+        self._halt(message)
+
+    def inject_stop_short(self, fraction: float) -> None:
+        """The next move stops at ``fraction`` (0..1) of its path and ends STOPPED_SHORT."""
+        if not (math.isfinite(fraction) and 0.0 <= fraction < 1.0):
+            msg = f"inject_stop_short: expected a fraction in [0, 1), got {fraction}"
+            raise ValueError(msg)
+        self._stop_short_fraction = float(fraction)
+
+    def inject_disconnect(self, message: str = "connection to the controller lost (injected)") -> None:
+        """The current move ends at once with FAULT; every call but ``true_F2B()`` and ``reset()`` raises ArmFault."""
+        self._halt(message)
+        self._disconnected = True
+
+    # -- internals ------------------------------------------------------------------------------------
+
+    def _plan_path(self, path: _StraightPath, target: np.ndarray) -> np.ndarray:
+        """Joints at evenly spaced fractions of the path; raises UnreachablePose if any is unreachable."""
+        count = int(min(_MAX_PATH_SAMPLES, max(1, math.ceil(max(path.distance_mm / _PATH_SAMPLE_MM, path.angle_rad / _PATH_SAMPLE_RAD)))))
+        # Check the end first, so an unreachable target is reported as such.
+        inverse(self.dh_nominal, path.end, q_near=self._q, joint_limits=self.joint_limits, name="move_linear target")
+        joints = [self._q]
+        for k in range(1, count + 1):
+            s = k / count
+            try:
+                q = inverse(self.dh_nominal, path.pose(s), q_near=joints[-1], joint_limits=self.joint_limits, name="path")
+            except UnreachablePose as error:
+                msg = f"move_linear target {describe_pose(target)}: the straight path is unreachable at {s:.0%}: {error}"
+                raise UnreachablePose(msg) from None
+            jump = np.abs(q - joints[-1])
+            if jump.max() > _MAX_JOINT_JUMP_RAD:
+                k_joint = int(np.argmax(jump))
+                msg = (
+                    f"move_linear target {describe_pose(target)}: the straight path passes a singularity near {s:.0%} "
+                    f"(joint {k_joint + 1} would jump by {jump[k_joint]:.2f} rad)"
+                )
+                raise UnreachablePose(msg)
+            joints.append(q)
+        return np.array(joints)
+
+    def _settle(self) -> None:
+        """End the current move if its time is up: set the final joints and its result."""
+        move = self._move
+        if move is None or self._clock.now() < move.profile.end_time:
+            return
+        s = move.profile.s_end
+        if s == 0.0:
+            q = move.path_joints[0]
+        elif s == 1.0:
+            q = move.path_joints[-1]
+        else:
+            q = self._joints_at(move, s)
+        self._q = q + move.noise
+        self._move = None
+        self._version += 1
+        move.result = MotionResult(move.end_status, forward(self.dh_nominal, self._q), move.message)
+
+    def _joints_at(self, move: _Move, s: float) -> np.ndarray:
+        try:
+            return inverse(self.dh_nominal, move.path.pose(s), q_near=move.seed(s), joint_limits=self.joint_limits)
+        except UnreachablePose:
+            # Between two checked samples: follow the joints linearly rather than fail mid-move.
+            count = len(move.path_joints) - 1
+            x = s * count
+            k = min(count - 1, int(x))
+            return move.path_joints[k] + (x - k) * (move.path_joints[k + 1] - move.path_joints[k])
+
+    def _state(self, what: str) -> np.ndarray:
+        """Joints, reported pose or true pose now, cached per (clock time, state version)."""
+        self._settle()
+        now = self._clock.now()
+        key = (now if self._move is not None else -math.inf, self._version)
+        if key != self._cache_key:
+            self._cache_key = key
+            self._cache = {}
+            if self._move is None:
+                self._cache["q"] = self._q
+            else:
+                s = self._move.profile.position(now)
+                self._cache["q"] = self._move.path_joints[0] if s == 0.0 else self._joints_at(self._move, s)
+        if what not in self._cache:
+            dh = self.dh_nominal if what == "F2B" else self.dh_true
+            self._cache[what] = forward(dh, self._cache["q"])
+        return self._cache[what]
+
+    def _cancel(self, move: _Move) -> None:
+        self._settle()
+        if move is not self._move:
+            return  # already over
+        move.profile = move.profile.decelerate_from(self._clock.now())
+        move.end_status = MotionStatus.CANCELLED
+        move.message = "cancelled"
+        self._version += 1
+        self._settle()
+
+    def _halt(self, message: str) -> None:
+        self._settle()
+        self._fault = message
+        move = self._move
+        if move is not None:
+            move.profile = move.profile.halt_at(self._clock.now())
+            move.end_status = MotionStatus.FAULT
+            move.message = message
+            self._version += 1
+            self._settle()
+
+    def _raise_if_disconnected(self) -> None:
+        if self._disconnected:
+            msg = f"SimArm: {self._fault}; call reset() to reconnect"
+            raise ArmFault(msg)
+
+    def _raise_if_faulted(self) -> None:
+        if self._fault:
+            msg = f"SimArm: {self._fault}; no motion until reset()"
+            raise ArmFault(msg)

@@ -6,7 +6,10 @@ exact conic that the plane homography maps the circle to, drawn with anti-aliase
 pillbox of the diameter ``camera.blur_diameter_px(depth)`` for that disc's own depth, then scaled by
 exposure and a smooth illumination gradient. Shot and read noise and 8-bit saturation finish the
 frame. Only a small patch around each disc is touched; the whole frame costs a handful of
-vectorised passes.
+vectorised passes (about 40 ms for 2448 x 2048 with 30 discs on one core).
+
+Discs add light; they do not occlude each other (a blob over a target dot brightens it).
+Discs are compared by identity (``eq=False``): they hold arrays.
 
 Pixel convention (OpenCV): pixel (row i, column j) has its centre at image coordinates (x=j, y=i).
 "Undistorted pixels" are ideal pinhole pixels ``K @ (x/z, y/z, 1)``; "distorted pixels" are where the
@@ -38,7 +41,7 @@ MAX_FIELD_FACTOR = 1.3  # discs beyond this factor of the image corners' field a
 KERNEL_SUPERSAMPLE = 8  # samples per pixel side when rasterising the defocus pillbox
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Disc:
     """A flat bright circle in the world (retro-reflective dot, stray blob, board dot).
 
@@ -115,7 +118,7 @@ class RenderSettings:
             raise ValueError(msg)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Ellipse:
     """An image ellipse in undistorted pixel coordinates.
 

@@ -70,6 +70,23 @@ class TestTiming:
         clock.advance(0.02)
         assert handle.done() and handle.result().status is MotionStatus.REACHED
 
+    def test_combined_move_respects_both_caps(self, clock, rng):
+        """Moving 200 mm while turning 60 deg keeps under 100 mm/s and 0.5 rad/s and lasts at least the longer of the two."""
+        arm = SimArm(clock, rng, Q_START, angular_speed_rad_s=0.5, angular_acc_rad_s2=2.0)
+        start = arm.F2B()
+        target = _shifted(start @ from_rotvec((0.0, math.radians(60), 0.0), (0.0, 0.0, 0.0)), dy=200.0)
+        handle = arm.move_linear(target, 100.0, 500.0)
+        dt = 0.02
+        previous = arm.F2B()
+        while not handle.done():
+            clock.advance(dt)
+            pose = arm.F2B() if not handle.done() else handle.result().F2B_reported
+            if not handle.done():
+                assert np.linalg.norm(pose[:3, 3] - previous[:3, 3]) / dt <= 100.0 + 1e-6
+                assert rotation_angle(np.linalg.inv(previous) @ pose) / dt <= 0.5 + 1e-6
+            previous = pose
+        assert clock.now() >= max(200.0 / 100.0 + 100.0 / 500.0, math.radians(60) / 0.5 + 0.5 / 2.0) - dt
+
     def test_zero_length_move_ends_at_once(self, arm):
         """A move to where the arm already is ends at once without moving the joints."""
         q = arm.joints()

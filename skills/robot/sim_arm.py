@@ -72,28 +72,28 @@ class _Profile:
         self.deceleration = deceleration  # magnitude used by cancel(), in s units per s^2
 
     @classmethod
-    def trapezoid(cls, start_time: float, length: float, speed: float, acc: float, s_end: float) -> _Profile:
-        """Rest-to-rest trapezoid over ``length`` at ``speed``/``acc``, mapped onto s in [0, s_end]."""
-        if length <= 0.0:
-            return cls([_Segment(start_time, 0.0, 0.0, 0.0)], start_time, 0.0, 1.0)
-        scale = s_end / length
-        if length >= speed * speed / acc:
+    def still(cls, start_time: float) -> _Profile:
+        """No motion: over as soon as it starts."""
+        return cls([_Segment(start_time, 0.0, 0.0, 0.0)], start_time, 0.0, 1.0)
+
+    @classmethod
+    def trapezoid(cls, start_time: float, speed: float, acc: float) -> _Profile:
+        """Rest-to-rest trapezoid from s = 0 to 1 with peak ``speed`` (1/s) and ``acc`` (1/s^2)."""
+        if speed * speed / acc <= 1.0:
             t_acc = speed / acc
-            t_cruise = (length - speed * t_acc) / speed
+            t_cruise = (1.0 - speed * t_acc) / speed
             peak = speed
-        else:
-            t_acc = math.sqrt(length / acc)
+        else:  # too short to reach the speed: a triangle
+            t_acc = math.sqrt(1.0 / acc)
             t_cruise = 0.0
             peak = acc * t_acc
-        a = acc * scale
-        v = peak * scale
-        s_acc = 0.5 * a * t_acc * t_acc
+        s_acc = 0.5 * acc * t_acc * t_acc
         segments = [
-            _Segment(start_time, 0.0, 0.0, a),
-            _Segment(start_time + t_acc, s_acc, v, 0.0),
-            _Segment(start_time + t_acc + t_cruise, s_acc + v * t_cruise, v, -a),
+            _Segment(start_time, 0.0, 0.0, acc),
+            _Segment(start_time + t_acc, s_acc, peak, 0.0),
+            _Segment(start_time + t_acc + t_cruise, s_acc + peak * t_cruise, peak, -acc),
         ]
-        return cls(segments, start_time + 2.0 * t_acc + t_cruise, s_end, a)
+        return cls(segments, start_time + 2.0 * t_acc + t_cruise, 1.0, acc)
 
     def _segment(self, t: float) -> _Segment:
         for segment in reversed(self.segments):
@@ -281,12 +281,15 @@ class SimArm:
             path = _StraightPath(start, path.pose(fraction))
         path_joints = self._plan_path(path, target)
         # One profile in the path fraction s that respects both the linear and the angular limits.
-        inf = math.inf
-        speed = min(speed_mm_s / path.distance_mm if path.distance_mm > 0 else inf, self.angular_speed_rad_s / path.angle_rad if path.angle_rad > 0 else inf)
-        acc = min(acc_mm_s2 / path.distance_mm if path.distance_mm > 0 else inf, self.angular_acc_rad_s2 / path.angle_rad if path.angle_rad > 0 else inf)
-        moving = math.isfinite(speed)
-        profile = _Profile.trapezoid(self._clock.now(), 1.0 if moving else 0.0, speed if moving else 1.0, acc if moving else 1.0, 1.0)
-        noise = self._rng.normal(0.0, self.joint_noise_rad, 6) if moving else np.zeros(6)
+        rates = [(speed_mm_s / path.distance_mm, acc_mm_s2 / path.distance_mm)] if path.distance_mm > 0 else []
+        if path.angle_rad > 0:
+            rates.append((self.angular_speed_rad_s / path.angle_rad, self.angular_acc_rad_s2 / path.angle_rad))
+        now = self._clock.now()
+        if rates:
+            profile = _Profile.trapezoid(now, min(r[0] for r in rates), min(r[1] for r in rates))
+            noise = self._rng.normal(0.0, self.joint_noise_rad, 6)
+        else:
+            profile, noise = _Profile.still(now), np.zeros(6)
         self._stop_short_fraction = None
         move = _Move(path, profile, path_joints, noise, end_status)
         if fraction is not None:

@@ -207,8 +207,8 @@ def _link(dh: DHParameters, i: int, q_i: float) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class _Attempt:
-    """Why the analytic inverse failed on one branch, for the error message."""
+class BranchFailure:
+    """Why one branch of the analytic inverse gave no solution (for error messages)."""
 
     reach_excess_mm: float | None = None  # > 0: the wrist is that far beyond the elbow's reach
     reason: str = ""
@@ -218,7 +218,7 @@ def _wrap(angle: float) -> float:
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
-def analytic_solutions(dh: DHParameters, F2B: ArrayLike) -> tuple[list[np.ndarray], list[_Attempt]]:
+def analytic_solutions(dh: DHParameters, F2B: ArrayLike) -> tuple[list[np.ndarray], list[BranchFailure]]:
     """All analytic inverse solutions (up to 8, angles in (-pi, pi]) of a UR-structured arm.
 
     Solutions are checked against the forward kinematics; failed branches are returned with reasons.
@@ -227,16 +227,16 @@ def analytic_solutions(dh: DHParameters, F2B: ArrayLike) -> tuple[list[np.ndarra
         (solutions, each of shape (6,); the failures of the branches that gave none).
     """
     T = np.asarray(F2B, dtype=np.float64)
-    d1, d4, d5, d6 = dh.d[0], dh.d[3], dh.d[4], dh.d[5]
+    d4, d6 = dh.d[3], dh.d[5]
     a2, a3 = dh.a[1], dh.a[2]
     offset = dh.theta_offset
     p06 = T[:3, 3]
     z6 = T[:3, 2]
     p05 = p06 - d6 * z6
     radius = math.hypot(p05[0], p05[1])
-    failures: list[_Attempt] = []
+    failures: list[BranchFailure] = []
     if radius < abs(d4):
-        failures.append(_Attempt(reason=f"wrist centre {radius:.1f} mm from the base axis, inside the shoulder offset {abs(d4):.1f} mm"))
+        failures.append(BranchFailure(reason=f"wrist centre {radius:.1f} mm from the base axis, inside the shoulder offset {abs(d4):.1f} mm"))
         return [], failures
     phi = math.atan2(p05[1], p05[0])
     shoulder = math.asin(d4 / radius)
@@ -246,7 +246,7 @@ def analytic_solutions(dh: DHParameters, F2B: ArrayLike) -> tuple[list[np.ndarra
         # The tool position along joint 2's axis fixes the wrist's middle joint.
         cos5 = (p06[0] * s1 - p06[1] * c1 - d4) / d6
         if abs(cos5) > 1.0 + 1e-12:
-            failures.append(_Attempt(reason=f"tool axis cannot be reached by the wrist (cos q5 = {cos5:.3f})"))
+            failures.append(BranchFailure(reason=f"tool axis cannot be reached by the wrist (cos q5 = {cos5:.3f})"))
             continue
         cos5 = max(-1.0, min(1.0, cos5))
         # Joint 2's axis expressed in the flange frame gives the last joint.
@@ -264,7 +264,7 @@ def analytic_solutions(dh: DHParameters, F2B: ArrayLike) -> tuple[list[np.ndarra
             cos3 = (px * px + py * py - a2 * a2 - a3 * a3) / (2.0 * a2 * a3)
             if abs(cos3) > 1.0 + 1e-12:
                 excess = planar - (abs(a2) + abs(a3)) if planar > abs(a2) + abs(a3) else abs(abs(a2) - abs(a3)) - planar
-                failures.append(_Attempt(reach_excess_mm=excess, reason=f"out of reach by {excess:.1f} mm"))
+                failures.append(BranchFailure(reach_excess_mm=excess, reason=f"out of reach by {excess:.1f} mm"))
                 continue
             cos3 = max(-1.0, min(1.0, cos3))
             theta234 = math.atan2(T14[1, 0], T14[0, 0])
@@ -282,7 +282,7 @@ def analytic_solutions(dh: DHParameters, F2B: ArrayLike) -> tuple[list[np.ndarra
     else:
         verified = []
     if solutions and not verified:
-        failures.append(_Attempt(reason="analytic solutions did not reproduce the pose"))
+        failures.append(BranchFailure(reason="analytic solutions did not reproduce the pose"))
     return verified, failures
 
 
@@ -399,7 +399,7 @@ def _refine(dh: DHParameters, T: np.ndarray, q0: np.ndarray) -> np.ndarray | Non
 def _unreachable_message(
     name: str,
     T: np.ndarray,
-    failures: list[_Attempt],
+    failures: list[BranchFailure],
     outside: list[int],
     limits: np.ndarray | None = None,
 ) -> str:

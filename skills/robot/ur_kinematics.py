@@ -2,9 +2,9 @@
 
 Frames follow the standard Denavit-Hartenberg convention ``A_i = Rz(theta_i) Tz(d_i) Tx(a_i) Rx(alpha_i)``
 with ``theta_i = q_i + theta_offset_i``; the product of the six gives the flange in the base, ``F2B``
-(4x4, mm). The analytic inverse needs the UR structure (three parallel middle axes, a spherical-free
-wrist with zero ``a4, a5, a6`` and ``d2, d3``); any other parameter set (a perturbed "true" arm) is
-solved by refining the analytic solution of its UR-structured part with ``scipy.optimize.least_squares``.
+(4x4, mm). The analytic inverse needs the UR structure (three parallel middle axes, zero ``a1, a4, a5,
+a6, d2, d3``, the nominal twists); any other parameter set (a perturbed "true" arm) is solved by
+refining the analytic solution of its UR-structured part with ``scipy.optimize.least_squares``.
 """
 
 from __future__ import annotations

@@ -1,0 +1,56 @@
+"""The paper's alignment maths: eq. 2 (target in the local camera via the global camera), eq. 3 (pose
+deviation), eq. 5 (convergence test) and the Table 2 decomposition of a deviation.
+
+Eq. 4 (the next flange pose) lives with the motion maths in ``skills.robot``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.spatial.transform import Rotation
+
+from skills import geometry
+
+# Table 2 angles: extrinsic (fixed-axis) rotations about X, then Y, then Z: R = Rz(c) @ Ry(b) @ Rx(a).
+TABLE2_EULER = "xyz"
+
+
+def M2P_from_global(G2P: ArrayLike, M2G: ArrayLike) -> np.ndarray:
+    """Eq. 2: the target pose in the local camera from its pose in the global camera, ``G2P @ M2G``."""
+    return geometry.check_transform(G2P, "G2P") @ geometry.check_transform(M2G, "M2G")
+
+
+def pose_deviation(M2P_current: ArrayLike, M2P_expected: ArrayLike) -> np.ndarray:
+    """Eq. 3: ``dT = M2P_current @ inv(M2P_expected)``, identity when the target sits where expected.
+
+    ``dT`` maps the expected target pose onto the current one, both in the local-camera frame.
+    """
+    current = geometry.check_transform(M2P_current, "M2P_current")
+    expected = geometry.check_transform(M2P_expected, "M2P_expected")
+    return current @ geometry.invert(expected)
+
+
+def converged(dT: ArrayLike, theta_rad: float, L_mm: float) -> bool:
+    """Eq. 5: True when ``|rotvec(dT)| <= theta_rad`` and ``|t(dT)| <= L_mm``.
+
+    Raises:
+        ValueError: if dT is not a rigid transform or a threshold is negative or not finite.
+    """
+    dT = geometry.check_transform(dT, "dT")
+    for name, value in (("theta_rad", theta_rad), ("L_mm", L_mm)):
+        if not (np.isfinite(value) and value >= 0):
+            msg = f"converged: expected a finite non-negative {name}, got {value}"
+            raise ValueError(msg)
+    return geometry.rotation_angle(dT) <= theta_rad and geometry.translation_norm(dT) <= L_mm
+
+
+def table2_row(dT: ArrayLike) -> tuple[float, float, float, float, float, float]:
+    """A deviation as the paper's Table 2 reports it: (rot X, rot Y, rot Z) deg, (t X, t Y, t Z) mm.
+
+    Convention: extrinsic X-Y-Z Euler angles (rotate about the fixed X axis, then fixed Y, then
+    fixed Z; ``R = Rz @ Ry @ Rx``, scipy's ``"xyz"``); translation is dT's translation column.
+    """
+    dT = geometry.check_transform(dT, "dT")
+    angles = Rotation.from_matrix(dT[:3, :3]).as_euler(TABLE2_EULER, degrees=True)
+    return (*(float(a) for a in angles), *(float(t) for t in dT[:3, 3]))

@@ -1,0 +1,283 @@
+"""Group dots into 8-dot coded targets and read their codes; anything ambiguous is rejected.
+
+For every dot taken as C, the search looks among its neighbours (a radius scaled by the dot's size) for:
+1. O and D on a line through C, with C between them at the diagonal's ratio |OC| / |OD| (0.42);
+2. a pair A, B on opposite sides of that line whose joining line meets OD at M with the cross ratio
+   CR(O, M; C, D) = 1.575 (projective invariant; A and B are mirror images across the diagonal);
+3. A told from B by handedness: with the target facing the camera and image y down,
+   (A - O) x (B - O) < 0;
+4. a homography from the 5 frame dots whose residual in the target plane is small;
+5. exactly three other dots inside the code-candidate zones, each snapped by ``targets.snap_code_dots``
+   within a tight radius. A mirrored target never snaps (the candidate table is designed so).
+Hypotheses that share a dot but disagree are all dropped: a wrong code is worse than none.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+from numpy.typing import ArrayLike
+
+from skills.vision import targets
+from skills.vision.dots import Dot, detect_dots
+
+_FRAME_XY = np.array([targets.FRAME_DOTS_MM[name] for name in targets.FRAME_ORDER], dtype=np.float64)
+_CANDIDATE_XY = np.array([targets.CANDIDATES_MM[i] for i in sorted(targets.CANDIDATES_MM)], dtype=np.float64)
+_DIAGONAL_RATIO = math.dist(targets.FRAME_DOTS_MM["O"], targets.FRAME_DOTS_MM["C"]) / math.dist(
+    targets.FRAME_DOTS_MM["O"], targets.FRAME_DOTS_MM["D"]
+)
+
+
+def _nominal_cross_ratio() -> float:
+    """CR(O, M; C, D) of the design, M = AB meets OD, positions measured along the diagonal."""
+    o, d = np.array(targets.FRAME_DOTS_MM["O"]), np.array(targets.FRAME_DOTS_MM["D"])
+    axis = (d - o) / np.linalg.norm(d - o)
+    m = (np.array(targets.FRAME_DOTS_MM["A"]) + np.array(targets.FRAME_DOTS_MM["B"])) / 2.0
+    t_m, t_c, t_d = ((np.array(p) - o) @ axis for p in (m, targets.FRAME_DOTS_MM["C"], d))
+    return float(t_c * (t_d - t_m) / (t_d * (t_c - t_m)))
+
+
+NOMINAL_CROSS_RATIO = _nominal_cross_ratio()
+
+
+@dataclass(frozen=True)
+class DecodeLimits:
+    """Tolerances of the decoder; the defaults accept measured targets (Table 1) and reject clutter.
+
+    Attributes:
+        collinear_deg: largest angle between CO and the reverse of CD.
+        diagonal_ratio: accepted range of |OC| / |OD| (nominal 0.425; perspective moves it a little).
+        cross_ratio: accepted range of CR(O, M; C, D) (nominal 1.575, Table 1 gives 1.506).
+        frame_residual_mm: largest frame-dot residual of the 5-point homography, in the target plane
+            (Table 1's target has C 0.6 mm off its nominal place, giving 0.44 mm).
+        snap_mm: a code dot must land this close to its candidate (Table 1: within 1 mm).
+        ambiguity_mm: a dot this close to any candidate counts as a code dot; more or fewer than three
+            such dots, or one between ``snap_mm`` and this radius, rejects the target.
+        size_ratio: accepted ratio between a dot's major diameter and C's (when sizes are known).
+        neighbourhood_diameters: search radius around C in C's diameters (the farthest candidate is
+            6.2 design diameters from C).
+    """
+
+    collinear_deg: float = 3.0
+    diagonal_ratio: tuple[float, float] = (0.33, 0.53)
+    cross_ratio: tuple[float, float] = (1.45, 1.70)
+    frame_residual_mm: float = 1.2
+    snap_mm: float = 2.5
+    ambiguity_mm: float = targets.SNAP_RADIUS_MM
+    size_ratio: tuple[float, float] = (0.6, 1.6)
+    neighbourhood_diameters: float = 9.0
+
+
+@dataclass(frozen=True)
+class Detection:
+    """One decoded target.
+
+    Attributes:
+        code: e.g. '061015'.
+        points_px: (8, 2) dot centres in :data:`targets.DOT_NAMES` order (O, C, D, B, A, code dots by id).
+        sigmas_px: (8,) centre uncertainties (NaN when decoded from bare points).
+        H_M2img: (3, 3) homography from target-plane mm (x, y, 1) to pixels, fitted to all 8 dots at
+            their nominal places.
+        frame_residual_mm: largest frame-dot residual of the frame homography, in the target plane.
+        dots: the 8 measured dots in the same order (empty when decoded from bare points).
+    """
+
+    code: str
+    points_px: np.ndarray = field(repr=False)
+    sigmas_px: np.ndarray = field(repr=False)
+    H_M2img: np.ndarray = field(repr=False)
+    frame_residual_mm: float = 0.0
+    dots: tuple[Dot, ...] = field(default=(), repr=False)
+
+
+def decode_points(points_px: ArrayLike, *, limits: DecodeLimits | None = None) -> Detection | None:
+    """Decode one target from its 8 image points given in any order (the paper's Table 1 case).
+
+    Returns:
+        The detection, or None when the points do not form exactly one cleanly decoded target.
+
+    Raises:
+        ValueError: if ``points_px`` is not an (8, 2) array of finite numbers.
+    """
+    points = np.asarray(points_px, dtype=np.float64)
+    if points.shape != (8, 2) or not np.all(np.isfinite(points)):
+        msg = f"decode_points: expected 8 finite image points with shape (8, 2), got shape {points.shape}"
+        raise ValueError(msg)
+    found = _decode(points, None, limits or DecodeLimits())
+    if len(found) != 1:
+        return None
+    indices, code, H, residual = found[0]
+    return Detection(code, points[indices], np.full(8, np.nan), H, residual)
+
+
+def detect_targets(image: np.ndarray, *, limits: DecodeLimits | None = None, **detector_options) -> list[Detection]:
+    """Detect and decode every clean target in a frame.
+
+    Args:
+        image: (H, W) uint8 or uint16 frame.
+        limits: decoder tolerances.
+        detector_options: passed to :func:`skills.vision.dots.detect_dots`.
+
+    Returns:
+        The detections (an empty list when there is no target).
+
+    Raises:
+        ValueError: if the image is not a non-empty 2-D uint8 or uint16 array.
+    """
+    dots = detect_dots(image, **detector_options)
+    return decode_dots(dots, limits=limits)
+
+
+def decode_dots(dots: list[Dot], *, limits: DecodeLimits | None = None) -> list[Detection]:
+    """Group measured dots into targets and decode them."""
+    if len(dots) < 8:
+        return []
+    points = np.array([dot.centre_px for dot in dots], dtype=np.float64)
+    sizes = np.array([dot.diameter_px for dot in dots], dtype=np.float64)
+    sigmas = np.array([dot.sigma_px for dot in dots], dtype=np.float64)
+    detections = []
+    for indices, code, H, residual in _decode(points, sizes, limits or DecodeLimits()):
+        detections.append(Detection(code, points[indices], sigmas[indices], H, residual, tuple(dots[i] for i in indices)))
+    return detections
+
+
+def _decode(points: np.ndarray, sizes: np.ndarray | None, limits: DecodeLimits) -> list[tuple[np.ndarray, str, np.ndarray, float]]:
+    """All consistent decodings: (indices (8,) in DOT_NAMES order, code, H_M2img, frame residual)."""
+    n = len(points)
+    distances = np.linalg.norm(points[:, None, :] - points[None, :, :], axis=2)
+    if sizes is None:
+        near = np.ones((n, n), dtype=bool)
+    else:
+        ratio = sizes[None, :] / sizes[:, None]
+        near = distances <= limits.neighbourhood_diameters * sizes[:, None]
+        near &= (ratio >= limits.size_ratio[0]) & (ratio <= limits.size_ratio[1])
+    np.fill_diagonal(near, False)
+    hypotheses = []
+    for c in np.flatnonzero(near.sum(axis=1) >= 7):
+        neighbours = np.flatnonzero(near[c])
+        region = np.flatnonzero(distances[c] <= (limits.neighbourhood_diameters * sizes[c] if sizes is not None else np.inf))
+        for o, d in _diagonals(points, c, neighbours, limits):
+            for b, a in _wings(points, o, c, d, neighbours, limits):
+                result = _read_code(points, (o, c, d, b, a), region, limits)
+                if result is not None:
+                    hypotheses.append(result)
+    return _consistent(hypotheses)
+
+
+def _diagonals(points, c, neighbours, limits):
+    """Ordered pairs (O, D) of neighbours with C between them on a line at the diagonal's ratio."""
+    vectors = points[neighbours] - points[c]
+    lengths = np.linalg.norm(vectors, axis=1)
+    cross = vectors[:, None, 0] * vectors[None, :, 1] - vectors[:, None, 1] * vectors[None, :, 0]
+    dot = vectors[:, None, 0] * vectors[None, :, 0] + vectors[:, None, 1] * vectors[None, :, 1]
+    product = lengths[:, None] * lengths[None, :]
+    ratio = lengths[:, None] / (lengths[:, None] + lengths[None, :])
+    ok = (dot < 0) & (np.abs(cross) <= math.sin(math.radians(limits.collinear_deg)) * product)
+    ok &= (ratio >= limits.diagonal_ratio[0]) & (ratio <= limits.diagonal_ratio[1])
+    return [(int(neighbours[i]), int(neighbours[j])) for i, j in zip(*np.nonzero(ok))]
+
+
+def _wings(points, o, c, d, neighbours, limits):
+    """Pairs (B, A) whose joining line cuts OD at the frame's cross ratio, ordered by handedness."""
+    others = neighbours[(neighbours != o) & (neighbours != d)]
+    if len(others) < 2:
+        return []
+    origin = points[o]
+    axis = points[d] - origin
+    length = float(np.linalg.norm(axis))
+    axis /= length
+    t_c = float((points[c] - origin) @ axis) / length
+    rel = points[others] - origin
+    along = rel @ axis / length
+    side = (rel[:, 0] * axis[1] - rel[:, 1] * axis[0]) / length
+    # Where the segment between wings i and j crosses the diagonal, as a fraction of |OD|.
+    i, j = np.nonzero((side[:, None] * side[None, :] < 0) & (np.arange(len(others))[:, None] < np.arange(len(others))[None, :]))
+    if len(i) == 0:
+        return []
+    w = side[i] / (side[i] - side[j])
+    t_m = along[i] + w * (along[j] - along[i])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cross_ratio = t_c * (1.0 - t_m) / (t_c - t_m)
+    ok = (t_m > 0) & (t_m < t_c) & (cross_ratio >= limits.cross_ratio[0]) & (cross_ratio <= limits.cross_ratio[1])
+    pairs = []
+    for p, q in zip(others[i[ok]], others[j[ok]]):
+        # Handedness: A is the wing with (A - O) x (B - O) < 0 (image y down, target facing the camera).
+        pa, pq = points[p] - origin, points[q] - origin
+        if pa[0] * pq[1] - pa[1] * pq[0] < 0:
+            pairs.append((int(q), int(p)))
+        else:
+            pairs.append((int(p), int(q)))
+    return pairs
+
+
+def _homography(src_mm: np.ndarray, dst_px: np.ndarray) -> np.ndarray | None:
+    """Least-squares homography target mm -> pixels (plain DLT via OpenCV, no outlier rejection)."""
+    H, _ = cv2.findHomography(src_mm, dst_px, 0)
+    if H is None or not np.all(np.isfinite(H)) or abs(H[2, 2]) < 1e-12:
+        return None
+    return H / H[2, 2]
+
+
+def _to_plane(H_M2img: np.ndarray, points_px: np.ndarray) -> np.ndarray | None:
+    """Map pixels (N, 2) to the target plane (mm) with the inverse homography."""
+    try:
+        H_img2M = np.linalg.inv(H_M2img)
+    except np.linalg.LinAlgError:
+        return None
+    homogeneous = np.column_stack([points_px, np.ones(len(points_px))]) @ H_img2M.T
+    if np.any(np.abs(homogeneous[:, 2]) < 1e-12):
+        return None
+    return homogeneous[:, :2] / homogeneous[:, 2:3]
+
+
+def _read_code(points, frame, region, limits):
+    """Check the frame homography and snap the code dots; None unless the reading is clean."""
+    frame = np.array(frame, dtype=int)
+    H = _homography(_FRAME_XY, points[frame])
+    if H is None:
+        return None
+    frame_mm = _to_plane(H, points[frame])
+    if frame_mm is None:
+        return None
+    residual = float(np.max(np.linalg.norm(frame_mm - _FRAME_XY, axis=1)))
+    if residual > limits.frame_residual_mm:
+        return None
+    others = region[~np.isin(region, frame)]
+    if len(others) < 3:
+        return None
+    others_mm = _to_plane(H, points[others])
+    if others_mm is None:
+        return None
+    nearest = np.min(np.linalg.norm(others_mm[:, None, :] - _CANDIDATE_XY[None, :, :], axis=2), axis=1)
+    in_zone = nearest <= limits.ambiguity_mm
+    if np.count_nonzero(in_zone) != 3 or np.any(nearest[in_zone] > limits.snap_mm):
+        return None
+    code_indices = others[in_zone]
+    code_mm = others_mm[in_zone]
+    code = targets.snap_code_dots(code_mm, radius_mm=limits.snap_mm)
+    if code is None:
+        return None
+    order = targets.sort_code_dots(code_mm)
+    indices = np.concatenate([frame, code_indices[order]])
+    nominal = targets.nominal_dots(code)[:, :2]
+    H_all = _homography(nominal, points[indices])
+    if H_all is None:
+        return None
+    return indices, code, H_all, residual
+
+
+def _consistent(hypotheses):
+    """Drop duplicate readings of one target, and every reading that shares a dot with a different one."""
+    unique = {}
+    for hypothesis in hypotheses:
+        unique.setdefault(tuple(hypothesis[0].tolist()), hypothesis)
+    readings = list(unique.values())
+    keep = []
+    for k, (indices, *_rest) in enumerate(readings):
+        used = set(indices.tolist())
+        if all(not used & set(other[0].tolist()) for m, other in enumerate(readings) if m != k):
+            keep.append(readings[k])
+    return keep

@@ -1,0 +1,299 @@
+"""Bright elliptical dots in a grey image, centred to hundredths of a pixel by the dual-conic method.
+
+Candidates come from a threshold above a local background (robust to an illumination gradient and
+defocus, no per-scene tuning) on a half-resolution copy of the frame; each candidate is then measured
+at full resolution in a small window: every strong-gradient pixel defines a line tangent to the dot's
+edge, and the dual conic C* that all these lines touch (l^T C* l = 0) is fitted by linear least squares
+after normalisation (Ouellet & Hebert 2009). The ellipse centre follows from C*, its uncertainty from the
+fit's residual. Blobs whose tangent lines do not fit one ellipse are rejected.
+
+Pixel convention (OpenCV): the centre of pixel (row i, column j) is at (x, y) = (j, i).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from skills.vision.images import check_image
+
+# Background cells are 16 px wide at full resolution (three halvings of the half-size frame).
+_BACKGROUND_LEVELS = 3
+_BACKGROUND_CELL_PX = 2 ** (_BACKGROUND_LEVELS + 1)
+# The threshold sits this many noise sigmas above the local background...
+_NOISE_SIGMAS = 6.0
+# ...and at least this fraction of the 8-bit range (scaled for 16-bit images).
+_MIN_STEP_FRACTION = 3.0 / 255.0
+# Gradient pixels weaker than this fraction of the window's strongest one carry mostly noise.
+_GRADIENT_FRACTION = 0.08
+_MAX_CANDIDATES = 5000
+
+
+@dataclass(frozen=True)
+class Dot:
+    """One measured dot.
+
+    Attributes:
+        centre_px: (2,) ellipse centre (x, y) in pixels.
+        sigma_px: one-axis standard uncertainty of the centre, from the fit residual.
+        semi_axes_px: (2,) semi-major and semi-minor axes of the edge ellipse.
+        angle_rad: direction of the major axis, from +x towards +y.
+        area_px: area of the edge ellipse, pi * a * b.
+        contrast: peak grey level above the local background.
+    """
+
+    centre_px: np.ndarray = field(repr=False)
+    sigma_px: float
+    semi_axes_px: np.ndarray = field(repr=False)
+    angle_rad: float
+    area_px: float
+    contrast: float
+
+    @property
+    def diameter_px(self) -> float:
+        """Major diameter, the dot size least affected by foreshortening."""
+        return float(2.0 * self.semi_axes_px[0])
+
+    def __repr__(self) -> str:
+        x, y = self.centre_px
+        return f"Dot(centre=({x:.3f}, {y:.3f}), sigma={self.sigma_px:.4f}, diameter={self.diameter_px:.1f})"
+
+
+def detect_dots(
+    image: np.ndarray,
+    *,
+    min_diameter_px: float = 3.0,
+    max_diameter_px: float = 120.0,
+    max_sigma_px: float = 0.25,
+) -> list[Dot]:
+    """Find bright elliptical dots and measure their centres by the dual-conic method.
+
+    Args:
+        image: (H, W) uint8 or uint16 frame, bright dots on a darker background.
+        min_diameter_px, max_diameter_px: accepted range of the dots' major diameter.
+        max_sigma_px: dots whose centre uncertainty exceeds this are rejected as not elliptical.
+
+    Returns:
+        The dots, in no particular order; an empty list when there are none.
+
+    Raises:
+        ValueError: if the image is not a non-empty 2-D uint8 or uint16 array.
+    """
+    image = check_image(image)
+    if not 0 < min_diameter_px < max_diameter_px:
+        msg = f"detect_dots: expected 0 < min_diameter_px < max_diameter_px, got {min_diameter_px} and {max_diameter_px}"
+        raise ValueError(msg)
+    half = _half_size(image)
+    background = _background(half, max_diameter_px)
+    noise = _noise_sigma(half)
+    full_scale = 255.0 if image.dtype == np.uint8 else 65535.0
+    step = max(_NOISE_SIGMAS * noise, _MIN_STEP_FRACTION * full_scale)
+    threshold = cv2.add(background, np.full_like(background, int(math.ceil(step))))
+    mask = cv2.compare(half, threshold, cv2.CMP_GT)
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    if len(contours) > _MAX_CANDIDATES:
+        # A frame this full of blobs is noise or glare, not targets: measure only the largest.
+        contours = sorted(contours, key=len, reverse=True)[:_MAX_CANDIDATES]
+    dots = []
+    for contour in contours:
+        dots.extend(_measure_candidate(image, background, contour, min_diameter_px, max_diameter_px, max_sigma_px))
+    return _without_duplicates(dots)
+
+
+def _without_duplicates(dots: list[Dot]) -> list[Dot]:
+    """Keep one dot (the most certain) where two fits found the same dot."""
+    if len(dots) < 2:
+        return dots
+    centres = np.array([d.centre_px for d in dots])
+    radii = np.array([d.semi_axes_px[1] for d in dots])
+    order = np.argsort([d.sigma_px for d in dots], kind="stable")
+    kept: list[int] = []
+    for i in order:
+        if not kept or np.all(np.linalg.norm(centres[kept] - centres[i], axis=1) > 0.5 * np.minimum(radii[kept], radii[i])):
+            kept.append(int(i))
+    return [dots[i] for i in sorted(kept)]
+
+
+def _half_size(image: np.ndarray) -> np.ndarray:
+    """Half-resolution copy by 2x2 averaging (OpenCV's fast INTER_AREA path)."""
+    h, w = image.shape
+    return cv2.resize(image[: h - h % 2, : w - w % 2], (w // 2, h // 2), interpolation=cv2.INTER_AREA)
+
+
+def _background(half: np.ndarray, max_diameter_px: float) -> np.ndarray:
+    """Local background of the half-size frame: a grey opening on 16 px cells, wider than any dot."""
+    small = half
+    for _ in range(_BACKGROUND_LEVELS):
+        if min(small.shape) < 16:
+            break
+        h, w = small.shape
+        small = cv2.resize(small[: h - h % 2, : w - w % 2], (w // 2, h // 2), interpolation=cv2.INTER_AREA)
+    cell = half.shape[1] / small.shape[1] * 2.0
+    size = int(math.ceil(1.3 * max_diameter_px / cell)) | 1
+    kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (size + 2, size + 2))
+    opened = cv2.morphologyEx(small, cv2.MORPH_OPEN, kernel, borderType=cv2.BORDER_REPLICATE)
+    return cv2.resize(opened, (half.shape[1], half.shape[0]), interpolation=cv2.INTER_LINEAR)
+
+
+def _noise_sigma(half: np.ndarray) -> float:
+    """Grey-level noise of the half-size frame from the median absolute difference of neighbours."""
+    rows = half[:: max(1, half.shape[0] // 64)].astype(np.int32)
+    diffs = np.abs(np.diff(rows, axis=1))
+    return float(1.4826 * np.median(diffs) / math.sqrt(2.0))
+
+
+def _measure_candidate(
+    image: np.ndarray,
+    background: np.ndarray,
+    contour: np.ndarray,
+    min_diameter_px: float,
+    max_diameter_px: float,
+    max_sigma_px: float,
+) -> list[Dot]:
+    """Measure one candidate blob of the half-size mask; it may hold several dots whose tails touch.
+
+    The blob's window is re-thresholded at half its contrast: each part above that level is a dot
+    candidate (neighbouring dots whose blurred tails merged at the low threshold come apart here).
+    """
+    bx, by, bw, bh = cv2.boundingRect(contour)
+    size = 2.0 * max(bw, bh)
+    if size + 2.0 < min_diameter_px or size > 1.5 * max_diameter_px + 8.0:
+        return []
+    height, width = image.shape
+    margin = 2 + int(0.15 * size)
+    x0, x1 = max(2 * bx - margin, 0), min(2 * (bx + bw) + margin, width)
+    y0, y1 = max(2 * by - margin, 0), min(2 * (by + bh) + margin, height)
+    if x1 - x0 < 4 or y1 - y0 < 4:
+        return []
+    window = image[y0:y1, x0:x1]
+    local_background = float(background[min(by + bh // 2, background.shape[0] - 1), min(bx + bw // 2, background.shape[1] - 1)])
+    peak = float(window.max())
+    contrast = peak - local_background
+    if contrast <= 0.0:
+        return []
+    upper = (window > local_background + 0.5 * contrast).astype(np.uint8)
+    parts, _ = cv2.findContours(upper, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    roi = window.astype(np.float32)
+    gx = cv2.Sobel(roi, cv2.CV_32F, 1, 0, ksize=3)
+    gy = cv2.Sobel(roi, cv2.CV_32F, 0, 1, ksize=3)
+    g2 = gx * gx + gy * gy
+    # Only parts of this blob: the window's margin may reach into a neighbouring blob.
+    own = []
+    for part in parts:
+        px, py, pw, ph = cv2.boundingRect(part)
+        centre_half = ((x0 + px + (pw - 1) / 2.0 - 0.5) / 2.0, (y0 + py + (ph - 1) / 2.0 - 0.5) / 2.0)
+        if cv2.pointPolygonTest(contour, centre_half, True) >= -1.0:
+            own.append((part, px, py, pw, ph))
+    dots = []
+    for part, px, py, pw, ph in own:
+        radius = max(pw, ph) / 2.0
+        if 2.0 * radius + 2.0 < min_diameter_px:
+            continue
+        # Pixel area of the part above half contrast (polygon through pixel centres, plus its rim).
+        area = cv2.contourArea(part) + 0.5 * cv2.arcLength(part, True) + 1.0
+        if len(own) == 1:
+            # The low-threshold blob reaches beyond the half-contrast edge by about the blur.
+            reach = margin + max(0.0, max(bw, bh) - radius)
+            box = (0, 0, x1 - x0, y1 - y0)
+        else:
+            reach = 2.0 + 0.25 * radius
+            pad = int(math.ceil(reach)) + 1
+            box = (max(px - pad, 0), max(py - pad, 0), min(px + pw + pad, x1 - x0), min(py + ph + pad, y1 - y0))
+        centre0 = (x0 + px + (pw - 1) / 2.0, y0 + py + (ph - 1) / 2.0)
+        dot = _fit_part(gx, gy, g2, roi, (x0, y0), box, centre0, radius, reach, area, local_background, contrast)
+        if dot is not None and dot.sigma_px <= max_sigma_px and min_diameter_px <= dot.diameter_px <= max_diameter_px:
+            dots.append(dot)
+    return dots
+
+
+def _fit_part(gx, gy, g2, roi, origin, box, centre0, radius, reach, area, local_background, contrast) -> Dot | None:
+    """Fit the dual conic to the gradient pixels of one dot inside ``box`` (window coordinates)."""
+    bx0, by0, bx1, by1 = box
+    sgx, sgy, sg2 = gx[by0:by1, bx0:bx1], gy[by0:by1, bx0:bx1], g2[by0:by1, bx0:bx1]
+    if sg2.size < 16:
+        return None
+    cx0, cy0 = centre0
+    dx = (np.arange(bx0, bx1, dtype=np.float32) + (origin[0] - cx0))[None, :]
+    dy = (np.arange(by0, by1, dtype=np.float32) + (origin[1] - cy0))[:, None]
+    # Strong gradients near the dot that point inwards (bright dot): this drops noise, the window
+    # border and the near edges of neighbouring dots.
+    keep = (sg2 > (_GRADIENT_FRACTION**2) * float(sg2.max())) & (sgx * dx + sgy * dy < 0.0)
+    keep &= dx * dx + dy * dy <= (radius + reach) ** 2
+    keep[0, :] = keep[-1, :] = keep[:, 0] = keep[:, -1] = False
+    rows, cols = np.nonzero(keep)
+    if len(rows) < 16:
+        return None
+    level = (roi[by0:by1, bx0:bx1][rows, cols] - local_background) / contrast - 0.5
+    xs = cols + (origin[0] + bx0)
+    ys = rows + (origin[1] + by0)
+    fit = _fit_dual_conic(xs, ys, sgx[rows, cols], sgy[rows, cols], sg2[rows, cols], level, cx0, cy0, max(radius, 1.0))
+    if fit is None:
+        return None
+    centre, sigma, axes, angle = fit
+    ellipse_area = math.pi * axes[0] * axes[1]
+    # The tangent ellipse must be where the part is and about as large as it: two dots fitted as one
+    # conic, or a blob that is no ellipse, fail here.
+    if math.hypot(centre[0] - cx0, centre[1] - cy0) > 0.3 * radius + 1.5 or axes[0] > radius + reach:
+        return None
+    if not 0.5 <= area / ellipse_area <= 1.6:
+        return None
+    return Dot(centre, sigma, axes, angle, float(ellipse_area), contrast)
+
+
+def _fit_dual_conic(xs, ys, gx, gy, g2, level, cx0, cy0, scale):
+    """Least-squares dual conic touching the tangent lines of gradient pixels.
+
+    Each pixel (x, y) with gradient (gx, gy) gives the line l = (a, b, c) with unit normal (a, b) and
+    c = -(a x + b y), in coordinates centred on (cx0, cy0) and divided by ``scale`` for conditioning.
+    With C*_33 = 1 the condition l^T C* l = 0 is linear in the other five entries. Rows are weighted by
+    the gradient magnitude, since a tangent direction's noise falls as the gradient grows.
+
+    The gradient pixels fill a band across the blurred edge: a pixel at grey ``level`` (-0.5 at the
+    background, +0.5 at the peak) is tangent to that level's iso-contour, a slightly larger or smaller
+    concentric ellipse. Three extra unknowns let the conic's shape block vary linearly with the level,
+    so the residual measures noise rather than the band's width (our addition to Ouellet & Hebert).
+
+    Returns:
+        (centre (2,), sigma, semi-axes (2,), angle) in pixels, or None when the fit is not an ellipse.
+    """
+    magnitude = np.sqrt(g2, dtype=np.float64)
+    a = gx / magnitude
+    b = gy / magnitude
+    xn = (xs - cx0) / scale
+    yn = (ys - cy0) / scale
+    c = -(a * xn + b * yn)
+    aa, ab, bb = a * a, a * b, b * b
+    design = np.column_stack([aa, ab, bb, a * c, b * c, level * aa, level * ab, level * bb])
+    weighted = design * magnitude[:, None]
+    rhs = -(c * c) * magnitude
+    normal = weighted.T @ weighted
+    try:
+        theta = np.linalg.solve(normal, weighted.T @ rhs)
+        normal_inv = np.linalg.inv(normal)
+    except np.linalg.LinAlgError:
+        return None
+    residual = weighted @ theta - rhs
+    dof = max(len(rhs) - design.shape[1], 1)
+    variance = float(residual @ residual) / dof
+    A, B, C, D, E = theta[:5]
+    centre_n = np.array([D / 2.0, E / 2.0])
+    # Shape: C*_2x2 = c c^T - Q^-1 for the centred ellipse x^T Q x = 1, Q^-1 = R diag(a^2, b^2) R^T.
+    shape = np.outer(centre_n, centre_n) - np.array([[A, B / 2.0], [B / 2.0, C]])
+    eigenvalues, eigenvectors = np.linalg.eigh(shape)
+    if not np.all(eigenvalues > 0.0):
+        return None
+    axes = np.sqrt(eigenvalues[::-1]) * scale
+    major = eigenvectors[:, 1]
+    angle = math.atan2(major[1], major[0])
+    if angle < -math.pi / 2:
+        angle += math.pi
+    elif angle >= math.pi / 2:
+        angle -= math.pi
+    centre = np.array([cx0 + scale * centre_n[0], cy0 + scale * centre_n[1]])
+    var_x = variance * normal_inv[3, 3] / 4.0
+    var_y = variance * normal_inv[4, 4] / 4.0
+    sigma = scale * math.sqrt(max(var_x + var_y, 0.0) / 2.0)
+    return centre, sigma, axes, angle

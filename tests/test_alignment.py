@@ -1,0 +1,102 @@
+"""The paper's eq. 2, 3 and 5 and the Table 2 decomposition, against hand-computed cases."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from skills import geometry
+from skills.vision.alignment import M2P_from_global, converged, pose_deviation, table2_row
+
+
+def _transform(rotvec_deg=(0.0, 0.0, 0.0), t=(0.0, 0.0, 0.0)) -> np.ndarray:
+    return geometry.from_rotvec(np.radians(rotvec_deg), t)
+
+
+class TestEquation2:
+    def test_composes_global_extrinsic_with_global_pose(self):
+        """A 90 deg turn about z and a 10 mm shift carry a target 1 m ahead to (10, 0, 1000) with the turn."""
+        G2P = _transform((0, 0, 90), (10, 0, 0))
+        M2G = _transform(t=(0, 0, 1000))
+        M2P = M2P_from_global(G2P, M2G)
+        np.testing.assert_allclose(M2P[:3, 3], (10, 0, 1000), atol=1e-9)
+        np.testing.assert_allclose(M2P[:3, :3], Rotation.from_euler("z", 90, degrees=True).as_matrix(), atol=1e-12)
+
+    def test_maps_points_like_the_chain(self):
+        """M2P maps a target point as M2G then G2P do."""
+        G2P = _transform((3, -2, 40), (-160, 1, 12))
+        M2G = _transform((170, 5, -20), (30, -40, 1450))
+        point = np.array([[36.5, 36.5, 0.0]])
+        chained = geometry.transform_points(G2P, geometry.transform_points(M2G, point))
+        np.testing.assert_allclose(geometry.transform_points(M2P_from_global(G2P, M2G), point), chained, atol=1e-9)
+
+    def test_rejects_a_non_transform(self):
+        """A 3x3 matrix is not a pose."""
+        with pytest.raises(ValueError, match=r"G2P: expected a homogeneous transformation matrix with shape \(4, 4\)"):
+            M2P_from_global(np.eye(3), np.eye(4))
+
+
+class TestEquation3:
+    def test_identity_when_at_expected_pose(self):
+        """The same pose twice gives no deviation."""
+        M2P = _transform((175, -3, 12), (-42.3, 33.2, 300.8))
+        np.testing.assert_allclose(pose_deviation(M2P, M2P), np.eye(4), atol=1e-12)
+
+    def test_pure_shift(self):
+        """A target 1 mm right and 2 mm down of where it should be gives dT = translation (1, 2, 0)."""
+        dT = pose_deviation(_transform(t=(1, 2, 300)), _transform(t=(0, 0, 300)))
+        np.testing.assert_allclose(dT, _transform(t=(1, 2, 0)), atol=1e-12)
+
+    def test_turn_about_the_optical_axis(self):
+        """A target on the axis turned by 5 deg about it gives a pure 5 deg turn (z is kept)."""
+        dT = pose_deviation(_transform((0, 0, 5), (0, 0, 300)), _transform(t=(0, 0, 300)))
+        np.testing.assert_allclose(dT, _transform((0, 0, 5)), atol=1e-12)
+
+    def test_maps_expected_onto_current(self):
+        """dT @ M2P_expected is M2P_current."""
+        current, expected = _transform((170, 4, -8), (-40, 30, 310)), _transform((178, -1, 2), (-42, 33, 300))
+        np.testing.assert_allclose(pose_deviation(current, expected) @ expected, current, atol=1e-9)
+
+
+class TestEquation5:
+    @pytest.mark.parametrize(
+        ("rotvec_deg", "t_mm", "expected"),
+        [
+            ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), True),
+            ((0.099, 0.0, 0.0), (0.1, 0.1, 0.1), True),  # |t| = 0.173 mm
+            ((0.0, 0.0, 0.0), (0.12, 0.12, 0.12), False),  # |t| = 0.208 mm
+            ((0.06, 0.06, 0.06), (0.0, 0.0, 0.0), False),  # angle 0.104 deg: the norm, not per axis
+            ((0.05, -0.05, 0.0), (0.0, -0.19, 0.0), True),  # angle 0.0707 deg
+        ],
+    )
+    def test_paper_thresholds(self, rotvec_deg, t_mm, expected):
+        """theta = 0.1 deg and L = 0.2 mm (the paper's), on the rotation-vector angle and translation norm."""
+        assert converged(_transform(rotvec_deg, t_mm), math.radians(0.1), 0.2) is expected
+
+    def test_rejects_negative_threshold(self):
+        """A negative tolerance is a configuration error."""
+        with pytest.raises(ValueError, match="expected a finite non-negative theta_rad"):
+            converged(np.eye(4), -0.1, 0.2)
+
+
+class TestTable2Row:
+    def test_single_axis_turns(self):
+        """A 10 deg turn about X reads (10, 0, 0) deg; translations pass through in mm."""
+        row = table2_row(geometry.make_transform(Rotation.from_euler("x", 10, degrees=True), (-211, -210, 1238)))
+        np.testing.assert_allclose(row, (10, 0, 0, -211, -210, 1238), atol=1e-9)
+
+    def test_extrinsic_xyz_convention(self):
+        """Rz(30) @ Ry(20) @ Rx(10) reads (10, 20, 30): fixed-axis X, then Y, then Z."""
+        Rx = Rotation.from_euler("x", 10, degrees=True).as_matrix()
+        Ry = Rotation.from_euler("y", 20, degrees=True).as_matrix()
+        Rz = Rotation.from_euler("z", 30, degrees=True).as_matrix()
+        row = table2_row(geometry.make_transform(Rz @ Ry @ Rx, (0, 0, 0)))
+        np.testing.assert_allclose(row[:3], (10, 20, 30), atol=1e-9)
+
+    def test_paper_step0_magnitude(self):
+        """The paper's step-0 deviation (-24, 4.5, 30.93) deg round-trips through the decomposition."""
+        dT = geometry.make_transform(Rotation.from_euler("xyz", (-24, 4.5, 30.93), degrees=True), (-211, -210, 1238))
+        np.testing.assert_allclose(table2_row(dT), (-24, 4.5, 30.93, -211, -210, 1238), atol=1e-9)

@@ -152,6 +152,17 @@ class TestGeometry:
             error = np.linalg.norm(weighted_centroid(image, QUIET.background) - ellipse.centre_px)
             assert error < 0.05, f"trial {trial}: centroid off the ellipse centre by {error:.4f} px"
 
+    @pytest.mark.parametrize(("tilt_deg", "radius_mm"), [(0.0, 0.4), (0.0, 3.0), (60.0, 1.0), (85.0, 0.5), (85.0, 3.0)])
+    def test_dot_light_is_the_ellipse_area(self, small_camera, tilt_deg, radius_mm):
+        """The dot's summed light is dot_level times the ellipse area, within 1 %, slivers included."""
+        settings = RenderSettings(background=0.0, dot_level=100.0, read_noise=0.0, photon_gain=0.0, gradient=0.0)
+        centre = np.array([4.0, -3.0, 300.0])
+        disc = Disc(centre, facing_camera(centre, tilt_deg, 0.3), radius_mm)
+        ellipse = projected_ellipse(small_camera, IDENTITY, disc)
+        image = render(small_camera, IDENTITY, [disc], np.random.default_rng(0), settings).astype(np.float64)
+        area = math.pi * float(np.prod(ellipse.semi_axes_px))
+        assert image.sum() / 100.0 == pytest.approx(area, rel=0.01, abs=0.02)
+
     def test_centroid_matches_projected_centre_when_frontal(self, small_camera):
         """Near frontal, the centroid is also the projection of the 3D centre within 0.05 px."""
         rng = np.random.default_rng(4)

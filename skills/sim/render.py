@@ -35,6 +35,7 @@ from skills.vision.targets import CodedTarget
 NEAR_PLANE_MM = 1.0  # a disc with any rim point closer than this (or behind the camera) is not drawn
 EDGE_MARGIN_PX = 1.5  # pixels within this estimated distance of the rim are supersampled
 SMALL_ELLIPSE_PX = 3.0  # ellipses with a minor semi-axis below this are supersampled everywhere
+THIN_ELLIPSE_PX = 0.75  # ellipses with a minor semi-axis below this get finer supersampling
 RIM_SAMPLES = 48  # rim points used to bound a disc's patch
 PATCH_PAD_PX = 2  # pixels added around the bounded rim (polygon sag, ramp width)
 MAX_FIELD_FACTOR = 1.3  # discs beyond this factor of the image corners' field angle are culled
@@ -481,8 +482,12 @@ def _pillbox_kernel_cached(diameter_key: int) -> np.ndarray:
 
 def pillbox_kernel(diameter_px: float) -> np.ndarray:
     """Anti-aliased thin-lens blur kernel (odd square, sums to 1) of a disc of ``diameter_px``."""
+    return _pillbox_kernel_cached(_diameter_key(diameter_px)).copy()
+
+
+def _diameter_key(diameter_px: float) -> int:
     # Quantised to 1/1000 px so kernels can be cached; the diameter error is below 0.0005 px.
-    return _pillbox_kernel_cached(int(round(max(float(diameter_px), 0.0) * 1000.0)))
+    return int(round(max(float(diameter_px), 0.0) * 1000.0))
 
 
 # --------------------------------------------------------------------------------------------
@@ -528,7 +533,7 @@ def _disc_patch(camera: CameraModel, W2C: np.ndarray, disc: Disc, settings: Rend
     depth = float(transform_points(W2C, disc.centre_W)[0, 2])
     diameter = float(camera.blur_diameter_px(depth)) if settings.defocus else 0.0
     diameter = math.hypot(diameter, settings.blur_floor_px)
-    kernel = pillbox_kernel(diameter)
+    kernel = _pillbox_kernel_cached(_diameter_key(diameter))
     half = kernel.shape[0] // 2
     pad = PATCH_PAD_PX + half
     x0 = int(math.floor(np.min(rim_px[:, 0]))) - pad
@@ -540,8 +545,11 @@ def _disc_patch(camera: CameraModel, W2C: np.ndarray, disc: Disc, settings: Rend
     x1, y1 = min(x1, camera.width + half), min(y1, camera.height + half)
     if x1 <= x0 or y1 <= y0 or x1 <= 0 or y1 <= 0 or x0 >= camera.width or y0 >= camera.height:
         return None
-    everywhere = float(ellipse.semi_axes_px[1]) < SMALL_ELLIPSE_PX
-    coverage = _coverage(camera, ellipse.conic, x0, y0, x1 - x0, y1 - y0, settings.supersample, everywhere)
+    minor = float(ellipse.semi_axes_px[1])
+    supersample = settings.supersample
+    if minor < THIN_ELLIPSE_PX:  # a sliver narrower than the sub-samples: sample finer
+        supersample = max(supersample, min(16, math.ceil(3.0 / max(minor, 1e-3))))
+    coverage = _coverage(camera, ellipse.conic, x0, y0, x1 - x0, y1 - y0, supersample, minor < SMALL_ELLIPSE_PX)
     if kernel.shape[0] > 1:
         coverage = cv2.filter2D(coverage, cv2.CV_32F, kernel, borderType=cv2.BORDER_CONSTANT)
     return coverage, x0, y0

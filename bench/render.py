@@ -67,6 +67,7 @@ def run_case(rig, camera_name: str, distance_name: str, repeats: int, save_dir: 
         "distance_mm": distance,
         "discs": len(discs),
         "render_ms_median": statistics.median(times_ms),
+        "render_ms": times_ms,
         "render_ms_min": min(times_ms),
         "repeats": repeats,
         "dot_diameter_px": float(np.mean(dot_px)),
@@ -91,10 +92,9 @@ def main(argv: list[str] | None = None) -> int:
     for camera_name in ("local", "global"):
         for distance_name in ("near", "far"):
             cases[f"{camera_name}_{distance_name}"] = run_case(rig, camera_name, distance_name, args.repeats, args.save)
+    # Per camera: the median over all its frames, near and far pooled.
     per_camera = {
-        camera_name: statistics.median(
-            [cases[f"{camera_name}_{d}"]["render_ms_median"] for d in DISTANCES_MM]
-        )
+        camera_name: statistics.median([t for d in DISTANCES_MM for t in cases[f"{camera_name}_{d}"]["render_ms"]])
         for camera_name in ("local", "global")
     }
     header = f"{'case':<13}{'discs':>6}{'dot px':>8}{'blur px':>9}{'peak':>6}{'bg':>5}{'median ms':>11}{'min ms':>8}"

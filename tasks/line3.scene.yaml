@@ -1,24 +1,24 @@
 # The simulated cell of line 3: three stations around a UR10, the paper's codes and holes
 # (pin 9.90 mm; holes 10.04, 10.20, 10.98 mm), surfaces at different heights and angles
-# (station 020812 and 031012 face ~90 deg apart), 1.0-1.2 m from the global camera at the start pose.
+# (station 020812 and 031012 face ~90 deg apart), 1.0-1.25 m from the global camera at the start pose.
 # Positions in mm in the robot base frame; `facing` is the surface's outward normal.
 format: scene/1
 seed: 11
 start_pose:
-  position_mm: [250, 0, 750]
+  position_mm: [300, 0, 800]
   look_at_mm: [1200, 0, 400]
 stations:
   - code: "020812"
-    hole: {position_mm: [1150, -480, 420], facing: [-1.0, 0.55, 0.2], diameter_mm: 10.04}
+    hole: {position_mm: [1230, -520, 420], facing: [-1.0, 0.55, 0.2], diameter_mm: 10.04}
     target: {offset_mm: [62, -20], spin_deg: 25, tilt_deg: 3}
     decoys: [{code: "030912", offset_mm: [-260, 140], spin_deg: 40}]
     blobs: 6
   - code: "010812"
-    hole: {position_mm: [1050, 250, 80], facing: [-0.5, -0.1, 1.0], diameter_mm: 10.20}
+    hole: {position_mm: [1120, 270, 60], facing: [-0.5, -0.1, 1.0], diameter_mm: 10.20}
     target: {offset_mm: [62, -20], spin_deg: -10, tilt_deg: 2}
     decoys: [{code: "061015", offset_mm: [200, -180], spin_deg: -70}]
     blobs: 6
   - code: "031012"
-    hole: {position_mm: [900, 900, 550], facing: [-0.6, -1.0, 0.1], diameter_mm: 10.98}
+    hole: {position_mm: [950, 960, 560], facing: [-0.6, -1.0, 0.1], diameter_mm: 10.98}
     target: {offset_mm: [62, -20], spin_deg: 5, tilt_deg: 4}
     blobs: 6

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 import pytest
 
@@ -80,8 +81,6 @@ class TestOutput:
         M2C = from_rotvec((math.pi, 0.0, 0.0), (-18.0, 18.0, 290.0))  # target +z faces the camera
         image = render(camera, IDENTITY, target_discs(CodedTarget.nominal("020812"), M2C), rng)
         assert image.shape == (2048, 2448) and image.dtype == np.uint8
-        import cv2
-
         _, binary = cv2.threshold(image, 100, 255, cv2.THRESH_BINARY)
         count, _, stats, _ = cv2.connectedComponentsWithStats(binary)
         areas = stats[1:, cv2.CC_STAT_AREA]
@@ -113,8 +112,10 @@ class TestOutput:
 
     def test_fast_normal_has_unit_variance(self, rng):
         """The lookup-table Gaussian has mean 0, variance 1 and normal tails."""
-        samples = standard_normal_fast(rng, (1000, 1000)).astype(np.float64)
-        assert samples.dtype == np.float64 and abs(samples.mean()) < 0.005
+        samples = standard_normal_fast(rng, (1000, 1000))
+        assert samples.dtype == np.float32 and samples.shape == (1000, 1000)
+        samples = samples.astype(np.float64)
+        assert abs(samples.mean()) < 0.005
         assert samples.std() == pytest.approx(1.0, abs=0.005)
         assert np.mean(np.abs(samples) > 2.0) == pytest.approx(0.0455, abs=0.002)
 
@@ -230,6 +231,7 @@ class TestGeometry:
             shifts.append(np.linalg.norm(expected - undistorted))
             assert np.linalg.norm(weighted_centroid(image, QUIET.background) - expected) < 0.05
         assert max(shifts) > 2.0
+        assert np.allclose(projected_centre(distorted_camera, IDENTITY, disc, distorted=True), distorted_camera.project(disc.centre_W)[0])
 
 
 class TestCulling:

@@ -50,3 +50,10 @@ class TestTransforms:
         target_in_camera = geometry.transform_points(geometry.invert(C2W), [(100.0, 0.0, -500.0)])[0]
         np.testing.assert_allclose(target_in_camera, (0.0, 0.0, 500.0), atol=1e-9)
         assert geometry.check_transform(C2W) is not None
+
+    def test_look_at_keeps_up_upwards(self):
+        """World 'up' appears towards the top of the image (camera -y), so images are not upside down."""
+        C2W = geometry.look_at((0.0, 0.0, 0.0), (1000.0, 0.0, 0.0), up=(0.0, 0.0, 1.0))
+        above = geometry.transform_points(geometry.invert(C2W), [(1000.0, 0.0, 100.0)])[0]
+        right = geometry.transform_points(geometry.invert(C2W), [(1000.0, -100.0, 0.0)])[0]
+        assert above[1] < 0 and right[0] > 0

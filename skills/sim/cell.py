@@ -1,0 +1,138 @@
+"""The simulated cell: the arm, the two-camera rig and the world, on one simulated clock.
+
+Cameras render real pixels from the TRUE pose of the arm (the controller only knows its nominal
+model), so every error of an uncalibrated arm reaches the vision as it would on a real cell.
+Ground truth (`true_pin_error`) is for evaluation and reports only; nothing in the control path
+reads it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from skills import geometry
+from skills.clock import SimClock
+from skills.robot.sim_arm import SimArm
+from skills.robot.ur_kinematics import DHParameters, inverse
+from skills.sim.render import Disc, RenderSettings, render, target_discs
+from skills.sim.rig import Rig, default_rig
+from skills.sim.scene import load_scene
+from skills.sim.world import PinError, World, pin_error
+from skills.vision.frames import CameraFault, Frame
+
+# A usual UR working configuration (shoulder left, elbow up, wrist down), to pick IK branches.
+ELBOW_UP_SEED = np.radians([0.0, -100.0, 100.0, -90.0, -90.0, 0.0])
+
+
+@dataclass
+class CameraFaults:
+    """Faults a test can switch on for one camera (see `SimCamera`)."""
+
+    lose_target_frames: int = 0          # next N frames without the station targets (occluded/lost)
+    timeout_frames: int = 0              # next N captures raise CameraFault (no frame)
+    extra_target_frames: int = 0         # next N frames show a second, wrong target near the first
+    hidden_codes: set[str] = field(default_factory=set)   # codes never rendered (a station that cannot be found)
+
+
+class SimCamera:
+    """A camera backend that renders the cell from the arm's true pose."""
+
+    def __init__(self, name: str, cell: "SimCell") -> None:
+        self.name = name
+        self._cell = cell
+        self.faults = CameraFaults()
+        self.frames_captured = 0
+
+    @property
+    def model(self):
+        return self._cell.rig.global_camera if self.name == "global" else self._cell.rig.local_camera
+
+    def C2F(self) -> np.ndarray:
+        rig = self._cell.rig
+        return rig.G2F if self.name == "global" else rig.P2F
+
+    def capture(self) -> Frame:
+        faults = self.faults
+        if faults.timeout_frames > 0:
+            faults.timeout_frames -= 1
+            msg = f"{self.name} camera: no frame within the timeout"
+            raise CameraFault(msg)
+        discs = self._cell.discs(exclude_codes=faults.hidden_codes, without_stations=faults.lose_target_frames > 0)
+        if faults.lose_target_frames > 0:
+            faults.lose_target_frames -= 1
+        if faults.extra_target_frames > 0:
+            faults.extra_target_frames -= 1
+            discs = discs + self._cell.wrong_target_discs()
+        W2C = geometry.invert(self._cell.arm.true_F2B() @ self.C2F())
+        image = render(self.model, W2C, discs, self._cell.frame_rng(), self._cell.settings[self.name])
+        self.frames_captured += 1
+        return Frame(image, self.name, self._cell.clock.now(), Frame.digest_of(image))
+
+
+class SimCell:
+    """Arm, rig, world and clock of a simulated cell, with camera backends that render pixels."""
+
+    def __init__(self, world: World, rig: Rig, arm: SimArm, clock: SimClock, seed: int, settings: dict[str, RenderSettings] | None = None):
+        self.world = world
+        self.rig = rig
+        self.arm = arm
+        self.clock = clock
+        self.seed = seed
+        self.settings = settings or {"global": RenderSettings(), "local": RenderSettings()}
+        self._frame_count = 0
+        self._station_discs = {s.code: target_discs(s.target, s.M2B) for s in world.stations}
+        self._decoy_discs = [(d.target.code, target_discs(d.target, d.M2B)) for d in world.decoys]
+        self._blob_discs = [Disc(b.centre_B, b.normal_B, b.radius_mm, b.radiance) for b in world.blobs]
+        self.cameras = {"global": SimCamera("global", self), "local": SimCamera("local", self)}
+
+    def frame_rng(self) -> np.random.Generator:
+        """A generator per frame, from the cell seed and the frame count: same seed, same frames."""
+        self._frame_count += 1
+        return np.random.default_rng((self.seed, self._frame_count))
+
+    def discs(self, exclude_codes=frozenset(), without_stations: bool = False) -> list[Disc]:
+        out = list(self._blob_discs)
+        for code, discs in self._station_discs.items():
+            if code not in exclude_codes and not without_stations:
+                out += discs
+        for code, discs in self._decoy_discs:
+            if code not in exclude_codes:
+                out += discs
+        return out
+
+    def wrong_target_discs(self) -> list[Disc]:
+        """A second target with another code, 60 mm beside each station target (fault injection)."""
+        from skills.vision.targets import CodedTarget
+
+        out = []
+        for station in self.world.stations:
+            shifted = station.M2B @ geometry.from_rotvec((0, 0, 0.3), (60.0, 0.0, 0.0))
+            out += target_discs(CodedTarget.nominal("040911"), shifted)
+        return out
+
+    def true_T2B(self) -> np.ndarray:
+        return self.arm.true_F2B() @ self.rig.T2F
+
+    def true_pin_error(self, code: str) -> PinError:
+        """The true pin-to-hole error at a station now (evaluation only)."""
+        return pin_error(self.true_T2B(), self.world.station(code), self.rig.pin_diameter_mm)
+
+    def truth_M2P_expected(self, code: str) -> np.ndarray:
+        """The ideal expected pose of a station's target in the local camera, pin in the hole."""
+        station = self.world.station(code)
+        return self.rig.F2P @ self.rig.T2F @ station.M2H
+
+
+def build_sim_cell(scene_path: str | Path, seed: int, rig: Rig | None = None, q_start=None) -> SimCell:
+    """A simulated cell from a scene file; the arm starts at the scene's start pose."""
+    world = load_scene(scene_path)
+    rng = np.random.default_rng(seed)
+    rig = rig or default_rig()
+    clock = SimClock()
+    if q_start is None:
+        q_start = inverse(DHParameters.ur10(), world.start_F2B, ELBOW_UP_SEED, name="scene start_pose")
+    arm = SimArm(clock, rng, q_start)
+    return SimCell(world, rig, arm, clock, seed)

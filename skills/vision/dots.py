@@ -30,6 +30,11 @@ _MIN_STEP_FRACTION = 3.0 / 255.0
 # Gradient pixels weaker than this fraction of the window's strongest one carry mostly noise.
 _GRADIENT_FRACTION = 0.08
 _MAX_CANDIDATES = 5000
+# Gradients below this many noise sigmas of a Sobel component (sqrt(12) grey-level sigmas) are noise.
+_GRADIENT_NOISE_SIGMAS = 3.0
+# RMS angle between the pixel gradients and the fitted ellipse's normals: dots stay below ~9 deg
+# (small, blurred, noisy), squares, bars and touching dots fitted as one exceed ~17 deg.
+MAX_NORMAL_ANGLE_DEG = 12.0
 
 
 @dataclass(frozen=True)
@@ -97,9 +102,11 @@ def detect_dots(
     if len(contours) > _MAX_CANDIDATES:
         # A frame this full of blobs is noise or glare, not targets: measure only the largest.
         contours = sorted(contours, key=len, reverse=True)[:_MAX_CANDIDATES]
+    # Full-resolution noise is about twice the half-size noise (2 x 2 averaging of white noise).
+    gradient_floor = _GRADIENT_NOISE_SIGMAS * math.sqrt(12.0) * 2.0 * noise
     dots = []
     for contour in contours:
-        dots.extend(_measure_candidate(image, background, contour, min_diameter_px, max_diameter_px, max_sigma_px))
+        dots.extend(_measure_candidate(image, background, contour, min_diameter_px, max_diameter_px, max_sigma_px, gradient_floor))
     return _without_duplicates(dots)
 
 
@@ -152,6 +159,7 @@ def _measure_candidate(
     min_diameter_px: float,
     max_diameter_px: float,
     max_sigma_px: float,
+    gradient_floor: float,
 ) -> list[Dot]:
     """Measure one candidate blob of the half-size mask; it may hold several dots whose tails touch.
 
@@ -203,13 +211,13 @@ def _measure_candidate(
             pad = int(math.ceil(reach)) + 1
             box = (max(px - pad, 0), max(py - pad, 0), min(px + pw + pad, x1 - x0), min(py + ph + pad, y1 - y0))
         centre0 = (x0 + px + (pw - 1) / 2.0, y0 + py + (ph - 1) / 2.0)
-        dot = _fit_part(gx, gy, g2, roi, (x0, y0), box, centre0, radius, reach, area, local_background, contrast)
+        dot = _fit_part(gx, gy, g2, roi, (x0, y0), box, centre0, radius, reach, area, local_background, contrast, gradient_floor)
         if dot is not None and dot.sigma_px <= max_sigma_px and min_diameter_px <= dot.diameter_px <= max_diameter_px:
             dots.append(dot)
     return dots
 
 
-def _fit_part(gx, gy, g2, roi, origin, box, centre0, radius, reach, area, local_background, contrast) -> Dot | None:
+def _fit_part(gx, gy, g2, roi, origin, box, centre0, radius, reach, area, local_background, contrast, gradient_floor) -> Dot | None:
     """Fit the dual conic to the gradient pixels of one dot inside ``box`` (window coordinates)."""
     bx0, by0, bx1, by1 = box
     sgx, sgy, sg2 = gx[by0:by1, bx0:bx1], gy[by0:by1, bx0:bx1], g2[by0:by1, bx0:bx1]
@@ -220,7 +228,8 @@ def _fit_part(gx, gy, g2, roi, origin, box, centre0, radius, reach, area, local_
     dy = (np.arange(by0, by1, dtype=np.float32) + (origin[1] - cy0))[:, None]
     # Strong gradients near the dot that point inwards (bright dot): this drops noise, the window
     # border and the near edges of neighbouring dots.
-    keep = (sg2 > (_GRADIENT_FRACTION**2) * float(sg2.max())) & (sgx * dx + sgy * dy < 0.0)
+    floor2 = max((_GRADIENT_FRACTION**2) * float(sg2.max()), gradient_floor * gradient_floor)
+    keep = (sg2 > floor2) & (sgx * dx + sgy * dy < 0.0)
     keep &= dx * dx + dy * dy <= (radius + reach) ** 2
     keep[0, :] = keep[-1, :] = keep[:, 0] = keep[:, -1] = False
     rows, cols = np.nonzero(keep)
@@ -232,7 +241,9 @@ def _fit_part(gx, gy, g2, roi, origin, box, centre0, radius, reach, area, local_
     fit = _fit_dual_conic(xs, ys, sgx[rows, cols], sgy[rows, cols], sg2[rows, cols], level, cx0, cy0, max(radius, 1.0))
     if fit is None:
         return None
-    centre, sigma, axes, angle = fit
+    centre, sigma, axes, angle, normal_angle = fit
+    if normal_angle > math.radians(MAX_NORMAL_ANGLE_DEG):
+        return None
     ellipse_area = math.pi * axes[0] * axes[1]
     # The tangent ellipse must be where the part is and about as large as it: two dots fitted as one
     # conic, or a blob that is no ellipse, fail here.
@@ -257,7 +268,9 @@ def _fit_dual_conic(xs, ys, gx, gy, g2, level, cx0, cy0, scale):
     so the residual measures noise rather than the band's width (our addition to Ouellet & Hebert).
 
     Returns:
-        (centre (2,), sigma, semi-axes (2,), angle) in pixels, or None when the fit is not an ellipse.
+        (centre (2,), sigma, semi-axes (2,), angle, normal_angle) with lengths in pixels, angles in rad
+        (normal_angle: weighted RMS angle between the gradients and the ellipse's normals at the
+        pixels), or None when the fit is not an ellipse.
     """
     magnitude = np.sqrt(g2, dtype=np.float64)
     a = gx / magnitude
@@ -285,6 +298,12 @@ def _fit_dual_conic(xs, ys, gx, gy, g2, level, cx0, cy0, scale):
     eigenvalues, eigenvectors = np.linalg.eigh(shape)
     if not np.all(eigenvalues > 0.0):
         return None
+    # The ellipse's normal at a pixel is Q (p - c); a gradient across it means the blob is no ellipse.
+    q = (eigenvectors / eigenvalues) @ eigenvectors.T
+    ex, ey = xn - centre_n[0], yn - centre_n[1]
+    nx, ny = q[0, 0] * ex + q[0, 1] * ey, q[1, 0] * ex + q[1, 1] * ey
+    sin_angle = (a * ny - b * nx) / np.maximum(np.hypot(nx, ny), 1e-12)
+    normal_angle = math.asin(min(1.0, math.sqrt(float(g2 @ (sin_angle * sin_angle)) / float(np.sum(g2)))))
     axes = np.sqrt(eigenvalues[::-1]) * scale
     major = eigenvectors[:, 1]
     angle = math.atan2(major[1], major[0])
@@ -296,4 +315,4 @@ def _fit_dual_conic(xs, ys, gx, gy, g2, level, cx0, cy0, scale):
     var_x = variance * normal_inv[3, 3] / 4.0
     var_y = variance * normal_inv[4, 4] / 4.0
     sigma = scale * math.sqrt(max(var_x + var_y, 0.0) / 2.0)
-    return centre, sigma, axes, angle
+    return centre, sigma, axes, angle, normal_angle

@@ -68,3 +68,17 @@ class TestSimCell:
         assert back & {"020812", "010812"}
         camera.faults.hidden_codes = {"020812"}
         assert "020812" not in {d.code for d in detect_targets(camera.capture().image)}
+
+    def test_target_held_on_tool_reads_the_ideal_expected_pose(self):
+        """Teaching: a target held pre-aligned on the tool is measured at the ideal M2P_expected."""
+        cell = build_sim_cell(SCENE, seed=5)
+        station = cell.world.stations[1]
+        cell.hold_on_tool(station.code)
+        frame = cell.cameras["local"].capture()
+        found = locate_target(frame.image, cell.rig.local_camera, station.code, station.target.dots_mm)
+        assert found is not None
+        expected = cell.truth_M2P_expected(station.code)
+        assert np.linalg.norm(found[1].M2C[:3, 3] - expected[:3, 3]) < 0.1
+        assert geometry.rotation_angle(geometry.invert(expected) @ found[1].M2C) < np.radians(0.05)
+        cell.hold_on_tool(None)
+        assert cell.held_code is None

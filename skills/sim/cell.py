@@ -93,7 +93,22 @@ class SimCell:
         self._frame_count += 1
         return np.random.default_rng((self.seed, self._frame_count))
 
+    def hold_on_tool(self, code: str | None) -> None:
+        """Teaching: hold a station's target pre-aligned on the tool (``None`` puts it back).
+
+        While held, the target rides on the pin in its aligned relation (M2T = M2H) and the
+        stations are out of sight, as on the bench where the task table is taught.
+        """
+        if code is not None:
+            self.world.station(code)
+        self.held_code = code
+
+    held_code: str | None = None
+
     def discs(self, exclude_codes=frozenset(), without_stations: bool = False) -> list[Disc]:
+        if self.held_code is not None:
+            station = self.world.station(self.held_code)
+            return target_discs(station.target, self.true_T2B() @ station.M2H)
         out = list(self._blob_discs)
         for code, discs in self._station_discs.items():
             if code not in exclude_codes and not without_stations:

@@ -195,6 +195,12 @@ def _measure_candidate(
         centre_half = ((x0 + px + (pw - 1) / 2.0 - 0.5) / 2.0, (y0 + py + (ph - 1) / 2.0 - 0.5) / 2.0)
         if cv2.pointPolygonTest(contour, centre_half, True) >= -1.0:
             own.append((part, px, py, pw, ph))
+    territories = None
+    if len(parts) > 1:
+        # Each pixel belongs to the nearest part above half contrast (a Voronoi split of the window),
+        # so a dot's gradient pixels never include the edges of a dot beside it.
+        distance, labels = cv2.distanceTransformWithLabels(1 - upper, cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_CCOMP)
+        territories = (distance, labels)
     dots = []
     for part, px, py, pw, ph in own:
         radius = max(pw, ph) / 2.0
@@ -211,14 +217,23 @@ def _measure_candidate(
             pad = int(math.ceil(reach)) + 1
             box = (max(px - pad, 0), max(py - pad, 0), min(px + pw + pad, x1 - x0), min(py + ph + pad, y1 - y0))
         centre0 = (x0 + px + (pw - 1) / 2.0, y0 + py + (ph - 1) / 2.0)
-        dot = _fit_part(gx, gy, g2, roi, (x0, y0), box, centre0, radius, reach, area, local_background, contrast, gradient_floor)
+        territory = None
+        if territories is not None:
+            distance, labels = territories
+            inside_x, inside_y = part[0, 0]
+            territory = (labels == labels[inside_y, inside_x]) & (distance <= reach)
+        dot = _fit_part(gx, gy, g2, roi, (x0, y0), box, centre0, radius, reach, area, local_background, contrast, gradient_floor, territory)
         if dot is not None and dot.sigma_px <= max_sigma_px and min_diameter_px <= dot.diameter_px <= max_diameter_px:
             dots.append(dot)
     return dots
 
 
-def _fit_part(gx, gy, g2, roi, origin, box, centre0, radius, reach, area, local_background, contrast, gradient_floor) -> Dot | None:
-    """Fit the dual conic to the gradient pixels of one dot inside ``box`` (window coordinates)."""
+def _fit_part(gx, gy, g2, roi, origin, box, centre0, radius, reach, area, local_background, contrast, gradient_floor, territory) -> Dot | None:
+    """Fit the dual conic to the gradient pixels of one dot inside ``box`` (window coordinates).
+
+    ``territory`` (window-sized boolean mask) limits the pixels to this dot's share of the window;
+    without it, pixels within ``radius + reach`` of ``centre0`` are used.
+    """
     bx0, by0, bx1, by1 = box
     sgx, sgy, sg2 = gx[by0:by1, bx0:bx1], gy[by0:by1, bx0:bx1], g2[by0:by1, bx0:bx1]
     if sg2.size < 16:
@@ -230,7 +245,10 @@ def _fit_part(gx, gy, g2, roi, origin, box, centre0, radius, reach, area, local_
     # border and the near edges of neighbouring dots.
     floor2 = max((_GRADIENT_FRACTION**2) * float(sg2.max()), gradient_floor * gradient_floor)
     keep = (sg2 > floor2) & (sgx * dx + sgy * dy < 0.0)
-    keep &= dx * dx + dy * dy <= (radius + reach) ** 2
+    if territory is None:
+        keep &= dx * dx + dy * dy <= (radius + reach) ** 2
+    else:
+        keep &= territory[by0:by1, bx0:bx1]
     keep[0, :] = keep[-1, :] = keep[:, 0] = keep[:, -1] = False
     rows, cols = np.nonzero(keep)
     if len(rows) < 16:

@@ -1,0 +1,339 @@
+"""Grouping and decoding coded targets: every code, mirrors, occlusion, neighbours and near-miss clutter."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
+
+from skills import geometry
+from skills.sim.render import Disc, clutter_discs, projected_centre, render, target_discs
+from skills.sim.rig import default_rig
+from skills.vision import targets
+from skills.vision.decode import Detection, decode_points, detect_targets
+
+IDENTITY = np.eye(4)
+RIG = default_rig()
+LOCAL, GLOBAL = RIG.local_camera, RIG.global_camera
+TARGET_CENTRE_MM = np.array([16.0, 18.0, 0.0])  # middle of the dot pattern, code dots included
+
+
+def _M2C(centre_C, tilt_deg: float, azimuth_deg: float, spin_deg: float) -> np.ndarray:
+    """Target pose: facing the camera, tilted about an in-plane axis, spun about its normal."""
+    frontal = Rotation.from_matrix(np.diag([1.0, -1.0, -1.0]))
+    azimuth = math.radians(azimuth_deg)
+    tilt = Rotation.from_rotvec(math.radians(tilt_deg) * np.array([math.cos(azimuth), math.sin(azimuth), 0.0]))
+    rotation = (tilt * frontal * Rotation.from_euler("z", spin_deg, degrees=True)).as_matrix()
+    return geometry.make_transform(rotation, np.asarray(centre_C, float) - rotation @ TARGET_CENTRE_MM)
+
+
+def _random_M2C(rng, centre_C, max_tilt_deg: float = 40.0) -> np.ndarray:
+    return _M2C(centre_C, max_tilt_deg * math.sqrt(rng.random()), rng.uniform(0, 360), rng.uniform(-180, 180))
+
+
+def _grid(camera, distance_mm: float, columns: int, rows: int, fill: float = 0.8) -> list[np.ndarray]:
+    """Target centres (camera frame) on a grid covering ``fill`` of the field at ``distance_mm``."""
+    half_w = fill * (camera.width / 2.0) / camera.K[0, 0] * distance_mm
+    half_h = fill * (camera.height / 2.0) / camera.K[1, 1] * distance_mm
+    return [np.array([x, y, distance_mm]) for y in np.linspace(-half_h, half_h, rows) for x in np.linspace(-half_w, half_w, columns)]
+
+
+def _codes_seen(detections: list[Detection]) -> list[str]:
+    return sorted(d.code for d in detections)
+
+
+class TestEveryCode:
+    @staticmethod
+    def _global_frames(rng, codes: list[str]) -> None:
+        """Render the codes 20 to a global-camera frame at 1 m (tilts up to 35 deg) and decode them all."""
+        centres = _grid(GLOBAL, 1000.0, 5, 4)
+        for start in range(0, len(codes), len(centres)):
+            batch = codes[start : start + len(centres)]
+            discs = []
+            for code, centre in zip(batch, centres):
+                discs += target_discs(targets.CodedTarget.manufactured(code, rng), _random_M2C(rng, centre, 35.0))
+            assert _codes_seen(detect_targets(render(GLOBAL, IDENTITY, discs, rng))) == sorted(batch)
+
+    def test_sample_of_codes_in_global_frames(self, rng):
+        """60 random codes decode from global-camera frames, 20 targets a frame."""
+        self._global_frames(rng, list(rng.choice(targets.all_codes(), size=60, replace=False)))
+
+    @pytest.mark.slow
+    def test_all_codes_in_global_frames(self, rng):
+        """All 455 codes decode from global-camera frames at 1 m."""
+        self._global_frames(rng, targets.all_codes())
+
+    def test_all_codes_from_projected_points(self, rng):
+        """All 455 codes decode from their projected dots (0.05 px noise) at a random pose each."""
+        for code in targets.all_codes():
+            points = _image_points(_random_M2C(rng, (0, 0, 300), 50.0), targets.CodedTarget.manufactured(code, rng).dots_mm)
+            detection = decode_points(points[rng.permutation(8)] + rng.normal(0.0, 0.05, (8, 2)))
+            assert detection is not None and detection.code == code
+
+    def test_sample_of_codes_in_local_frames(self, rng):
+        """A sample of codes decodes from local-camera frames at 0.3 m, tilts up to 40 deg, with clutter."""
+        codes = list(rng.choice(targets.all_codes(), size=12, replace=False))
+        centres = _grid(LOCAL, 300.0, 2, 2, fill=0.5)
+        for start in range(0, len(codes), 4):
+            batch = codes[start : start + 4]
+            discs = []
+            for code, centre in zip(batch, centres):
+                discs += target_discs(targets.CodedTarget.manufactured(code, rng), _random_M2C(rng, centre))
+            detections = detect_targets(render(LOCAL, IDENTITY, discs, rng))
+            assert _codes_seen(detections) == sorted(batch)
+
+    @pytest.mark.slow
+    def test_all_codes_in_local_frames_at_several_poses(self, rng):
+        """All 455 codes decode from local-camera frames, each at three random poses."""
+        codes = targets.all_codes()
+        centres = _grid(LOCAL, 300.0, 2, 2, fill=0.5)
+        for _ in range(3):
+            for start in range(0, len(codes), 4):
+                batch = codes[start : start + 4]
+                discs = []
+                for code, centre in zip(batch, centres):
+                    discs += target_discs(targets.CodedTarget.manufactured(code, rng), _random_M2C(rng, centre))
+                assert _codes_seen(detect_targets(render(LOCAL, IDENTITY, discs, rng))) == sorted(batch)
+
+    @pytest.mark.parametrize("spin_deg", [0.0, 45.0, 90.0, 180.0, 270.0, -33.0])
+    def test_rotated_targets_give_points_in_dot_order(self, rng, spin_deg):
+        """At any in-plane rotation the 8 points come back in DOT_NAMES order at the true dots."""
+        target = targets.CodedTarget.manufactured("061015", rng)
+        M2C = _M2C((10.0, -5.0, 300.0), 20.0, 30.0, spin_deg)
+        discs = target_discs(target, M2C)
+        detections = detect_targets(render(LOCAL, IDENTITY, discs, rng))
+        assert [d.code for d in detections] == ["061015"]
+        truth = np.array([projected_centre(LOCAL, IDENTITY, disc, distorted=True) for disc in discs])
+        np.testing.assert_allclose(detections[0].points_px, truth, atol=0.3)
+        assert detections[0].points_px.shape == (8, 2) and detections[0].sigmas_px.shape == (8,)
+        assert np.all(detections[0].sigmas_px > 0) and len(detections[0].dots) == 8
+
+    def test_homography_maps_target_plane_to_image(self, rng):
+        """H_M2img maps every dot's nominal target coordinates onto its detected centre."""
+        target = targets.CodedTarget.manufactured("020812", rng)
+        (detection,) = detect_targets(render(LOCAL, IDENTITY, target_discs(target, _M2C((0, 0, 310), 25, 100, 60)), rng))
+        nominal = np.column_stack([targets.nominal_dots("020812")[:, :2], np.ones(8)]) @ detection.H_M2img.T
+        np.testing.assert_allclose(nominal[:, :2] / nominal[:, 2:], detection.points_px, atol=1.5)
+
+
+class TestRejections:
+    def test_mirrored_targets_never_decode(self, rng):
+        """Mirror images of 20 targets (dots swapped across the diagonal) in one frame give no code at all."""
+        codes = list(rng.choice(targets.all_codes(), size=20, replace=False))
+        discs = []
+        for code, centre in zip(codes, _grid(GLOBAL, 1000.0, 5, 4)):
+            mirrored = targets.CodedTarget(code, targets.nominal_dots(code)[:, [1, 0, 2]])
+            discs += target_discs(mirrored, _random_M2C(rng, centre, 35.0))
+        assert detect_targets(render(GLOBAL, IDENTITY, discs, rng)) == []
+
+    def test_all_mirrored_point_sets_are_rejected(self):
+        """decode_points rejects the mirror image of every one of the 455 codes."""
+        M2C = _M2C((0, 0, 300), 15, 20, 10)
+        for code in targets.all_codes():
+            mirrored = targets.nominal_dots(code)[:, [1, 0, 2]]
+            assert decode_points(LOCAL.project(geometry.transform_points(M2C, mirrored))) is None, code
+
+    @pytest.mark.parametrize("missing", range(8))
+    def test_target_missing_a_dot_is_rejected(self, rng, missing):
+        """A target with any one of its 8 dots hidden is rejected, not misread."""
+        target = targets.CodedTarget.manufactured("030912", rng)
+        discs = target_discs(target, _M2C((5, 5, 300), 20, 45, 15))
+        del discs[missing]
+        assert detect_targets(render(LOCAL, IDENTITY, discs, rng)) == []
+
+    def test_occluding_blobs_never_give_a_wrong_code(self, rng):
+        """Blobs dropped over a target's dots make it vanish or decode right, never as another code."""
+        for trial in range(12):
+            code = str(rng.choice(targets.all_codes()))
+            target = targets.CodedTarget.manufactured(code, rng)
+            M2C = _random_M2C(rng, (0, 0, 300), 30.0)
+            discs = target_discs(target, M2C)
+            hidden = discs[int(rng.integers(8))]
+            blob = Disc(hidden.centre_W + 3.0 * M2C[:3, 0] - 0.1 * M2C[:3, 2], hidden.normal_W, 4.0, radiance=0.8)
+            seen = _codes_seen(detect_targets(render(LOCAL, IDENTITY, [*discs, blob], rng)))
+            assert seen in ([], [code]), (trial, code, seen)
+
+    def test_target_cut_by_the_image_border_is_rejected(self, rng):
+        """A target half outside the frame is not decoded."""
+        target = targets.CodedTarget.manufactured("010203", rng)
+        edge_x = (LOCAL.width - 1 - LOCAL.K[0, 2]) / LOCAL.K[0, 0] * 300.0
+        discs = target_discs(target, _M2C((edge_x, 0, 300), 0, 0, 0))
+        assert detect_targets(render(LOCAL, IDENTITY, discs, rng)) == []
+
+    def test_frame_without_target(self, rng):
+        """Clutter alone gives an empty list."""
+        clutter = clutter_discs(rng, (0, 0, 300), (0, 0, -1), 40, 120.0)
+        assert detect_targets(render(LOCAL, IDENTITY, clutter, rng)) == []
+        assert detect_targets(np.zeros((LOCAL.height, LOCAL.width), np.uint8)) == []
+
+
+class TestNeighboursAndClutter:
+    def test_two_targets_side_by_side(self, rng):
+        """Two targets 60 mm apart both decode, each with its own dots."""
+        M2W = _M2C((-30, 0, 320), 10, 0, 0)
+        left = targets.CodedTarget.manufactured("010614", rng)
+        right = targets.CodedTarget.manufactured("020711", rng)
+        shifted = M2W @ geometry.make_transform(np.eye(3), (60.0, 0.0, 0.0))
+        discs = target_discs(left, M2W) + target_discs(right, shifted)
+        detections = {d.code: d for d in detect_targets(render(LOCAL, IDENTITY, discs, rng))}
+        assert sorted(detections) == ["010614", "020711"]
+        for code, own in (("010614", discs[:8]), ("020711", discs[8:])):
+            truth = np.array([projected_centre(LOCAL, IDENTITY, disc, distorted=True) for disc in own])
+            np.testing.assert_allclose(detections[code].points_px, truth, atol=0.3)
+
+    def test_clutter_around_targets(self, rng):
+        """Targets among 60 stray blobs (kept off the targets' dots) still decode, with nothing extra."""
+        for _ in range(3):
+            code = str(rng.choice(targets.all_codes()))
+            M2C = _random_M2C(rng, (0, 0, 300))
+            centre = geometry.transform_points(M2C, TARGET_CENTRE_MM)[0]
+            clutter = [c for c in clutter_discs(rng, centre, M2C[:3, 2], 60, 140.0) if np.linalg.norm(c.centre_W - centre) > 36.0 + c.radius_mm]
+            discs = target_discs(targets.CodedTarget.manufactured(code, rng), M2C) + clutter
+            assert _codes_seen(detect_targets(render(LOCAL, IDENTITY, discs, rng))) == [code]
+
+    def _render_layout(self, rng, layout_mm: np.ndarray) -> list[Detection]:
+        """Render dots at target-plane positions (N, 2) mm, 5 mm across, as a target would be seen."""
+        M2C = _M2C((0, 0, 300), 15, 30, 20)
+        dots = np.column_stack([layout_mm, np.zeros(len(layout_mm))])
+        return detect_targets(render(LOCAL, IDENTITY, target_discs(_Layout(dots), M2C), rng))
+
+    def test_code_dot_between_candidates_is_rejected(self, rng):
+        """A code dot 3 mm off its candidate (outside the snap radius, inside the ambiguity zone) rejects the target."""
+        layout = targets.nominal_dots("040812")[:, :2].copy()
+        layout[6] += (3.0, 0.0)
+        assert self._render_layout(rng, layout) == []
+
+    def test_extra_dot_at_a_free_candidate_is_rejected(self, rng):
+        """Four dots at candidate places is no code."""
+        layout = np.vstack([targets.nominal_dots("040812")[:, :2], targets.CANDIDATES_MM[13]])
+        assert self._render_layout(rng, layout) == []
+
+    def test_frame_with_two_code_dots_and_a_near_miss_blob(self, rng):
+        """The frame, two code dots and a stray dot 5 mm from any candidate give no code."""
+        layout = targets.nominal_dots("040812")[:, :2].copy()
+        layout[7] = (28.0, 8.0)  # far from every candidate and every frame dot
+        distances = np.linalg.norm(np.array(list(targets.CANDIDATES_MM.values())) - layout[7], axis=1)
+        assert distances.min() > 5.0
+        assert self._render_layout(rng, layout) == []
+
+    def test_frame_dots_alone_among_clutter(self, rng):
+        """Only the 5 frame dots plus clutter scattered around them never decode."""
+        frame = np.array([targets.FRAME_DOTS_MM[n] for n in targets.FRAME_ORDER])
+        for _ in range(5):
+            layout = np.vstack([frame, rng.uniform((-15, -10), (45, 50), size=(6, 2))])
+            keep = [i for i in range(len(layout)) if i < 5 or np.min(np.linalg.norm(layout[:i] - layout[i], axis=1)) > 6.0]
+            detections = self._render_layout(rng, layout[keep])
+            for detection in detections:
+                # Clutter that happens to land on three candidates does spell a code: it must be that code.
+                assert detection.code == _code_of_layout(layout[keep])
+
+
+class _Layout:
+    """A stand-in target for target_discs: any dot layout, 5 mm dots."""
+
+    def __init__(self, dots_mm: np.ndarray) -> None:
+        self.dots_mm = dots_mm
+        self.dot_diameter_mm = 5.0
+
+
+def _code_of_layout(layout: np.ndarray) -> str | None:
+    """The code a layout spells: dots within 2.5 mm of three distinct candidates (None otherwise)."""
+    candidates = np.array([targets.CANDIDATES_MM[i] for i in sorted(targets.CANDIDATES_MM)])
+    distances = np.linalg.norm(layout[5:, None, :] - candidates[None], axis=2)
+    ids = [sorted(targets.CANDIDATES_MM)[j] for j in np.argmin(distances, axis=1)[np.min(distances, axis=1) < 2.5]]
+    return targets.format_code(ids) if len(ids) == 3 else None
+
+
+# ------------------------------------------------------------------------------------------------
+# Property tests on bare point sets
+# ------------------------------------------------------------------------------------------------
+
+_poses = st.builds(
+    lambda distance, tilt, azimuth, spin, x, y: _M2C((x * distance, y * distance, distance), tilt, azimuth, spin),
+    st.floats(150.0, 2000.0),
+    st.floats(0.0, 60.0),
+    st.floats(0.0, 360.0),
+    st.floats(-180.0, 180.0),
+    st.floats(-0.3, 0.3),
+    st.floats(-0.25, 0.25),
+)
+_codes = st.sampled_from(targets.all_codes())
+
+
+def _image_points(M2C: np.ndarray, dots_mm: np.ndarray) -> np.ndarray:
+    return LOCAL.project(geometry.transform_points(M2C, dots_mm))
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(_codes, _poses, st.integers(0, 2**32 - 1))
+def test_perturbed_targets_decode_right_or_not_at_all(code, M2C, seed):
+    """Dots moved by up to 0.8 mm in the plane, in shuffled order, decode as their code or nothing."""
+    rng = np.random.default_rng(seed)
+    dots = targets.nominal_dots(code)
+    dots[:, :2] += rng.uniform(-0.8, 0.8, size=(8, 2)) / math.sqrt(2.0)
+    points = _image_points(M2C, dots)[rng.permutation(8)]
+    detection = decode_points(points)
+    assert detection is None or detection.code == code
+
+
+@settings(max_examples=150, deadline=None)
+@given(_codes, _poses, st.integers(0, 2), st.integers(0, 2**32 - 1))
+def test_code_dot_in_no_mans_land_is_rejected(code, M2C, which, seed):
+    """A code dot moved to where no candidate or frame dot is gives no code, whatever the pose."""
+    rng = np.random.default_rng(seed)
+    occupied = np.array([*targets.FRAME_DOTS_MM.values(), *targets.CANDIDATES_MM.values()])
+    while True:
+        spot = rng.uniform((-14.0, -8.0), (44.0, 48.0))
+        if np.min(np.linalg.norm(occupied - spot, axis=1)) > 4.5:
+            break
+    dots = targets.nominal_dots(code)
+    dots[5 + which, :2] = spot
+    assert decode_points(_image_points(M2C, dots)[rng.permutation(8)]) is None
+
+
+@settings(max_examples=150, deadline=None)
+@given(_codes, _poses, st.integers(0, 2**32 - 1))
+def test_mirrored_point_sets_are_rejected(code, M2C, seed):
+    """The mirror image of any target at any pose gives no code."""
+    rng = np.random.default_rng(seed)
+    mirrored = targets.nominal_dots(code)[:, [1, 0, 2]]
+    assert decode_points(_image_points(M2C, mirrored)[rng.permutation(8)]) is None
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.lists(st.tuples(st.floats(0, 2447), st.floats(0, 2047)), min_size=8, max_size=8, unique=True))
+def test_random_points_decode_only_consistently(points):
+    """Random point sets almost never decode; when they do, the points fit the code's layout."""
+    detection = decode_points(np.array(points))
+    if detection is not None:
+        mapped = np.column_stack([targets.nominal_dots(detection.code)[:, :2], np.ones(8)]) @ detection.H_M2img.T
+        scale = np.linalg.norm(detection.points_px[2] - detection.points_px[0]) / math.dist((0, 0), (36.5, 36.5))
+        assert np.max(np.linalg.norm(mapped[:, :2] / mapped[:, 2:] - detection.points_px, axis=1)) < 3.0 * scale
+
+
+class TestDecodePoints:
+    def test_order_does_not_matter(self, rng):
+        """Any permutation of a target's 8 image points gives the same detection."""
+        points = _image_points(_M2C((0, 0, 300), 30, 60, 75), targets.nominal_dots("050913"))
+        for _ in range(10):
+            detection = decode_points(points[rng.permutation(8)])
+            assert detection is not None and detection.code == "050913"
+            np.testing.assert_allclose(detection.points_px, points)
+            assert np.all(np.isnan(detection.sigmas_px))
+
+    @pytest.mark.parametrize("shape", [(7, 2), (8, 3), (16,)])
+    def test_bad_shapes(self, shape):
+        """decode_points wants exactly 8 points (8, 2)."""
+        with pytest.raises(ValueError, match=r"expected 8 finite image points with shape \(8, 2\)"):
+            decode_points(np.zeros(shape))
+
+    def test_non_finite_points(self):
+        """NaN points are refused."""
+        points = np.zeros((8, 2))
+        points[3, 0] = np.nan
+        with pytest.raises(ValueError, match="expected 8 finite image points"):
+            decode_points(points)

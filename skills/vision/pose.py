@@ -77,6 +77,9 @@ def estimate_pose(
         ValueError: on mismatched or non-finite shapes, fewer than 4 points, or non-positive sigmas.
     """
     points, obj, sigmas = _check_inputs(points_px, dots_mm, sigmas_px)
+    if dot_diameter_mm is not None and not dot_diameter_mm > 0:
+        msg = f"estimate_pose: expected a positive dot diameter in mm, got {dot_diameter_mm}"
+        raise ValueError(msg)
     K, dist = camera.K, camera.dist
     ok, rvec, tvec = cv2.solvePnP(obj, points, K, dist, flags=cv2.SOLVEPNP_SQPNP)
     if not ok:
@@ -87,9 +90,6 @@ def estimate_pose(
     observed = points
     params = _refine(params, obj, observed, weights, K, dist)
     if dot_diameter_mm is not None:
-        if not dot_diameter_mm > 0:
-            msg = f"estimate_pose: expected a positive dot diameter in mm, got {dot_diameter_mm}"
-            raise ValueError(msg)
         for _ in range(_BIAS_ROUNDS):
             # The bias changes slowly with the pose, so it is held fixed within each refinement.
             observed = points - ellipse_centre_bias(params_to_M2C(params), obj, dot_diameter_mm / 2.0, camera)

@@ -1,0 +1,154 @@
+"""Target pose: SQPnP + weighted LM, covariance, the ellipse-centre bias correction, locate_target."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from skills import geometry
+from skills.sim.render import distort_pixels, projected_ellipse, render, target_discs
+from skills.sim.rig import default_rig
+from skills.vision import targets
+from skills.vision.camera import CameraModel
+from skills.vision.pose import ellipse_centres, estimate_pose, locate_target
+
+IDENTITY = np.eye(4)
+LOCAL = default_rig().local_camera
+PINHOLE = CameraModel("pinhole", 2448, 2048, LOCAL.K, np.zeros(5))
+
+
+def _M2C(tilt_deg: float, azimuth_deg: float, spin_deg: float, centre=(0.0, 0.0, 300.0)) -> np.ndarray:
+    """A target facing the camera, tilted about an in-plane axis and spun, its pattern centred at ``centre``."""
+    azimuth = math.radians(azimuth_deg)
+    tilt = Rotation.from_rotvec(math.radians(tilt_deg) * np.array([math.cos(azimuth), math.sin(azimuth), 0.0]))
+    rotation = (tilt * Rotation.from_matrix(np.diag([1.0, -1.0, -1.0])) * Rotation.from_euler("z", spin_deg, degrees=True)).as_matrix()
+    return geometry.make_transform(rotation, np.asarray(centre, float) - rotation @ np.array([16.0, 18.0, 0.0]))
+
+
+def _errors(M2C_estimated: np.ndarray, M2C_true: np.ndarray) -> tuple[float, float]:
+    """(translation error mm, rotation error deg)."""
+    delta = M2C_estimated @ geometry.invert(M2C_true)
+    return float(np.linalg.norm(M2C_estimated[:3, 3] - M2C_true[:3, 3])), math.degrees(geometry.rotation_angle(delta))
+
+
+class TestEstimatePose:
+    def test_exact_points_give_exact_pose(self, rng):
+        """Exact projections of measured dots (with distortion) give the pose to micrometres."""
+        dots = targets.CodedTarget.manufactured("061015", rng).dots_mm
+        M2C = _M2C(35.0, 70.0, 20.0, (20.0, -10.0, 310.0))
+        pose = estimate_pose(LOCAL.project(geometry.transform_points(M2C, dots)), dots, LOCAL)
+        t_err, r_err = _errors(pose.M2C, M2C)
+        assert t_err < 1e-6 and r_err < 1e-7
+        assert pose.reprojection_rms_px < 1e-6 and pose.n_points == 8
+
+    def test_covariance_predicts_the_scatter(self, rng):
+        """With 0.02 px centre noise the sigma-weighted covariance predicts the pose scatter (chi-square, 6 dof)."""
+        dots = targets.nominal_dots("020711")
+        M2C = _M2C(20.0, 10.0, 0.0)
+        exact = LOCAL.project(geometry.transform_points(M2C, dots))
+        sigmas = np.full(8, 0.02)
+        chi2 = []
+        for _ in range(150):
+            pose = estimate_pose(exact + rng.normal(0.0, 0.02, (8, 2)), dots, LOCAL, sigmas)
+            rotvec_err = Rotation.from_matrix(pose.M2C[:3, :3]).as_rotvec() - Rotation.from_matrix(M2C[:3, :3]).as_rotvec()
+            error = np.concatenate([rotvec_err, pose.M2C[:3, 3] - M2C[:3, 3]])
+            chi2.append(error @ np.linalg.solve(pose.covariance, error))
+        assert 4.5 < np.mean(chi2) < 7.5
+
+    def test_unknown_sigmas_scale_covariance_by_residual(self, rng):
+        """Without sigmas (or with NaN ones) the covariance comes from the residual and the weights are equal."""
+        dots = targets.nominal_dots("020711")
+        points = LOCAL.project(geometry.transform_points(_M2C(10.0, 0.0, 0.0), dots)) + rng.normal(0.0, 0.5, (8, 2))
+        plain = estimate_pose(points, dots, LOCAL)
+        nan_sigmas = estimate_pose(points, dots, LOCAL, np.full(8, np.nan))
+        np.testing.assert_allclose(plain.M2C, nan_sigmas.M2C)
+        np.testing.assert_allclose(plain.covariance, nan_sigmas.covariance)
+        quieter = estimate_pose(LOCAL.project(geometry.transform_points(_M2C(10.0, 0.0, 0.0), dots)) + rng.normal(0.0, 0.05, (8, 2)), dots, LOCAL)
+        assert plain.translation_sigma_mm[2] > 3.0 * quieter.translation_sigma_mm[2]
+
+
+class TestEllipseBias:
+    def test_ellipse_centres_match_the_renderer(self, rng):
+        """Predicted ellipse centres agree with the renderer's exact image conics (pinhole and distorted)."""
+        target = targets.CodedTarget.manufactured("051113", rng)
+        M2C = _M2C(50.0, 30.0, 45.0, (30.0, 20.0, 280.0))
+        discs = target_discs(target, M2C)
+        for camera in (PINHOLE, LOCAL):
+            truth = distort_pixels(camera, np.array([projected_ellipse(camera, IDENTITY, d).centre_px for d in discs]))
+            np.testing.assert_allclose(ellipse_centres(M2C, target.dots_mm, 2.5, camera), truth, atol=2e-3)
+        truth = np.array([projected_ellipse(PINHOLE, IDENTITY, d).centre_px for d in discs])
+        np.testing.assert_allclose(ellipse_centres(M2C, target.dots_mm, 2.5, PINHOLE), truth, atol=1e-8)
+
+    def test_bias_correction_removes_the_pose_error(self, rng):
+        """Fed exact ellipse centres of a 45 deg tilted target, the corrected pose is near exact, the raw one is not."""
+        target = targets.CodedTarget.manufactured("030814", rng)
+        M2C = _M2C(45.0, 0.0, 0.0)
+        discs = target_discs(target, M2C)
+        points = distort_pixels(LOCAL, np.array([projected_ellipse(LOCAL, IDENTITY, d).centre_px for d in discs]))
+        raw_t, raw_r = _errors(estimate_pose(points, target.dots_mm, LOCAL).M2C, M2C)
+        fixed_t, fixed_r = _errors(estimate_pose(points, target.dots_mm, LOCAL, dot_diameter_mm=5.0).M2C, M2C)
+        assert raw_t > 0.005 or raw_r > 0.005
+        assert fixed_t < 0.2 * raw_t and fixed_t < 0.002
+        assert fixed_r < 0.2 * raw_r and fixed_r < 0.001
+
+
+class TestLocateTarget:
+    def test_rendered_frame(self, rng):
+        """A rendered local frame at 0.3 m gives the pose within 0.03 mm and 0.02 deg."""
+        target = targets.CodedTarget.manufactured("040913", rng)
+        M2C = _M2C(25.0, 120.0, -60.0, (-15.0, 10.0, 300.0))
+        image = render(LOCAL, IDENTITY, target_discs(target, M2C), rng)
+        found = locate_target(image, LOCAL, "040913", target.dots_mm)
+        assert found is not None
+        detection, pose = found
+        assert detection.code == "040913"
+        t_err, r_err = _errors(pose.M2C, M2C)
+        assert t_err < 0.03 and r_err < 0.02
+        assert pose.reprojection_rms_px < 0.1
+
+    def test_absent_or_repeated_code_gives_none(self, rng):
+        """A code that is not in the frame, or is there twice, gives None."""
+        target = targets.CodedTarget.manufactured("040913", rng)
+        discs = target_discs(target, _M2C(0, 0, 0, (-40.0, 0.0, 320.0))) + target_discs(target, _M2C(0, 0, 0, (40.0, 0.0, 320.0)))
+        image = render(LOCAL, IDENTITY, discs, rng)
+        assert locate_target(image, LOCAL, "010203", target.dots_mm) is None
+        assert locate_target(image, LOCAL, "040913", target.dots_mm) is None
+
+    def test_image_must_match_the_camera(self):
+        """An image of another size than the camera's intrinsics is refused."""
+        with pytest.raises(ValueError, match=r"expected 2048 x 2448 pixels \(rows x columns\) to match camera 'local', got 1024 x 1224"):
+            locate_target(np.zeros((1024, 1224), np.uint8), LOCAL, "040913", targets.nominal_dots("040913"))
+
+    def test_bad_image_type(self):
+        """A colour frame is refused before anything else."""
+        with pytest.raises(ValueError, match=r"expected a 2-D \(single-channel\) image"):
+            locate_target(np.zeros((2048, 2448, 3), np.uint8), LOCAL, "040913", targets.nominal_dots("040913"))
+
+
+class TestBadInput:
+    def test_mismatched_points_and_dots(self):
+        """Image points and dots must pair up."""
+        with pytest.raises(ValueError, match=r"expected dots_mm with shape \(8, 3\) to match the image points, got shape \(7, 3\)"):
+            estimate_pose(np.zeros((8, 2)), np.zeros((7, 3)), LOCAL)
+
+    def test_too_few_points(self):
+        """Three points are not enough."""
+        with pytest.raises(ValueError, match=r"expected image points with shape \(N, 2\), N >= 4, got shape \(3, 2\)"):
+            estimate_pose(np.zeros((3, 2)), np.zeros((3, 3)), LOCAL)
+
+    def test_negative_sigma(self):
+        """Sigmas must be positive."""
+        dots = targets.nominal_dots("020711")
+        points = LOCAL.project(geometry.transform_points(_M2C(0, 0, 0), dots))
+        with pytest.raises(ValueError, match="expected positive centre sigmas"):
+            estimate_pose(points, dots, LOCAL, np.r_[np.full(7, 0.02), -0.02])
+
+    def test_bad_dot_diameter(self):
+        """A dot diameter must be positive."""
+        dots = targets.nominal_dots("020711")
+        points = LOCAL.project(geometry.transform_points(_M2C(0, 0, 0), dots))
+        with pytest.raises(ValueError, match="expected a positive dot diameter in mm, got 0"):
+            estimate_pose(points, dots, LOCAL, dot_diameter_mm=0.0)

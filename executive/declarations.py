@@ -1,0 +1,147 @@
+"""What a leaf declares on its class: parameters (:class:`Param`) and blackboard ports (:class:`Read`,
+:class:`Write`). The tree loader checks YAML against these before anything moves."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+
+class _Required:
+    """Marks a parameter without a default: the tree must give it."""
+
+    def __repr__(self) -> str:
+        return "REQUIRED"
+
+
+REQUIRED: Any = _Required()
+
+_TYPE_NAMES = {bool: "boolean", int: "integer", float: "number", str: "string", list: "list",
+               dict: "mapping", object: "any value"}
+
+
+def type_name(kind: type | tuple[type, ...]) -> str:
+    """A reader's name for a Python type, or 'a or b' for a tuple of types."""
+    if isinstance(kind, tuple):
+        return " or ".join(type_name(k) for k in kind)
+    return _TYPE_NAMES.get(kind, kind.__name__)
+
+
+def coerce(kind: type | tuple[type, ...], value: Any) -> tuple[bool, Any]:
+    """Check ``value`` against ``kind``; ints pass as floats, booleans never pass as numbers.
+
+    Returns:
+        ``(ok, value)`` with the value converted (float for ``float``, plain list/dict for containers).
+    """
+    kinds = kind if isinstance(kind, tuple) else (kind,)
+    for one in kinds:
+        if one is object:
+            return True, value
+        if one is bool and isinstance(value, bool):
+            return True, value
+        if one is int and isinstance(value, int) and not isinstance(value, bool):
+            return True, value
+        if one is float and isinstance(value, (int, float)) and not isinstance(value, bool):
+            return True, float(value)
+        if one is str and isinstance(value, str):
+            return True, value
+        if one is list and isinstance(value, (list, tuple)):
+            return True, list(value)
+        if one is dict and isinstance(value, dict):
+            return True, dict(value)
+        if one not in (bool, int, float, str, list, dict) and isinstance(value, one):
+            return True, value
+    return False, value
+
+
+@dataclass(frozen=True)
+class Param:
+    """A leaf (or option) parameter: name, type, default (or :data:`REQUIRED`), unit, description.
+
+    ``choices`` restricts the value to a set; ``minimum`` is an inclusive lower bound for numbers;
+    ``validate`` returns an 'expected ...' text when a value is wrong in a way types cannot say.
+    """
+
+    name: str
+    type: type | tuple[type, ...]
+    default: Any = REQUIRED
+    unit: str = ""
+    description: str = ""
+    choices: tuple | None = None
+    minimum: float | None = None
+    validate: Callable[[Any], str | None] | None = None
+
+    @property
+    def required(self) -> bool:
+        return self.default is REQUIRED
+
+    def expected(self) -> str:
+        """What a good value looks like, for error messages."""
+        if self.choices is not None:
+            return "one of " + ", ".join(repr(c) for c in self.choices)
+        text = type_name(self.type)
+        if self.unit:
+            text += f" ({self.unit})"
+        if self.minimum is not None:
+            text += f" >= {self.minimum:g}"
+        return text
+
+    def check(self, value: Any) -> tuple[str | None, Any]:
+        """Validate and convert a value.
+
+        Returns:
+            ``(None, converted)`` when good, else ``(expected_text, value)``.
+        """
+        ok, converted = coerce(self.type, value)
+        if not ok:
+            return self.expected(), value
+        if self.choices is not None and converted not in self.choices:
+            return self.expected(), value
+        if self.minimum is not None and converted < self.minimum:
+            return self.expected(), value
+        if self.validate is not None:
+            problem = self.validate(converted)
+            if problem:
+                return problem, value
+        return None, converted
+
+
+@dataclass(frozen=True)
+class Read:
+    """A blackboard key the leaf reads, through ``port``; ``default_key`` unless remapped in YAML.
+
+    ``default_key=None`` means the tree must map the port. ``optional=True`` reads may be absent
+    (the loader does not require a writer).
+    """
+
+    port: str
+    default_key: str | None
+    doc: str = ""
+    optional: bool = False
+
+
+@dataclass(frozen=True)
+class Write:
+    """A blackboard key the leaf writes (and may read back), through ``port``."""
+
+    port: str
+    default_key: str | None
+    doc: str = ""
+
+
+def normalise_key(key: str) -> str:
+    """A blackboard key in py_trees' absolute form (``/station/020812/waypoints``).
+
+    Raises:
+        ValueError: when the key is empty, has spaces or dots (py_trees reads dots as attributes),
+            or still holds ``{`` / ``}``.
+    """
+    if not isinstance(key, str) or not key.strip("/"):
+        msg = f"expected a blackboard key such as 'station/020812/waypoints', found {key!r}"
+        raise ValueError(msg)
+    bad = [c for c in key if c.isspace() or c in ".{}"]
+    if bad:
+        msg = f"expected a blackboard key without spaces, dots or braces, found {key!r}"
+        raise ValueError(msg)
+    return "/" + key.strip("/")

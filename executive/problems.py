@@ -1,0 +1,88 @@
+"""Load-time problems: where, which node, what was expected and what was found, and a suggestion.
+
+Loading a task or a tree collects every :class:`Problem` it finds and raises one :class:`TreeError`
+holding them all, so a user fixes a file in one pass instead of one error per run.
+"""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+from skills.yamlsource import Where
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One thing wrong with an input file.
+
+    Prints as ``file:line:col: message at node/path: expected X, found Y (did you mean 'Z'?)``.
+    """
+
+    where: Where
+    path: str
+    message: str
+    expected: str = ""
+    found: str = ""
+    suggestion: str | None = None
+
+    def __str__(self) -> str:
+        text = f"{self.where}: {self.message}"
+        if self.path:
+            text += f" at {self.path}"
+        if self.expected or self.found:
+            text += f": expected {self.expected or '?'}, found {self.found or '?'}"
+        if self.suggestion:
+            text += f" (did you mean {self.suggestion!r}?)"
+        return text
+
+
+class TreeError(ValueError):
+    """Loading failed; ``problems`` lists every problem found, in file order."""
+
+    def __init__(self, problems: Iterable[Problem]) -> None:
+        self.problems = list(problems)
+        count = len(self.problems)
+        lines = "\n".join(f"  {problem}" for problem in self.problems)
+        super().__init__(f"{count} problem{'s' if count != 1 else ''}:\n{lines}")
+
+
+def suggest(word: object, candidates: Iterable[str]) -> str | None:
+    """The closest known name to ``word`` (difflib), or None when nothing is close."""
+    if not isinstance(word, str):
+        return None
+    matches = difflib.get_close_matches(word, sorted(set(candidates)), n=1, cutoff=0.6)
+    return matches[0] if matches else None
+
+
+def dedupe(problems: Iterable[Problem]) -> list[Problem]:
+    """Drop repeats of one template error seen in several subtree instances (first path kept)."""
+    seen: set[tuple] = set()
+    out = []
+    for problem in problems:
+        signature = (problem.where, problem.message, problem.expected, problem.found)
+        if signature not in seen:
+            seen.add(signature)
+            out.append(problem)
+    return out
+
+
+def in_file_order(problems: Iterable[Problem]) -> list[Problem]:
+    """Sort by position within each file; files keep the order they were first reported in."""
+    problems = list(problems)
+    files: dict[str, int] = {}
+    for problem in problems:
+        files.setdefault(problem.where.file, len(files))
+    return sorted(problems, key=lambda p: (files[p.where.file], p.where.line, p.where.column))
+
+
+def describe(value: object) -> str:
+    """A short 'found' text: the value and its YAML-ish type."""
+    names = {bool: "boolean", int: "integer", float: "number", str: "string", type(None): "null"}
+    kind = "list" if isinstance(value, list) else "mapping" if isinstance(value, dict) else None
+    kind = kind or names.get(type(value), type(value).__name__)
+    text = repr(value)
+    if len(text) > 60:
+        text = text[:57] + "..."
+    return f"{text} ({kind})"

@@ -1,13 +1,114 @@
-"""The ``run-tree`` command line."""
+"""The ``run-tree`` command line.
+
+::
+
+    run-tree --check TASK.yaml              # validate task, trees, calibration, task table; exit 0 or 2
+    run-tree --show-tree TASK.yaml          # print the expanded tree
+    run-tree --render-tree FILE TASK.yaml   # write FILE.dot (and FILE.svg with graphviz)
+    run-tree TASK.yaml [--seed N] [--realtime] [--log-format console|json] [--summary-json FILE]
+             [--save-frames DIR] [--journal FILE]   # run the job (executive.job.run_job)
+
+Exit codes: 0 ok, 1 a station failed, 2 bad input, 3 robot or camera fault. Input problems are
+printed one per line (file:line:column: ...), never as a traceback.
+"""
 
 from __future__ import annotations
 
+import argparse
+import importlib
+import importlib.util
+import logging
 import sys
+from collections.abc import Sequence
+
+import structlog
+
+from executive.display import render_tree, show_tree
+from executive.prepare import prepare
+from executive.problems import TreeError
+from executive.registry import load_plugins
+from executive.task import load_task
+
+EXIT_OK = 0
+EXIT_STATION_FAILED = 1
+EXIT_BAD_INPUT = 2
+EXIT_FAULT = 3
+
+JOB_MODULE = "executive.job"
 
 
-def main(argv: list[str] | None = None) -> int:
-    print("run-tree: the executive is not built yet (see issue 5)", file=sys.stderr)
-    return 2
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="run-tree",
+        description="Run, check or show a behaviour-tree task (default: the simulated cell).",
+        epilog="exit codes: 0 ok, 1 a station failed, 2 bad input, 3 robot or camera fault")
+    parser.add_argument("task", metavar="TASK.yaml", help="the task file")
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--check", action="store_true",
+                      help="validate the task, its trees, calibration and task table, then exit")
+    mode.add_argument("--show-tree", action="store_true", help="print the expanded tree and exit")
+    mode.add_argument("--render-tree", metavar="FILE", help="write the tree as FILE.dot (and FILE.svg)")
+    parser.add_argument("--seed", type=int, help="seed everything (overrides the task's cell seed)")
+    parser.add_argument("--realtime", action="store_true", help="pace ticks to the wall clock")
+    parser.add_argument("--log-format", choices=("console", "json"), default="console",
+                        help="structlog output (default: console)")
+    parser.add_argument("--summary-json", metavar="FILE", help="write the run's summary as JSON")
+    parser.add_argument("--save-frames", metavar="DIR", help="save every captured frame as PNG")
+    parser.add_argument("--journal", metavar="FILE", help="write the run journal (JSON lines)")
+    return parser
+
+
+def configure_logging(log_format: str, stream=None) -> None:
+    """structlog to stderr, human-readable (console) or one JSON object per line (json)."""
+    stream = stream or sys.stderr
+    renderer = (structlog.processors.JSONRenderer() if log_format == "json"
+                else structlog.dev.ConsoleRenderer(colors=False))
+    structlog.configure(
+        processors=[structlog.processors.add_log_level, structlog.processors.TimeStamper(fmt="iso"),
+                    renderer],
+        wrapper_class=structlog.make_filtering_bound_logger(logging.INFO),
+        logger_factory=structlog.PrintLoggerFactory(stream),
+        cache_logger_on_first_use=False,
+    )
+
+
+def _print_problems(error: TreeError, task: str) -> None:
+    count = len(error.problems)
+    print(f"run-tree: {task}: {count} problem{'s' if count != 1 else ''}", file=sys.stderr)
+    for problem in error.problems:
+        print(f"  {problem}", file=sys.stderr)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Parse arguments and dispatch; returns the exit code."""
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as stop:  # argparse: --help (0) or a usage error (2)
+        return int(stop.code or 0)
+    configure_logging(args.log_format)
+    load_plugins()
+    try:
+        if args.check or args.show_tree or args.render_tree:
+            prepared = prepare(args.task)
+            if args.check:
+                nodes = len(prepared.tree.nodes)
+                print(f"run-tree: {args.task}: ok ({nodes} nodes from {len(prepared.tree.files)} tree files)")
+            elif args.show_tree:
+                print(show_tree(prepared.tree.root))
+            else:
+                for path in render_tree(prepared.tree.root, args.render_tree):
+                    print(f"run-tree: wrote {path}")
+            return EXIT_OK
+        task = load_task(args.task)
+    except TreeError as error:
+        _print_problems(error, args.task)
+        return EXIT_BAD_INPUT
+    if importlib.util.find_spec(JOB_MODULE) is None:
+        print(f"run-tree: running a job is not built yet (no module {JOB_MODULE}); try --check or --show-tree",
+              file=sys.stderr)
+        return EXIT_BAD_INPUT
+    job = importlib.import_module(JOB_MODULE)
+    return int(job.run_job(task, args))
 
 
 if __name__ == "__main__":

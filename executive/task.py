@@ -1,0 +1,275 @@
+"""Task files: which tree to run, on which cell, with which calibration, task table and limits.
+
+::
+
+    format: task/1
+    name: line3
+    tree: ../trees/job.yaml                 # paths are relative to this file
+    calibration: rig.calibration.yaml       # optional; validated by a hook (see executive.prepare)
+    task_table: line3.tasktable.yaml        # optional; gives the for_each lists (e.g. stations)
+    cell: {kind: sim, scene: line3.scene.yaml, seed: 3}    # or {kind: robot, robot: "ur://HOST"}
+    tick_hz: 50                             # optional, default 50
+    safety: {workspace_mm: {min: [-1400, -1400, -200], max: [1400, 1400, 1600]},
+             max_step_mm: 600, max_step_deg: 60, max_speed_mm_s: 250, max_acc_mm_s2: 1000}
+    parameters: {theta_deg: 0.1, L_mm: 0.2} # optional; {theta_deg} in every tree file
+    blackboard: {mode: production}          # optional; keys written before the first tick
+
+:func:`load_task` reports every problem at once (file:line:column) in a TreeError.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from executive.declarations import normalise_key
+from executive.problems import Problem, TreeError, describe, in_file_order, suggest
+from skills import yamlsource
+from skills.yamlsource import SourceError, Where
+
+TASK_FORMAT = "task/1"
+_TOP = ("format", "name", "tree", "calibration", "task_table", "cell", "tick_hz", "safety", "parameters",
+        "blackboard")
+_SAFETY = ("workspace_mm", "max_step_mm", "max_step_deg", "max_speed_mm_s", "max_acc_mm_s2")
+_CELL = {"sim": ("kind", "scene", "seed"), "robot": ("kind", "robot", "cameras")}
+
+
+@dataclass(frozen=True)
+class Cell:
+    """Where the job runs: ``sim`` (a scene file and a seed) or ``robot`` (a ``ur://HOST`` address)."""
+
+    kind: str
+    scene: Path | None = None
+    seed: int | None = None
+    robot: str | None = None
+    cameras: dict[str, Any] | None = None
+
+
+@dataclass(frozen=True)
+class Safety:
+    """The motion envelope: workspace box (mm, base frame), per-step and speed/acceleration caps."""
+
+    workspace_min_mm: tuple[float, float, float]
+    workspace_max_mm: tuple[float, float, float]
+    max_step_mm: float
+    max_step_deg: float
+    max_speed_mm_s: float
+    max_acc_mm_s2: float
+
+    @property
+    def max_step_rad(self) -> float:
+        return math.radians(self.max_step_deg)
+
+
+@dataclass(frozen=True)
+class Task:
+    """A validated task file; every path is absolute."""
+
+    path: Path
+    name: str
+    tree: Path
+    cell: Cell
+    safety: Safety
+    tick_hz: float = 50.0
+    calibration: Path | None = None
+    task_table: Path | None = None
+    parameters: dict[str, Any] = field(default_factory=dict)
+    blackboard: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def tick_period_s(self) -> float:
+        return 1.0 / self.tick_hz
+
+
+class _Checker:
+    def __init__(self, doc: Any, path: Path) -> None:
+        self.doc = doc
+        self.base = path.resolve().parent
+        self.problems: list[Problem] = []
+
+    def problem(self, where: Where, message: str, expected: str, found: str, suggestion: str | None = None) -> None:
+        self.problems.append(Problem(where, "", message, expected, found, suggestion))
+
+    def keys(self, mapping: Any, allowed: tuple[str, ...], what: str) -> None:
+        for key in mapping:
+            if key not in allowed:
+                self.problem(mapping.where_of(key), f"unknown key in {what}", "one of " + ", ".join(allowed),
+                             repr(key), suggest(key, allowed))
+
+    def required(self, mapping: Any, key: str, what: str) -> bool:
+        if key not in mapping:
+            self.problem(mapping.where, f"missing key {key!r} in {what}", f"{key}: ...", "no such key")
+            return False
+        return True
+
+    def number(self, mapping: Any, key: str, what: str, positive: bool = True) -> float | None:
+        if not self.required(mapping, key, what):
+            return None
+        value = mapping[key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or (positive and not value > 0):
+            label = key if what == "the task" else f"{what}.{key}"
+            self.problem(mapping.where_of(key), f"bad {label}", "a number > 0" if positive else "a number",
+                         describe(value))
+            return None
+        return float(value)
+
+    def file(self, mapping: Any, key: str, what: str, required: bool) -> Path | None:
+        if key not in mapping:
+            if required:
+                self.required(mapping, key, what)
+            return None
+        value = mapping[key]
+        if not isinstance(value, str) or not value:
+            self.problem(mapping.where_of(key), f"bad {key}", "a file path (relative to the task file)",
+                         describe(value))
+            return None
+        path = (self.base / value).resolve()
+        if not path.is_file():
+            siblings = [p.name for p in path.parent.glob("*")] if path.parent.is_dir() else []
+            self.problem(mapping.where_of(key), f"{key} file does not exist", "an existing file",
+                         repr(value), suggest(path.name, siblings))
+            return None
+        return path
+
+    def mapping(self, key: str) -> Any:
+        value = self.doc.get(key)
+        if value is not None and not isinstance(value, dict):
+            self.problem(self.doc.where_of(key), f"bad {key}", "a mapping", describe(value))
+            return None
+        return value
+
+    def vector3(self, mapping: Any, key: str, what: str) -> tuple[float, float, float] | None:
+        if not self.required(mapping, key, what):
+            return None
+        value = mapping[key]
+        good = isinstance(value, list) and len(value) == 3 and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+        if not good:
+            self.problem(mapping.where_of(key), f"bad {what}.{key}", "[x, y, z] in mm", describe(value))
+            return None
+        return (float(value[0]), float(value[1]), float(value[2]))
+
+    def cell(self) -> Cell | None:
+        raw = self.mapping("cell")
+        if raw is None:
+            if "cell" not in self.doc:
+                self.required(self.doc, "cell", "the task")
+            return None
+        kind = raw.get("kind")
+        if kind not in _CELL:
+            self.problem(raw.where_of("kind") if "kind" in raw else raw.where, "bad cell kind",
+                         "kind: sim or kind: robot", describe(kind) if "kind" in raw else "no kind",
+                         suggest(kind, _CELL))
+            return None
+        self.keys(raw, _CELL[kind], f"a {kind} cell")
+        if kind == "sim":
+            seed = raw.get("seed", 0)
+            if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+                self.problem(raw.where_of("seed"), "bad cell seed", "an integer >= 0", describe(seed))
+                seed = None
+            return Cell("sim", scene=self.file(raw, "scene", "cell", required=False), seed=seed)
+        robot = raw.get("robot")
+        if not isinstance(robot, str) or not robot.startswith("ur://") or len(robot) <= len("ur://"):
+            self.problem(raw.where_of("robot") if "robot" in raw else raw.where, "bad robot address",
+                         "robot: ur://HOST[:PORT]", describe(robot) if "robot" in raw else "no robot key")
+            return None
+        cameras = raw.get("cameras")
+        if cameras is not None and not isinstance(cameras, dict):
+            self.problem(raw.where_of("cameras"), "bad cameras", "a mapping", describe(cameras))
+            cameras = None
+        return Cell("robot", robot=robot, cameras=None if cameras is None else dict(cameras))
+
+    def safety(self) -> Safety | None:
+        raw = self.mapping("safety")
+        if raw is None:
+            if "safety" not in self.doc:
+                self.required(self.doc, "safety", "the task")
+            return None
+        self.keys(raw, _SAFETY, "safety")
+        box = raw.get("workspace_mm")
+        low = high = None
+        if not self.required(raw, "workspace_mm", "safety"):
+            pass
+        elif not isinstance(box, dict):
+            self.problem(raw.where_of("workspace_mm"), "bad safety.workspace_mm", "{min: [x,y,z], max: [x,y,z]}",
+                         describe(box))
+        else:
+            self.keys(box, ("min", "max"), "safety.workspace_mm")
+            low = self.vector3(box, "min", "workspace_mm")
+            high = self.vector3(box, "max", "workspace_mm")
+            if low and high and not all(a < b for a, b in zip(low, high)):
+                self.problem(box.where_of("max"), "empty workspace box", "max > min on every axis",
+                             f"min {list(low)}, max {list(high)}")
+                low = None
+        values = [self.number(raw, key, "safety") for key in _SAFETY[1:]]
+        if low is None or high is None or any(v is None for v in values):
+            return None
+        return Safety(low, high, *values)  # type: ignore[arg-type]
+
+    def values(self, key: str, identifiers: bool) -> dict[str, Any]:
+        raw = self.mapping(key)
+        if raw is None:
+            return {}
+        out = {}
+        for name, value in raw.items():
+            if identifiers and not (isinstance(name, str) and name.isidentifier()):
+                self.problem(raw.where_of(name), f"bad {key} name", "an identifier such as 'theta_deg'",
+                             describe(name))
+                continue
+            if not identifiers:
+                try:
+                    normalise_key(name)
+                except ValueError:
+                    self.problem(raw.where_of(name), "bad blackboard key", "a key such as 'station/mode'",
+                                 describe(name))
+                    continue
+            out[name] = _plain(value)
+        return out
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_plain(v) for v in value]
+    return value
+
+
+def load_task(path: str | Path) -> Task:
+    """Read and validate a task file.
+
+    Raises:
+        TreeError: every problem found, each with file:line:column.
+    """
+    path = Path(path)
+    try:
+        doc = yamlsource.load(path)
+    except SourceError as error:
+        raise TreeError([Problem(error.where, "", "unreadable task file", "a YAML task file", error.detail)]) from None
+    if not isinstance(doc, dict):
+        raise TreeError([Problem(Where(str(path), 1, 1), "", "not a task file",
+                                 f"a mapping with format: {TASK_FORMAT}", describe(doc))])
+    check = _Checker(doc, path)
+    check.keys(doc, _TOP, "the task")
+    if doc.get("format") != TASK_FORMAT:
+        check.problem(doc.where_of("format"), "unknown task format", f"format: {TASK_FORMAT}",
+                      describe(doc["format"]) if "format" in doc else "no format key")
+    name = doc.get("name")
+    if not isinstance(name, str) or not name:
+        check.problem(doc.where_of("name"), "bad task name", "name: a non-empty string",
+                      describe(name) if "name" in doc else "no name key")
+    tree = check.file(doc, "tree", "the task", required=True)
+    calibration = check.file(doc, "calibration", "the task", required=False)
+    task_table = check.file(doc, "task_table", "the task", required=False)
+    cell = check.cell()
+    safety = check.safety()
+    tick_hz = check.number(doc, "tick_hz", "the task") if "tick_hz" in doc else 50.0
+    parameters = check.values("parameters", identifiers=True)
+    blackboard = check.values("blackboard", identifiers=False)
+    if check.problems:
+        raise TreeError(in_file_order(check.problems))
+    assert tree is not None and cell is not None and safety is not None and tick_hz is not None
+    return Task(path=path.resolve(), name=name, tree=tree, cell=cell, safety=safety, tick_hz=tick_hz,
+                calibration=calibration, task_table=task_table, parameters=parameters, blackboard=blackboard)

@@ -1,0 +1,210 @@
+"""Task files and the run-tree CLI: --check exit codes and messages, --show-tree, --render-tree, dispatch."""
+
+from __future__ import annotations
+
+import importlib.machinery
+import json
+import sys
+import textwrap
+import types
+from pathlib import Path
+
+import pytest
+import structlog
+from py_trees.common import Status
+
+import executive.cli as cli
+import executive.prepare as prepare_module
+from executive.declarations import Param, Write
+from executive.prepare import TaskHooks, prepare
+from executive.problems import TreeError
+from executive.registry import REGISTRY, load_plugins
+from executive.task import load_task
+from executive.testing import fake_leaf
+
+SAFETY = ("{workspace_mm: {min: [-1400, -1400, -200], max: [1400, 1400, 1600]}, max_step_mm: 600, "
+          "max_step_deg: 60, max_speed_mm_s: 250, max_acc_mm_s2: 1000}")
+
+
+def write(path: Path, text: str) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(textwrap.dedent(text).lstrip("\n"), encoding="utf-8")
+    return path
+
+
+@pytest.fixture
+def hooks(monkeypatch):
+    """Default hooks and a test leaf in the global registry, whatever the job's plugins install."""
+    load_plugins()
+    monkeypatch.setattr(prepare_module, "_hooks", TaskHooks())
+    REGISTRY.add("cli_test_align", fake_leaf((Param("theta_deg", float, 0.1, "deg"),),
+                                             (Write("aligned", "aligned"),), (Status.SUCCESS,), name="CliTestAlign"))
+    yield
+    REGISTRY.remove("cli_test_align")
+
+
+@pytest.fixture
+def task(tmp_path, hooks) -> Path:
+    """A valid task with two stations in its task table."""
+    write(tmp_path / "trees" / "job.yaml", """
+        format: tree/1
+        root:
+          sequence: job
+          children:
+            - for_each: stations
+              as: station
+              subtree: station.yaml
+              params: {code: "{station.code}"}
+        """)
+    write(tmp_path / "trees" / "station.yaml", """
+        format: tree/1
+        params:
+          code: {type: str}
+        root:
+          sequence: "station[{code}]"
+          children:
+            - cli_test_align: align
+              params: {theta_deg: "{theta_deg}"}
+              ports: {aligned: "station/{code}/aligned"}
+        """)
+    write(tmp_path / "tasks" / "rig.calibration.yaml", "G2P: identity\n")
+    write(tmp_path / "tasks" / "demo.tasktable.yaml", "stations:\n  - {code: '020812'}\n  - {code: '061015'}\n")
+    return write(tmp_path / "tasks" / "demo.yaml", f"""
+        format: task/1
+        name: demo
+        tree: ../trees/job.yaml
+        calibration: rig.calibration.yaml
+        task_table: demo.tasktable.yaml
+        cell: {{kind: sim, seed: 3}}
+        tick_hz: 50
+        safety: {SAFETY}
+        parameters: {{theta_deg: 0.1, L_mm: 0.2}}
+        """)
+
+
+class TestTaskFile:
+    def test_load_task_resolves_paths(self, task):
+        """load_task returns absolute paths relative to the task file and typed settings."""
+        loaded = load_task(task)
+        assert loaded.tree == (task.parent.parent / "trees" / "job.yaml").resolve()
+        assert loaded.calibration.name == "rig.calibration.yaml" and loaded.calibration.is_absolute()
+        assert (loaded.cell.kind, loaded.cell.seed, loaded.tick_period_s) == ("sim", 3, 0.02)
+        assert loaded.safety.workspace_max_mm == (1400.0, 1400.0, 1600.0)
+        assert loaded.safety.max_step_rad == pytest.approx(1.0471975511965976)
+        assert loaded.parameters == {"theta_deg": 0.1, "L_mm": 0.2}
+
+    def test_task_problems_all_reported(self, task):
+        """A task with several mistakes reports each with file:line:column and a suggestion."""
+        text = task.read_text().replace("tick_hz: 50", "tick_hz: -5\ntick_rate: 50").replace(
+            "calibration: rig", "calibration: rigg").replace("kind: sim", "kind: simm")
+        task.write_text(text.replace("max: [1400, 1400, 1600]", "max: [1400, -1400, 1600]"))
+        with pytest.raises(TreeError) as info:
+            load_task(task)
+        texts = [str(p) for p in info.value.problems]
+        assert len(texts) == 5
+        assert texts[0].startswith(f"{task}:4:14: calibration file does not exist: expected an existing file, "
+                                   "found 'rigg.calibration.yaml' (did you mean 'rig.calibration.yaml'?)")
+        assert "bad cell kind: expected kind: sim or kind: robot, found 'simm' (string) (did you mean 'sim'?)" in texts[1]
+        assert texts[2].startswith(f"{task}:7:10: bad tick_hz: expected a number > 0, found -5 (integer)")
+        assert texts[3].startswith(f"{task}:8:12: unknown key in the task")
+        assert "found 'tick_rate' (did you mean 'tick_hz'?)" in texts[3]
+        assert "empty workspace box: expected max > min on every axis" in texts[4]
+
+    def test_robot_cell(self, task):
+        """A robot cell needs a ur:// address."""
+        task.write_text(task.read_text().replace("{kind: sim, seed: 3}", "{kind: robot, robot: 'ur://10.0.0.2'}"))
+        assert load_task(task).cell.robot == "ur://10.0.0.2"
+        task.write_text(task.read_text().replace("ur://10.0.0.2", "10.0.0.2"))
+        with pytest.raises(TreeError, match=r"bad robot address: expected robot: ur://HOST\[:PORT\]"):
+            load_task(task)
+
+
+class TestCheck:
+    def test_check_ok_exits_0(self, task, capsys):
+        """--check on a good task exits 0 and says how big the expanded tree is."""
+        assert cli.main(["--check", str(task)]) == 0
+        assert "ok (5 nodes from 2 tree files)" in capsys.readouterr().out
+
+    def test_check_prints_every_problem_and_exits_2(self, task, capsys):
+        """--check prints all problems (tree and task table) without a traceback and exits 2."""
+        station = task.parent.parent / "trees" / "station.yaml"
+        station.write_text(station.read_text().replace("theta_deg: \"{theta_deg}\"", "theta_dg: 1")
+                           .replace("cli_test_align: align", "cli_test_algn: align"))
+        assert cli.main(["--check", str(task)]) == 2
+        err = capsys.readouterr().err
+        assert "Traceback" not in err
+        assert "1 problem" in err  # one template error, reported once for both stations
+        assert f"{station}:7:7: unknown node kind at job/station[020812]/align" in err
+        assert "(did you mean 'cli_test_align'?)" in err
+
+    def test_check_validates_side_files_through_hooks(self, task, capsys, monkeypatch):
+        """The calibration hook's error and the task table's YAML error both appear in --check."""
+        def bad_calibration(path):
+            raise ValueError(f"{path.name}: expected G2P as a 4x4 matrix, found 'identity'")
+
+        monkeypatch.setattr(prepare_module, "_hooks", TaskHooks(load_calibration=bad_calibration))
+        (task.parent / "demo.tasktable.yaml").write_text("stations: [unclosed\n")
+        assert cli.main(["--check", str(task)]) == 2
+        err = capsys.readouterr().err
+        assert "bad calibration file: expected ?, found rig.calibration.yaml: expected G2P as a 4x4 matrix" in err
+        assert "demo.tasktable.yaml:2:1: bad task table file" in err
+
+    def test_check_bad_task_file_exits_2(self, tmp_path, hooks, capsys):
+        """A task file that does not exist is bad input, exit 2, one line."""
+        assert cli.main(["--check", str(tmp_path / "missing.yaml")]) == 2
+        assert "cannot read file" in capsys.readouterr().err
+
+    def test_added_station_shows_in_the_tree(self, task, capsys):
+        """A station added to the task table appears in --show-tree with no code change."""
+        table = task.parent / "demo.tasktable.yaml"
+        table.write_text(table.read_text() + "  - {code: '091317'}\n")
+        assert cli.main(["--show-tree", str(task)]) == 0
+        out = capsys.readouterr().out
+        assert [line.strip().split()[-1] for line in out.splitlines() if "station[" in line] == [
+            "station[020812]", "station[061015]", "station[091317]"]
+
+    def test_render_tree_writes_dot(self, task, tmp_path, capsys):
+        """--render-tree FILE writes FILE.dot with one node per tree node."""
+        assert cli.main(["--render-tree", str(tmp_path / "out" / "job.dot"), str(task)]) == 0
+        dot = (tmp_path / "out" / "job.dot").read_text()
+        assert dot.startswith("digraph job {")
+        assert '"station[061015]"' in dot and dot.count("label=") == 5
+
+    def test_prepare_gives_context_and_tree(self, task):
+        """prepare() reads side files with the hooks and takes for_each lists from the task table."""
+        prepared = prepare(task)
+        assert prepared.context == {"stations": [{"code": "020812"}, {"code": "061015"}]}
+        assert prepared.calibration == {"G2P": "identity"}
+        assert prepared.tree.find("job/station[061015]/align").keys == {"aligned": "/station/061015/aligned"}
+
+
+class TestRun:
+    def test_run_without_job_module_exits_2(self, task, capsys, monkeypatch):
+        """Running a job before executive.job exists says so and exits 2."""
+        monkeypatch.setattr(cli, "JOB_MODULE", "executive.no_job_here")
+        assert cli.main([str(task)]) == 2
+        assert "not built yet" in capsys.readouterr().err
+
+    def test_run_dispatches_to_run_job(self, task, monkeypatch):
+        """With a job module, run-tree calls run_job(task, args) and returns its exit code."""
+        calls = []
+        job = types.ModuleType("fake_job_module")
+        job.__spec__ = importlib.machinery.ModuleSpec("fake_job_module", None)
+        job.run_job = lambda task, args: calls.append((task.name, args.seed, args.realtime, args.journal)) or 1
+        monkeypatch.setitem(sys.modules, "fake_job_module", job)
+        monkeypatch.setattr(cli, "JOB_MODULE", "fake_job_module")
+        assert cli.main([str(task), "--seed", "7", "--realtime", "--journal", "j.jsonl"]) == 1
+        assert calls == [("demo", 7, True, "j.jsonl")]
+
+    def test_usage_errors_exit_2(self, capsys):
+        """Unknown options are a usage error (exit 2); --help exits 0."""
+        assert cli.main(["--bogus", "x.yaml"]) == 2
+        assert cli.main(["--help"]) == 0
+        assert "exit codes: 0 ok, 1 a station failed" in capsys.readouterr().out
+
+    def test_json_logs(self, capsys):
+        """--log-format json gives one JSON object per event on stderr."""
+        cli.configure_logging("json")
+        structlog.get_logger("test").info("tree halted", reason="SIGINT")
+        event = json.loads(capsys.readouterr().err.strip().splitlines()[-1])
+        assert (event["event"], event["reason"], event["level"]) == ("tree halted", "SIGINT", "info")

@@ -31,8 +31,10 @@ class Problem:
         text = f"{self.where}: {self.message}"
         if self.path:
             text += f" at {self.path}"
-        if self.expected or self.found:
-            text += f": expected {self.expected or '?'}, found {self.found or '?'}"
+        if self.expected and self.found:
+            text += f": expected {self.expected}, found {self.found}"
+        elif self.expected or self.found:  # e.g. a hook's own message
+            text += f": expected {self.expected}" if self.expected else f": {self.found}"
         if self.suggestion:
             text += f" (did you mean {self.suggestion!r}?)"
         return text

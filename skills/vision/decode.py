@@ -6,9 +6,13 @@ For every dot taken as C, the search looks among its neighbours (a radius scaled
    CR(O, M; C, D) = 1.575 (projective invariant; A and B are mirror images across the diagonal);
 3. A told from B by handedness: with the target facing the camera and image y down,
    (A - O) x (B - O) < 0;
-4. a homography from the 5 frame dots whose residual in the target plane is small;
-5. exactly three other dots inside the code-candidate zones, each snapped by ``targets.snap_code_dots``
-   within a tight radius. A mirrored target never snaps (the candidate table is designed so).
+4. a homography from the 5 frame dots whose residual in the target plane is small, and which predicts
+   the measured size and shape of every dot (a 5 mm circle seen through the homography's local affine
+   map): this rejects look-alike diagonals such as O-A-15, which has the O-C-D ratio but a scale
+   1/sqrt(2) too small, and frames completed by a stray blob;
+5. exactly three other dots of the right size inside the code-candidate zones, each snapped by
+   ``targets.snap_code_dots`` within a tight radius. A mirrored target never snaps (the candidate
+   table is designed so).
 Hypotheses that share a dot but disagree are all dropped: a wrong code is worse than none.
 """
 
@@ -56,7 +60,11 @@ class DecodeLimits:
         snap_mm: a code dot must land this close to its candidate (Table 1: within 1 mm).
         ambiguity_mm: a dot this close to any candidate counts as a code dot; more or fewer than three
             such dots, or one between ``snap_mm`` and this radius, rejects the target.
-        size_ratio: accepted ratio between a dot's major diameter and C's (when sizes are known).
+        size_ratio: accepted ratio between a dot's major diameter and C's (when sizes are known), a
+            loose first filter.
+        dot_diameter_mm: the targets' dot diameter; None skips the size check below.
+        dot_size_ratio: accepted ratio of each measured semi-axis to the one the frame homography
+            predicts for a dot of ``dot_diameter_mm`` (measured on rendered frames: within 0.97-1.05).
         neighbourhood_diameters: search radius around C in C's diameters (the farthest candidate is
             6.2 design diameters from C).
     """
@@ -69,6 +77,8 @@ class DecodeLimits:
     ambiguity_mm: float = targets.SNAP_RADIUS_MM
     size_ratio: tuple[float, float] = (0.6, 1.6)
     neighbourhood_diameters: float = 9.0
+    dot_diameter_mm: float | None = targets.DEFAULT_DOT_DIAMETER_MM
+    dot_size_ratio: tuple[float, float] = (0.8, 1.25)
 
 
 @dataclass(frozen=True)
@@ -106,7 +116,7 @@ def decode_points(points_px: ArrayLike, *, limits: DecodeLimits | None = None) -
     if points.shape != (8, 2) or not np.all(np.isfinite(points)):
         msg = f"decode_points: expected 8 finite image points with shape (8, 2), got shape {points.shape}"
         raise ValueError(msg)
-    found = _decode(points, None, limits or DecodeLimits())
+    found = _decode(points, None, None, limits or DecodeLimits())
     if len(found) != 1:
         return None
     indices, code, H, residual = found[0]
@@ -138,13 +148,16 @@ def decode_dots(dots: list[Dot], *, limits: DecodeLimits | None = None) -> list[
     points = np.array([dot.centre_px for dot in dots], dtype=np.float64)
     sizes = np.array([dot.diameter_px for dot in dots], dtype=np.float64)
     sigmas = np.array([dot.sigma_px for dot in dots], dtype=np.float64)
+    axes = np.array([dot.semi_axes_px for dot in dots], dtype=np.float64)
     detections = []
-    for indices, code, H, residual in _decode(points, sizes, limits or DecodeLimits()):
+    for indices, code, H, residual in _decode(points, sizes, axes, limits or DecodeLimits()):
         detections.append(Detection(code, points[indices], sigmas[indices], H, residual, tuple(dots[i] for i in indices)))
     return detections
 
 
-def _decode(points: np.ndarray, sizes: np.ndarray | None, limits: DecodeLimits) -> list[tuple[np.ndarray, str, np.ndarray, float]]:
+def _decode(
+    points: np.ndarray, sizes: np.ndarray | None, axes: np.ndarray | None, limits: DecodeLimits
+) -> list[tuple[np.ndarray, str, np.ndarray, float]]:
     """All consistent decodings: (indices (8,) in DOT_NAMES order, code, H_M2img, frame residual)."""
     n = len(points)
     distances = np.linalg.norm(points[:, None, :] - points[None, :, :], axis=2)
@@ -161,7 +174,7 @@ def _decode(points: np.ndarray, sizes: np.ndarray | None, limits: DecodeLimits) 
         region = np.flatnonzero(distances[c] <= (limits.neighbourhood_diameters * sizes[c] if sizes is not None else np.inf))
         for o, d in _diagonals(points, c, neighbours, limits):
             for b, a in _wings(points, o, c, d, neighbours, limits):
-                result = _read_code(points, (o, c, d, b, a), region, limits)
+                result = _read_code(points, axes, (o, c, d, b, a), region, limits)
                 if result is not None:
                     hypotheses.append(result)
     return _consistent(hypotheses)
@@ -233,7 +246,22 @@ def _to_plane(H_M2img: np.ndarray, points_px: np.ndarray) -> np.ndarray | None:
     return homogeneous[:, :2] / homogeneous[:, 2:3]
 
 
-def _read_code(points, frame, region, limits):
+def _size_ok(H_M2img: np.ndarray, points_mm: np.ndarray, axes_px: np.ndarray, limits: DecodeLimits) -> np.ndarray:
+    """Whether each dot's measured semi-axes (N, 2) match a dot of the design size at ``points_mm``.
+
+    The homography's Jacobian J at a plane point maps a circle of radius r to an ellipse whose
+    semi-axes are r times J's singular values.
+    """
+    x = np.column_stack([points_mm, np.ones(len(points_mm))]) @ H_M2img.T
+    u = x[:, :2] / x[:, 2:3]
+    jacobians = (H_M2img[None, :2, :2] - u[:, :, None] * H_M2img[None, 2:3, :2]) / x[:, 2, None, None]
+    predicted = np.linalg.svd(jacobians, compute_uv=False) * (limits.dot_diameter_mm / 2.0)
+    ratio = axes_px / predicted
+    low, high = limits.dot_size_ratio
+    return np.all((ratio >= low) & (ratio <= high), axis=1)
+
+
+def _read_code(points, axes, frame, region, limits):
     """Check the frame homography and snap the code dots; None unless the reading is clean."""
     frame = np.array(frame, dtype=int)
     H = _homography(_FRAME_XY, points[frame])
@@ -245,6 +273,9 @@ def _read_code(points, frame, region, limits):
     residual = float(np.max(np.linalg.norm(frame_mm - _FRAME_XY, axis=1)))
     if residual > limits.frame_residual_mm:
         return None
+    check_sizes = axes is not None and limits.dot_diameter_mm is not None
+    if check_sizes and not np.all(_size_ok(H, _FRAME_XY, axes[frame], limits)):
+        return None
     others = region[~np.isin(region, frame)]
     if len(others) < 3:
         return None
@@ -253,6 +284,13 @@ def _read_code(points, frame, region, limits):
         return None
     nearest = np.min(np.linalg.norm(others_mm[:, None, :] - _CANDIDATE_XY[None, :, :], axis=2), axis=1)
     in_zone = nearest <= limits.ambiguity_mm
+    if check_sizes:
+        # A blob of another size is no code dot and is ignored, unless it sits right on a candidate
+        # (a code dot merged with something, or half hidden): then nothing is read.
+        right_size = _size_ok(H, others_mm, axes[others], limits)
+        if np.any(~right_size & (nearest <= limits.snap_mm)):
+            return None
+        in_zone &= right_size
     if np.count_nonzero(in_zone) != 3 or np.any(nearest[in_zone] > limits.snap_mm):
         return None
     code_indices = others[in_zone]

@@ -1,0 +1,285 @@
+"""Vision benchmark: dot-centre accuracy, decode rates, speed and pose accuracy on rendered frames.
+
+    python bench/vision.py --json FILE [--frames N] [--seed S]
+
+Frames come from the simulator's renderer (grey-level read noise sigma 2, shot noise, illumination
+gradient, thin-lens defocus, the rig's lens distortion) with random target poses within 40 deg of
+frontal, random in-plane spin, manufactured targets (0.05 mm dot errors, their measured dots used for
+PnP), stray blobs kept off the target's dots, and a second (decoy) target in every other frame.
+Timing is single-threaded (cv2.setNumThreads(1)): detect + decode + PnP of every target in the frame.
+"""
+
+from __future__ import annotations
+
+import os
+
+# One thread everywhere, before numpy loads its BLAS.
+for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_name, "1")
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from skills import geometry  # noqa: E402
+from skills.sim.render import clutter_discs, distort_pixels, projected_centre, projected_ellipse, render, target_discs  # noqa: E402
+from skills.sim.rig import default_rig  # noqa: E402
+from skills.vision import targets  # noqa: E402
+from skills.vision.camera import CameraModel  # noqa: E402
+from skills.vision.decode import decode_points, detect_targets  # noqa: E402
+from skills.vision.pose import ellipse_centre_bias, estimate_pose  # noqa: E402
+
+IDENTITY = np.eye(4)
+TARGET_CENTRE_MM = np.array([16.0, 18.0, 0.0])  # middle of the dot pattern
+FOOTPRINT_MM = 31.0  # farthest dot edge from TARGET_CENTRE_MM
+MAX_TILT_DEG = 40.0
+# Stray blobs stay this far off the targets' footprints (they are lifted off the surface by up to
+# 5 % of their spread, so in the image they can fall nearer than in 3D).
+CLUTTER_CLEARANCE_MM = 12.0
+
+# The paper's Table 1 (target 061015): measured dots Q_j (mm) and image points q_j (px), table order.
+TABLE1_Q_MM = np.array(
+    [(0.017, -0.105, 0.020), (16.118, 15.979, 0.017), (36.508, 36.498, 0.003), (-0.083, 15.533, 0.010),
+     (15.505, 0.034, 0.032), (0.098, 31.004, 0.010), (15.526, 36.600, 0.002), (36.519, -0.094, 0.026)]
+)  # fmt: skip
+TABLE1_Q_PX = np.array(
+    [(927.819, 1322.297), (1093.635, 1257.100), (1304.275, 1172.926), (973.918, 1212.509),
+     (1039.607, 1371.220), (1020.524, 1103.443), (1149.399, 1109.038), (1190.548, 1435.119)]
+)  # fmt: skip
+TABLE1_T_MM = np.array([-42.307, 33.166, 300.810])
+
+TARGETS = {
+    "centre_rms_px": ("<=", 0.03),
+    "decode_rate_local": (">=", 0.995),
+    "decode_rate_global": (">=", 0.99),
+    "wrong_codes": ("<=", 0),
+    "ms_per_frame_local": ("<=", 10.0),
+    "ms_per_frame_global": ("<=", 15.0),
+    "pose_err_local_mm": ("<=", 0.02),
+    "pose_err_local_depth_mm": ("<=", 0.1),
+    "pose_err_local_deg": ("<=", 0.01),
+    "pose_err_global_mm": ("<=", 5.0),
+    "pose_err_global_deg": ("<=", 0.5),
+    "table1_t_err_mm": ("<=", 0.5),
+}
+
+
+def random_M2C(rng: np.random.Generator, camera: CameraModel, distance_mm: float, field_fraction: float) -> np.ndarray:
+    """A target facing the camera within MAX_TILT_DEG of frontal, any spin, somewhere in the field."""
+    azimuth = rng.uniform(0.0, 2.0 * math.pi)
+    tilt_rad = math.radians(MAX_TILT_DEG) * math.sqrt(rng.random())
+    tilt = Rotation.from_rotvec(tilt_rad * np.array([math.cos(azimuth), math.sin(azimuth), 0.0]))
+    spin = Rotation.from_euler("z", rng.uniform(-180.0, 180.0), degrees=True)
+    rotation = (tilt * Rotation.from_matrix(np.diag([1.0, -1.0, -1.0])) * spin).as_matrix()
+    half_w = field_fraction * camera.width / 2.0 / camera.K[0, 0] * distance_mm
+    half_h = field_fraction * camera.height / 2.0 / camera.K[1, 1] * distance_mm
+    centre = np.array([rng.uniform(-half_w, half_w), rng.uniform(-half_h, half_h), distance_mm])
+    return geometry.make_transform(rotation, centre - rotation @ TARGET_CENTRE_MM)
+
+
+def inside_image(camera: CameraModel, discs, margin_px: float = 12.0) -> bool:
+    points = np.array([projected_centre(camera, IDENTITY, d, distorted=True) for d in discs])
+    return bool(np.all(points >= margin_px) and np.all(points[:, 0] <= camera.width - 1 - margin_px) and np.all(points[:, 1] <= camera.height - 1 - margin_px))
+
+
+def make_scene(rng, camera, distance_range, field_fraction, clutter_count, clutter_spread_mm, with_decoy):
+    """Targets (code, CodedTarget, M2C, discs) fully in view, and all discs to render."""
+    placed = []
+    while not placed:
+        code = str(rng.choice(targets.all_codes()))
+        target = targets.CodedTarget.manufactured(code, rng)
+        M2C = random_M2C(rng, camera, rng.uniform(*distance_range), field_fraction)
+        discs = target_discs(target, M2C)
+        if inside_image(camera, discs):
+            placed.append((code, target, M2C, discs))
+    if with_decoy:
+        code0, _, M2C0, _ = placed[0]
+        centre0 = geometry.make_transform(np.eye(3), TARGET_CENTRE_MM)
+        for _ in range(20):
+            code = str(rng.choice([c for c in targets.all_codes() if c != code0]))
+            target = targets.CodedTarget.manufactured(code, rng)
+            angle = rng.uniform(0, 2 * math.pi)
+            # Centre to centre 2.6-3.5 footprint radii in the same plane, own spin: never overlapping.
+            offset = rng.uniform(2.6, 3.5) * FOOTPRINT_MM * np.array([math.cos(angle), math.sin(angle), 0.0])
+            spin = geometry.make_transform(Rotation.from_euler("z", rng.uniform(-180, 180), degrees=True), offset)
+            M2C = M2C0 @ centre0 @ spin @ geometry.invert(centre0)
+            discs = target_discs(target, M2C)
+            if inside_image(camera, discs):
+                placed.append((code, target, M2C, discs))
+                break
+    centres = [geometry.transform_points(M2C, TARGET_CENTRE_MM)[0] for _, _, M2C, _ in placed]
+    clutter = []
+    normal = placed[0][2][:3, 2]
+    while len(clutter) < clutter_count:
+        for disc in clutter_discs(rng, centres[0], normal, clutter_count, clutter_spread_mm):
+            if all(np.linalg.norm(disc.centre_W - c) > FOOTPRINT_MM + CLUTTER_CLEARANCE_MM + disc.radius_mm for c in centres):
+                clutter.append(disc)
+    all_discs = [d for *_, discs in placed for d in discs] + clutter[:clutter_count]
+    return placed, all_discs
+
+
+def fit_ellipse_centre(image: np.ndarray, centre: np.ndarray, semi_major: float) -> np.ndarray | None:
+    """Baseline: cv2.fitEllipse on the Otsu contour of a window around the dot."""
+    half = int(math.ceil(1.5 * semi_major + 4))
+    x, y = int(round(centre[0])), int(round(centre[1]))
+    x0, y0 = max(x - half, 0), max(y - half, 0)
+    window = image[y0 : y + half + 1, x0 : x + half + 1]
+    _, binary = cv2.threshold(window, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+    contours, _ = cv2.findContours(binary, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    local = (float(centre[0] - x0), float(centre[1] - y0))
+    inside = [c for c in contours if len(c) >= 5 and cv2.pointPolygonTest(c, local, False) >= 0]
+    if not inside:
+        return None
+    (cx, cy), _, _ = cv2.fitEllipse(max(inside, key=len))
+    return np.array([cx + x0, cy + y0])
+
+
+def run_decode_set(rng, camera, frames, distance_range, field_fraction, clutter_spread_mm, collect_accuracy):
+    """Decode rate, wrong codes, timing; with ``collect_accuracy`` also centre and pose errors."""
+    placed_count = decoded = wrong = 0
+    times = []
+    acc = {"raw": [], "ellipse": [], "corrected": [], "fit_circle": [], "fit_ellipse": [], "t_lateral": [], "t_depth": [], "t_norm": [], "deg": [], "sigma": [], "err_over_sigma": []}
+    for k in range(frames):
+        placed, discs = make_scene(rng, camera, distance_range, field_fraction, 20, clutter_spread_mm, with_decoy=(k % 2 == 1))
+        image = render(camera, IDENTITY, discs, rng)
+        by_code = {code: (target, M2C, tdiscs) for code, target, M2C, tdiscs in placed}
+        start = time.perf_counter()
+        detections = detect_targets(image)
+        poses = []
+        for detection in detections:
+            if detection.code in by_code:
+                dots_mm = by_code[detection.code][0].dots_mm
+            else:
+                dots_mm = targets.nominal_dots(detection.code)
+            poses.append(estimate_pose(detection.points_px, dots_mm, camera, detection.sigmas_px, dot_diameter_mm=targets.DEFAULT_DOT_DIAMETER_MM))
+        times.append(time.perf_counter() - start)
+        placed_count += len(placed)
+        for detection, pose in zip(detections, poses):
+            if detection.code not in by_code:
+                wrong += 1
+                continue
+            target, M2C, tdiscs = by_code[detection.code]
+            circle = np.array([projected_centre(camera, IDENTITY, d, distorted=True) for d in tdiscs])
+            if np.max(np.linalg.norm(detection.points_px - circle, axis=1)) > 2.0:
+                wrong += 1  # right code, wrong dots: counted as a misread
+                continue
+            decoded += 1
+            if not collect_accuracy:
+                continue
+            ellipse = distort_pixels(camera, np.array([projected_ellipse(camera, IDENTITY, d).centre_px for d in tdiscs]))
+            corrected = detection.points_px - ellipse_centre_bias(pose.M2C, target.dots_mm, target.dot_diameter_mm / 2.0, camera)
+            acc["raw"].append(detection.points_px - circle)
+            acc["ellipse"].append(detection.points_px - ellipse)
+            acc["corrected"].append(corrected - circle)
+            acc["sigma"].extend(detection.sigmas_px.tolist())
+            acc["err_over_sigma"].extend((np.linalg.norm(detection.points_px - ellipse, axis=1) / math.sqrt(2.0) / detection.sigmas_px).tolist())
+            for dot, c_true, e_true in zip(detection.dots, circle, ellipse):
+                baseline = fit_ellipse_centre(image, dot.centre_px, dot.semi_axes_px[0])
+                if baseline is not None:
+                    acc["fit_circle"].append(baseline - c_true)
+                    acc["fit_ellipse"].append(baseline - e_true)
+            error = pose.M2C[:3, 3] - M2C[:3, 3]
+            acc["t_lateral"].append(float(np.linalg.norm(error[:2])))
+            acc["t_depth"].append(abs(float(error[2])))
+            acc["t_norm"].append(float(np.linalg.norm(error)))
+            acc["deg"].append(math.degrees(geometry.rotation_angle(pose.M2C @ geometry.invert(M2C))))
+    return {"rate": decoded / max(placed_count, 1), "placed": placed_count, "decoded": decoded, "wrong": wrong, "ms": 1e3 * float(np.median(times)), "ms_p90": 1e3 * float(np.percentile(times, 90)), "acc": acc}
+
+
+def rms(errors) -> float:
+    values = np.concatenate([np.atleast_2d(e) for e in errors]) if errors else np.zeros((0, 2))
+    return float(math.sqrt(np.mean(values**2))) if len(values) else float("nan")  # per axis
+
+
+def table1() -> tuple[str | None, float]:
+    camera = CameraModel("table1", 2448, 2048, np.array([[2354.0, 0.0, 1259.3], [0.0, 2354.0, 1063.6], [0.0, 0.0, 1.0]]), np.zeros(5))
+    detection = decode_points(TABLE1_Q_PX[::-1])
+    if detection is None:
+        return None, float("nan")
+    pose = estimate_pose(detection.points_px, TABLE1_Q_MM, camera)
+    return detection.code, float(np.linalg.norm(pose.M2C[:3, 3] - TABLE1_T_MM))
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", type=Path, required=True, help="where to write the results")
+    parser.add_argument("--frames", type=int, default=500, help="frames per decode set (default 500)")
+    parser.add_argument("--pose-frames", type=int, default=None, help="global frames at 1.5 m for the pose error (default frames / 5, at least 20)")
+    parser.add_argument("--seed", type=int, default=20221213)
+    args = parser.parse_args(argv)
+    cv2.setNumThreads(1)
+    rng = np.random.default_rng(args.seed)
+    rig = default_rig()
+    started = time.perf_counter()
+
+    local = run_decode_set(rng, rig.local_camera, args.frames, (290.0, 310.0), 0.55, 150.0, collect_accuracy=True)
+    global_set = run_decode_set(rng, rig.global_camera, args.frames, (1000.0, 1500.0), 0.8, 600.0, collect_accuracy=False)
+    pose_frames = args.pose_frames or max(20, args.frames // 5)
+    global_pose = run_decode_set(rng, rig.global_camera, pose_frames, (1500.0, 1500.0), 0.8, 600.0, collect_accuracy=True)
+    code, t_err = table1()
+
+    acc, gacc = local["acc"], global_pose["acc"]
+    results = {
+        "centre_rms_px": rms(acc["corrected"]),
+        "centre_rms_px_fitellipse": rms(acc["fit_circle"]),
+        "centre_rms_px_raw": rms(acc["raw"]),
+        "centre_rms_px_vs_ellipse": rms(acc["ellipse"]),
+        "centre_rms_px_fitellipse_vs_ellipse": rms(acc["fit_ellipse"]),
+        "centre_sigma_median_px": float(np.median(acc["sigma"])) if acc["sigma"] else float("nan"),
+        "centre_error_over_sigma_rms": float(math.sqrt(np.mean(np.square(acc["err_over_sigma"])))) if acc["err_over_sigma"] else float("nan"),
+        "decode_rate_local": local["rate"],
+        "decode_rate_global": global_set["rate"],
+        "wrong_codes": local["wrong"] + global_set["wrong"] + global_pose["wrong"],
+        "ms_per_frame_local": local["ms"],
+        "ms_per_frame_global": global_set["ms"],
+        "ms_per_frame_local_p90": local["ms_p90"],
+        "ms_per_frame_global_p90": global_set["ms_p90"],
+        "pose_err_local_mm": float(np.median(acc["t_lateral"])),
+        "pose_err_local_depth_mm": float(np.median(acc["t_depth"])),
+        "pose_err_local_deg": float(np.median(acc["deg"])),
+        "pose_err_global_mm": float(np.median(gacc["t_norm"])),
+        "pose_err_global_lateral_mm": float(np.median(gacc["t_lateral"])),
+        "pose_err_global_depth_mm": float(np.median(gacc["t_depth"])),
+        "pose_err_global_deg": float(np.median(gacc["deg"])),
+        "decode_rate_global_1500mm": global_pose["rate"],
+        "table1_code": code,
+        "table1_t_err_mm": t_err,
+    }
+    counts = {
+        "frames_local": args.frames,
+        "frames_global": args.frames,
+        "frames_global_pose_1500mm": pose_frames,
+        "targets_local": local["placed"],
+        "targets_global": global_set["placed"],
+        "seed": args.seed,
+        "seconds": time.perf_counter() - started,
+    }
+    checks = {}
+    for key, (op, limit) in TARGETS.items():
+        value = results[key]
+        checks[key] = bool(value <= limit if op == "<=" else value >= limit)
+    checks["table1_code"] = results["table1_code"] == "061015"
+
+    print(f"{'metric':38s} {'value':>12s}  target")
+    for key, value in results.items():
+        target = TARGETS.get(key)
+        shown = f"{value:12.4f}" if isinstance(value, float) else f"{value!s:>12s}"
+        mark = "" if key not in checks else ("  ok" if checks[key] else "  MISSED")
+        print(f"{key:38s} {shown}  {target[0] + ' ' + str(target[1]) if target else ''}{mark}")
+    print(f"{'targets placed local / global':38s} {counts['targets_local']:>5d} / {counts['targets_global']:<5d}  ({counts['seconds']:.0f} s)")
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps({"results": results, "targets": {k: list(v) for k, v in TARGETS.items()}, "met": checks, "counts": counts}, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

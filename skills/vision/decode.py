@@ -21,7 +21,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-import cv2
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -226,10 +225,35 @@ def _wings(points, o, c, d, neighbours, limits):
     return pairs
 
 
+def _normalising_transform(points: np.ndarray) -> np.ndarray:
+    """Similarity moving points to their centroid with mean distance sqrt(2) (Hartley normalisation)."""
+    centroid = points.mean(axis=0)
+    spread = float(np.mean(np.linalg.norm(points - centroid, axis=1)))
+    scale = math.sqrt(2.0) / spread if spread > 0 else 1.0
+    return np.array([[scale, 0.0, -scale * centroid[0]], [0.0, scale, -scale * centroid[1]], [0.0, 0.0, 1.0]])
+
+
 def _homography(src_mm: np.ndarray, dst_px: np.ndarray) -> np.ndarray | None:
-    """Least-squares homography target mm -> pixels (plain DLT via OpenCV, no outlier rejection)."""
-    H, _ = cv2.findHomography(src_mm, dst_px, 0)
-    if H is None or not np.all(np.isfinite(H)) or abs(H[2, 2]) < 1e-12:
+    """Least-squares homography target mm -> pixels: normalised DLT, no outlier rejection."""
+    T_src, T_dst = _normalising_transform(src_mm), _normalising_transform(dst_px)
+    s = src_mm @ T_src[:2, :2].T + T_src[:2, 2]
+    d = dst_px @ T_dst[:2, :2].T + T_dst[:2, 2]
+    n = len(s)
+    A = np.zeros((2 * n, 9))
+    A[0::2, 0:2] = s
+    A[0::2, 2] = 1.0
+    A[1::2, 3:5] = s
+    A[1::2, 5] = 1.0
+    A[0::2, 6:8] = -d[:, :1] * s
+    A[0::2, 8] = -d[:, 0]
+    A[1::2, 6:8] = -d[:, 1:] * s
+    A[1::2, 8] = -d[:, 1]
+    try:
+        vt = np.linalg.svd(A)[2]
+        H = np.linalg.inv(T_dst) @ vt[-1].reshape(3, 3) @ T_src
+    except np.linalg.LinAlgError:
+        return None
+    if not np.all(np.isfinite(H)) or abs(H[2, 2]) < 1e-12:
         return None
     return H / H[2, 2]
 

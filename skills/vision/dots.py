@@ -45,7 +45,7 @@ class Dot:
         centre_px: (2,) ellipse centre (x, y) in pixels.
         sigma_px: one-axis standard uncertainty of the centre, from the fit residual.
         semi_axes_px: (2,) semi-major and semi-minor axes of the edge ellipse.
-        angle_rad: direction of the major axis, from +x towards +y.
+        angle_rad: direction of the major axis, from +x towards +y, in (-pi/2, pi/2].
         area_px: area of the edge ellipse, pi * a * b.
         contrast: peak grey level above the local background.
     """
@@ -96,7 +96,9 @@ def detect_dots(
     noise = _noise_sigma(half)
     full_scale = 255.0 if image.dtype == np.uint8 else 65535.0
     step = max(_NOISE_SIGMAS * noise, _MIN_STEP_FRACTION * full_scale)
-    threshold = cv2.add(background, np.full_like(background, int(math.ceil(step))))
+    # Threshold made on the coarse grid, then stretched: one full pass fewer than adding afterwards.
+    coarse_threshold = cv2.add(background, np.full_like(background, int(math.ceil(step))))
+    threshold = cv2.resize(coarse_threshold, (half.shape[1], half.shape[0]), interpolation=cv2.INTER_LINEAR)
     mask = cv2.compare(half, threshold, cv2.CMP_GT)
     contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     if len(contours) > _MAX_CANDIDATES:
@@ -131,7 +133,10 @@ def _half_size(image: np.ndarray) -> np.ndarray:
 
 
 def _background(half: np.ndarray, max_diameter_px: float) -> np.ndarray:
-    """Local background of the half-size frame: a grey opening on 16 px cells, wider than any dot."""
+    """Local background on a coarse grid (16 px cells at full size): a grey opening wider than any dot.
+
+    The grid spans the half-size frame (stretch it to that size to compare pixel by pixel).
+    """
     small = half
     for _ in range(_BACKGROUND_LEVELS):
         if min(small.shape) < 16:
@@ -141,13 +146,19 @@ def _background(half: np.ndarray, max_diameter_px: float) -> np.ndarray:
     cell = half.shape[1] / small.shape[1] * 2.0
     size = int(math.ceil(1.3 * max_diameter_px / cell)) | 1
     kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (size + 2, size + 2))
-    opened = cv2.morphologyEx(small, cv2.MORPH_OPEN, kernel, borderType=cv2.BORDER_REPLICATE)
-    return cv2.resize(opened, (half.shape[1], half.shape[0]), interpolation=cv2.INTER_LINEAR)
+    return cv2.morphologyEx(small, cv2.MORPH_OPEN, kernel, borderType=cv2.BORDER_REPLICATE)
+
+
+def _background_at(background: np.ndarray, x_full: float, y_full: float, full_shape: tuple[int, int]) -> float:
+    """The coarse background level at a full-resolution image position."""
+    row = int(y_full * background.shape[0] / full_shape[0])
+    column = int(x_full * background.shape[1] / full_shape[1])
+    return float(background[min(max(row, 0), background.shape[0] - 1), min(max(column, 0), background.shape[1] - 1)])
 
 
 def _noise_sigma(half: np.ndarray) -> float:
     """Grey-level noise of the half-size frame from the median absolute difference of neighbours."""
-    rows = half[:: max(1, half.shape[0] // 64)].astype(np.int32)
+    rows = half[:: max(1, half.shape[0] // 24)].astype(np.int16)
     diffs = np.abs(np.diff(rows, axis=1))
     return float(1.4826 * np.median(diffs) / math.sqrt(2.0))
 
@@ -177,7 +188,7 @@ def _measure_candidate(
     if x1 - x0 < 4 or y1 - y0 < 4:
         return []
     window = image[y0:y1, x0:x1]
-    local_background = float(background[min(by + bh // 2, background.shape[0] - 1), min(bx + bw // 2, background.shape[1] - 1)])
+    local_background = _background_at(background, 2.0 * bx + bw, 2.0 * by + bh, image.shape)
     peak = float(window.max())
     contrast = peak - local_background
     if contrast <= 0.0:
@@ -239,24 +250,28 @@ def _fit_part(gx, gy, g2, roi, origin, box, centre0, radius, reach, area, local_
     if sg2.size < 16:
         return None
     cx0, cy0 = centre0
-    dx = (np.arange(bx0, bx1, dtype=np.float32) + (origin[0] - cx0))[None, :]
-    dy = (np.arange(by0, by1, dtype=np.float32) + (origin[1] - cy0))[:, None]
-    # Strong gradients near the dot that point inwards (bright dot): this drops noise, the window
-    # border and the near edges of neighbouring dots.
+    # Strong gradients first (few pixels), then those near the dot that point inwards (bright dot):
+    # this drops noise, the window border and the near edges of neighbouring dots.
     floor2 = max((_GRADIENT_FRACTION**2) * float(sg2.max()), gradient_floor * gradient_floor)
-    keep = (sg2 > floor2) & (sgx * dx + sgy * dy < 0.0)
+    inner = sg2[1:-1, 1:-1]  # Sobel is not valid on the window's border
+    rows, cols = np.nonzero(inner > floor2)
+    rows += 1
+    cols += 1
+    gxs, gys = sgx[rows, cols], sgy[rows, cols]
+    dx = cols + (origin[0] + bx0 - cx0)
+    dy = rows + (origin[1] + by0 - cy0)
+    ok = gxs * dx + gys * dy < 0.0
     if territory is None:
-        keep &= dx * dx + dy * dy <= (radius + reach) ** 2
+        ok &= dx * dx + dy * dy <= (radius + reach) ** 2
     else:
-        keep &= territory[by0:by1, bx0:bx1]
-    keep[0, :] = keep[-1, :] = keep[:, 0] = keep[:, -1] = False
-    rows, cols = np.nonzero(keep)
+        ok &= territory[rows + by0, cols + bx0]
+    rows, cols, gxs, gys = rows[ok], cols[ok], gxs[ok], gys[ok]
     if len(rows) < 16:
         return None
-    level = (roi[by0:by1, bx0:bx1][rows, cols] - local_background) / contrast - 0.5
+    level = (roi[rows + by0, cols + bx0] - local_background) / contrast - 0.5
     xs = cols + (origin[0] + bx0)
     ys = rows + (origin[1] + by0)
-    fit = _fit_dual_conic(xs, ys, sgx[rows, cols], sgy[rows, cols], sg2[rows, cols], level, cx0, cy0, max(radius, 1.0))
+    fit = _fit_dual_conic(xs, ys, gxs, gys, level, cx0, cy0, max(radius, 1.0))
     if fit is None:
         return None
     centre, sigma, axes, angle, normal_angle = fit
@@ -272,7 +287,7 @@ def _fit_part(gx, gy, g2, roi, origin, box, centre0, radius, reach, area, local_
     return Dot(centre, sigma, axes, angle, float(ellipse_area), contrast)
 
 
-def _fit_dual_conic(xs, ys, gx, gy, g2, level, cx0, cy0, scale):
+def _fit_dual_conic(xs, ys, gx, gy, level, cx0, cy0, scale):
     """Least-squares dual conic touching the tangent lines of gradient pixels.
 
     Each pixel (x, y) with gradient (gx, gy) gives the line l = (a, b, c) with unit normal (a, b) and
@@ -290,46 +305,54 @@ def _fit_dual_conic(xs, ys, gx, gy, g2, level, cx0, cy0, scale):
         (normal_angle: weighted RMS angle between the gradients and the ellipse's normals at the
         pixels), or None when the fit is not an ellipse.
     """
-    magnitude = np.sqrt(g2, dtype=np.float64)
-    a = gx / magnitude
-    b = gy / magnitude
-    xn = (xs - cx0) / scale
-    yn = (ys - cy0) / scale
-    c = -(a * xn + b * yn)
-    aa, ab, bb = a * a, a * b, b * b
-    design = np.column_stack([aa, ab, bb, a * c, b * c, level * aa, level * ab, level * bb])
-    weighted = design * magnitude[:, None]
-    rhs = -(c * c) * magnitude
-    normal = weighted.T @ weighted
+    gx = gx.astype(np.float64)
+    gy = gy.astype(np.float64)
+    g2 = gx * gx + gy * gy
+    inverse_magnitude = 1.0 / np.sqrt(g2)
+    xn = (xs - cx0) * (1.0 / scale)
+    yn = (ys - cy0) * (1.0 / scale)
+    # Rows weighted by the magnitude m: with a = gx / m, b = gy / m and c = cm / m, the weighted
+    # entries are gx^2 / m, gx gy / m, gy^2 / m, gx cm / m, gy cm / m (and the level terms).
+    cm = -(gx * xn + gy * yn)
+    design = np.empty((8, len(g2)))
+    gxw = gx * inverse_magnitude
+    gyw = gy * inverse_magnitude
+    np.multiply(gx, gxw, out=design[0])
+    np.multiply(gx, gyw, out=design[1])
+    np.multiply(gy, gyw, out=design[2])
+    np.multiply(cm, gxw, out=design[3])
+    np.multiply(cm, gyw, out=design[4])
+    np.multiply(design[0:3], level, out=design[5:8])
+    rhs = -(cm * cm) * inverse_magnitude
     try:
-        theta = np.linalg.solve(normal, weighted.T @ rhs)
-        normal_inv = np.linalg.inv(normal)
+        normal_inv = np.linalg.inv(design @ design.T)
     except np.linalg.LinAlgError:
         return None
-    residual = weighted @ theta - rhs
-    dof = max(len(rhs) - design.shape[1], 1)
-    variance = float(residual @ residual) / dof
-    A, B, C, D, E = theta[:5]
-    centre_n = np.array([D / 2.0, E / 2.0])
-    # Shape: C*_2x2 = c c^T - Q^-1 for the centred ellipse x^T Q x = 1, Q^-1 = R diag(a^2, b^2) R^T.
-    shape = np.outer(centre_n, centre_n) - np.array([[A, B / 2.0], [B / 2.0, C]])
-    eigenvalues, eigenvectors = np.linalg.eigh(shape)
-    if not np.all(eigenvalues > 0.0):
+    theta = normal_inv @ (design @ rhs)
+    residual = theta @ design - rhs
+    variance = float(residual @ residual) / max(len(rhs) - 8, 1)
+    A, B, C, D, E = (float(v) for v in theta[:5])
+    cx, cy = D / 2.0, E / 2.0
+    # Shape: C*_2x2 = c c^T - Q^-1 for the centred ellipse x^T Q x = 1; Q^-1 = [[p, q], [q, r]] has
+    # the squared semi-axes as eigenvalues.
+    p = cx * cx - A
+    q = cx * cy - B / 2.0
+    r = cy * cy - C
+    mean = (p + r) / 2.0
+    spread = math.hypot((p - r) / 2.0, q)
+    if not mean - spread > 0.0:
         return None
-    # The ellipse's normal at a pixel is Q (p - c); a gradient across it means the blob is no ellipse.
-    q = (eigenvectors / eigenvalues) @ eigenvectors.T
-    ex, ey = xn - centre_n[0], yn - centre_n[1]
-    nx, ny = q[0, 0] * ex + q[0, 1] * ey, q[1, 0] * ex + q[1, 1] * ey
-    sin_angle = (a * ny - b * nx) / np.maximum(np.hypot(nx, ny), 1e-12)
-    normal_angle = math.asin(min(1.0, math.sqrt(float(g2 @ (sin_angle * sin_angle)) / float(np.sum(g2)))))
-    axes = np.sqrt(eigenvalues[::-1]) * scale
-    major = eigenvectors[:, 1]
-    angle = math.atan2(major[1], major[0])
-    if angle < -math.pi / 2:
-        angle += math.pi
-    elif angle >= math.pi / 2:
-        angle -= math.pi
-    centre = np.array([cx0 + scale * centre_n[0], cy0 + scale * centre_n[1]])
+    # The ellipse's normal at a pixel is Q (x - c), parallel to [[r, -q], [-q, p]] (x - c); a gradient
+    # across it means the blob is no ellipse.
+    ex, ey = xn - cx, yn - cy
+    nx, ny = r * ex - q * ey, p * ey - q * ex
+    # sum of m^2 sin^2(angle between gradient and normal) over sum of m^2.
+    cross = gx * ny - gy * nx
+    sin2_weighted = float(np.sum(cross * cross / np.maximum(nx * nx + ny * ny, 1e-24)))
+    normal_angle = math.asin(min(1.0, math.sqrt(sin2_weighted / float(np.sum(g2)))))
+    axes = np.sqrt([mean + spread, mean - spread]) * scale
+    angle = 0.5 * math.atan2(2.0 * q, p - r)
+    centre = np.array([cx0 + scale * cx, cy0 + scale * cy])
     var_x = variance * normal_inv[3, 3] / 4.0
     var_y = variance * normal_inv[4, 4] / 4.0
     sigma = scale * math.sqrt(max(var_x + var_y, 0.0) / 2.0)

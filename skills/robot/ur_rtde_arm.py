@@ -1,0 +1,669 @@
+"""The real arm: a UR controller through ur-rtde, behind the same non-blocking interface as SimArm.
+
+Units are converted here and only here: the library speaks flange poses ``F2B`` (4x4, mm), the
+controller TCP poses in metres and rotation vectors. The TCP offset and payload are sent to the
+controller on connect (and again after a reset, since a fresh control script forgets them).
+
+Motion is ``moveL(..., asynchronous=True)``; a handle polls the async-operation register and the
+streamed state, never sleeping. Every ur-rtde control call runs on one worker thread and is waited for
+with a timeout, so a controller that stops answering becomes an :class:`ArmFault`, not a hang.
+Faults (unreachable controller, control script not running, protective or emergency stop from the
+safety status bits, a data stream that stopped, a move that outlasts its expected time) are raised as
+the subclasses below, with messages; once faulted, no motion is commanded until :meth:`reset`.
+
+The clock must follow wall time (the default :class:`~skills.clock.WallClock`): timeouts are measured
+on it.
+"""
+
+from __future__ import annotations
+
+import math
+import queue
+import socket
+import struct
+import threading
+from collections.abc import Callable
+from concurrent.futures import Future
+from typing import Any, TypeVar
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.spatial.transform import Rotation
+
+from skills.clock import Clock, WallClock
+from skills.geometry import check_transform, from_rotvec, invert, to_rotvec
+from skills.robot.arm import ArmFault, MotionResult, MotionStatus, UnreachablePose
+
+T = TypeVar("T")
+
+RTDE_PORT = 30004
+M_TO_MM = 1000.0
+
+# safety_status_bits
+_PROTECTIVE_STOP = 1 << 2
+_SAFEGUARD_STOP = 1 << 4
+_SYSTEM_EMERGENCY_STOP = 1 << 5
+_ROBOT_EMERGENCY_STOP = 1 << 6
+_EMERGENCY_STOP = 1 << 7
+_VIOLATION = 1 << 8
+_FAULT = 1 << 9
+# robot_status_bits
+_PROGRAM_RUNNING = 1 << 1
+ROBOT_MODE_RUNNING = 7
+ROBOT_MODES = {-1: "NO_CONTROLLER", 0: "DISCONNECTED", 1: "CONFIRM_SAFETY", 2: "BOOTING", 3: "POWER_OFF", 4: "POWER_ON", 5: "IDLE", 6: "BACKDRIVE", 7: "RUNNING"}
+RUNTIME_STATES = {0: "STOPPING", 1: "STOPPED", 2: "PLAYING", 3: "PAUSING", 4: "PAUSED", 5: "RESUMING"}
+
+
+class ControllerUnreachable(ArmFault):
+    """No UR controller answers at the address (or it accepts but sends no data)."""
+
+
+class ControllerBusy(ArmFault):
+    """Another client holds the controller's RTDE input registers."""
+
+
+class ControlScriptNotRunning(ArmFault):
+    """The ur-rtde control script is not running on the controller."""
+
+
+class ProtectiveStop(ArmFault):
+    """The controller is in a protective (or safeguard) stop."""
+
+
+class EmergencyStop(ArmFault):
+    """An emergency stop is engaged."""
+
+
+class StreamLost(ArmFault):
+    """The RTDE data stream stopped or the controller stopped answering commands."""
+
+
+class MotionTimeout(ArmFault):
+    """A move did not finish within its expected time."""
+
+
+def tcp_pose_to_transform(pose: ArrayLike) -> np.ndarray:
+    """UR pose ``[x, y, z, rx, ry, rz]`` (m, rotation vector) to a 4x4 transform in mm."""
+    values = np.asarray(pose, dtype=np.float64).reshape(6)
+    return from_rotvec(values[3:], values[:3] * M_TO_MM)
+
+
+def transform_to_tcp_pose(A2B: np.ndarray) -> list[float]:
+    """A 4x4 transform in mm to a UR pose ``[x, y, z, rx, ry, rz]`` (m, rotation vector)."""
+    rotvec, translation = to_rotvec(A2B)
+    return [*(translation / M_TO_MM).tolist(), *rotvec.tolist()]
+
+
+def trapezoid_time(distance: float, speed: float, acc: float) -> float:
+    """Duration of a rest-to-rest trapezoidal (or triangular) profile over ``distance``."""
+    if distance <= 0:
+        return 0.0
+    if speed * speed / acc >= distance:
+        return 2.0 * math.sqrt(distance / acc)
+    return distance / speed + speed / acc
+
+
+def parse_robot_uri(uri: str) -> str:
+    """The host of ``ur://HOST`` (UR ports are fixed; a port in the URI is refused)."""
+    if not uri.startswith("ur://") or len(uri) <= len("ur://"):
+        msg = f"robot address: expected ur://HOST, got {uri!r}"
+        raise ValueError(msg)
+    host = uri[len("ur://") :].rstrip("/")
+    if ":" in host:
+        msg = f"robot address: expected ur://HOST without a port (UR controllers use fixed ports), got {uri!r}"
+        raise ValueError(msg)
+    return host
+
+
+def probe_controller(host: str, timeout_s: float) -> dict[str, int]:
+    """Open a bare RTDE connection, read one data package and close it.
+
+    Returns robot_mode, safety_status_bits and runtime_state. Raises ControllerUnreachable when nothing
+    answers within ``timeout_s`` or no data package arrives.
+    """
+    names = ("robot_mode", "safety_status_bits", "runtime_state")
+    try:
+        with socket.create_connection((host, RTDE_PORT), timeout=timeout_s) as sock:
+            sock.settimeout(timeout_s)
+
+            def request(kind: str, payload: bytes = b"") -> bytes:
+                sock.sendall(struct.pack(">HB", 3 + len(payload), ord(kind)) + payload)
+                return _read_reply(sock, kind)
+
+            if request("V", struct.pack(">H", 2))[:1] != b"\x01":
+                msg = f"UR controller at {host}: RTDE protocol version 2 refused"
+                raise ControllerUnreachable(msg)
+            reply = request("O", struct.pack(">d", 125.0) + ",".join(names).encode())
+            if b"NOT_FOUND" in reply:
+                msg = f"UR controller at {host}: RTDE outputs {names} not available ({reply[1:].decode(errors='replace')})"
+                raise ControllerUnreachable(msg)
+            request("S")
+            data = _read_reply(sock, "U")
+            robot_mode, safety_bits, runtime_state = struct.unpack(">iII", data[1:13])
+            try:
+                sock.sendall(struct.pack(">HB", 3, ord("P")))
+            except OSError:
+                pass
+    except TimeoutError as error:
+        msg = f"UR controller at {host}:{RTDE_PORT} did not answer within {timeout_s:.1f} s ({error or 'timed out'})"
+        raise ControllerUnreachable(msg) from None
+    except OSError as error:
+        msg = f"cannot reach a UR controller at {host}:{RTDE_PORT}: {error}"
+        raise ControllerUnreachable(msg) from None
+    return {"robot_mode": robot_mode, "safety_status_bits": safety_bits, "runtime_state": runtime_state}
+
+
+def _read_reply(sock: socket.socket, kind: str) -> bytes:
+    """Read packets until one of type ``kind`` arrives (skipping text messages); returns its payload."""
+    while True:
+        header = _read_exact(sock, 3)
+        size, got = struct.unpack(">HB", header)
+        payload = _read_exact(sock, size - 3)
+        if got == ord(kind):
+            return payload
+
+
+def _read_exact(sock: socket.socket, count: int) -> bytes:
+    data = b""
+    while len(data) < count:
+        chunk = sock.recv(count - len(data))
+        if not chunk:
+            msg = "the controller closed the connection"
+            raise ConnectionError(msg)
+        data += chunk
+    return data
+
+
+class _Worker:
+    """One thread that runs ur-rtde control calls in order; callers wait with a timeout."""
+
+    def __init__(self, name: str) -> None:
+        self._queue: queue.Queue[tuple[Callable[[], Any], Future[Any]] | None] = queue.Queue()
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            function, future = item
+            if not future.set_running_or_notify_cancel():
+                continue
+            try:
+                future.set_result(function())
+            except BaseException as error:  # handed to the waiting caller
+                future.set_exception(error)
+
+    def submit(self, function: Callable[[], T]) -> Future[T]:
+        future: Future[T] = Future()
+        self._queue.put((function, future))
+        return future
+
+    def close(self) -> None:
+        self._queue.put(None)
+
+
+class URMotionHandle:
+    """The handle of one ``moveL`` (see :class:`skills.robot.arm.MotionHandle`)."""
+
+    def __init__(self, arm: URRTDEArm, F2B_target: np.ndarray, started_s: float, deadline_s: float, expected_s: float, deceleration_m_s2: float) -> None:
+        self._arm = arm
+        self.F2B_target = F2B_target
+        self.expected_s = expected_s
+        self._started = started_s
+        self._deadline = deadline_s
+        self._deceleration = deceleration_m_s2
+        self._cancelled = False
+        self._finished_at_timestamp: float | None = None
+        self._result: MotionResult | None = None
+
+    def done(self) -> bool:
+        """True once the motion has ended, for whatever reason (a fault ends it with status FAULT)."""
+        if self._result is not None:
+            return True
+        arm = self._arm
+        try:
+            arm._poll_faults()
+            if arm._clock.now() > self._deadline:
+                arm._fault_now(
+                    MotionTimeout(
+                        f"the move to {_describe(self.F2B_target)} did not finish within {self._deadline - self._started:.1f} s "
+                        f"(expected {self.expected_s:.2f} s); the arm is being stopped"
+                    )
+                )
+            if self._finished_at_timestamp is None:
+                if arm._async_running():
+                    return False
+                self._finished_at_timestamp = arm._receive.getTimestamp()
+            # The receive stream is a separate connection: wait for one package newer than the end.
+            if arm._receive.getTimestamp() <= self._finished_at_timestamp:
+                return False
+            self._result = self._classify(arm.F2B())
+        except ArmFault as fault:
+            self._end_with_fault(fault)
+        return True
+
+    def _classify(self, F2B_final: np.ndarray) -> MotionResult:
+        if self._cancelled:
+            return MotionResult(MotionStatus.CANCELLED, F2B_final, "cancelled")
+        error = invert(self.F2B_target) @ F2B_final
+        error_mm = float(np.linalg.norm(error[:3, 3]))
+        error_rad = float(np.linalg.norm(Rotation.from_matrix(error[:3, :3]).as_rotvec()))
+        if error_mm <= self._arm.reached_tolerance_mm and error_rad <= self._arm.reached_tolerance_rad:
+            return MotionResult(MotionStatus.REACHED, F2B_final)
+        message = f"stopped {error_mm:.2f} mm and {math.degrees(error_rad):.3f} deg from the target"
+        return MotionResult(MotionStatus.STOPPED_SHORT, F2B_final, message)
+
+    def _end_with_fault(self, fault: ArmFault) -> None:
+        try:
+            F2B_last = self._arm._last_F2B()
+        except ArmFault:
+            F2B_last = np.full((4, 4), np.nan)
+        self._result = MotionResult(MotionStatus.FAULT, F2B_last, str(fault))
+
+    def cancel(self) -> None:
+        """Decelerate and stop (``stopL``, asynchronous); ``done()`` becomes true when the arm is still."""
+        if self._result is not None or self._cancelled:
+            return
+        self._cancelled = True
+        self._arm._send_stop(self._deceleration)
+
+    def result(self) -> MotionResult:
+        """How the move ended. Raises RuntimeError if called before ``done()``."""
+        if not self.done():
+            msg = f"result(): the move to {_describe(self.F2B_target)} is still running; poll done() first"
+            raise RuntimeError(msg)
+        assert self._result is not None
+        return self._result
+
+
+class URRTDEArm:
+    """A UR arm through ur-rtde (see the module docstring).
+
+    Args:
+        host: the controller's address (``parse_robot_uri`` turns ``ur://HOST`` into it).
+        TCP2F: the tool centre point in the flange frame (4x4, mm); default identity.
+        payload_kg, payload_cog_mm: the tool's mass and centre of gravity (flange frame).
+        max_speed_mm_s, max_acc_mm_s2: limits; faster requests are refused with ValueError.
+        clock: a wall-time clock for timeouts.
+        connect_timeout_s: how long to wait for the controller to answer on connect.
+        stream_timeout_s: how long the streamed timestamp may stand still before the stream counts as lost.
+        command_timeout_s: how long a control call may take before the controller counts as not answering.
+        motion_timeout_factor, motion_timeout_margin_s: a move faults after factor x expected + margin.
+        reached_tolerance_mm, reached_tolerance_rad: a finished move within these of its target is REACHED.
+        check_reach: ask the controller's inverse kinematics before each move (UnreachablePose if none).
+        connect: connect in the constructor (else call :meth:`connect`).
+    """
+
+    def __init__(
+        self,
+        host: str,
+        *,
+        TCP2F: ArrayLike | None = None,
+        payload_kg: float = 0.0,
+        payload_cog_mm: ArrayLike = (0.0, 0.0, 0.0),
+        max_speed_mm_s: float = 1000.0,
+        max_acc_mm_s2: float = 3000.0,
+        clock: Clock | None = None,
+        connect_timeout_s: float = 2.0,
+        stream_timeout_s: float = 0.5,
+        command_timeout_s: float = 2.0,
+        motion_timeout_factor: float = 2.0,
+        motion_timeout_margin_s: float = 2.0,
+        reached_tolerance_mm: float = 0.5,
+        reached_tolerance_rad: float = math.radians(0.05),
+        angular_speed_rad_s: float = 1.0,
+        angular_acc_rad_s2: float = 2.0,
+        check_reach: bool = True,
+        connect: bool = True,
+    ) -> None:
+        self.host = host
+        self.TCP2F = check_transform(np.eye(4) if TCP2F is None else TCP2F, "URRTDEArm TCP2F")
+        self.payload_kg = float(payload_kg)
+        self.payload_cog_mm = np.asarray(payload_cog_mm, dtype=np.float64).reshape(3)
+        for name, value in (("max_speed_mm_s", max_speed_mm_s), ("max_acc_mm_s2", max_acc_mm_s2), ("payload_kg", payload_kg + 1.0)):
+            if not (math.isfinite(value) and value > 0):
+                msg = f"URRTDEArm: expected a positive {name}, got {value}"
+                raise ValueError(msg)
+        self.max_speed_mm_s = float(max_speed_mm_s)
+        self.max_acc_mm_s2 = float(max_acc_mm_s2)
+        self._clock: Clock = clock or WallClock()
+        self.connect_timeout_s = connect_timeout_s
+        self.stream_timeout_s = stream_timeout_s
+        self.command_timeout_s = command_timeout_s
+        self.motion_timeout_factor = motion_timeout_factor
+        self.motion_timeout_margin_s = motion_timeout_margin_s
+        self.reached_tolerance_mm = reached_tolerance_mm
+        self.reached_tolerance_rad = reached_tolerance_rad
+        self.angular_speed_rad_s = angular_speed_rad_s
+        self.angular_acc_rad_s2 = angular_acc_rad_s2
+        self.check_reach = check_reach
+        self._control: Any = None
+        self._receive: Any = None
+        self._worker: _Worker | None = None
+        self._fault: ArmFault | None = None
+        self._active: URMotionHandle | None = None
+        self._last_timestamp = -math.inf
+        self._last_timestamp_change = 0.0
+        self._last_pose: np.ndarray | None = None
+        if connect:
+            self.connect()
+
+    @classmethod
+    def from_uri(cls, uri: str, **options: Any) -> URRTDEArm:
+        """``URRTDEArm.from_uri("ur://127.0.0.2", TCP2F=...)``."""
+        return cls(parse_robot_uri(uri), **options)
+
+    # --- connection ------------------------------------------------------------------------------
+    def connect(self) -> None:
+        """Connect to the controller, upload the control script, set TCP and payload.
+
+        Raises:
+            ControllerUnreachable, EmergencyStop, ProtectiveStop, ControllerBusy, ControlScriptNotRunning.
+        """
+        import rtde_control
+        import rtde_receive
+
+        state = probe_controller(self.host, self.connect_timeout_s)
+        self._raise_for_state(state["safety_status_bits"], state["robot_mode"], prefix="cannot connect: ")
+        try:
+            self._receive = rtde_receive.RTDEReceiveInterface(self.host)
+        except RuntimeError as error:
+            msg = f"RTDE receive interface to {self.host} failed: {error}"
+            raise ControllerUnreachable(msg) from None
+        try:
+            self._control = rtde_control.RTDEControlInterface(self.host)
+        except RuntimeError as error:
+            self._disconnect_receive()
+            text = str(error)
+            if "already in use" in text:
+                msg = f"UR controller at {self.host} is busy: another RTDE client holds its input registers ({text})"
+                raise ControllerBusy(msg) from None
+            if "control script" in text:
+                msg = f"the ur-rtde control script did not start on {self.host}: {text}"
+                raise ControlScriptNotRunning(msg) from None
+            msg = f"RTDE control interface to {self.host} failed: {text}"
+            raise ControllerUnreachable(msg) from None
+        self._worker = _Worker(f"ur-rtde-{self.host}")
+        self._fault = None
+        self._note_timestamp(force=True)
+        self._apply_tool()
+
+    def _apply_tool(self) -> None:
+        TCP_pose = transform_to_tcp_pose(self.TCP2F)
+        cog_m = (self.payload_cog_mm / M_TO_MM).tolist()
+        self._call(lambda: self._control.setTcp(TCP_pose), "setTcp")
+        if self.payload_kg > 0:
+            self._call(lambda: self._control.setPayload(self.payload_kg, cog_m), "setPayload")
+
+    def close(self) -> None:
+        """Stop the script and disconnect (bounded: a stuck client is abandoned)."""
+        control, worker = self._control, self._worker
+        self._control = None
+        self._worker = None
+        if control is not None and worker is not None:
+            future = worker.submit(control.disconnect)  # ur-rtde stops its script on disconnect
+            try:
+                future.result(timeout=self.command_timeout_s + 1.0)
+            except Exception:  # closing: nothing more to do with a controller that does not answer
+                pass
+            worker.close()
+        self._disconnect_receive()
+
+    def _disconnect_receive(self) -> None:
+        receive, self._receive = self._receive, None
+        if receive is not None:
+            try:
+                receive.disconnect()
+            except RuntimeError:
+                pass
+
+    def __enter__(self) -> URRTDEArm:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # --- the Arm protocol ------------------------------------------------------------------------
+    def move_linear(self, F2B_target: ArrayLike, speed_mm_s: float, acc_mm_s2: float) -> URMotionHandle:
+        """Start a straight-line move (``moveL``, asynchronous); returns at once with a handle.
+
+        Raises:
+            ValueError: bad transform, speed or acceleration (non-positive or above the limits).
+            UnreachablePose: the controller finds no inverse kinematics for the target.
+            ArmFault: the arm is faulted (see the subclasses), until :meth:`reset`.
+            RuntimeError: another move is still under way.
+        """
+        target = check_transform(F2B_target, "move_linear F2B_target")
+        for name, value, limit in (("speed_mm_s", speed_mm_s, self.max_speed_mm_s), ("acc_mm_s2", acc_mm_s2, self.max_acc_mm_s2)):
+            if not (math.isfinite(value) and 0 < value <= limit):
+                msg = f"move_linear: expected {name} in (0, {limit:g}], got {value!r}"
+                raise ValueError(msg)
+        self._poll_faults()
+        if self._active is not None and not self._active.done():
+            msg = f"move_linear: a move to {_describe(self._active.F2B_target)} is still under way; wait for done() or cancel() it"
+            raise RuntimeError(msg)
+        pose = transform_to_tcp_pose(target @ self.TCP2F)
+        if self.check_reach and not self._call(lambda: self._control.getInverseKinematicsHasSolution(pose), "getInverseKinematicsHasSolution"):
+            msg = f"move_linear target {_describe(target)}: the controller finds no inverse kinematics solution"
+            raise UnreachablePose(msg)
+        start = self.F2B()
+        expected = max(
+            trapezoid_time(float(np.linalg.norm(target[:3, 3] - start[:3, 3])), speed_mm_s, acc_mm_s2),
+            trapezoid_time(_angle(invert(start) @ target), self.angular_speed_rad_s, self.angular_acc_rad_s2),
+        )
+        speed, acc = speed_mm_s / M_TO_MM, acc_mm_s2 / M_TO_MM
+        accepted = self._call(lambda: self._control.moveL(pose, speed, acc, True), "moveL")
+        if not accepted:
+            self._poll_faults()
+            self._fault_now(ArmFault(f"the controller at {self.host} refused moveL to {_describe(target)}"))
+        started = self._clock.now()
+        deadline = started + expected * self.motion_timeout_factor + self.motion_timeout_margin_s
+        self._active = URMotionHandle(self, target, started, deadline, expected, acc)
+        return self._active
+
+    def stop(self) -> None:
+        """Stop any motion (``stopL`` at the last move's deceleration, asynchronous)."""
+        if self._control is None:
+            return
+        handle = self._active
+        if handle is not None and not handle.done():
+            handle.cancel()
+        else:
+            self._send_stop(self.max_acc_mm_s2 / M_TO_MM)
+
+    def F2B(self) -> np.ndarray:
+        """The flange pose the controller reports (mm). Raises StreamLost when the data is stale."""
+        self._poll_faults(stream_only=True)
+        return self._last_F2B()
+
+    def is_moving(self) -> bool:
+        """True while a move is under way."""
+        return self._active is not None and not self._active.done()
+
+    # --- beyond the protocol ---------------------------------------------------------------------
+    @property
+    def fault(self) -> ArmFault | None:
+        """The fault that stopped the arm, or None."""
+        return self._fault
+
+    def check(self) -> None:
+        """Raise the current fault, if any (polls the controller state)."""
+        self._poll_faults()
+
+    def joints(self) -> np.ndarray:
+        """Actual joint angles (rad), shape (6,)."""
+        self._poll_faults(stream_only=True)
+        return np.asarray(self._receive.getActualQ(), dtype=np.float64)
+
+    def simulated_true_F2B(self) -> np.ndarray:
+        """Evaluation only, on the controller simulator: the true flange pose it publishes in
+        output double registers 12-17 (m, rotation vector)."""
+        self._poll_faults(stream_only=True)
+        return tcp_pose_to_transform([self._receive.getOutputDoubleRegister(12 + k) for k in range(6)])
+
+    def reset(self) -> None:
+        """The operator's reset after fixing the cause: unlock a protective stop, power on, re-upload the
+        control script, re-apply TCP and payload, and clear the fault.
+
+        Raises:
+            EmergencyStop: the e-stop is still engaged (release it first).
+            ArmFault: a step failed (with the controller's answer).
+        """
+        if self._control is None or self._receive is None or isinstance(self._fault, StreamLost):
+            self.close()
+            self._fault = None
+            self.connect()
+            return
+        import dashboard_client
+
+        # Read a package newer than this call, so the operator's last action is seen.
+        timestamp = float(self._receive.getTimestamp())
+        self._wait(lambda: float(self._receive.getTimestamp()) != timestamp, max(self.stream_timeout_s, 0.1), "fresh RTDE data")
+        bits = int(self._receive.getSafetyStatusBits())
+        if bits & (_EMERGENCY_STOP | _SYSTEM_EMERGENCY_STOP | _ROBOT_EMERGENCY_STOP):
+            msg = f"reset: the emergency stop on {self.host} is still engaged; release it, then reset again"
+            raise EmergencyStop(msg)
+        dashboard = dashboard_client.DashboardClient(self.host)
+        try:
+            dashboard.connect()
+            if bits & _PROTECTIVE_STOP:
+                dashboard.unlockProtectiveStop()
+            dashboard.closeSafetyPopup()
+            if int(self._receive.getRobotMode()) != ROBOT_MODE_RUNNING:
+                dashboard.powerOn()
+                dashboard.brakeRelease()
+                self._wait(lambda: int(self._receive.getRobotMode()) == ROBOT_MODE_RUNNING, 10.0, "the robot to run after power on")
+        except RuntimeError as error:
+            msg = f"reset on {self.host}: the dashboard refused: {error}"
+            raise ArmFault(msg) from None
+        finally:
+            try:
+                dashboard.disconnect()
+            except RuntimeError:
+                pass
+        self._wait(lambda: not int(self._receive.getSafetyStatusBits()) & (_PROTECTIVE_STOP | _SAFEGUARD_STOP), 2.0, "the protective stop to clear")
+        if not self._program_running():
+            self._call(lambda: self._control.reuploadScript(), "reuploadScript")
+            self._wait(self._program_running, 5.0, "the control script to run after re-upload")
+        self._fault = None
+        self._active = None
+        self._note_timestamp(force=True)
+        self._apply_tool()
+
+    # --- internals -------------------------------------------------------------------------------
+    def _call(self, function: Callable[[], T], name: str) -> T:
+        """Run a control call on the worker thread; a timeout faults the arm (StreamLost)."""
+        if self._worker is None or self._control is None:
+            msg = f"{name}: not connected to {self.host}; call connect() or reset()"
+            raise StreamLost(msg)
+        future = self._worker.submit(function)
+        try:
+            return future.result(timeout=self.command_timeout_s)
+        except TimeoutError:
+            future.cancel()
+            fault = StreamLost(f"the controller at {self.host} did not complete {name} within {self.command_timeout_s:.1f} s")
+            self._fault = self._fault or fault
+            raise self._fault from None
+        except RuntimeError as error:
+            self._poll_faults()
+            msg = f"{name} on {self.host} failed: {error}"
+            raise ArmFault(msg) from None
+
+    def _send_stop(self, deceleration_m_s2: float) -> None:
+        """Submit ``stopL`` without waiting for it (its completion shows in the async status)."""
+        if self._worker is not None and self._control is not None:
+            control = self._control
+            self._worker.submit(lambda: control.stopL(deceleration_m_s2, True))
+
+    def _async_running(self) -> bool:
+        return bool(self._control.getAsyncOperationProgressEx().isAsyncOperationRunning())
+
+    def _program_running(self) -> bool:
+        return bool(int(self._control.getRobotStatus()) & _PROGRAM_RUNNING)
+
+    def _last_F2B(self) -> np.ndarray:
+        if self._receive is None:
+            msg = f"not connected to {self.host}"
+            raise StreamLost(msg)
+        self._last_pose = tcp_pose_to_transform(self._receive.getActualTCPPose()) @ invert(self.TCP2F)
+        return self._last_pose
+
+    def _note_timestamp(self, force: bool = False) -> float:
+        timestamp = float(self._receive.getTimestamp())
+        now = self._clock.now()
+        if force or timestamp != self._last_timestamp:
+            self._last_timestamp = timestamp
+            self._last_timestamp_change = now
+        return now - self._last_timestamp_change
+
+    def _poll_faults(self, stream_only: bool = False) -> None:
+        """Raise the stored fault, or detect a new one from the streamed state."""
+        if self._fault is not None:
+            raise self._fault
+        if self._receive is None or self._control is None:
+            msg = f"not connected to {self.host}; call connect() or reset()"
+            raise StreamLost(msg)
+        if not self._receive.isConnected():
+            self._fault_now(StreamLost(f"the RTDE connection to {self.host} is lost (the receive interface disconnected)"))
+        stale = self._note_timestamp()
+        if stale > self.stream_timeout_s:
+            self._fault_now(
+                StreamLost(
+                    f"no new RTDE data from {self.host} for {stale:.2f} s (controller timestamp stuck at "
+                    f"{self._last_timestamp:.3f} s): the data stream dropped"
+                )
+            )
+        if stream_only:
+            return
+        self._raise_for_state(int(self._receive.getSafetyStatusBits()), int(self._receive.getRobotMode()))
+        if not self._program_running():
+            runtime = RUNTIME_STATES.get(int(self._receive.getRuntimeState()), "unknown")
+            self._fault_now(
+                ControlScriptNotRunning(
+                    f"the ur-rtde control script is not running on {self.host} (runtime state {runtime}): it was stopped "
+                    "(dashboard, pendant, a runtime error such as an unreachable path) or another client took the controller"
+                )
+            )
+
+    def _raise_for_state(self, safety_bits: int, robot_mode: int, prefix: str = "") -> None:
+        if safety_bits & (_EMERGENCY_STOP | _SYSTEM_EMERGENCY_STOP | _ROBOT_EMERGENCY_STOP):
+            self._fault_now(EmergencyStop(f"{prefix}emergency stop engaged on {self.host} (safety status bits 0x{safety_bits:03x})"))
+        if safety_bits & _PROTECTIVE_STOP:
+            self._fault_now(ProtectiveStop(f"{prefix}protective stop on {self.host} (safety status bits 0x{safety_bits:03x}); inspect the cause, then reset()"))
+        if safety_bits & _SAFEGUARD_STOP:
+            self._fault_now(ProtectiveStop(f"{prefix}safeguard stop on {self.host} (safety status bits 0x{safety_bits:03x})"))
+        if safety_bits & (_VIOLATION | _FAULT):
+            self._fault_now(ArmFault(f"{prefix}safety violation or fault on {self.host} (safety status bits 0x{safety_bits:03x})"))
+        if robot_mode != ROBOT_MODE_RUNNING:
+            mode = ROBOT_MODES.get(robot_mode, str(robot_mode))
+            self._fault_now(ArmFault(f"{prefix}the robot at {self.host} is not running (robot mode {mode}): power it on and release the brakes"))
+
+    def _fault_now(self, fault: ArmFault) -> None:
+        """Record the first fault, stop motion best-effort, and raise it."""
+        if self._fault is None:
+            self._fault = fault
+            if not isinstance(fault, (StreamLost, EmergencyStop)) and self._control is not None:
+                self._send_stop(self.max_acc_mm_s2 / M_TO_MM)
+        raise self._fault
+
+    def _wait(self, predicate: Callable[[], bool], timeout_s: float, what: str) -> None:
+        """Wait (sleeping) for a condition during reset, which is an operator action, not a tick."""
+        import time
+
+        deadline = self._clock.now() + timeout_s
+        while not predicate():
+            if self._clock.now() > deadline:
+                msg = f"reset on {self.host}: timed out after {timeout_s:.0f} s waiting for {what}"
+                raise ArmFault(msg)
+            time.sleep(0.01)
+
+
+def _angle(A2B: np.ndarray) -> float:
+    return float(np.linalg.norm(Rotation.from_matrix(A2B[:3, :3]).as_rotvec()))
+
+
+def _describe(F2B: np.ndarray) -> str:
+    rotvec, t = to_rotvec(F2B)
+    return f"t = ({t[0]:.1f}, {t[1]:.1f}, {t[2]:.1f}) mm, rotvec = ({', '.join(f'{math.degrees(v):.2f}' for v in rotvec)}) deg"

@@ -1,0 +1,108 @@
+"""The simulated arm seen as a UR controller sees it: TCP poses in metres and rotation vectors.
+
+The wrapped arm speaks the library's units (flange poses ``F2B``, 4x4, mm); this adapter applies the
+controller's TCP offset and converts units, so the RTDE side never touches millimetres.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from skills.geometry import from_rotvec, invert, to_rotvec
+from skills.robot.arm import ArmFault, MotionHandle, UnreachablePose
+from skills.robot.ur_kinematics import DEFAULT_JOINT_LIMITS, forward, inverse
+
+M_TO_MM = 1000.0
+
+
+def pose_to_transform(pose: Sequence[float]) -> np.ndarray:
+    """UR pose ``[x, y, z, rx, ry, rz]`` (m, rotation vector) to a 4x4 transform in mm."""
+    values = np.asarray(pose, dtype=np.float64).reshape(6)
+    return from_rotvec(values[3:], values[:3] * M_TO_MM)
+
+
+def transform_to_pose(A2B: np.ndarray) -> list[float]:
+    """A 4x4 transform in mm to a UR pose ``[x, y, z, rx, ry, rz]`` (m, rotation vector)."""
+    rotvec, translation = to_rotvec(A2B)
+    return [*(translation / M_TO_MM).tolist(), *rotvec.tolist()]
+
+
+class ArmAdapter:
+    """TCP-level motion and state of a library arm, in UR units.
+
+    Args:
+        arm: an object with the :class:`skills.robot.arm.Arm` methods, plus ``true_F2B()`` and
+            ``joints()`` when available (the simulated arm has them).
+    """
+
+    def __init__(self, arm: Any) -> None:
+        self.arm = arm
+        self.TCP2F = np.eye(4)
+        self.payload_kg = 0.0
+        self.payload_cog_m = [0.0, 0.0, 0.0]
+
+    def set_tcp(self, pose: Sequence[float]) -> None:
+        self.TCP2F = pose_to_transform(pose)
+
+    def tcp_offset(self) -> list[float]:
+        return transform_to_pose(self.TCP2F)
+
+    def tcp_pose(self) -> list[float]:
+        """Reported TCP pose (nominal kinematics), as ``actual_TCP_pose``."""
+        return transform_to_pose(self.arm.F2B() @ self.TCP2F)
+
+    def flange_pose(self) -> list[float]:
+        return transform_to_pose(self.arm.F2B())
+
+    def true_flange_pose(self) -> list[float]:
+        """The flange pose of the perturbed "true" arm (reported pose when the arm has no truth)."""
+        true_F2B = getattr(self.arm, "true_F2B", None)
+        return transform_to_pose(true_F2B() if true_F2B is not None else self.arm.F2B())
+
+    def joints(self) -> list[float]:
+        joints = getattr(self.arm, "joints", None)
+        return [float(v) for v in joints()] if joints is not None else [0.0] * 6
+
+    def move_tcp(self, pose: Sequence[float], speed_m_s: float, acc_m_s2: float) -> MotionHandle:
+        """Start a linear TCP move; raises UnreachablePose / ArmFault like the wrapped arm."""
+        F2B_target = pose_to_transform(pose) @ invert(self.TCP2F)
+        return self.arm.move_linear(F2B_target, speed_m_s * M_TO_MM, acc_m_s2 * M_TO_MM)
+
+    def move_joints(self, q: Sequence[float], speed: float, acc: float) -> MotionHandle:
+        """Approximate ``movej``: a linear flange move to the forward kinematics of ``q``."""
+        F2B_target = self.forward_flange(q)
+        return self.arm.move_linear(F2B_target, speed * M_TO_MM, acc * M_TO_MM)
+
+    def forward_flange(self, q: Sequence[float]) -> np.ndarray:
+        """Nominal forward kinematics (the controller's model) of joints ``q``."""
+        dh = getattr(self.arm, "dh_nominal", None)
+        if dh is None:
+            msg = "the simulated arm offers no kinematic model (dh_nominal)"
+            raise ArmFault(msg)
+        return forward(dh, np.asarray(q, dtype=np.float64))
+
+    def forward_tcp(self, q: Sequence[float], TCP2F: np.ndarray | None = None) -> list[float]:
+        return transform_to_pose(self.forward_flange(q) @ (self.TCP2F if TCP2F is None else TCP2F))
+
+    def inverse_tcp(self, pose: Sequence[float], q_near: Sequence[float] | None = None) -> list[float] | None:
+        """Joint angles reaching a TCP pose with the nominal model, or None when out of reach."""
+        dh = getattr(self.arm, "dh_nominal", None)
+        if dh is None:
+            return None
+        F2B_target = pose_to_transform(pose) @ invert(self.TCP2F)
+        near = np.asarray(self.joints() if q_near is None else q_near, dtype=np.float64)
+        limits = getattr(self.arm, "joint_limits", DEFAULT_JOINT_LIMITS)
+        try:
+            q = inverse(dh, F2B_target, q_near=near, joint_limits=limits)
+        except (UnreachablePose, ValueError):
+            return None
+        return [float(v) for v in q]
+
+    def stop(self) -> None:
+        self.arm.stop()
+
+    def is_moving(self) -> bool:
+        return bool(self.arm.is_moving())

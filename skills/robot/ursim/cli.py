@@ -1,0 +1,90 @@
+"""``ur-sim-controller --host ADDR TASK.yaml``: a simulated UR controller for the task's simulated cell.
+
+The arm is built exactly as the direct simulation builds it (scene start pose, seed), so a job run
+through ur-rtde sees the same arm; its true flange pose is published in output double registers 12-17.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+import threading
+from pathlib import Path
+from typing import Any
+
+from skills import yamlsource
+from skills.robot.ursim.controller import ControllerSimulator
+from skills.robot.ursim.faults import FaultSchedule, parse_fault
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="ur-sim-controller", description=__doc__.splitlines()[0])
+    parser.add_argument("task", nargs="?", help="task file whose cell (scene, seed) the simulated arm follows")
+    parser.add_argument("--host", default="127.0.0.2", help="address to listen on (default 127.0.0.2)")
+    parser.add_argument("--scene", help="scene file (instead of the task's cell.scene)")
+    parser.add_argument("--seed", type=int, help="seed of the simulated arm (instead of the task's cell.seed)")
+    parser.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per wall second (default 1)")
+    parser.add_argument("--cb3", action="store_true", help="report a CB3 controller (3.15, 125 Hz) instead of e-Series (5.11, 500 Hz)")
+    parser.add_argument(
+        "--fault",
+        action="append",
+        default=[],
+        metavar="KIND@WHEN",
+        help="schedule a fault: protective_stop, emergency_stop, drop_stream, stall_motion or second_client, "
+        "@t=SECONDS (simulated) or @move=N[+SECONDS]; repeatable",
+    )
+    parser.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
+    return parser
+
+
+def _cell_from_task(path: str) -> tuple[Path, int]:
+    """The scene path and seed of a task file's ``cell: {kind: sim, scene, seed}``."""
+    data = yamlsource.load(path)
+    cell = data.get("cell") if isinstance(data, dict) else None
+    if not isinstance(cell, dict) or "scene" not in cell:
+        where = yamlsource.where_of(cell if cell is not None else data)
+        msg = f"{where}: expected a 'cell' with a 'scene' (and 'seed') in the task file, found {cell!r}; or pass --scene"
+        raise yamlsource.SourceError(msg)
+    return Path(path).parent / str(cell["scene"]), int(cell.get("seed", 0))
+
+
+def build_simulator(args: argparse.Namespace) -> ControllerSimulator:
+    # The simulated cell is the simulator's own world; only this command line reaches into it.
+    from skills.sim.cell import build_sim_cell
+
+    scene, seed = (Path(args.scene), 0) if args.scene else _cell_from_task(args.task) if args.task else (None, 0)
+    if args.seed is not None:
+        seed = args.seed
+    if scene is None:
+        msg = "ur-sim-controller: give a TASK.yaml (or --scene FILE)"
+        raise ValueError(msg)
+    cell = build_sim_cell(scene, seed)
+    version = (3, 15, 7, 0) if args.cb3 else (5, 11, 1, 108318)
+    options: dict[str, Any] = {"speedup": args.speedup, "controller_version": version}
+    return ControllerSimulator(cell.arm, cell.clock, args.host, **options)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    logging.basicConfig(level=args.log_level.upper(), format="ur-sim-controller %(levelname)s %(message)s")
+    try:
+        faults = [parse_fault(text) for text in args.fault]
+        simulator = build_simulator(args)
+        simulator.add_hook(FaultSchedule(faults, simulator.clock.now()))
+        simulator.start()
+    except (ValueError, OSError, yamlsource.SourceError) as error:
+        print(f"ur-sim-controller: {error}", file=sys.stderr)
+        return 2
+    done = threading.Event()
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda *_: done.set())
+    print(f"ur-sim-controller: listening on {args.host} (RTDE 30004, script 30003, dashboard 29999), speedup {args.speedup:g}", file=sys.stderr, flush=True)
+    done.wait()
+    simulator.stop()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

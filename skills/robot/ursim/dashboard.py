@@ -1,0 +1,62 @@
+"""The dashboard server on port 29999: one text command per line, one reply line each."""
+
+from __future__ import annotations
+
+import logging
+import socket
+import threading
+from typing import Protocol
+
+log = logging.getLogger(__name__)
+
+WELCOME = "Connected: Universal Robots Dashboard Server"
+
+
+class DashboardHost(Protocol):
+    """The controller operations the dashboard commands reach."""
+
+    def dashboard_command(self, command: str) -> str: ...
+
+
+class DashboardSession:
+    """Serves one dashboard client; replies come from the controller."""
+
+    def __init__(self, sock: socket.socket, host: DashboardHost, name: str) -> None:
+        self.sock = sock
+        self.host = host
+        self.closed = False
+        self.thread = threading.Thread(target=self._serve, name=f"dashboard-{name}", daemon=True)
+
+    def _serve(self) -> None:
+        buffer = b""
+        try:
+            self.sock.sendall((WELCOME + "\n").encode())
+            while not self.closed:
+                chunk = self.sock.recv(4096)
+                if not chunk:
+                    break
+                buffer += chunk
+                while b"\n" in buffer:
+                    line, buffer = buffer.split(b"\n", 1)
+                    command = line.decode("utf-8", "replace").strip()
+                    if not command:
+                        continue
+                    reply = self.host.dashboard_command(command)
+                    self.sock.sendall((reply + "\n").encode())
+                    if command == "quit":
+                        self.close()
+                        return
+        except OSError as error:
+            log.info("dashboard: connection ended (%s)", error)
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        self.closed = True
+        try:
+            self.sock.shutdown(socket.SHUT_RDWR)
+        except OSError:
+            pass
+        self.sock.close()

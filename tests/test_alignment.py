@@ -100,3 +100,15 @@ class TestTable2Row:
         """The paper's step-0 deviation (-24, 4.5, 30.93) deg round-trips through the decomposition."""
         dT = geometry.make_transform(Rotation.from_euler("xyz", (-24, 4.5, 30.93), degrees=True), (-211, -210, 1238))
         np.testing.assert_allclose(table2_row(dT), (-24, 4.5, 30.93, -211, -210, 1238), atol=1e-9)
+
+
+class TestPointDisplacement:
+    def test_rotation_moves_a_distant_point(self):
+        """A pure 0.1 deg rotation of the camera moves a point 300 mm ahead by ~0.52 mm."""
+        from skills import geometry
+        from skills.vision.alignment import point_displacement
+
+        dT = geometry.from_rotvec((np.radians(0.1), 0.0, 0.0), (0.0, 0.0, 0.0))
+        moved = point_displacement(dT, (0.0, 0.0, 300.0))
+        assert np.linalg.norm(moved) == pytest.approx(300.0 * np.radians(0.1), rel=1e-6)
+        assert point_displacement(geometry.from_rotvec((0, 0, 0), (0.1, 0.2, 0.0)), (5.0, 5.0, 300.0)) == pytest.approx([0.1, 0.2, 0.0])

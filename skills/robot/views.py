@@ -53,7 +53,8 @@ def pan_tilt_views(
     step_pan, step_tilt = fov_h * (1.0 - overlap), fov_v * (1.0 - overlap)
     n_pan, n_tilt = int(max_pan_rad // step_pan), int(max_tilt_rad // step_tilt)
     offsets = [(i, j) for i in range(-n_pan, n_pan + 1) for j in range(-n_tilt, n_tilt + 1)]
-    offsets.sort(key=lambda ij: (max(abs(ij[0]), abs(ij[1])), abs(ij[0]) + abs(ij[1]), -ij[0], -ij[1]))
+    # Ring by ring; within a ring, pan before tilt: stations of a line mostly sit side by side.
+    offsets.sort(key=lambda ij: (max(abs(ij[0]), abs(ij[1])), abs(ij[1]), abs(ij[0]), -ij[0], -ij[1]))
     G2B_start = F2B_start @ G2F
     F2G = geometry.invert(G2F)
     views = []

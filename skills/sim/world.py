@@ -112,13 +112,14 @@ def surface_frame(position_mm, facing, spin_deg: float = 0.0) -> np.ndarray:
     """A hole frame {H} at ``position_mm`` whose +z points into the surface (against ``facing``).
 
     ``facing`` is the surface's outward normal (towards the robot). The x axis is the horizontal
-    direction in the surface (or world x when the surface is horizontal), turned by ``spin_deg``
-    about z.
+    direction in the surface that a camera looking into it, upright, sees as "right" (the same
+    convention as :func:`skills.geometry.look_at`), or world -y when the surface is horizontal;
+    turned by ``spin_deg`` about z.
     """
     z = -np.asarray(facing, dtype=np.float64)
     z /= np.linalg.norm(z)
     reference = np.array([0.0, 0.0, 1.0]) if abs(z[2]) < 0.95 else np.array([1.0, 0.0, 0.0])
-    x = np.cross(reference, z)
+    x = np.cross(z, reference)
     x /= np.linalg.norm(x)
     y = np.cross(z, x)
     R = Rotation.from_matrix(np.column_stack([x, y, z])) * Rotation.from_euler("z", spin_deg, degrees=True)

@@ -54,3 +54,18 @@ def table2_row(dT: ArrayLike) -> tuple[float, float, float, float, float, float]
     dT = geometry.check_transform(dT, "dT")
     angles = Rotation.from_matrix(dT[:3, :3]).as_euler(TABLE2_EULER, degrees=True)
     return (*(float(a) for a in angles), *(float(t) for t in dT[:3, 3]))
+
+
+def point_displacement(dT: ArrayLike, point_P: ArrayLike) -> np.ndarray:
+    """How far the correction ``dT`` moves a point fixed to the camera (e.g. the pin tip), in {P}.
+
+    Eq. 5 bounds the camera's own correction; the pin tip sits ~0.3 m away, where a 0.1 deg rotation
+    alone moves it by ~0.5 mm. ``(R - I) p + t`` is the pin tip's residual error itself.
+
+    Args:
+        dT: (4, 4) the correction of eq. 3.
+        point_P: (3,) the point in the local-camera frame (mm).
+    """
+    dT = geometry.check_transform(dT, "dT")
+    p = np.asarray(point_P, dtype=np.float64).reshape(3)
+    return dT[:3, :3] @ p + dT[:3, 3] - p

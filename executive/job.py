@@ -1,0 +1,190 @@
+"""Run a task: build the backends (the simulated cell by default), set the tree up, tick it, report.
+
+Data flows one way: task file -> prepared tree and side files -> backends -> runner ticks the tree ->
+leaves call skills -> blackboard results -> report. ``run_job`` returns the exit code:
+0 every station aligned, 1 a station failed, 2 bad input, 3 robot or camera fault.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import py_trees
+import structlog
+from py_trees.common import Status
+
+from executive.prepare import Prepared, prepare
+from executive.problems import TreeError
+from executive.report import station_summary, station_table, summary
+from executive.runner import Runner, setup_tree, shutdown_tree
+from executive.task import Task
+from skills.robot.safety import SafetyEnvelope
+from skills.sim.cell import SimCell, build_sim_cell
+from skills.vision.drawing import FrameSaver
+from skills.vision.service import VisionService
+
+log = structlog.get_logger("executive.job")
+
+EXIT_OK, EXIT_STATION_FAILED, EXIT_BAD_INPUT, EXIT_FAULT = 0, 1, 2, 3
+FAULT_PREFIXES = ("arm:", "global camera:", "local camera:")
+MAX_SIM_TIME_S = 3600.0
+
+
+@dataclass
+class Backends:
+    """What every leaf's ``setup()`` receives, plus the simulated cell when there is one."""
+
+    values: dict[str, Any]
+    cell: SimCell | None
+
+
+def safety_envelope(task: Task) -> SafetyEnvelope:
+    s = task.safety
+    return SafetyEnvelope(np.asarray(s.workspace_min_mm, float), np.asarray(s.workspace_max_mm, float),
+                          s.max_step_mm, s.max_step_rad, s.max_speed_mm_s, s.max_acc_mm_s2)
+
+
+def truth_for(cell: SimCell):
+    """Evaluation only: the true pin-to-hole error at a station, for the report (never for control)."""
+
+    def truth(code: str) -> dict[str, Any]:
+        error = cell.true_pin_error(code)
+        station = cell.world.station(code)
+        return {
+            "true_error_mm": error.position_mm,
+            "true_error_deg": error.rotation_deg,
+            "true_lateral_mm": error.lateral_mm,
+            "true_tilt_deg": error.angle_deg,
+            "insertable": error.insertable,
+            "clearance_mm": (station.hole_diameter_mm - cell.rig.pin_diameter_mm) / 2.0,
+        }
+
+    return truth
+
+
+def build_backends(prepared: Prepared, seed: int, save_frames: str | None = None) -> Backends:
+    """The simulated cell's arm and cameras behind the calibrated vision service."""
+    task = prepared.task
+    if task.cell.kind != "sim":
+        msg = f"{task.path}: cell kind {task.cell.kind!r} is not supported by this build (only 'sim')"
+        raise ValueError(msg)
+    cell = build_sim_cell(task.cell.scene, seed)
+    calibration = prepared.calibration
+    models = {name: calibration.cameras[name].camera_model() for name in ("global", "local")}
+    vision = VisionService(cell.cameras, models, FrameSaver(save_frames) if save_frames else None)
+    values = {
+        "arm": cell.arm,
+        "vision": vision,
+        "clock": cell.clock,
+        "rng": np.random.default_rng(seed),
+        "calibration": calibration,
+        "task_table": prepared.task_table,
+        "safety": safety_envelope(task),
+        "truth": truth_for(cell),
+    }
+    return Backends(values, cell)
+
+
+def station_results(prepared: Prepared) -> list[dict]:
+    storage = py_trees.blackboard.Blackboard.storage
+    results = []
+    for code in prepared.task_table.codes:
+        result = storage.get(f"/station/{code}/result")
+        if result is None:  # the job stopped before this station
+            result = {"code": code, "aligned": False, "reason": "not reached", "fine_steps": 0,
+                      "residual_deg": None, "residual_mm": None, "sim_time_s": None}
+        results.append(dict(result))
+    return results
+
+
+def print_report(prepared: Prepared, results: list[dict], search: dict | None, out=None) -> None:
+    out = out or sys.stdout
+    storage = py_trees.blackboard.Blackboard.storage
+    if search is not None:
+        print(f"search ({search['strategy']}): {search['poses']} camera poses, saw {', '.join(search['codes_seen']) or 'nothing'}"
+              + (f"; NOT FOUND: {', '.join(search['missing'])}" if search["missing"] else ""), file=out)
+    for result in results:
+        print(file=out)
+        print(station_table(result["code"], storage.get(f"/station/{result['code']}/steps", [])), file=out)
+        print(station_summary(result), file=out)
+    aligned = sum(r["aligned"] for r in results)
+    print(f"\n{prepared.task.name}: {aligned}/{len(results)} stations aligned", file=out)
+
+
+def baseline_grid_poses(prepared: Prepared, seed: int) -> int | None:
+    """How many views the paper's 0.5 m grid needs on the same scene (run on a fresh cell)."""
+    from executive.leaves.search import SearchStartPoses
+
+    saved = dict(py_trees.blackboard.Blackboard.storage)
+    try:
+        py_trees.blackboard.Blackboard.storage.clear()
+        backends = build_backends(prepared, seed)
+        leaf = SearchStartPoses("baseline_grid", {"strategy": "grid"})
+        leaf.setup(**backends.values)
+        for _ in range(200_000):
+            leaf.tick_once()
+            if leaf.status != Status.RUNNING:
+                break
+            backends.cell.clock.advance(prepared.task.tick_period_s)
+        search = py_trees.blackboard.Blackboard.storage.get("/search")
+        return None if search is None else int(search["poses"]) if not search["missing"] else int(search["views_planned"])
+    finally:
+        py_trees.blackboard.Blackboard.storage.clear()
+        py_trees.blackboard.Blackboard.storage.update(saved)
+
+
+def exit_code(results: list[dict]) -> int:
+    if all(r["aligned"] for r in results):
+        return EXIT_OK
+    if any(str(r.get("reason", "")).startswith(FAULT_PREFIXES) for r in results):
+        return EXIT_FAULT
+    return EXIT_STATION_FAILED
+
+
+def run_job(task: Task, args: Any) -> int:
+    """Run ``task`` as the CLI asked (``args``: seed, realtime, summary_json, save_frames, journal)."""
+    try:
+        prepared = prepare(task)
+    except TreeError as error:
+        print(f"run-tree: {task.path}: {len(error.problems)} problems", file=sys.stderr)
+        for problem in error.problems:
+            print(f"  {problem}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    seed = args.seed if getattr(args, "seed", None) is not None else (task.cell.seed or 0)
+    py_trees.blackboard.Blackboard.storage.clear()
+    backends = build_backends(prepared, seed, getattr(args, "save_frames", None))
+    root = prepared.tree.root
+    setup_tree(root, **backends.values)
+    runner = Runner(root, backends.values["clock"], task.tick_period_s, realtime=bool(getattr(args, "realtime", False)))
+    started = time.perf_counter()
+    log.info("job_started", task=str(task.path), seed=seed, stations=list(prepared.task_table.codes))
+    max_ticks = int(MAX_SIM_TIME_S / task.tick_period_s)
+    try:
+        with runner.sigint_halts():
+            status = runner.run(max_ticks=max_ticks)
+    finally:
+        backends.values["arm"].stop()
+        shutdown_tree(root)
+    if status == Status.RUNNING:
+        runner.halt(f"no result after {MAX_SIM_TIME_S:.0f} s of simulated time")
+    results = station_results(prepared)
+    search = py_trees.blackboard.Blackboard.storage.get("/search")
+    print_report(prepared, results, search)
+    wall = time.perf_counter() - started
+    print(f"{runner.tick_count} ticks, {backends.values['clock'].now():.1f} s simulated, {wall:.1f} s wall")
+    if runner.halted:
+        print(f"run-tree: halted ({runner.halt_reason}); the arm was stopped", file=sys.stderr)
+    if getattr(args, "summary_json", None):
+        grid_poses = baseline_grid_poses(prepared, seed) if backends.cell is not None else None
+        document = summary(results, search, grid_poses) | {"seed": seed, "ticks": runner.tick_count,
+                                                           "sim_time_s": backends.values["clock"].now(), "wall_s": wall}
+        Path(args.summary_json).write_text(json.dumps(document, indent=2, default=float) + "\n")
+    if runner.halted:
+        return EXIT_FAULT if runner.halt_reason != "SIGINT" else EXIT_STATION_FAILED
+    return exit_code(results)

@@ -1,0 +1,138 @@
+"""What the job's leaves share: starting moves through the safety envelope, waiting for the arm to
+settle, recording waypoints and reasons. Leaves stay thin: the maths is in skills/."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import structlog
+from scipy.spatial.transform import Rotation, Slerp
+from py_trees.common import Status
+
+from executive.registry import Leaf, Param
+from skills import geometry
+from skills.robot.arm import ArmFault, MotionResult, MotionStatus
+from skills.robot.safety import EnvelopeViolation
+
+log = structlog.get_logger("executive.leaves")
+
+SPEED = Param("speed_mm_s", float, 150.0, "mm/s", "linear speed of the moves (capped by the task's safety block)", minimum=0.1)
+ACC = Param("acc_mm_s2", float, 600.0, "mm/s^2", "linear acceleration of the moves (capped likewise)", minimum=0.1)
+SETTLE = Param("settle_s", float, 0.1, "s", "wait after a move before a camera captures", minimum=0.0)
+
+
+class MotionLeaf(Leaf):
+    """A leaf that moves the arm: start through the safety envelope, poll, cancel on interruption."""
+
+    BACKENDS = ("arm", "clock", "safety")
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._handle = None
+        self._segments: list[np.ndarray] = []
+        self._settle_until: float | None = None
+        self.reason = ""
+
+    def start_move(self, F2B_target: np.ndarray, segmented: bool = False) -> str | None:
+        """Start a move; returns None when it started, or the reason it was refused (arm stays put).
+
+        A move computed from a measurement is one command, refused whole when it leaves the safety
+        envelope. A move back to a pose the arm has already been at (``segmented=True``: search
+        views, start poses, waypoints) is split into slerp-interpolated segments that each respect
+        the per-step limits; every segment is still checked.
+        """
+        arm = self.backend("arm")
+        try:
+            current = arm.F2B()
+        except ArmFault as error:
+            return f"arm: {error}"
+        self._segments = _segments(current, F2B_target, self.backend("safety")) if segmented else [F2B_target]
+        log.info("move", path=self.path, to_mm=[round(float(v), 2) for v in F2B_target[:3, 3]],
+                 distance_mm=round(float(np.linalg.norm(F2B_target[:3, 3] - current[:3, 3])), 2),
+                 segments=len(self._segments))
+        return self._start_segment(current)
+
+    def _start_segment(self, current: np.ndarray) -> str | None:
+        arm, safety = self.backend("arm"), self.backend("safety")
+        speed = min(self.params["speed_mm_s"], safety.max_speed_mm_s)
+        acc = min(self.params["acc_mm_s2"], safety.max_acc_mm_s2)
+        target = self._segments.pop(0)
+        try:
+            safety.check_move(current, target, speed, acc)
+            self._handle = arm.move_linear(target, speed, acc)
+        except EnvelopeViolation as error:
+            self._segments = []
+            return f"move refused by the safety envelope: {error}"
+        except ArmFault as error:
+            self._segments = []
+            return f"arm: {error}"
+        return None
+
+    def poll_move(self) -> MotionResult | None:
+        """The move's result once it is done (every segment), else None."""
+        if self._handle is None or not self._handle.done():
+            return None
+        result = self._handle.result()
+        self._handle = None
+        if result.status == MotionStatus.REACHED and self._segments:
+            reason = self._start_segment(result.F2B_reported)
+            if reason is None:
+                return None
+            return MotionResult(MotionStatus.FAULT, result.F2B_reported, reason)
+        self._segments = []
+        return result
+
+    def start_settle(self) -> None:
+        self._settle_until = self.backend("clock").now() + self.params.get("settle_s", 0.0)
+
+    def settled(self) -> bool:
+        return self._settle_until is None or self.backend("clock").now() >= self._settle_until - 1e-9
+
+    def fail(self, reason: str) -> Status:
+        """Fail with a reason a person can read (feedback message, log and the failure port)."""
+        self.reason = reason
+        self.feedback_message = reason
+        log.warning("leaf_failed", path=self.path, reason=reason)
+        if "failure" in self.keys:
+            self.write("failure", reason)
+        return Status.FAILURE
+
+    def terminate(self, new_status: Status) -> None:
+        if self._handle is not None and not self._handle.done():
+            # Interrupted (halt, timeout, Ctrl-C): the arm must not carry on by itself.
+            self._handle.cancel()
+            log.warning("move_cancelled", path=self.path, status=str(new_status))
+        self._handle = None
+        self._segments = []
+
+
+def _segments(current: np.ndarray, target: np.ndarray, safety) -> list[np.ndarray]:
+    """Intermediate poses (slerp in rotation, straight in translation) within the per-step limits."""
+    relative = geometry.invert(current) @ target
+    count = int(np.ceil(max(geometry.rotation_angle(relative) / (0.98 * safety.max_step_rad),
+                            geometry.translation_norm(relative) / (0.98 * safety.max_step_mm), 1.0)))
+    if count == 1:
+        return [target]
+    rotations = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([current[:3, :3], target[:3, :3]])))(np.linspace(0, 1, count + 1)[1:])
+    positions = current[:3, 3] + np.outer(np.linspace(0, 1, count + 1)[1:], target[:3, 3] - current[:3, 3])
+    segments = [geometry.make_transform(r, p) for r, p in zip(rotations, positions)]
+    segments[-1] = target
+    return segments
+
+
+def moved_ok(result: MotionResult) -> bool:
+    return result.status == MotionStatus.REACHED
+
+
+def append(leaf: Leaf, port: str, item: Any) -> list:
+    """Append to a list on the blackboard (a new list, so recorded values never change later)."""
+    items = list(leaf.read(port, []))
+    items.append(item)
+    leaf.write(port, items)
+    return items
+
+
+def standoff(M2P: np.ndarray, distance_mm: float) -> np.ndarray:
+    """The target pose seen from ``distance_mm`` further back along the camera axis (the pin axis)."""
+    return geometry.from_rotvec((0.0, 0.0, 0.0), (0.0, 0.0, distance_mm)) @ M2P

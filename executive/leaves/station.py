@@ -1,0 +1,362 @@
+"""The per-station leaves: move to the start pose, global coarse move (eq. 2-4), local fine servo
+(eq. 3-5), retreat to a waypoint on target loss, and leave for the next station.
+
+Every station's keys live under ``station/{code}/`` (the station tree maps the ports). A waypoint is
+``{"F2B": 4x4, "camera": "global" | "local"}``: a reported arm pose from which that camera saw the
+target. A step row is the paper's Table 2 line: ``{"step", "stage", "dT": 4x4}``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from py_trees.common import Status
+
+from executive.leaves.common import ACC, SETTLE, SPEED, MotionLeaf, append, log, moved_ok, standoff
+from executive.registry import Param, Read, Write, register
+from skills import geometry
+from skills.robot.motion import limited_correction, next_flange_pose
+from skills.vision.alignment import M2P_from_global, converged, point_displacement, pose_deviation, table2_row
+from skills.vision.frames import CameraFault
+
+CODE = Param("code", str, description="the station's target code (a task-table entry)")
+WAYPOINTS_R = Read("waypoints", "station/{code}/waypoints", "poses where a camera saw the target", optional=True)
+WAYPOINTS_W = Write("waypoints", "station/{code}/waypoints", "poses where a camera saw the target")
+STEPS_W = Write("steps", "station/{code}/steps", "Table 2 rows: step, stage, measured dT")
+FAILURE_W = Write("failure", "station/{code}/failure", "why the station failed, for the report")
+CAPTURE_RETRIES = Param("capture_retries", int, 2, "", "camera timeouts tolerated per capture before failing", minimum=0)
+
+
+def _rig(leaf) -> tuple[np.ndarray, np.ndarray]:
+    calibration = leaf.backend("calibration")
+    return calibration.G2P.matrix, calibration.F2P.matrix
+
+
+def _dT_row(dT: np.ndarray) -> list[float]:
+    return [round(v, 6) for v in table2_row(dT)]
+
+
+class _CapturingLeaf(MotionLeaf):
+    """A motion leaf that also captures: camera timeouts are retried a bounded number of times."""
+
+    BACKENDS = ("arm", "clock", "safety", "vision", "calibration", "task_table")
+
+    def locate(self, camera: str):
+        """Capture and locate this station's target; None while a timeout is being retried."""
+        entry = self.backend("task_table").entry(self.params["code"])
+        try:
+            observation = self.backend("vision").locate(camera, entry.code, entry.dots_mm, entry.dot_diameter_mm)
+        except CameraFault as error:
+            self._timeouts += 1
+            log.warning("capture_failed", path=self.path, camera=camera, attempt=self._timeouts, reason=str(error))
+            if self._timeouts > self.params["capture_retries"]:
+                raise
+            return None
+        self._timeouts = 0
+        return observation
+
+
+@register("move_to_start_pose")
+class MoveToStartPose(MotionLeaf):
+    """Move to the start pose the search recorded for this station's code."""
+
+    PARAMS = (CODE, SPEED, ACC, SETTLE)
+    PORTS = (
+        Read("start_poses", "start_poses", "code -> flange pose from the search"),
+        WAYPOINTS_W,
+        Write("started_at", "station/{code}/started_at", "clock time the station began"),
+        FAILURE_W,
+    )
+
+    def initialise(self) -> None:
+        self._status = None
+        self.write("started_at", self.backend("clock").now())
+        pose = self.read("start_poses").get(self.params["code"])
+        if pose is None:
+            self._status = self.fail(f"target {self.params['code']} was not found by the start-pose search")
+            return
+        reason = self.start_move(pose, segmented=True)
+        if reason is not None:
+            self._status = self.fail(reason)
+
+    def update(self) -> Status:
+        if self._status is not None:
+            return self._status
+        result = self.poll_move()
+        if result is None:
+            return Status.RUNNING
+        if not moved_ok(result):
+            return self.fail(f"move to the start pose ended {result.status.value}: {result.message}")
+        append(self, "waypoints", {"F2B": result.F2B_reported, "camera": "global"})
+        return Status.SUCCESS
+
+
+@register("global_coarse_move")
+class GlobalCoarseMove(_CapturingLeaf):
+    """Measure the target with the global camera and move to the expected pose (eq. 2-4), held back
+    by a stand-off along the pin axis so that a coarse error cannot push the pin into the part."""
+
+    PARAMS = (
+        CODE,
+        Param("standoff_mm", float, 15.0, "mm", "stop this far short of the expected pose along the pin axis", minimum=0.0),
+        Param("skip_if_local_waypoint", bool, False, "", "succeed at once when a local-camera waypoint exists "
+              "(a retry re-localises locally instead)"),
+        CAPTURE_RETRIES, SPEED, ACC, SETTLE,
+    )
+    PORTS = (WAYPOINTS_W, STEPS_W, FAILURE_W)
+
+    def initialise(self) -> None:
+        self._timeouts = 0
+        self._state = "capture"
+        self._status = None
+        if self.params["skip_if_local_waypoint"] and any(w["camera"] == "local" for w in self.read("waypoints", [])):
+            self._status = Status.SUCCESS
+        self.start_settle()
+
+    def update(self) -> Status:
+        if self._status is not None:
+            return self._status
+        if self._state == "capture":
+            if not self.settled():
+                return Status.RUNNING
+            try:
+                observation = self.locate("global")
+            except CameraFault as error:
+                return self.fail(f"global camera: {error}")
+            if observation is None:
+                return Status.RUNNING
+            if not observation.found:
+                return self.fail(f"target {self.params['code']} not seen by the global camera")
+            return self._move(observation.M2C)
+        result = self.poll_move()
+        if result is None:
+            return Status.RUNNING
+        if not moved_ok(result):
+            return self.fail(f"coarse move ended {result.status.value}: {result.message}")
+        return Status.SUCCESS
+
+    def _move(self, M2G: np.ndarray) -> Status:
+        G2P, F2P = _rig(self)
+        entry = self.backend("task_table").entry(self.params["code"])
+        M2P = M2P_from_global(G2P, M2G)                      # eq. 2
+        dT = pose_deviation(M2P, entry.M2P_expected)         # eq. 3
+        append(self, "steps", {"step": 0, "stage": "initial", "dT": dT})
+        goal = pose_deviation(M2P, standoff(entry.M2P_expected, self.params["standoff_mm"]))
+        target = next_flange_pose(self.backend("arm").F2B(), F2P, goal)   # eq. 4
+        log.info("coarse_move", path=self.path, dT=_dT_row(dT))
+        reason = self.start_move(target)
+        if reason is not None:
+            return self.fail(reason)
+        self._state = "moving"
+        return Status.RUNNING
+
+
+@register("local_fine_servo")
+class LocalFineServo(_CapturingLeaf):
+    """Servo with the local camera until eq. 5 holds: measure dT, move by eq. 4 in slerp-limited
+    steps that keep the target in view, record every reached pose as a waypoint."""
+
+    PARAMS = (
+        CODE,
+        Param("theta_deg", float, 0.1, "deg", "eq. 5 rotation threshold (paper: 0.1 deg)", minimum=0.0),
+        Param("L_mm", float, 0.2, "mm", "eq. 5 translation threshold (paper: 0.2 mm)", minimum=0.0),
+        Param("criterion", str, "tool", "", "where L applies: tool = the pin tip's residual (ours), camera = "
+              "dT's own translation (the paper's eq. 5, blind to rotation x lever arm)", choices=("tool", "camera")),
+        Param("tool_tip_mm", list, [0.0, 0.0, 350.0], "mm", "the pin tip in the flange frame (the TCP)",
+              validate=lambda v: None if len(v) == 3 and all(isinstance(x, (int, float)) for x in v) else "a list of 3 numbers"),
+        Param("max_steps", int, 12, "", "fine moves allowed before the servo gives up", minimum=1),
+        Param("max_step_deg", float, 5.0, "deg", "largest rotation per fine step (slerp-limited)", minimum=0.01),
+        Param("max_step_mm", float, 40.0, "mm", "largest translation per fine step", minimum=0.01),
+        Param("approach_lateral_mm", float, 3.0, "mm", "close the stand-off only once the target is this close sideways", minimum=0.0),
+        Param("standoff_mm", float, 15.0, "mm", "stand-off held while the sideways error is larger", minimum=0.0),
+        Param("lost_frames", int, 2, "", "consecutive frames without the target before it counts as lost", minimum=1),
+        CAPTURE_RETRIES, SPEED, ACC,
+        Param("settle_s", float, 0.2, "s", "wait after a move before the local camera captures", minimum=0.0),
+    )
+    PORTS = (
+        WAYPOINTS_W, STEPS_W, FAILURE_W,
+        Write("aligned", "station/{code}/aligned", "true once eq. 5 holds"),
+        Write("residual", "station/{code}/residual", "the last measured dT (4x4)"),
+        Write("residual_tool", "station/{code}/residual_tool", "the last measured pin-tip error (mm, in {P})"),
+        Write("fine_steps", "station/{code}/fine_steps", "fine moves made so far at this station"),
+        Write("lost", "station/{code}/lost", "true when the servo failed because the target was lost"),
+    )
+
+    def initialise(self) -> None:
+        self._timeouts = 0
+        self._misses = 0
+        self._state = "capture"
+        # The count carries over a retreat: the budget is the station's, not the attempt's.
+        self._steps = int(self.read("fine_steps", 0))
+        self.write("lost", False)
+        self.start_settle()
+
+    def update(self) -> Status:
+        if self._state == "moving":
+            result = self.poll_move()
+            if result is None:
+                return Status.RUNNING
+            if not moved_ok(result):
+                return self.fail(f"fine move ended {result.status.value}: {result.message}")
+            self._state = "capture"
+            self.start_settle()
+        if not self.settled():
+            return Status.RUNNING
+        try:
+            observation = self.locate("local")
+        except CameraFault as error:
+            return self.fail(f"local camera: {error}")
+        if observation is None:
+            return Status.RUNNING
+        if not observation.found:
+            self._misses += 1
+            if self._misses >= self.params["lost_frames"]:
+                self.write("lost", True)
+                return self.fail(f"target {self.params['code']} lost by the local camera ({self._misses} frames)")
+            self.start_settle()
+            return Status.RUNNING
+        self._misses = 0
+        return self._servo(observation.M2C)
+
+    def _servo(self, M2P: np.ndarray) -> Status:
+        entry = self.backend("task_table").entry(self.params["code"])
+        _, F2P = _rig(self)
+        arm = self.backend("arm")
+        here = arm.F2B()
+        append(self, "waypoints", {"F2B": here, "camera": "local"})
+        dT = pose_deviation(M2P, entry.M2P_expected)         # eq. 3
+        stage = "fine" if self._steps else "coarse"
+        append(self, "steps", {"step": self._steps + 1, "stage": stage, "dT": dT})
+        tip_error = point_displacement(dT, geometry.transform_points(F2P, [self.params["tool_tip_mm"]])[0])
+        self.write("residual", dT)
+        self.write("residual_tool", tip_error)
+        self.write("fine_steps", self._steps)
+        theta, L = np.radians(self.params["theta_deg"]), self.params["L_mm"]
+        if self.params["criterion"] == "camera":
+            done = converged(dT, theta, L)                   # eq. 5 as the paper states it
+        else:
+            done = geometry.rotation_angle(dT) <= theta and float(np.linalg.norm(tip_error)) <= L
+        if done:
+            self.write("aligned", True)
+            log.info("aligned", path=self.path, fine_steps=self._steps, dT=_dT_row(dT))
+            return Status.SUCCESS
+        if self._steps >= self.params["max_steps"]:
+            return self.fail(f"not converged after {self._steps} fine steps: |rot| = "
+                             f"{np.degrees(geometry.rotation_angle(dT)):.3f} deg, |t| = {geometry.translation_norm(dT):.3f} mm")
+        goal = entry.M2P_expected
+        lateral = float(np.hypot(*(M2P[:2, 3] - goal[:2, 3])))
+        if lateral > self.params["approach_lateral_mm"]:
+            goal = standoff(goal, self.params["standoff_mm"])
+        dT_step, fraction = limited_correction(M2P, goal, np.radians(self.params["max_step_deg"]), self.params["max_step_mm"])
+        target = next_flange_pose(here, F2P, dT_step)        # eq. 4
+        log.info("fine_step", path=self.path, step=self._steps + 1, dT=_dT_row(dT), fraction=round(float(fraction), 4))
+        reason = self.start_move(target)
+        if reason is not None:
+            return self.fail(reason)
+        self._steps += 1
+        self._state = "moving"
+        return Status.RUNNING
+
+
+@register("retreat_to_waypoint")
+class RetreatToWaypoint(MotionLeaf):
+    """On target loss: go back to the nearest waypoint (local-camera ones first) to re-localise."""
+
+    PARAMS = (CODE, SPEED, ACC, Param("rotation_weight_mm_per_rad", float, 300.0, "mm/rad",
+                                      "how a rotation counts against a translation when finding the nearest waypoint", minimum=0.0))
+    PORTS = (WAYPOINTS_R, FAILURE_W, Write("retreats", "station/{code}/retreats", "how many retreats this station made"))
+
+    def initialise(self) -> None:
+        self._status = None
+        waypoints = self.read("waypoints", [])
+        if not waypoints:
+            self._status = self.fail("no waypoint recorded to retreat to")
+            return
+        here = self.backend("arm").F2B()
+        local = [w for w in waypoints if w["camera"] == "local"]
+        pool = local or waypoints
+
+        def distance(w) -> float:
+            relative = geometry.invert(here) @ w["F2B"]
+            return geometry.translation_norm(relative) + self.params["rotation_weight_mm_per_rad"] * geometry.rotation_angle(relative)
+
+        nearest = min(pool, key=distance)
+        self.write("retreats", int(self.read("retreats", 0)) + 1)
+        log.info("retreat", path=self.path, camera=nearest["camera"], distance=round(distance(nearest), 2))
+        reason = self.start_move(nearest["F2B"], segmented=True)
+        if reason is not None:
+            self._status = self.fail(reason)
+
+    def update(self) -> Status:
+        if self._status is not None:
+            return self._status
+        result = self.poll_move()
+        if result is None:
+            return Status.RUNNING
+        if not moved_ok(result):
+            return self.fail(f"retreat ended {result.status.value}: {result.message}")
+        return Status.SUCCESS
+
+
+@register("next_station")
+class NextStation(MotionLeaf):
+    """Record the station's result and leave it: back off along the pin axis (then the next station's
+    start pose is reached by its own move_to_start_pose)."""
+
+    PARAMS = (CODE, Param("retract_mm", float, 60.0, "mm", "how far to back off along the pin axis", minimum=0.0), SPEED, ACC)
+    PORTS = (
+        Read("aligned", "station/{code}/aligned", "set by the fine servo", optional=True),
+        Read("failure", "station/{code}/failure", "why the station failed", optional=True),
+        Read("residual", "station/{code}/residual", "the last measured dT", optional=True),
+        Read("residual_tool", "station/{code}/residual_tool", "the last measured pin-tip error", optional=True),
+        Read("fine_steps", "station/{code}/fine_steps", "fine moves made", optional=True),
+        Read("started_at", "station/{code}/started_at", "clock time the station began", optional=True),
+        Write("result", "station/{code}/result", "the station's summary for the report"),
+    )
+    BACKENDS = ("arm", "clock", "safety")
+
+    def initialise(self) -> None:
+        self._status = None
+        self._record()
+        arm = self.backend("arm")
+        here = arm.F2B()
+        if self.params["retract_mm"] <= 0:
+            self._status = Status.SUCCESS
+            return
+        away = here @ geometry.from_rotvec((0.0, 0.0, 0.0), (0.0, 0.0, -self.params["retract_mm"]))
+        reason = self.start_move(away)
+        if reason is not None:
+            # Leaving is best effort: the next move_to_start_pose goes through the envelope anyway.
+            log.warning("retract_refused", path=self.path, reason=reason)
+            self._status = Status.SUCCESS
+
+    def _record(self) -> None:
+        code = self.params["code"]
+        aligned = bool(self.read("aligned", False))
+        residual = self.read("residual", None)
+        started = self.read("started_at", None)
+        now = self.backend("clock").now()
+        result = {
+            "code": code,
+            "aligned": aligned,
+            "reason": "" if aligned else (self.read("failure", None) or "not aligned"),
+            "fine_steps": int(self.read("fine_steps", 0) or 0),
+            "residual_deg": None if residual is None else float(np.degrees(geometry.rotation_angle(residual))),
+            "residual_mm": None if residual is None else geometry.translation_norm(residual),
+            "residual_tool_mm": None if self.read("residual_tool", None) is None else float(np.linalg.norm(self.read("residual_tool"))),
+            "sim_time_s": None if started is None else float(now - started),
+        }
+        truth = self.backends.get("truth")
+        if truth is not None:
+            result.update(truth(code))
+        self.write("result", result)
+        log.info("station_done", path=self.path, **{k: v for k, v in result.items() if k != "code"}, code=code)
+
+    def update(self) -> Status:
+        if self._status is not None:
+            return self._status
+        result = self.poll_move()
+        if result is None:
+            return Status.RUNNING
+        if not moved_ok(result):
+            log.warning("retract_incomplete", path=self.path, status=result.status.value, reason=result.message)
+        return Status.SUCCESS

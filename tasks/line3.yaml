@@ -1,0 +1,19 @@
+# Line 3: three stations (the paper's codes 020812, 010812, 031012) on the simulated cell.
+# Run it with `run-tree tasks/line3.yaml`; check it with `run-tree --check tasks/line3.yaml`.
+format: task/1
+name: line3
+tree: ../trees/job.yaml
+calibration: rig.calibration.yaml
+task_table: line3.tasktable.yaml
+cell: {kind: sim, scene: line3.scene.yaml, seed: 3}
+tick_hz: 50
+safety:
+  workspace_mm: {min: [-1400, -1400, -300], max: [1400, 1400, 1600]}
+  max_step_mm: 1500
+  max_step_deg: 90
+  max_speed_mm_s: 300
+  max_acc_mm_s2: 1200
+parameters:
+  theta_deg: 0.1           # eq. 5 rotation threshold (paper: 0.1 deg)
+  L_mm: 0.2                # eq. 5 translation threshold (paper: 0.2 mm)
+  search_strategy: pan     # pan (ours) or grid (the paper's 0.5 m sweep)

@@ -1,0 +1,17 @@
+format: tree/1
+doc: >
+  The multi-station alignment job (paper section 4): search the start poses with the global camera
+  once, then align every station of the task table in turn. A station that fails is recorded and the
+  job goes on with the next one (see station.yaml to make a failure stop the job instead).
+root:
+  sequence: job
+  memory: true
+  children:
+    - one_shot: search_once
+      child:
+        search_start_poses: search
+        params: {strategy: "{search_strategy}"}
+    - for_each: stations
+      as: station
+      subtree: station.yaml
+      params: {code: "{station.code}"}

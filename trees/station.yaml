@@ -1,0 +1,46 @@
+format: tree/1
+doc: >
+  One station: go to its start pose, coarse move with the global camera (eq. 2-4), fine servo with
+  the local camera until eq. 5 holds. On target loss, retreat to the nearest waypoint and try again
+  (bounded); the coarse move is redone only when no local-camera waypoint is left to resume from.
+  Every key lives under station/{code}/ so stations never share state.
+params:
+  code: {type: str, doc: the station's target code (a task-table entry)}
+  attempts: {type: int, default: 3, doc: fine-servo attempts with a retreat in between}
+root:
+  sequence: "station[{code}]"
+  memory: true
+  children:
+    - selector: align_or_record_failure
+      memory: true
+      children:
+        - check_blackboard: already_aligned        # a resumed job skips finished stations
+          ports: {key: "station/{code}/aligned"}
+          params: {equals: true}
+        - sequence: align
+          memory: true
+          children:
+            - move_to_start_pose: to_start
+              params: {code: "{code}"}
+            - retry: relocalise
+              n: "{attempts}"
+              child:
+                sequence: attempt
+                memory: true
+                children:
+                  - global_coarse_move: coarse
+                    params: {code: "{code}", skip_if_local_waypoint: true}
+                  - selector: servo_or_retreat
+                    memory: true
+                    children:
+                      - local_fine_servo: fine_servo
+                        params: {code: "{code}", theta_deg: "{theta_deg}", L_mm: "{L_mm}"}
+                      - sequence: recover
+                        memory: true
+                        children:
+                          - retreat_to_waypoint: retreat
+                            params: {code: "{code}"}
+                          - failure: try_again
+        - success: failed_cleanly                  # replace by `failure` to stop the job here
+    - next_station: leave
+      params: {code: "{code}"}

@@ -6,7 +6,9 @@ Frames come from the simulator's renderer (grey-level read noise sigma 2, shot n
 gradient, thin-lens defocus, the rig's lens distortion) with random target poses within 40 deg of
 frontal, random in-plane spin, manufactured targets (0.05 mm dot errors, their measured dots used for
 PnP), stray blobs kept off the target's dots, and a second (decoy) target in every other frame.
-Timing is single-threaded (cv2.setNumThreads(1)): detect + decode + PnP of every target in the frame.
+Timing is single-threaded (cv2.setNumThreads(1)): detect + decode + PnP of every target in the frame,
+the median over frames of each frame's fastest of TIMING_REPEATS runs (the machine is shared; the
+median of first runs is reported beside it).
 """
 
 from __future__ import annotations
@@ -42,9 +44,7 @@ IDENTITY = np.eye(4)
 TARGET_CENTRE_MM = np.array([16.0, 18.0, 0.0])  # middle of the dot pattern
 FOOTPRINT_MM = 31.0  # farthest dot edge from TARGET_CENTRE_MM
 MAX_TILT_DEG = 40.0
-# Stray blobs stay this far off the targets' footprints (they are lifted off the surface by up to
-# 5 % of their spread, so in the image they can fall nearer than in 3D).
-CLUTTER_CLEARANCE_MM = 12.0
+TIMING_REPEATS = 3
 
 # The paper's Table 1 (target 061015): measured dots Q_j (mm) and image points q_j (px), table order.
 TABLE1_Q_MM = np.array(
@@ -116,15 +116,46 @@ def make_scene(rng, camera, distance_range, field_fraction, clutter_count, clutt
             if inside_image(camera, discs):
                 placed.append((code, target, M2C, discs))
                 break
-    centres = [geometry.transform_points(M2C, TARGET_CENTRE_MM)[0] for _, _, M2C, _ in placed]
+    # Stray blobs are kept off the targets in the image (they may be lifted off the surface, so a
+    # 3D distance is not enough): a blob touching a dot hides it, and that target is then rejected.
+    footprints = []
+    for _, _, M2C, tdiscs in placed:
+        centre_px = camera.project(geometry.transform_points(M2C, TARGET_CENTRE_MM))[0]
+        ellipses = [projected_ellipse(camera, IDENTITY, d) for d in tdiscs]
+        reach = max(np.linalg.norm(e.centre_px - centre_px) + e.semi_axes_px[0] for e in ellipses)
+        footprints.append((centre_px, reach + max(4.0, 0.5 * ellipses[0].semi_axes_px[0])))
+    centre0 = geometry.transform_points(placed[0][2], TARGET_CENTRE_MM)[0]
     clutter = []
-    normal = placed[0][2][:3, 2]
     while len(clutter) < clutter_count:
-        for disc in clutter_discs(rng, centres[0], normal, clutter_count, clutter_spread_mm):
-            if all(np.linalg.norm(disc.centre_W - c) > FOOTPRINT_MM + CLUTTER_CLEARANCE_MM + disc.radius_mm for c in centres):
+        for disc in clutter_discs(rng, centre0, placed[0][2][:3, 2], clutter_count, clutter_spread_mm):
+            try:
+                ellipse = projected_ellipse(camera, IDENTITY, disc)
+            except ValueError:
+                continue
+            if all(np.linalg.norm(ellipse.centre_px - c) > r + ellipse.semi_axes_px[0] for c, r in footprints):
                 clutter.append(disc)
     all_discs = [d for *_, discs in placed for d in discs] + clutter[:clutter_count]
     return placed, all_discs
+
+
+def measure_frame(image, camera, by_code, repeats):
+    """detect + decode + PnP of every target in the frame, ``repeats`` times.
+
+    Returns (detections, poses, seconds of the first run, seconds of the fastest run). The machine is
+    shared, so the fastest of a few runs is the cost of the work; the first run is reported too.
+    """
+    seconds = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        detections = detect_targets(image)
+        poses = []
+        for detection in detections:
+            # The task table supplies the measured dots of a known code; other codes get nominal ones.
+            known = by_code.get(detection.code)
+            dots_mm = known[0].dots_mm if known else targets.nominal_dots(detection.code)
+            poses.append(estimate_pose(detection.points_px, dots_mm, camera, detection.sigmas_px, dot_diameter_mm=targets.DEFAULT_DOT_DIAMETER_MM))
+        seconds.append(time.perf_counter() - start)
+    return detections, poses, seconds[0], min(seconds)
 
 
 def fit_ellipse_centre(image: np.ndarray, centre: np.ndarray, semi_major: float) -> np.ndarray | None:
@@ -146,22 +177,15 @@ def fit_ellipse_centre(image: np.ndarray, centre: np.ndarray, semi_major: float)
 def run_decode_set(rng, camera, frames, distance_range, field_fraction, clutter_spread_mm, collect_accuracy):
     """Decode rate, wrong codes, timing; with ``collect_accuracy`` also centre and pose errors."""
     placed_count = decoded = wrong = 0
-    times = []
+    times, times_single = [], []
     acc = {"raw": [], "ellipse": [], "corrected": [], "fit_circle": [], "fit_ellipse": [], "t_lateral": [], "t_depth": [], "t_norm": [], "deg": [], "sigma": [], "err_over_sigma": []}
     for k in range(frames):
         placed, discs = make_scene(rng, camera, distance_range, field_fraction, 20, clutter_spread_mm, with_decoy=(k % 2 == 1))
         image = render(camera, IDENTITY, discs, rng)
         by_code = {code: (target, M2C, tdiscs) for code, target, M2C, tdiscs in placed}
-        start = time.perf_counter()
-        detections = detect_targets(image)
-        poses = []
-        for detection in detections:
-            if detection.code in by_code:
-                dots_mm = by_code[detection.code][0].dots_mm
-            else:
-                dots_mm = targets.nominal_dots(detection.code)
-            poses.append(estimate_pose(detection.points_px, dots_mm, camera, detection.sigmas_px, dot_diameter_mm=targets.DEFAULT_DOT_DIAMETER_MM))
-        times.append(time.perf_counter() - start)
+        detections, poses, first, best = measure_frame(image, camera, by_code, TIMING_REPEATS)
+        times.append(best)
+        times_single.append(first)
         placed_count += len(placed)
         for detection, pose in zip(detections, poses):
             if detection.code not in by_code:
@@ -192,7 +216,16 @@ def run_decode_set(rng, camera, frames, distance_range, field_fraction, clutter_
             acc["t_depth"].append(abs(float(error[2])))
             acc["t_norm"].append(float(np.linalg.norm(error)))
             acc["deg"].append(math.degrees(geometry.rotation_angle(pose.M2C @ geometry.invert(M2C))))
-    return {"rate": decoded / max(placed_count, 1), "placed": placed_count, "decoded": decoded, "wrong": wrong, "ms": 1e3 * float(np.median(times)), "ms_p90": 1e3 * float(np.percentile(times, 90)), "acc": acc}
+    return {
+        "rate": decoded / max(placed_count, 1),
+        "placed": placed_count,
+        "decoded": decoded,
+        "wrong": wrong,
+        "ms": 1e3 * float(np.median(times)),
+        "ms_p90": 1e3 * float(np.percentile(times, 90)),
+        "ms_single": 1e3 * float(np.median(times_single)),
+        "acc": acc,
+    }
 
 
 def rms(errors) -> float:
@@ -243,6 +276,8 @@ def main(argv: list[str] | None = None) -> int:
         "ms_per_frame_global": global_set["ms"],
         "ms_per_frame_local_p90": local["ms_p90"],
         "ms_per_frame_global_p90": global_set["ms_p90"],
+        "ms_per_frame_local_first_run": local["ms_single"],
+        "ms_per_frame_global_first_run": global_set["ms_single"],
         "pose_err_local_mm": float(np.median(acc["t_lateral"])),
         "pose_err_local_depth_mm": float(np.median(acc["t_depth"])),
         "pose_err_local_deg": float(np.median(acc["deg"])),

@@ -186,7 +186,8 @@ def _diagonals(points, c, neighbours, limits):
     cross = vectors[:, None, 0] * vectors[None, :, 1] - vectors[:, None, 1] * vectors[None, :, 0]
     dot = vectors[:, None, 0] * vectors[None, :, 0] + vectors[:, None, 1] * vectors[None, :, 1]
     product = lengths[:, None] * lengths[None, :]
-    ratio = lengths[:, None] / (lengths[:, None] + lengths[None, :])
+    with np.errstate(divide="ignore", invalid="ignore"):  # coincident points give NaN, which fails below
+        ratio = lengths[:, None] / (lengths[:, None] + lengths[None, :])
     ok = (dot < 0) & (np.abs(cross) <= math.sin(math.radians(limits.collinear_deg)) * product)
     ok &= (ratio >= limits.diagonal_ratio[0]) & (ratio <= limits.diagonal_ratio[1])
     return [(int(neighbours[i]), int(neighbours[j])) for i, j in zip(*np.nonzero(ok))]

@@ -15,6 +15,8 @@ printed one per line (file:line:column: ...), never as a traceback.
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import difflib
 import importlib
 import importlib.util
 import logging
@@ -22,10 +24,12 @@ import sys
 from collections.abc import Sequence
 
 import structlog
+import yaml
 
 from executive.display import render_tree, show_tree
 from executive.prepare import prepare
-from executive.problems import TreeError
+from executive.problems import Problem, TreeError
+from skills.yamlsource import Where
 from executive.registry import load_plugins
 from executive.task import load_task
 
@@ -55,6 +59,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--summary-json", metavar="FILE", help="write the run's summary as JSON")
     parser.add_argument("--save-frames", metavar="DIR", help="save every captured frame as PNG")
     parser.add_argument("--journal", metavar="FILE", help="write the run journal (JSON lines)")
+    parser.add_argument("--set", metavar="NAME=VALUE", action="append", default=[], dest="overrides",
+                        help="override a task parameter for this run, e.g. --set theta_deg=0.02 (YAML value)")
     return parser
 
 
@@ -79,6 +85,27 @@ def _print_problems(error: TreeError, task: str) -> None:
         print(f"  {problem}", file=sys.stderr)
 
 
+def with_overrides(task, overrides: Sequence[str]):
+    """The task with ``NAME=VALUE`` parameter overrides applied (values parsed as YAML scalars)."""
+    parameters = dict(task.parameters)
+    problems = []
+    for item in overrides:
+        name, sep, text = item.partition("=")
+        if not sep or not name:
+            problems.append(Problem(Where("--set", 0, 0), "", "bad --set", expected="NAME=VALUE", found=repr(item)))
+            continue
+        if name not in parameters:
+            close = difflib.get_close_matches(name, list(parameters), n=1)
+            problems.append(Problem(Where("--set", 0, 0), "", f"unknown task parameter {name!r}",
+                                    expected="one of " + ", ".join(sorted(parameters)), found=name,
+                                    suggestion=close[0] if close else None))
+            continue
+        parameters[name] = yaml.safe_load(text)
+    if problems:
+        raise TreeError(problems)
+    return dataclasses.replace(task, parameters=parameters)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Parse arguments and dispatch; returns the exit code."""
     try:
@@ -89,7 +116,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     load_plugins()
     try:
         if args.check or args.show_tree or args.render_tree:
-            prepared = prepare(args.task)
+            prepared = prepare(with_overrides(load_task(args.task), args.overrides))
             if args.check:
                 nodes = len(prepared.tree.nodes)
                 print(f"run-tree: {args.task}: ok ({nodes} nodes from {len(prepared.tree.files)} tree files)")
@@ -99,7 +126,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 for path in render_tree(prepared.tree.root, args.render_tree):
                     print(f"run-tree: wrote {path}")
             return EXIT_OK
-        task = load_task(args.task)
+        task = with_overrides(load_task(args.task), args.overrides)
     except TreeError as error:
         _print_problems(error, args.task)
         return EXIT_BAD_INPUT

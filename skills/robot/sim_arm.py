@@ -37,6 +37,19 @@ from skills.robot.ur_kinematics import (
 
 #: Joint noise (rad, per joint, 1 sigma) at the end of a move: ISO 9283 repeatability ~0.1 mm on a UR10.
 DEFAULT_JOINT_NOISE_RAD = 3.9e-5
+#: Repeatability is the spread of returns to a pose from elsewhere; a short corrective move settles
+#: from a nearby state and lands tighter. Moves shorter than this (mm, or rad) scale the noise by
+#: sqrt(length / this), never below the floor.
+SMALL_MOVE_MM = 50.0
+SMALL_MOVE_RAD = 0.05
+SMALL_MOVE_NOISE_FLOOR = 0.25
+
+
+def _noise_scale(distance_mm: float, angle_rad: float) -> float:
+    size = max(distance_mm / SMALL_MOVE_MM, angle_rad / SMALL_MOVE_RAD)
+    return float(np.clip(math.sqrt(size), SMALL_MOVE_NOISE_FLOOR, 1.0))
+
+
 #: Spacing of the inverse-kinematics samples checked along a path when it is planned (mm, rad).
 _PATH_SAMPLE_MM = 25.0
 _PATH_SAMPLE_RAD = 0.05
@@ -287,7 +300,7 @@ class SimArm:
         now = self._clock.now()
         if rates:
             profile = _Profile.trapezoid(now, min(r[0] for r in rates), min(r[1] for r in rates))
-            noise = self._rng.normal(0.0, self.joint_noise_rad, 6)
+            noise = self._rng.normal(0.0, self.joint_noise_rad, 6) * _noise_scale(path.distance_mm, path.angle_rad)
         else:
             profile, noise = _Profile.still(now), np.zeros(6)
         self._stop_short_fraction = None

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -14,7 +15,7 @@ from skills import geometry
 from skills.sim.render import Disc, clutter_discs, projected_centre, render, target_discs
 from skills.sim.rig import default_rig
 from skills.vision import targets
-from skills.vision.decode import Detection, decode_points, detect_targets
+from skills.vision.decode import DecodeLimits, Detection, decode_points, detect_targets
 
 IDENTITY = np.eye(4)
 RIG = default_rig()
@@ -195,11 +196,48 @@ class TestNeighboursAndClutter:
             discs = target_discs(targets.CodedTarget.manufactured(code, rng), M2C) + clutter
             assert _codes_seen(detect_targets(render(LOCAL, IDENTITY, discs, rng))) == [code]
 
-    def _render_layout(self, rng, layout_mm: np.ndarray) -> list[Detection]:
+    def _render_layout(self, rng, layout_mm: np.ndarray, limits: DecodeLimits | None = None) -> list[Detection]:
         """Render dots at target-plane positions (N, 2) mm, 5 mm across, as a target would be seen."""
         M2C = _M2C((0, 0, 300), 15, 30, 20)
         dots = np.column_stack([layout_mm, np.zeros(len(layout_mm))])
-        return detect_targets(render(LOCAL, IDENTITY, target_discs(_Layout(dots), M2C), rng))
+        return detect_targets(render(LOCAL, IDENTITY, target_discs(_Layout(dots), M2C), rng), limits=limits)
+
+    def test_pattern_at_the_wrong_scale_for_its_dots_is_rejected(self, rng):
+        """3.5 mm dots on the 5 mm design's layout look like a scaled look-alike: rejected unless declared."""
+        M2C = _M2C((0, 0, 300), 20, 30, 20)
+        image = render(LOCAL, IDENTITY, target_discs(_Layout(targets.nominal_dots("040812"), 3.5), M2C), rng)
+        assert detect_targets(image) == []
+        assert [d.code for d in detect_targets(image, limits=DecodeLimits(dot_diameter_mm=3.5))] == ["040812"]
+
+    def test_look_alike_diagonal_o_a_15_is_rejected(self, rng):
+        """O, A and code dot 15 have the O-C-D ratio; dots completing that look-alike frame are rejected.
+
+        The look-alike target is the design turned by -45 deg and shrunk by sqrt(2) with 5 mm dots:
+        its points alone decode (nothing tells it from a real target), its dot sizes do not fit.
+        """
+
+        def shrink(points_mm) -> np.ndarray:  # look-alike frame -> target plane
+            p = np.asarray(points_mm, dtype=float)
+            return np.column_stack([(p[:, 0] + p[:, 1]) / 2.0, (p[:, 1] - p[:, 0]) / 2.0])
+
+        def closest_pair(layout: np.ndarray) -> float:
+            distances = np.linalg.norm(layout[:, None] - layout[None], axis=2)
+            return float(np.min(distances[np.triu_indices(len(layout), 1)]))
+
+        frame = shrink([targets.FRAME_DOTS_MM[name] for name in targets.FRAME_ORDER])
+        np.testing.assert_allclose(frame[:3], [(0, 0), (15.5, 0), (36.5, 0)])  # O, A and 15 of a real target
+        ids = max(
+            itertools.combinations(sorted(targets.CANDIDATES_MM), 3),
+            key=lambda c: closest_pair(np.vstack([frame, shrink([targets.CANDIDATES_MM[i] for i in c])])),
+        )
+        layout = np.vstack([frame, shrink([targets.CANDIDATES_MM[i] for i in ids])])
+        assert closest_pair(layout) > 6.0
+        points = _image_points(_M2C((0, 0, 300), 15, 30, 20), np.column_stack([layout, np.zeros(8)]))
+        assert decode_points(points).code == targets.format_code(ids)
+        assert self._render_layout(rng, layout) == []
+        # Without the size check the rendered look-alike would be read: the check is what rejects it.
+        unchecked = self._render_layout(rng, layout, DecodeLimits(dot_diameter_mm=None))
+        assert [d.code for d in unchecked] == [targets.format_code(ids)]
 
     def test_code_dot_between_candidates_is_rejected(self, rng):
         """A code dot 3 mm off its candidate (outside the snap radius, inside the ambiguity zone) rejects the target."""
@@ -233,11 +271,11 @@ class TestNeighboursAndClutter:
 
 
 class _Layout:
-    """A stand-in target for target_discs: any dot layout, 5 mm dots."""
+    """A stand-in target for target_discs: any dot layout and dot size."""
 
-    def __init__(self, dots_mm: np.ndarray) -> None:
+    def __init__(self, dots_mm: np.ndarray, dot_diameter_mm: float = 5.0) -> None:
         self.dots_mm = dots_mm
-        self.dot_diameter_mm = 5.0
+        self.dot_diameter_mm = dot_diameter_mm
 
 
 def _code_of_layout(layout: np.ndarray) -> str | None:

@@ -7,6 +7,7 @@ leaves call skills -> blackboard results -> report. ``run_job`` returns the exit
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 import time
@@ -19,7 +20,7 @@ import py_trees
 import structlog
 from py_trees.common import Status
 
-from executive.prepare import Prepared, prepare
+from executive.prepare import Prepared, TaskHooks, get_task_hooks, prepare
 from executive.problems import TreeError
 from executive.report import station_summary, station_table, summary
 from executive.runner import Runner, setup_tree, shutdown_tree
@@ -94,7 +95,7 @@ def build_backends(prepared: Prepared, seed: int, save_frames: str | None = None
 def station_results(prepared: Prepared) -> list[dict]:
     storage = py_trees.blackboard.Blackboard.storage
     results = []
-    for code in prepared.task_table.codes:
+    for code in [item["code"] for item in prepared.context["stations"]]:
         result = storage.get(f"/station/{code}/result")
         if result is None:  # the job stopped before this station
             result = {"code": code, "aligned": False, "reason": "not reached", "fine_steps": 0,
@@ -147,10 +148,29 @@ def exit_code(results: list[dict]) -> int:
     return EXIT_STATION_FAILED
 
 
+def only_stations(codes: list[str]) -> TaskHooks:
+    """The installed task hooks, with the for_each station list cut down to ``codes`` (all if empty)."""
+    hooks = get_task_hooks()
+    if not codes:
+        return hooks
+
+    def context(task: Task, table: Any) -> dict[str, Any]:
+        full = dict(hooks.context(task, table))
+        known = [item["code"] for item in full.get("stations", [])]
+        unknown = [code for code in codes if code not in known]
+        if unknown:
+            msg = f"--only {', '.join(unknown)}: not in the task table (it has {', '.join(known)})"
+            raise ValueError(msg)
+        full["stations"] = [item for item in full["stations"] if item["code"] in codes]
+        return full
+
+    return dataclasses.replace(hooks, context=context)
+
+
 def run_job(task: Task, args: Any) -> int:
     """Run ``task`` as the CLI asked (``args``: seed, realtime, summary_json, save_frames, journal)."""
     try:
-        prepared = prepare(task)
+        prepared = prepare(task, hooks=only_stations(getattr(args, "only", None) or []))
     except TreeError as error:
         print(f"run-tree: {task.path}: {len(error.problems)} problems", file=sys.stderr)
         for problem in error.problems:

@@ -369,6 +369,20 @@ class TestDecodePoints:
         with pytest.raises(ValueError, match=r"expected 8 finite image points with shape \(8, 2\)"):
             decode_points(np.zeros(shape))
 
+    @pytest.mark.parametrize(
+        ("image", "message"),
+        [
+            (np.zeros((2048, 2448, 3), np.uint8), r"expected a 2-D \(single-channel\) image"),
+            (np.zeros((2048, 2448), np.float64), "expected uint8 or uint16 pixels, got dtype float64"),
+            (np.zeros((0, 0), np.uint8), "expected a non-empty image"),
+            (None, "expected a 2-D numpy array of uint8 or uint16 pixels, got NoneType"),
+        ],
+    )
+    def test_bad_images(self, image, message):
+        """detect_targets refuses what is not a 2-D 8- or 16-bit image, with one clear message."""
+        with pytest.raises(ValueError, match=message):
+            detect_targets(image)
+
     def test_non_finite_points(self):
         """NaN points are refused."""
         points = np.zeros((8, 2))

@@ -187,8 +187,8 @@ def _unreachable(reach_check: ReachCheck | None, F2B: np.ndarray) -> str:
         answer = reach_check(F2B)
     except (RuntimeError, ValueError) as error:  # ArmFault / UnreachablePose are RuntimeErrors
         return f"unreachable: {error}"
-    if answer is False:
-        return "unreachable"
-    if answer is None or answer is True or answer == "":
+    if isinstance(answer, (bool, np.bool_)):
+        return "" if answer else "unreachable"
+    if answer is None or answer == "":
         return ""
     return f"unreachable: {answer}"

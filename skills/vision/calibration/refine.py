@@ -159,7 +159,7 @@ def solve(
         return J
 
     result = least_squares(
-        residual, x0, jac=jacobian, method="trf", tr_solver="exact", x_scale="jac",
+        residual, x0, jac=jacobian, method="lm", x_scale="jac",
         ftol=1e-15, xtol=1e-15, gtol=1e-15, max_nfev=max_iterations,
     )
     J = result.jac

@@ -140,6 +140,17 @@ def baseline_grid_poses(prepared: Prepared, seed: int) -> int | None:
         py_trees.blackboard.Blackboard.storage.update(saved)
 
 
+def wait_until_still(arm, clock, period_s: float, timeout_s: float = 10.0) -> bool:
+    """Let a stopping arm brake to rest (simulated time advances; a wall clock is polled)."""
+    deadline = clock.now() + timeout_s
+    while arm.is_moving() and clock.now() < deadline:
+        if hasattr(clock, "advance"):
+            clock.advance(period_s)
+        else:
+            time.sleep(period_s)
+    return not arm.is_moving()
+
+
 def exit_code(results: list[dict]) -> int:
     if all(r["aligned"] for r in results):
         return EXIT_OK
@@ -167,8 +178,11 @@ def only_stations(codes: list[str]) -> TaskHooks:
     return dataclasses.replace(hooks, context=context)
 
 
-def run_job(task: Task, args: Any) -> int:
-    """Run ``task`` as the CLI asked (``args``: seed, realtime, summary_json, save_frames, journal)."""
+def run_job(task: Task, args: Any, *, tick_hooks: tuple = ()) -> int:
+    """Run ``task`` as the CLI asked (``args``: seed, realtime, summary_json, save_frames, journal, only).
+
+    ``tick_hooks`` are called as ``hook(runner, backends)`` before every tick (tests, fault injection).
+    """
     try:
         prepared = prepare(task, hooks=only_stations(getattr(args, "only", None) or []))
     except TreeError as error:
@@ -182,6 +196,8 @@ def run_job(task: Task, args: Any) -> int:
     root = prepared.tree.root
     setup_tree(root, **backends.values)
     runner = Runner(root, backends.values["clock"], task.tick_period_s, realtime=bool(getattr(args, "realtime", False)))
+    for hook in tick_hooks:
+        runner.pre_tick.append(lambda r, hook=hook: hook(r, backends))
     started = time.perf_counter()
     log.info("job_started", task=str(task.path), seed=seed, stations=list(prepared.task_table.codes))
     max_ticks = int(MAX_SIM_TIME_S / task.tick_period_s)
@@ -190,6 +206,7 @@ def run_job(task: Task, args: Any) -> int:
             status = runner.run(max_ticks=max_ticks)
     finally:
         backends.values["arm"].stop()
+        wait_until_still(backends.values["arm"], backends.values["clock"], task.tick_period_s)
         shutdown_tree(root)
     if status == Status.RUNNING:
         runner.halt(f"no result after {MAX_SIM_TIME_S:.0f} s of simulated time")

@@ -1,0 +1,154 @@
+"""The line3 job end to end on the simulated cell: alignment, added stations, safety, Ctrl-C."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import yaml
+from py_trees.common import Status
+
+from executive.cli import main
+from executive.job import run_job
+from executive.registry import load_plugins
+from executive.task import load_task
+from skills.sim.cell import build_sim_cell
+from skills.vision.calibration_file import load_calibration
+from skills.vision.service import VisionService
+from skills.vision.task_table import TaskTable, load_task_table, save_task_table
+from skills.vision.teaching import entry_from_observations
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def args(**overrides):
+    base = dict(seed=None, realtime=False, summary_json=None, save_frames=None, journal=None, only=[])
+    return SimpleNamespace(**(base | overrides))
+
+
+@pytest.fixture
+def task_dir(tmp_path):
+    """A copy of tasks/ and trees/ that a test may edit."""
+    shutil.copytree(ROOT / "tasks", tmp_path / "tasks")
+    shutil.copytree(ROOT / "trees", tmp_path / "trees")
+    return tmp_path / "tasks"
+
+
+class TestLine3:
+    def test_aligns_every_station(self, tmp_path, capsys):
+        """run-tree tasks/line3.yaml aligns all three stations, finds them in fewer views than the grid."""
+        summary = tmp_path / "summary.json"
+        assert main([str(ROOT / "tasks/line3.yaml"), "--summary-json", str(summary)]) == 0
+        document = json.loads(summary.read_text())
+        assert document["ok"] and [s["code"] for s in document["stations"]] == ["020812", "010812", "031012"]
+        for station in document["stations"]:
+            assert station["aligned"] and station["residual_deg"] <= 0.1
+            assert station["true_lateral_mm"] < 0.2 and station["true_error_deg"] < 0.1
+        assert document["search"]["poses"] < document["search"]["grid_poses"]
+        out = capsys.readouterr().out
+        assert "station 020812" in out and "rx/deg" in out and "3/3 stations aligned" in out
+
+    def test_same_seed_same_result(self):
+        """Two runs with one seed give identical results (no wall time, no unseeded randomness)."""
+        load_plugins()
+        task = load_task(ROOT / "tasks/line3.yaml")
+        results = []
+        for _ in range(2):
+            path = ROOT / "runs" / "test_same_seed.json"
+            path.parent.mkdir(exist_ok=True)
+            run_job(task, args(seed=7, summary_json=str(path), only=["010812"]))
+            document = json.loads(path.read_text())
+            results.append({k: v for k, v in document.items() if k != "wall_s"})
+        assert results[0] == results[1]
+
+
+class TestAddedStation:
+    def test_a_fourth_station_needs_no_code(self, task_dir, capsys):
+        """A station added to the scene and taught into the task table runs with no code change."""
+        scene_path = task_dir / "line3.scene.yaml"
+        scene = yaml.safe_load(scene_path.read_text())
+        scene["stations"].append({"code": "040911", "hole": {"position_mm": [1200, -100, 300], "facing": [-1.0, 0.1, 0.3],
+                                                             "diameter_mm": 10.5}, "target": {"offset_mm": [62, -20], "spin_deg": 10}})
+        scene_path.write_text(yaml.safe_dump(scene, sort_keys=False))
+        cell = build_sim_cell(scene_path, 1)
+        calibration = load_calibration(task_dir / "rig.calibration.yaml")
+        vision = VisionService(cell.cameras, {n: calibration.cameras[n].camera_model() for n in ("global", "local")})
+        station = cell.world.station("040911")
+        cell.hold_on_tool("040911")
+        observations = [vision.locate("local", "040911", station.target.dots_mm) for _ in range(3)]
+        table = load_task_table(task_dir / "line3.tasktable.yaml")
+        entries = (*table.entries, entry_from_observations("040911", station.target.dots_mm, observations, 5.0))
+        save_task_table(task_dir / "line3.tasktable.yaml", TaskTable(entries, "local", "test", 1))
+        summary = task_dir / "summary.json"
+        code = main([str(task_dir / "line3.yaml"), "--summary-json", str(summary), "--only", "040911", "--only", "010812"])
+        document = json.loads(summary.read_text())
+        assert [s["code"] for s in document["stations"]] == ["010812", "040911"]
+        assert code == 0 and all(s["aligned"] for s in document["stations"])
+
+
+class TestSafety:
+    def test_envelope_refuses_the_coarse_move_and_the_arm_stays(self, task_dir, capsys):
+        """A per-step limit smaller than the coarse move refuses it; the station fails with the reason."""
+        path = task_dir / "line3.yaml"
+        path.write_text(path.read_text().replace("max_step_mm: 1500", "max_step_mm: 200"))
+        station_tree = task_dir.parent / "trees" / "station.yaml"
+        station_tree.write_text(station_tree.read_text().replace(
+            '- next_station: leave\n      params: {code: "{code}"}', '- next_station: leave\n      params: {code: "{code}", retract_mm: 0}'))
+        assert "retract_mm: 0" in station_tree.read_text()
+        poses, refused = [], []
+
+        def watch(runner, backends):
+            poses.append(backends.values["arm"].F2B())
+            coarse = next(n for n in runner.root.iterate() if getattr(n, "path", "").endswith("/coarse"))
+            if coarse.status == Status.FAILURE and not refused:
+                refused.append(len(poses) - 1)
+
+        summary = task_dir / "summary.json"
+        load_plugins()
+        code = run_job(load_task(path), args(summary_json=str(summary), only=["010812"]), tick_hooks=(watch,))
+        document = json.loads(summary.read_text())
+        station = document["stations"][0]
+        assert code == 1 and not station["aligned"]
+        assert "refused by the safety envelope" in station["reason"] and "max_step_mm" in station["reason"]
+        # From the refusal on, the arm stays where it was.
+        assert refused
+        for pose in poses[refused[0]:]:
+            np.testing.assert_allclose(pose, poses[refused[0]], atol=1e-9)
+
+
+class TestHalt:
+    def test_sigint_mid_servo_stops_the_arm(self, capsys):
+        """Ctrl-C while the fine servo is moving halts the tree at the next tick and the arm stops."""
+        load_plugins()
+        seen = {}
+
+        def interrupt(runner, backends):
+            node = next((n for n in runner.root.iterate() if getattr(n, "path", "").endswith("fine_servo")), None)
+            if node is not None and node.status == Status.RUNNING and backends.values["arm"].is_moving() and "sent" not in seen:
+                seen["sent"] = runner.tick_count
+                seen["backends"] = backends
+                os.kill(os.getpid(), signal.SIGINT)
+
+        code = run_job(load_task(ROOT / "tasks/line3.yaml"), args(only=["010812"]), tick_hooks=(interrupt,))
+        assert "sent" in seen and code == 1
+        arm = seen["backends"].values["arm"]
+        assert not arm.is_moving()
+        assert "halted (SIGINT)" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_readme_main_command_from_a_clean_checkout(tmp_path):
+    """The README's main command works from a clean clone of the committed tree."""
+    subprocess.run(["git", "clone", "-q", str(ROOT), str(tmp_path / "clone")], check=True)
+    result = subprocess.run([sys.executable, "-m", "executive.cli", "tasks/line3.yaml"], cwd=tmp_path / "clone",
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert "3/3 stations aligned" in result.stdout

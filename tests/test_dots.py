@@ -111,6 +111,14 @@ class TestRejections:
         dots = detect_dots(render(camera, IDENTITY, pair, rng))
         assert all(abs(d.centre_px[0] - 311.0) > 5.0 for d in dots)
 
+    def test_dots_cut_by_the_frame_edge_are_left_out(self, rng):
+        """A dot cut by the image border is not reported (its centre would be biased); one fully inside is."""
+        camera = _camera()
+        discs = [_disc(camera, 5.0, 200.0, 30.0), _disc(camera, 320.0, 2.0, 30.0), _disc(camera, 630.0, 300.0, 30.0), _disc(camera, 25.0, 400.0, 30.0)]
+        dots = detect_dots(render(camera, IDENTITY, discs, rng))
+        assert len(dots) == 1
+        np.testing.assert_allclose(dots[0].centre_px, (25.0, 400.0), atol=0.03)
+
     def test_squares_and_bars_are_rejected(self, rng):
         """Bright squares and bars are not ellipses."""
         image = np.full((256, 256), 12, np.uint8)

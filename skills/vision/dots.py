@@ -5,7 +5,11 @@ defocus, no per-scene tuning) on a half-resolution copy of the frame; each candi
 at full resolution in a small window: every strong-gradient pixel defines a line tangent to the dot's
 edge, and the dual conic C* that all these lines touch (l^T C* l = 0) is fitted by linear least squares
 after normalisation (Ouellet & Hebert 2009). The ellipse centre follows from C*, its uncertainty from the
-fit's residual. Blobs whose tangent lines do not fit one ellipse are rejected.
+fit's residual. Blobs whose gradients do not run along the fitted ellipse's normals (squares, bars,
+touching dots), or whose ellipse does not match the blob, are rejected.
+
+Measured on rendered frames (bench/vision.py): ~0.006 px RMS on 40 px dots at noise sigma 2, against
+~0.04 px for cv2.fitEllipse on an Otsu contour; ``sigma_px`` is conservative, about twice the error.
 
 Pixel convention (OpenCV): the centre of pixel (row i, column j) is at (x, y) = (j, i).
 """
@@ -22,7 +26,6 @@ from skills.vision.images import check_image
 
 # Background cells are 16 px wide at full resolution (three halvings of the half-size frame).
 _BACKGROUND_LEVELS = 3
-_BACKGROUND_CELL_PX = 2 ** (_BACKGROUND_LEVELS + 1)
 # The threshold sits this many noise sigmas above the local background...
 _NOISE_SIGMAS = 6.0
 # ...and at least this fraction of the 8-bit range (scaled for 16-bit images).
@@ -43,7 +46,8 @@ class Dot:
 
     Attributes:
         centre_px: (2,) ellipse centre (x, y) in pixels.
-        sigma_px: one-axis standard uncertainty of the centre, from the fit residual.
+        sigma_px: one-axis standard uncertainty of the centre, from the fit residual (conservative:
+            measured errors are about half of it, as the residual also holds pixel-sampling error).
         semi_axes_px: (2,) semi-major and semi-minor axes of the edge ellipse.
         angle_rad: direction of the major axis, from +x towards +y, in (-pi/2, pi/2].
         area_px: area of the edge ellipse, pi * a * b.
@@ -182,6 +186,8 @@ def _measure_candidate(
     if size + 2.0 < min_diameter_px or size > 1.5 * max_diameter_px + 8.0:
         return []
     height, width = image.shape
+    if bx == 0 or by == 0 or 2 * (bx + bw) >= width - 1 or 2 * (by + bh) >= height - 1:
+        return []  # cut by the frame's edge: its centre cannot be trusted
     margin = 2 + int(0.15 * size)
     x0, x1 = max(2 * bx - margin, 0), min(2 * (bx + bw) + margin, width)
     y0, y1 = max(2 * by - margin, 0), min(2 * (by + bh) + margin, height)

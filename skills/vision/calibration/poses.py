@@ -75,7 +75,7 @@ def plan_calibration_poses(
     distance_spread: float = 0.1,
     max_aim_rad: float = np.radians(6.0),
     also_visible: Sequence[BoardView] = (),
-    margin_px: float = 40.0,
+    margin_px: float = 100.0,
     max_attempts: int | None = None,
     pivot_mm: float | None = None,
     occluders: Sequence[tuple[DotBoard, np.ndarray]] = (),
@@ -91,6 +91,9 @@ def plan_calibration_poses(
             (the reason) = unreachable; an exception counts as unreachable with its message.
         distance_mm: viewing distance; default the camera's focus distance.
         also_visible: further boards that must stay in view of their cameras at every pose.
+        margin_px: room kept between every dot and the image border; the default 100 px covers
+            what nominal planning does not know (lens tolerance, principal point, mounting error,
+            the arm's own error: together some 70 px at the image corners).
         pivot_mm: distance from the camera, along its nominal line of sight, of the point the
             tilts turn about; default the board centre (board stays centred). Smaller values sweep
             the board across the image (coverage for intrinsics) and keep the arm's motion short.

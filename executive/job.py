@@ -27,6 +27,7 @@ from executive.runner import Runner, setup_tree, shutdown_tree
 from executive.task import Task
 from skills.robot.safety import SafetyEnvelope
 from skills.sim.cell import SimCell, build_sim_cell
+from skills.sim.fixture import SimFixture
 from skills.vision.drawing import FrameSaver
 from skills.vision.service import VisionService
 
@@ -88,6 +89,9 @@ def build_backends(prepared: Prepared, seed: int, save_frames: str | None = None
         "task_table": prepared.task_table,
         "safety": safety_envelope(task),
         "truth": truth_for(cell),
+        "fixture": SimFixture(cell, seed),
+        "task": task,
+        "seed": seed,
     }
     return Backends(values, cell)
 
@@ -138,6 +142,20 @@ def baseline_grid_poses(prepared: Prepared, seed: int) -> int | None:
     finally:
         py_trees.blackboard.Blackboard.storage.clear()
         py_trees.blackboard.Blackboard.storage.update(saved)
+
+
+def report_other_job(prepared: Prepared, runner: Runner, root, backends: Backends, started: float) -> int:
+    """A job that aligns no stations (teaching, calibration): its outcome and what its leaves said."""
+    for node in root.iterate():
+        message = getattr(node, "feedback_message", "")
+        if message and node.status in (Status.SUCCESS, Status.FAILURE) and not node.children:
+            print(f"{getattr(node, 'path', node.name)}: {node.status.value}: {message}")
+    ok = root.status == Status.SUCCESS
+    print(f"{prepared.task.name}: {'done' if ok else 'FAILED'}; {runner.tick_count} ticks, "
+          f"{backends.values['clock'].now():.1f} s simulated, {time.perf_counter() - started:.1f} s wall")
+    if runner.halted:
+        print(f"run-tree: halted ({runner.halt_reason}); the arm was stopped", file=sys.stderr)
+    return EXIT_OK if ok else EXIT_STATION_FAILED
 
 
 def wait_until_still(arm, clock, period_s: float, timeout_s: float = 10.0) -> bool:
@@ -199,7 +217,7 @@ def run_job(task: Task, args: Any, *, tick_hooks: tuple = ()) -> int:
     for hook in tick_hooks:
         runner.pre_tick.append(lambda r, hook=hook: hook(r, backends))
     started = time.perf_counter()
-    log.info("job_started", task=str(task.path), seed=seed, stations=list(prepared.task_table.codes))
+    log.info("job_started", task=str(task.path), seed=seed, lists={k: len(v) for k, v in prepared.context.items()})
     max_ticks = int(MAX_SIM_TIME_S / task.tick_period_s)
     try:
         with runner.sigint_halts():
@@ -210,6 +228,8 @@ def run_job(task: Task, args: Any, *, tick_hooks: tuple = ()) -> int:
         shutdown_tree(root)
     if status == Status.RUNNING:
         runner.halt(f"no result after {MAX_SIM_TIME_S:.0f} s of simulated time")
+    if "stations" not in prepared.context:
+        return report_other_job(prepared, runner, root, backends, started)
     results = station_results(prepared)
     search = py_trees.blackboard.Blackboard.storage.get("/search")
     print_report(prepared, results, search)

@@ -6,14 +6,17 @@ to the loader and ``--check`` validates the calibration and task-table files too
 
 from __future__ import annotations
 
-from executive.leaves import search, station  # noqa: F401  (registers the leaves)
+from executive.leaves import search, station, teach  # noqa: F401  (registers the leaves)
 from executive.prepare import TaskHooks, set_task_hooks
 from skills.vision.calibration_file import load_calibration
 from skills.vision.task_table import load_task_table
 
 
 def _context(task, table):
-    """The for_each lists: one station per task-table entry, in the table's order."""
+    """The for_each lists: one station per task-table entry, in the table's order; a task without a
+    table (teaching) lists its targets in ``parameters: {targets: [...]}``."""
+    if table is None:
+        return {"targets": [{"code": str(code)} for code in task.parameters.get("targets", [])]}
     return {"stations": [{"code": code} for code in table.codes]}
 
 

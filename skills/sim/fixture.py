@@ -1,0 +1,35 @@
+"""The teaching fixture of the simulated cell: a target held pre-aligned on the tool, and the
+optical instrument that measured its dots (paper section 3)."""
+
+from __future__ import annotations
+
+import zlib
+
+import numpy as np
+
+from skills.sim.cell import SimCell
+
+#: One-sigma error of the instrument that measures the targets' dot coordinates (mm).
+DOT_MEASUREMENT_SIGMA_MM = 0.005
+
+
+class SimFixture:
+    """Holds a station's target on the pin (``hold``) and reports its measured dots."""
+
+    def __init__(self, cell: SimCell, seed: int) -> None:
+        self._cell = cell
+        self._seed = seed
+
+    def hold(self, code: str) -> None:
+        self._cell.hold_on_tool(code)
+
+    def release(self) -> None:
+        self._cell.hold_on_tool(None)
+
+    def measured_dots(self, code: str) -> np.ndarray:
+        """The target's dots as the instrument measured them: true positions plus its small error."""
+        rng = np.random.default_rng((self._seed, zlib.crc32(code.encode())))
+        return self._cell.world.station(code).target.dots_mm + rng.normal(0.0, DOT_MEASUREMENT_SIGMA_MM, (8, 3))
+
+    def dot_diameter_mm(self, code: str) -> float:
+        return self._cell.world.station(code).target.dot_diameter_mm

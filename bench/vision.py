@@ -86,9 +86,15 @@ def random_M2C(rng: np.random.Generator, camera: CameraModel, distance_mm: float
     return geometry.make_transform(rotation, centre - rotation @ TARGET_CENTRE_MM)
 
 
-def inside_image(camera: CameraModel, discs, margin_px: float = 12.0) -> bool:
-    points = np.array([projected_centre(camera, IDENTITY, d, distorted=True) for d in discs])
-    return bool(np.all(points >= margin_px) and np.all(points[:, 0] <= camera.width - 1 - margin_px) and np.all(points[:, 1] <= camera.height - 1 - margin_px))
+def inside_image(camera: CameraModel, discs, margin_px: float = 4.0) -> bool:
+    """Whether every disc's whole image ellipse lies inside the frame with a margin."""
+    for disc in discs:
+        ellipse = projected_ellipse(camera, IDENTITY, disc)
+        centre = distort_pixels(camera, ellipse.centre_px[None])[0]
+        reach = ellipse.semi_axes_px[0] + margin_px
+        if not (reach <= centre[0] <= camera.width - 1 - reach and reach <= centre[1] <= camera.height - 1 - reach):
+            return False
+    return True
 
 
 def make_scene(rng, camera, distance_range, field_fraction, clutter_count, clutter_spread_mm, with_decoy):

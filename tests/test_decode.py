@@ -12,10 +12,11 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from skills import geometry
-from skills.sim.render import Disc, clutter_discs, projected_centre, render, target_discs
+from skills.sim.render import Disc, clutter_discs, distort_pixels, projected_centre, projected_ellipse, render, target_discs
 from skills.sim.rig import default_rig
 from skills.vision import targets
-from skills.vision.decode import DecodeLimits, Detection, decode_points, detect_targets
+from skills.vision.decode import DecodeLimits, Detection, decode_dots, decode_points, detect_targets
+from skills.vision.dots import Dot
 
 IDENTITY = np.eye(4)
 RIG = default_rig()
@@ -268,6 +269,38 @@ class TestNeighboursAndClutter:
             for detection in detections:
                 # Clutter that happens to land on three candidates does spell a code: it must be that code.
                 assert detection.code == _code_of_layout(layout[keep])
+
+
+class TestConflicts:
+    @staticmethod
+    def _dots(M2C, dots_mm) -> list[Dot]:
+        """Ideal measured dots (centre, axes) of 5 mm circles at ``dots_mm`` seen by the local camera."""
+        out = []
+        for disc in target_discs(_Layout(np.asarray(dots_mm, float)), M2C):
+            ellipse = projected_ellipse(LOCAL, IDENTITY, disc)
+            centre = distort_pixels(LOCAL, ellipse.centre_px[None])[0]
+            out.append(Dot(centre, 0.01, ellipse.semi_axes_px, ellipse.angle_rad, math.pi * float(np.prod(ellipse.semi_axes_px)), 180.0))
+        return out
+
+    def test_stray_dot_beside_d_loses_to_the_true_d(self):
+        """A stray dot 1 mm from D gives a second reading of the same code; the better-fitting one is kept."""
+        M2C = _M2C((0, 0, 300), 25, 40, 30)
+        nominal = targets.nominal_dots("010208")
+        dots = self._dots(M2C, nominal)
+        stray = self._dots(M2C, [(37.3, 36.9, 0.0)])
+        detections = decode_dots(dots + stray)
+        assert [d.code for d in detections] == ["010208"]
+        np.testing.assert_allclose(detections[0].points_px[2], dots[2].centre_px)
+        # Without the true D, the stray is D (it is only 0.9 mm off): still the right code.
+        alone = decode_dots([*dots[:2], *dots[3:], *stray])
+        assert [d.code for d in alone] == ["010208"]
+
+    def test_readings_that_fit_equally_are_dropped(self):
+        """Two strays equally far on either side of D leave D's role in doubt only if D is hidden: then nothing."""
+        M2C = _M2C((0, 0, 300), 25, 40, 30)
+        dots = self._dots(M2C, targets.nominal_dots("010208"))
+        twins = self._dots(M2C, [(37.0, 36.0, 0.0), (36.0, 37.0, 0.0)])
+        assert decode_dots([*dots[:2], *dots[3:], *twins]) == []
 
 
 class _Layout:

@@ -63,7 +63,8 @@ class DecodeLimits:
             loose first filter.
         dot_diameter_mm: the targets' dot diameter; None skips the size check below.
         dot_size_ratio: accepted ratio of each measured semi-axis to the one the frame homography
-            predicts for a dot of ``dot_diameter_mm`` (measured on rendered frames: within 0.97-1.05).
+            predicts for a dot of ``dot_diameter_mm`` (measured on rendered frames: 0.96-1.04 in focus,
+            0.87-1.29 for the local camera defocused at 1 m).
         neighbourhood_diameters: search radius around C in C's diameters (the farthest candidate is
             6.2 design diameters from C).
     """
@@ -77,7 +78,7 @@ class DecodeLimits:
     size_ratio: tuple[float, float] = (0.6, 1.6)
     neighbourhood_diameters: float = 9.0
     dot_diameter_mm: float | None = targets.DEFAULT_DOT_DIAMETER_MM
-    dot_size_ratio: tuple[float, float] = (0.8, 1.25)
+    dot_size_ratio: tuple[float, float] = (0.87, 1.15)
 
 
 @dataclass(frozen=True)
@@ -329,18 +330,48 @@ def _read_code(points, axes, frame, region, limits):
     H_all = _homography(nominal, points[indices])
     if H_all is None:
         return None
-    return indices, code, H_all, residual
+    all_mm = _to_plane(H_all, points[indices])
+    if all_mm is None:
+        return None
+    fit_mm = float(np.max(np.linalg.norm(all_mm - nominal, axis=1)))
+    return indices, code, H_all, residual, fit_mm
 
 
 def _consistent(hypotheses):
-    """Drop duplicate readings of one target, and every reading that shares a dot with a different one."""
+    """Resolve readings that share dots; a code in doubt is never returned.
+
+    Readings that share a dot form a group. A group of one reading is kept. A group whose readings all
+    give the same code (they differ only in which dot plays which role, e.g. a stray blob next to D)
+    keeps the reading whose 8-dot homography fits at least twice as well as any other. Any other
+    group is dropped entirely.
+    """
     unique = {}
     for hypothesis in hypotheses:
         unique.setdefault(tuple(hypothesis[0].tolist()), hypothesis)
     readings = list(unique.values())
+    dot_sets = [set(r[0].tolist()) for r in readings]
+    group_of = list(range(len(readings)))
+
+    def root(k: int) -> int:
+        while group_of[k] != k:
+            k = group_of[k]
+        return k
+
+    for k in range(len(readings)):
+        for m in range(k + 1, len(readings)):
+            if dot_sets[k] & dot_sets[m]:
+                group_of[root(m)] = root(k)
+    groups: dict[int, list[int]] = {}
+    for k in range(len(readings)):
+        groups.setdefault(root(k), []).append(k)
     keep = []
-    for k, (indices, *_rest) in enumerate(readings):
-        used = set(indices.tolist())
-        if all(not used & set(other[0].tolist()) for m, other in enumerate(readings) if m != k):
-            keep.append(readings[k])
-    return keep
+    for members in groups.values():
+        if len(members) == 1:
+            keep.append(readings[members[0]])
+            continue
+        if len({readings[k][1] for k in members}) != 1:
+            continue
+        ranked = sorted(members, key=lambda k: readings[k][4])
+        if readings[ranked[0]][4] * 2.0 <= readings[ranked[1]][4]:
+            keep.append(readings[ranked[0]])
+    return [r[:4] for r in keep]

@@ -7,6 +7,8 @@
     run-tree --render-tree FILE TASK.yaml   # write FILE.dot (and FILE.svg with graphviz)
     run-tree TASK.yaml [--seed N] [--realtime] [--log-format console|json] [--summary-json FILE]
              [--save-frames DIR] [--journal FILE]   # run the job (executive.job.run_job)
+    run-tree TASK.yaml --resume JOURNAL     # continue a stopped job from its first station not completed
+    run-tree --replay JOURNAL [--tree FILE] [--every-tick]   # re-execute a journal (exit 0 identical, 1 not)
 
 Exit codes: 0 ok, 1 a station failed, 2 bad input, 3 robot or camera fault. Input problems are
 printed one per line (file:line:column: ...), never as a traceback.
@@ -46,7 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="run-tree",
         description="Run, check or show a behaviour-tree task (default: the simulated cell).",
         epilog="exit codes: 0 ok, 1 a station failed, 2 bad input, 3 robot or camera fault")
-    parser.add_argument("task", metavar="TASK.yaml", help="the task file")
+    parser.add_argument("task", metavar="TASK.yaml", nargs="?", help="the task file (not with --replay)")
     mode = parser.add_mutually_exclusive_group()
     mode.add_argument("--check", action="store_true",
                       help="validate the task, its trees, calibration and task table, then exit")
@@ -63,6 +65,14 @@ def build_parser() -> argparse.ArgumentParser:
                         help="run only this station of the task table (repeatable)")
     parser.add_argument("--set", metavar="NAME=VALUE", action="append", default=[], dest="overrides",
                         help="override a task parameter for this run, e.g. --set theta_deg=0.02 (YAML value)")
+    parser.add_argument("--resume", metavar="JOURNAL", help="continue a stopped job: stations the journal "
+                        "completed are skipped")
+    parser.add_argument("--faults", metavar="FILE", help="inject the faults of a faults/1 YAML file")
+    mode.add_argument("--replay", metavar="JOURNAL", help="re-execute a journal against its recorded "
+                      "observations and compare (no task argument)")
+    parser.add_argument("--tree", metavar="FILE", help="with --replay: replay against this edited tree (what-if)")
+    parser.add_argument("--every-tick", action="store_true",
+                        help="with --replay: re-execute every tick (no fast-forward through repeated waits)")
     return parser
 
 
@@ -116,6 +126,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(stop.code or 0)
     configure_logging(args.log_format)
     load_plugins()
+    if args.replay or args.tree or args.every_tick:
+        if not args.replay or args.task:
+            print("run-tree: --replay JOURNAL takes no task file; --tree and --every-tick go with --replay",
+                  file=sys.stderr)
+            return EXIT_BAD_INPUT
+        from executive.replay import main as replay_main
+
+        return replay_main(args.replay, tree=args.tree, every_tick=args.every_tick)
+    if args.task is None:
+        print("run-tree: expected a task file (TASK.yaml), or --replay JOURNAL", file=sys.stderr)
+        return EXIT_BAD_INPUT
     try:
         if args.check or args.show_tree or args.render_tree:
             prepared = prepare(with_overrides(load_task(args.task), args.overrides))

@@ -55,6 +55,7 @@ from skills.vision.calibration.handeye import calibrate_hand_eye
 from skills.vision.calibration.intrinsics import calibrate_intrinsics
 from skills.vision.calibration.poses import BoardView, plan_calibration_poses
 from skills.vision.calibration.robot_world import calibrate_G2P
+from skills.vision.calibration_file import make_rig_calibration, save_calibration
 from skills.vision.camera import CameraModel
 
 TARGETS = {"rot_deg": 0.02, "trans_mm": 0.3, "focal_rel_err": 1e-3}
@@ -220,7 +221,8 @@ def run(seed: int, n_poses: int, n_intrinsic: int, arm_model_error_mm: float = 1
     out["arm_reported_error_mm"] = {"mean": float(np.mean(arm_error)), "min": float(np.min(arm_error)), "max": float(np.max(arm_error))}
     if keep_data:
         out["_data"] = {"local_points": local_points, "global_points": global_points, "F2B_reported": F2B_reported,
-                        "F2B_true": F2B_true, "cell": cell, "intrinsics": intrinsics, "local_camera": local_camera, "global_camera": global_camera}
+                        "F2B_true": F2B_true, "cell": cell, "intrinsics": intrinsics, "local_camera": local_camera, "global_camera": global_camera,
+                        "G2P": g2p, "F2P": f2p}
     timings.update({"G2P_s": t1 - t0, "F2P_s": t2 - t1, "total_s": time.perf_counter() - started, "frames": cell.frames})
     out["timings"] = timings
     return out
@@ -233,8 +235,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--poses", type=int, default=20)
     parser.add_argument("--intrinsic-views", type=int, default=20)
     parser.add_argument("--arm-model-error-mm", type=float, default=1.5, help="RMS error of the simulated arm's kinematic model; 0 = exact")
+    parser.add_argument("--write-calibration", type=pathlib.Path, help="also write the result as a rig-calibration/1 file")
     args = parser.parse_args(argv)
-    result = run(args.seed, args.poses, args.intrinsic_views, args.arm_model_error_mm)
+    result = run(args.seed, args.poses, args.intrinsic_views, args.arm_model_error_mm, keep_data=args.write_calibration is not None)
+    data = result.pop("_data", None)
+    if args.write_calibration is not None:
+        calibration = make_rig_calibration(
+            data["intrinsics"]["local"], data["intrinsics"]["global"], data["G2P"], data["F2P"],
+            date="simulation", seed=args.seed, notes=f"bench/calibration.py, simulated cell, arm model error {args.arm_model_error_mm} mm RMS",
+        )
+        save_calibration(args.write_calibration, calibration)
+        print(f"wrote {args.write_calibration}")
     rows = []
     for what in ("G2P", "F2P"):
         for unit, limit in (("rot_deg", TARGETS["rot_deg"]), ("trans_mm", TARGETS["trans_mm"])):

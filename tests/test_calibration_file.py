@@ -9,7 +9,9 @@ import pytest
 
 from skills import geometry
 from skills.vision.calibration.refine import TransformStd
-from skills.vision.calibration_file import CalibratedTransform, CameraCalibration, RigCalibration, load_calibration, save_calibration
+from skills.vision.calibration_file import (
+    CalibratedTransform, CameraCalibration, RigCalibration, load_calibration, make_rig_calibration, save_calibration,
+)
 from skills.yamlsource import SourceError
 
 
@@ -142,3 +144,22 @@ class TestCorruptedFiles:
         bad = RigCalibration(good.cameras, CalibratedTransform(np.diag([1.0, 1.0, -1.0, 1.0]), good.G2P.std, 0.0), good.F2P, good.date, good.seed)
         with pytest.raises(ValueError, match="G2P: expected an orthonormal"):
             save_calibration(tmp_path / "x.yaml", bad)
+
+
+def test_make_rig_calibration_from_results(tmp_path, rng):
+    """Calibration results become a file whose G2P RMS pools both cameras' points."""
+    from types import SimpleNamespace
+
+    good = calibration(rng)
+    intrinsics = {
+        name: SimpleNamespace(image_size=(2448, 2048), K=c.K, dist=c.dist, rms_px=c.rms_px) for name, c in good.cameras.items()
+    }
+    g2p = SimpleNamespace(G2P=good.G2P.matrix, G2P_std=good.G2P.std, rms_px_local=0.006, rms_px_global=0.008,
+                          per_view_rms_px_local=np.zeros(10), per_view_rms_px_global=np.zeros(10))
+    f2p = SimpleNamespace(F2P=good.F2P.matrix, F2P_std=good.F2P.std, rms_px=0.0056)
+    made = make_rig_calibration(intrinsics["local"], intrinsics["global"], g2p, f2p, "2026-12-13", 7)
+    save_calibration(tmp_path / "r.yaml", made)
+    loaded = load_calibration(tmp_path / "r.yaml")
+    assert loaded.G2P.rms_px == pytest.approx(np.sqrt((0.006**2 + 0.008**2) / 2))
+    np.testing.assert_array_equal(loaded.cameras["global"].K, good.cameras["global"].K)
+    assert loaded.seed == 7

@@ -92,6 +92,28 @@ class RigCalibration:
     notes: str = ""
 
 
+def make_rig_calibration(local, global_, g2p, f2p, date: str, seed: int | None, notes: str = "") -> RigCalibration:
+    """A :class:`RigCalibration` from the calibration results.
+
+    Args:
+        local, global_: :class:`~skills.vision.calibration.intrinsics.IntrinsicsResult` per camera.
+        g2p: :class:`~skills.vision.calibration.robot_world.RobotWorldResult`; its RMS in the
+            file is over both cameras' points.
+        f2p: :class:`~skills.vision.calibration.handeye.HandEyeResult`.
+        date: ISO 8601 text (from the caller's clock: nothing here reads the time).
+    """
+    cameras = {
+        name: CameraCalibration(name, result.image_size[0], result.image_size[1], result.K, result.dist, result.rms_px)
+        for name, result in (("local", local), ("global", global_))
+    }
+    n_local, n_global = len(g2p.per_view_rms_px_local), len(g2p.per_view_rms_px_global)
+    g2p_rms = float(np.sqrt((n_local * g2p.rms_px_local**2 + n_global * g2p.rms_px_global**2) / max(n_local + n_global, 1)))
+    return RigCalibration(
+        cameras, CalibratedTransform(g2p.G2P, g2p.G2P_std, g2p_rms), CalibratedTransform(f2p.F2P, f2p.F2P_std, f2p.rms_px),
+        date, seed, notes,
+    )
+
+
 def save_calibration(path: str | Path, calibration: RigCalibration) -> None:
     """Write ``calibration`` in format ``rig-calibration/1`` (validated first)."""
     for name in CAMERA_NAMES:

@@ -65,8 +65,9 @@ def plan_calibration_poses(
     board2B: np.ndarray,
     camera: CameraModel,
     F2P_nominal: np.ndarray,
+    *,
     n: int = 20,
-    rng: np.random.Generator | None = None,
+    rng: np.random.Generator,
     reach_check: ReachCheck | None = None,
     board: DotBoard = LOCAL_BOARD,
     distance_mm: float | None = None,
@@ -86,7 +87,9 @@ def plan_calibration_poses(
         board2B: the board's pose in the base (its dots face +z).
         camera: the camera that must see the board (nominal intrinsics suffice).
         F2P_nominal: flange-to-camera transform of that camera (for the global camera pass F2G).
-        rng: seeded generator (the first pose is always the untilted view).
+        n: number of poses wanted.
+        rng: the seeded generator that draws tilts, rolls, distances and aims (the first pose is
+            always the untilted view).
         reach_check: called with each candidate ``F2B``; True/None = reachable, False or a text
             (the reason) = unreachable; an exception counts as unreachable with its message.
         distance_mm: viewing distance; default the camera's focus distance.
@@ -103,7 +106,6 @@ def plan_calibration_poses(
     Returns:
         The accepted poses (at most ``n``) and the skipped candidates with reasons.
     """
-    rng = np.random.default_rng(0) if rng is None else rng
     board2B = geometry.check_transform(board2B, "board2B")
     F2C = geometry.check_transform(F2P_nominal, "F2P_nominal")
     distance = float(camera.focus_distance_mm if distance_mm is None else distance_mm)

@@ -6,9 +6,9 @@ the plate on the side the dots face (towards the camera that sees it). Points ar
 index ``row * cols + col``.
 
 Orientation mark: the dot at (row 0, col 1) is bigger (``mark_diameter_mm``). With ``rows != cols``
-the grid outline fixes the 90-degree ambiguity; the handedness of a board seen from its dotted side
+the grid's shape fixes the 90-degree ambiguity; the handedness of a board seen from its dotted side
 fixes the mirror; the mark fixes the remaining 180-degree turn ((0, 1) maps to (rows-1, cols-2), a
-normal dot). Both checks are applied, so a detection is never ordered by guess.
+normal dot). Every check is applied, so a detection is never ordered by guess.
 
 Two boards are sized for the rig (2448 x 2048 px, 3.45 um pixels):
 - :data:`LOCAL_BOARD` 9 x 7 dots at 25 mm, 8 mm dots: 200 x 150 mm, about 63 % x 57 % of the local
@@ -148,9 +148,13 @@ def detect_board(image: np.ndarray, board: DotBoard, min_diameter_px: float = 6.
     """Find ``board`` in an 8-bit grey image and return its dots in board order.
 
     Dots are measured by :func:`skills.vision.dots.detect_dots` (dual-conic ellipse centres);
-    they are grouped into clusters by their spacing (another board or clutter elsewhere in the
-    image forms its own cluster), and each big enough cluster is ordered from its outline by a
-    homography and checked against the grid size, the handedness and the mark.
+    dots far more defocused than the sharpest quarter are dropped (the other board, seen by the
+    wrong camera); the rest are grouped into clusters by their spacing, and each big enough
+    cluster is ordered by :func:`order_grid` (lattice, window, handedness, mark).
+
+    Returns:
+        The detection; ``blur_px`` is the median edge blur of the board's dots, for rejecting
+        blurred views.
     """
     image = np.asarray(image)
     if image.ndim != 2 or image.dtype != np.uint8:

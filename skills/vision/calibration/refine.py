@@ -12,6 +12,8 @@ Each rigid transform is a 6-vector ``(w, dt)`` relative to a reference ``T0``: `
 ``(w, dt)`` is the uncertainty of the transform in the destination frame (rad, mm).
 
 Tabb & Ahmad Yousef (2017) call this kind of cost "rp1" (reprojection, intrinsics fixed).
+Uncertainties come from the Jacobian at the solution (:func:`solve`) and leave out the intrinsics'
+own errors: in the simulated benchmark G2P's true error is a few times its one-sigma.
 """
 
 from __future__ import annotations
@@ -134,6 +136,9 @@ def solve(
     Parameters ``x[:shared]`` touch every residual; then one block of ``per_view`` parameters per
     view that touches only that view's rows (``rows_per_view[v]``), so one evaluation perturbs the
     same component of every view at once (6 + shared groups instead of 6 V + shared columns).
+    Levenberg-Marquardt (MINPACK) does the rest. The covariance is ``s^2 (J^T J)^-1`` with the
+    a-posteriori variance factor ``s^2``; everything not among the parameters (intrinsics in the
+    extrinsic refinements, the board geometry) counts as exact, so it is a lower bound.
     """
     x0 = np.asarray(x0, dtype=np.float64)
     n_views = len(rows_per_view)

@@ -13,7 +13,8 @@ For every dot taken as C, the search looks among its neighbours (a radius scaled
 5. exactly three other dots of the right size inside the code-candidate zones, each snapped by
    ``targets.snap_code_dots`` within a tight radius. A mirrored target never snaps (the candidate
    table is designed so).
-Hypotheses that share a dot but disagree are all dropped: a wrong code is worse than none.
+Readings that share a dot are all dropped unless they agree on the code and one of them fits clearly
+better (then only the roles of the dots were in question): a wrong code is worse than none.
 """
 
 from __future__ import annotations
@@ -29,9 +30,6 @@ from skills.vision.dots import Dot, detect_dots
 
 _FRAME_XY = np.array([targets.FRAME_DOTS_MM[name] for name in targets.FRAME_ORDER], dtype=np.float64)
 _CANDIDATE_XY = np.array([targets.CANDIDATES_MM[i] for i in sorted(targets.CANDIDATES_MM)], dtype=np.float64)
-_DIAGONAL_RATIO = math.dist(targets.FRAME_DOTS_MM["O"], targets.FRAME_DOTS_MM["C"]) / math.dist(
-    targets.FRAME_DOTS_MM["O"], targets.FRAME_DOTS_MM["D"]
-)
 
 
 def _nominal_cross_ratio() -> float:

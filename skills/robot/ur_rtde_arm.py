@@ -347,6 +347,7 @@ class URRTDEArm:
         self._last_timestamp = -math.inf
         self._last_timestamp_change = 0.0
         self._last_pose: np.ndarray | None = None
+        self._script_down_since: float | None = None
         if connect:
             self.connect()
 
@@ -387,6 +388,7 @@ class URRTDEArm:
             raise ControllerUnreachable(msg) from None
         self._worker = _Worker(f"ur-rtde-{self.host}")
         self._fault = None
+        self._script_down_since = None
         self._note_timestamp(force=True)
         self._apply_tool()
 
@@ -440,12 +442,13 @@ class URRTDEArm:
             if not (math.isfinite(value) and 0 < value <= limit):
                 msg = f"move_linear: expected {name} in (0, {limit:g}], got {value!r}"
                 raise ValueError(msg)
-        self._poll_faults()
+        self._poll_faults(confirm=True)
         if self._active is not None and not self._active.done():
             msg = f"move_linear: a move to {_describe(self._active.F2B_target)} is still under way; wait for done() or cancel() it"
             raise RuntimeError(msg)
         pose = transform_to_tcp_pose(target @ self.TCP2F)
         if self.check_reach and not self._call(lambda: self._control.getInverseKinematicsHasSolution(pose), "getInverseKinematicsHasSolution"):
+            self._poll_faults(confirm=True)  # a stopped script also answers "no"
             msg = f"move_linear target {_describe(target)}: the controller finds no inverse kinematics solution"
             raise UnreachablePose(msg)
         start = self.F2B()
@@ -456,7 +459,7 @@ class URRTDEArm:
         speed, acc = speed_mm_s / M_TO_MM, acc_mm_s2 / M_TO_MM
         accepted = self._call(lambda: self._control.moveL(pose, speed, acc, True), "moveL")
         if not accepted:
-            self._poll_faults()
+            self._poll_faults(confirm=True)
             self._fault_now(ArmFault(f"the controller at {self.host} refused moveL to {_describe(target)}"))
         started = self._clock.now()
         deadline = started + expected * self.motion_timeout_factor + self.motion_timeout_margin_s
@@ -490,7 +493,14 @@ class URRTDEArm:
 
     def check(self) -> None:
         """Raise the current fault, if any (polls the controller state)."""
-        self._poll_faults()
+        self._poll_faults(confirm=True)
+
+    def timestamp(self) -> float:
+        """The controller time (s) of the last data package received (no fault check: works when faulted)."""
+        if self._receive is None:
+            msg = f"not connected to {self.host}"
+            raise StreamLost(msg)
+        return float(self._receive.getTimestamp())
 
     def joints(self) -> np.ndarray:
         """Actual joint angles (rad), shape (6,)."""
@@ -520,7 +530,7 @@ class URRTDEArm:
 
         # Read a package newer than this call, so the operator's last action is seen.
         timestamp = float(self._receive.getTimestamp())
-        self._wait(lambda: float(self._receive.getTimestamp()) != timestamp, max(self.stream_timeout_s, 0.1), "fresh RTDE data")
+        self._wait(lambda: float(self._receive.getTimestamp()) != timestamp, max(self.stream_timeout_s, 0.1), "fresh RTDE data", StreamLost)
         bits = int(self._receive.getSafetyStatusBits())
         if bits & (_EMERGENCY_STOP | _SYSTEM_EMERGENCY_STOP | _ROBOT_EMERGENCY_STOP):
             msg = f"reset: the emergency stop on {self.host} is still engaged; release it, then reset again"
@@ -549,6 +559,7 @@ class URRTDEArm:
             self._wait(self._program_running, 5.0, "the control script to run after re-upload")
         self._fault = None
         self._active = None
+        self._script_down_since = None
         self._note_timestamp(force=True)
         self._apply_tool()
 
@@ -567,7 +578,7 @@ class URRTDEArm:
             self._fault = self._fault or fault
             raise self._fault from None
         except RuntimeError as error:
-            self._poll_faults()
+            self._poll_faults(confirm=True)  # a stopped script or a safety stop explains it better
             msg = f"{name} on {self.host} failed: {error}"
             raise ArmFault(msg) from None
 
@@ -598,8 +609,14 @@ class URRTDEArm:
             self._last_timestamp_change = now
         return now - self._last_timestamp_change
 
-    def _poll_faults(self, stream_only: bool = False) -> None:
-        """Raise the stored fault, or detect a new one from the streamed state."""
+    def _poll_faults(self, stream_only: bool = False, confirm: bool = False) -> None:
+        """Raise the stored fault, or detect a new one from the streamed state.
+
+        Args:
+            stream_only: check only that data still arrives (for pose reads).
+            confirm: settle an unconfirmed "script not running" now (waits for one package, a few ms)
+                instead of on a later poll; used before commanding motion.
+        """
         if self._fault is not None:
             raise self._fault
         if self._receive is None or self._control is None:
@@ -618,14 +635,28 @@ class URRTDEArm:
         if stream_only:
             return
         self._raise_for_state(int(self._receive.getSafetyStatusBits()), int(self._receive.getRobotMode()))
-        if not self._program_running():
-            runtime = RUNTIME_STATES.get(int(self._receive.getRuntimeState()), "unknown")
-            self._fault_now(
-                ControlScriptNotRunning(
-                    f"the ur-rtde control script is not running on {self.host} (runtime state {runtime}): it was stopped "
-                    "(dashboard, pendant, a runtime error such as an unreachable path) or another client took the controller"
-                )
+        if self._program_running():
+            self._script_down_since = None
+            return
+        # The control and receive interfaces are separate streams: before blaming the script, look at the
+        # safety bits of a receive package at least as new as the one that showed it stopped (a protective
+        # stop pauses the script, and that package may not have arrived yet).
+        timestamp = float(self._receive.getTimestamp())
+        if self._script_down_since is None:
+            self._script_down_since = timestamp
+        if timestamp <= self._script_down_since:
+            if not confirm:
+                return
+            self._wait(lambda: float(self._receive.getTimestamp()) > timestamp, max(self.stream_timeout_s, 0.05), "fresh RTDE data", StreamLost)
+            self._poll_faults(stream_only=True)
+            self._raise_for_state(int(self._receive.getSafetyStatusBits()), int(self._receive.getRobotMode()))
+        runtime = RUNTIME_STATES.get(int(self._receive.getRuntimeState()), "unknown")
+        self._fault_now(
+            ControlScriptNotRunning(
+                f"the ur-rtde control script is not running on {self.host} (runtime state {runtime}): it was stopped "
+                "(dashboard, pendant, a runtime error such as an unreachable path) or another client took the controller"
             )
+        )
 
     def _raise_for_state(self, safety_bits: int, robot_mode: int, prefix: str = "") -> None:
         if safety_bits & (_EMERGENCY_STOP | _SYSTEM_EMERGENCY_STOP | _ROBOT_EMERGENCY_STOP):
@@ -648,16 +679,17 @@ class URRTDEArm:
                 self._send_stop(self.max_acc_mm_s2 / M_TO_MM)
         raise self._fault
 
-    def _wait(self, predicate: Callable[[], bool], timeout_s: float, what: str) -> None:
-        """Wait (sleeping) for a condition during reset, which is an operator action, not a tick."""
+    def _wait(self, predicate: Callable[[], bool], timeout_s: float, what: str, error: type[ArmFault] = ArmFault) -> None:
+        """Wait (sleeping, bounded) for a condition: used by reset(), an operator action, and to settle
+        a state reading that needs one more data package (a few ms)."""
         import time
 
         deadline = self._clock.now() + timeout_s
         while not predicate():
             if self._clock.now() > deadline:
-                msg = f"reset on {self.host}: timed out after {timeout_s:.0f} s waiting for {what}"
-                raise ArmFault(msg)
-            time.sleep(0.01)
+                msg = f"{self.host}: timed out after {timeout_s:.2f} s waiting for {what}"
+                raise error(msg)
+            time.sleep(0.001)
 
 
 def _angle(A2B: np.ndarray) -> float:

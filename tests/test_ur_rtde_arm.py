@@ -1,0 +1,258 @@
+"""The ur-rtde backend against the controller simulator: real ur-rtde client, TCP on 127.0.0.22.
+
+One simulator for the module (child process) and one connected URRTDEArm shared by the tests; a test
+that faults the arm resets it before it ends. Each test runs under a hang guard, and calls that could
+block run through ``run_bounded``, so a bug fails a test instead of hanging CI.
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+
+import numpy as np
+import pytest
+
+from skills.geometry import from_rotvec, invert
+from skills.robot.arm import MotionStatus, UnreachablePose
+from skills.robot.ur_rtde_arm import (
+    ControllerBusy,
+    ControllerUnreachable,
+    ControlScriptNotRunning,
+    EmergencyStop,
+    MotionTimeout,
+    ProtectiveStop,
+    StreamLost,
+    URRTDEArm,
+    parse_robot_uri,
+    transform_to_tcp_pose,
+    trapezoid_time,
+)
+from skills.robot.ursim.arms import ur10_sim_arm
+from skills.robot.ursim.process import SimulatorProcess
+from skills.robot.ursim.testing import hang_guard, run_bounded
+
+pytest.importorskip("rtde_control")
+
+HOST = "127.0.0.22"
+SPEEDUP = 4.0
+TCP2F = from_rotvec([0.0, 0.0, 0.3], [0.0, 0.0, 120.0])
+SPEED, ACC = 200.0, 1000.0
+
+
+@pytest.fixture(autouse=True)
+def _hang_guard():
+    """No test may take more than 60 s, even if a C++ call holds the GIL."""
+    with hang_guard(60.0):
+        yield
+
+
+@pytest.fixture(scope="module")
+def sim():
+    """One simulator (seeded UR10, 4x real time) for the module."""
+    with SimulatorProcess(HOST, functools.partial(ur10_sim_arm, seed=5), speedup=SPEEDUP) as process:
+        yield process
+
+
+@pytest.fixture(scope="module")
+def arm(sim):
+    """One connected backend for the module, with a TCP offset and a payload."""
+    backend = run_bounded(lambda: URRTDEArm(HOST, TCP2F=TCP2F, payload_kg=1.2, payload_cog_mm=(0, 0, 40)), 15.0, "URRTDEArm()")
+    yield backend
+    run_bounded(backend.close, 10.0, "close()")
+
+
+@pytest.fixture
+def healthy(arm, sim):
+    """The arm, and afterwards: switched faults cleared and the arm reset if a test left it faulted."""
+    yield arm
+    sim.clear_faults()
+    sim.release_emergency_stop()
+    if arm.fault is not None:
+        settle(sim, arm)
+        run_bounded(arm.reset, 15.0, "reset()")
+
+
+def settle(sim, arm) -> None:
+    """Wait until the backend has a data package built after every change made so far."""
+    stamp = sim.snapshot()["timestamp"]
+    deadline = time.monotonic() + 5.0
+    while arm.timestamp() <= stamp:
+        if time.monotonic() > deadline:
+            pytest.fail("no fresh data package within 5 s")
+        time.sleep(0.001)
+
+
+def poll_until_fault(arm, timeout_s: float = 5.0) -> None:
+    """Call check() the way a leaf polls, until it raises (the two RTDE streams may lag each other)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        arm.check()
+        time.sleep(0.002)
+    pytest.fail(f"no fault within {timeout_s} s")
+
+
+def finish(handle, timeout_s: float = 10.0):
+    """Poll a handle the way a leaf does (non-blocking done() calls) until it ends; returns its result."""
+    deadline = time.monotonic() + timeout_s
+    while not handle.done():
+        if time.monotonic() > deadline:
+            pytest.fail(f"the move did not end within {timeout_s} s")
+        time.sleep(0.002)
+    return handle.result()
+
+
+def offset(F2B: np.ndarray, dx: float = 0.0, dy: float = 0.0, dz: float = 0.0) -> np.ndarray:
+    out = F2B.copy()
+    out[:3, 3] += (dx, dy, dz)
+    return out
+
+
+class TestConnection:
+    def test_connect_applies_tcp_and_payload(self, healthy, sim):
+        """After connect the controller's TCP pose is the flange pose times TCP2F and the payload is set."""
+        snapshot = sim.snapshot()
+        F2B_sim = sim.call_arm("F2B")
+        np.testing.assert_allclose(snapshot["actual_TCP_pose"], transform_to_tcp_pose(F2B_sim @ TCP2F), atol=1e-9)
+        assert snapshot["payload"] == pytest.approx(1.2)
+        np.testing.assert_allclose(healthy.F2B(), F2B_sim, atol=1e-3)
+
+    def test_unreachable_host_fails_fast(self):
+        """Nothing listening at the address: ControllerUnreachable, well within 5 s."""
+        with pytest.raises(ControllerUnreachable, match=r"cannot reach a UR controller at 127\.0\.0\.99:30004"):
+            run_bounded(lambda: URRTDEArm("127.0.0.99", connect_timeout_s=2.0), 5.0, "URRTDEArm(unreachable)")
+
+    def test_robot_uri_is_parsed(self):
+        """ur://HOST gives the host; a port is refused since UR ports are fixed."""
+        assert parse_robot_uri("ur://127.0.0.2") == "127.0.0.2"
+        with pytest.raises(ValueError, match="without a port"):
+            parse_robot_uri("ur://127.0.0.2:30004")
+
+    def test_true_pose_is_read_from_the_simulator_registers(self, healthy, sim):
+        """simulated_true_F2B() is the simulated arm's true flange pose, published in registers 12-17."""
+        np.testing.assert_allclose(healthy.simulated_true_F2B(), sim.call_arm("true_F2B"), atol=1e-6)
+
+
+class TestMotion:
+    def test_move_linear_reaches_the_pose(self, healthy, sim):
+        """A linear move returns at once, runs on the controller, and ends REACHED at the target."""
+        target = offset(healthy.F2B(), dx=20.0, dz=-30.0)
+        handle = healthy.move_linear(target, SPEED, ACC)
+        assert not handle.done()
+        assert healthy.is_moving()
+        result = finish(handle)
+        assert result.status is MotionStatus.REACHED
+        assert np.linalg.norm(result.F2B_reported[:3, 3] - target[:3, 3]) < 0.5  # joint noise ~0.1 mm
+        np.testing.assert_allclose(sim.call_arm("F2B"), healthy.F2B(), atol=1e-3)
+        assert not healthy.is_moving()
+
+    def test_rotation_and_tcp_offset_are_converted(self, healthy):
+        """A move with rotation lands at the flange target: TCP offset and rotation vectors convert both ways."""
+        start = healthy.F2B()
+        target = start @ from_rotvec([0.05, -0.08, 0.1], [10.0, 5.0, -15.0])
+        result = finish(healthy.move_linear(target, SPEED, ACC))
+        assert result.status is MotionStatus.REACHED
+        error = invert(target) @ result.F2B_reported
+        assert np.linalg.norm(error[:3, 3]) < 0.5
+
+    def test_cancel_mid_move_stops_the_arm(self, healthy, sim):
+        """cancel() decelerates the arm: the move ends CANCELLED part-way and the arm is still."""
+        start = healthy.F2B()
+        target = offset(start, dz=200.0)
+        handle = healthy.move_linear(target, SPEED, ACC)
+        deadline = time.monotonic() + 5.0
+        while healthy.F2B()[2, 3] < start[2, 3] + 20.0 and time.monotonic() < deadline:
+            time.sleep(0.002)
+        handle.cancel()
+        result = finish(handle)
+        assert result.status is MotionStatus.CANCELLED
+        assert start[2, 3] + 20.0 < result.F2B_reported[2, 3] < target[2, 3] - 50.0
+        assert not sim.call_arm("is_moving")
+
+    def test_unreachable_target_is_refused_before_moving(self, healthy, sim):
+        """A target out of reach raises UnreachablePose and no move is started on the controller."""
+        moves = sim.call("moves_started")
+        with pytest.raises(UnreachablePose, match="no inverse kinematics solution"):
+            healthy.move_linear(offset(healthy.F2B(), dx=2000.0), SPEED, ACC)
+        assert sim.call("moves_started") == moves
+        assert healthy.fault is None
+
+    def test_speed_above_the_limit_is_refused(self, healthy):
+        """Speeds and accelerations above the configured limits are refused with the limit in the message."""
+        with pytest.raises(ValueError, match=r"speed_mm_s in \(0, 1000\]"):
+            healthy.move_linear(healthy.F2B(), 5000.0, ACC)
+
+    def test_expected_motion_time_is_a_trapezoid(self):
+        """The expected duration used for timeouts: triangle for short moves, trapezoid for long ones."""
+        assert trapezoid_time(10.0, 100.0, 1000.0) == pytest.approx(2 * np.sqrt(10.0 / 1000.0))
+        assert trapezoid_time(100.0, 100.0, 1000.0) == pytest.approx(1.1)
+
+
+class TestFaults:
+    def test_protective_stop_faults_the_move_and_blocks_motion_until_reset(self, healthy, sim):
+        """A protective stop ends the move FAULT with its reason; no motion is commanded until reset()."""
+        handle = healthy.move_linear(offset(healthy.F2B(), dz=100.0), SPEED, ACC)
+        sim.protective_stop()
+        result = finish(handle)
+        assert result.status is MotionStatus.FAULT
+        assert "protective stop" in result.message
+        moves = sim.call("moves_started")
+        with pytest.raises(ProtectiveStop, match=r"protective stop on 127\.0\.0\.22 \(safety status bits 0x404\)"):
+            healthy.move_linear(healthy.F2B(), SPEED, ACC)
+        assert sim.call("moves_started") == moves
+        run_bounded(healthy.reset, 15.0, "reset()")
+        assert finish(healthy.move_linear(offset(healthy.F2B(), dz=-10.0), SPEED, ACC)).status is MotionStatus.REACHED
+
+    def test_emergency_stop_needs_release_before_reset(self, healthy, sim):
+        """An e-stop faults the arm; reset() refuses while engaged and works after the release."""
+        handle = healthy.move_linear(offset(healthy.F2B(), dz=-100.0), SPEED, ACC)
+        sim.emergency_stop()
+        result = finish(handle)
+        assert result.status is MotionStatus.FAULT and "emergency stop engaged" in result.message
+        with pytest.raises(EmergencyStop, match="still engaged; release it"):
+            run_bounded(healthy.reset, 15.0, "reset()")
+        sim.release_emergency_stop()
+        settle(sim, healthy)
+        run_bounded(healthy.reset, 15.0, "reset()")
+        assert finish(healthy.move_linear(offset(healthy.F2B(), dz=10.0), SPEED, ACC)).status is MotionStatus.REACHED
+
+    def test_dropped_stream_is_detected_not_waited_for(self, healthy, sim):
+        """Data stops while sockets stay open: the move ends FAULT (stream dropped) within the stream timeout."""
+        handle = healthy.move_linear(offset(healthy.F2B(), dz=150.0), SPEED, ACC)
+        sim.drop_stream(True)
+        result = run_bounded(lambda: finish(handle), 5.0, "polling the move")
+        assert result.status is MotionStatus.FAULT
+        assert "the data stream dropped" in result.message
+        with pytest.raises(StreamLost, match="no new RTDE data"):
+            healthy.F2B()
+        sim.drop_stream(False)
+        run_bounded(healthy.reset, 15.0, "reset() (reconnects)")
+        assert healthy.fault is None
+
+    def test_stalled_move_times_out(self, healthy, sim):
+        """A move that never finishes faults with MotionTimeout after factor x expected + margin."""
+        healthy.motion_timeout_factor, healthy.motion_timeout_margin_s = 1.5, 0.3
+        sim.stall_motion(True)
+        try:
+            handle = healthy.move_linear(offset(healthy.F2B(), dz=20.0), SPEED, ACC)
+            result = run_bounded(lambda: finish(handle), 5.0, "polling the move")
+        finally:
+            healthy.motion_timeout_factor, healthy.motion_timeout_margin_s = 2.0, 2.0
+        assert result.status is MotionStatus.FAULT
+        assert "did not finish within" in result.message
+        assert isinstance(healthy.fault, MotionTimeout)
+
+    def test_second_client_stops_the_script(self, healthy, sim):
+        """Another client taking the controller: ControlScriptNotRunning, and a new connection is ControllerBusy."""
+        sim.second_client(True)
+        settle(sim, healthy)
+        with pytest.raises(ControlScriptNotRunning, match="another client took the controller"):
+            healthy.move_linear(healthy.F2B(), SPEED, ACC)
+        with pytest.raises(ControllerBusy, match="another RTDE client holds its input registers"):
+            run_bounded(lambda: URRTDEArm(HOST), 15.0, "a second URRTDEArm()")
+
+    def test_script_stopped_from_the_dashboard(self, healthy, sim):
+        """A program stopped on the controller (dashboard 'stop') is reported as ControlScriptNotRunning."""
+        assert sim.call("dashboard_command", "stop") == "Stopped"
+        with pytest.raises(ControlScriptNotRunning, match="runtime state STOPPED"):
+            poll_until_fault(healthy)

@@ -34,6 +34,7 @@ from __future__ import annotations
 import base64
 import dataclasses
 import enum
+import gzip
 import hashlib
 import importlib
 import importlib.metadata
@@ -164,7 +165,15 @@ def encode_opaque(value: Any) -> Any:
     try:
         return encode(value)
     except Unencodable:
-        return {"$": "opaque", "type": type_name(type(value))}
+        pass
+    kind = type(value)
+    if kind is dict and all(type(k) is str for k in value) and "$" not in value:
+        return {k: encode_opaque(v) for k, v in value.items()}
+    if kind is list:
+        return [encode_opaque(v) for v in value]
+    if kind is tuple:
+        return {"$": "tuple", "v": [encode_opaque(v) for v in value]}
+    return {"$": "opaque", "type": type_name(kind)}
 
 
 def decode(obj: Any) -> Any:
@@ -428,6 +437,18 @@ class Journal:
     end: dict[str, Any] | None = None
     repaired: str | None = None
 
+    @classmethod
+    def from_records(cls, header: Mapping[str, Any], records: Iterable[Mapping[str, Any]],
+                     path: str | Path = "<memory>") -> Journal:
+        """A journal from records in memory (a :class:`~executive.recording.MemoryWriter`'s)."""
+        journal = cls(Path(path), dict(header))
+        for record in records:
+            if "tick" in record:
+                journal.ticks.append(dict(record))
+            elif "end" in record:
+                journal.end = dict(record["end"])
+        return journal
+
     @property
     def complete(self) -> bool:
         """True when the run wrote its end record."""
@@ -452,7 +473,8 @@ def read_journal(path: str | Path, *, repair: bool = False) -> Journal:
     """Read a journal; a partial last line (a run killed mid-write) is dropped and noted in ``repaired``.
 
     Args:
-        repair: also truncate the file to its last complete line.
+        repair: also truncate the file to its last complete line (not for ``.gz`` journals, which
+            are read compressed).
 
     Raises:
         JournalError: no header, an unknown format, or a broken line before the last one.
@@ -460,6 +482,9 @@ def read_journal(path: str | Path, *, repair: bool = False) -> Journal:
     """
     path = Path(path)
     data = path.read_bytes()
+    if path.suffix == ".gz":  # a journal kept compressed (golden replays); never repaired in place
+        data = gzip.decompress(data)
+        repair = False
     lines = data.split(b"\n")
     # A file ending with "\n" splits into [..., b""]; anything else after the last "\n" is partial.
     tail = lines.pop()

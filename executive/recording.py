@@ -376,8 +376,8 @@ class RecordedRun:
 
 
 def record_job(task: Any, *, seed: int | None = None, journal: str | Path | None = None,
-               resume: str | Path | None = None, faults: Any = None, max_sim_time_s: float = 3600.0,
-               directory: str | Path = "runs") -> RecordedRun:
+               resume: str | Path | None = None, faults: Any = None, only: Iterable[str] = (),
+               max_sim_time_s: float = 3600.0, directory: str | Path = "runs") -> RecordedRun:
     """Run a task on its simulated cell as ``run-tree`` does, journaling every tick (no report).
 
     Args:
@@ -386,6 +386,8 @@ def record_job(task: Any, *, seed: int | None = None, journal: str | Path | None
         journal: the journal file (default under ``directory``).
         resume: a previous run's journal: seed the stations it completed.
         faults: an :class:`executive.faults.FaultPlan` (or a YAML file of one) to inject.
+        only: run only these stations (``run-tree --only``).
+        max_sim_time_s: halt the tree after this much simulated time (as the job does).
     """
     import py_trees
 
@@ -396,7 +398,8 @@ def record_job(task: Any, *, seed: int | None = None, journal: str | Path | None
 
     if not hasattr(task, "tree"):
         task = load_task(task)
-    prepared = prepare(task)
+    only = list(only)
+    prepared = prepare(task, job.only_stations(only) if only else None)
     seed = seed if seed is not None else (task.cell.seed or 0)
     plan = None
     extra_files: list[Path] = []
@@ -406,7 +409,8 @@ def record_job(task: Any, *, seed: int | None = None, journal: str | Path | None
         plan = faults if isinstance(faults, FaultPlan) else load_faults(faults)
         if plan.source is not None:
             extra_files.append(Path(plan.source))
-    args = {"resume": None if resume is None else str(resume), "faults": None if plan is None else plan.describe()}
+    args = {"only": only, "resume": None if resume is None else str(resume),
+            "faults": None if plan is None else plan.describe()}
     py_trees.blackboard.Blackboard.storage.clear()
     backends = job.build_backends(prepared, seed)
     recording = start_journal(prepared, seed=seed, path=journal, args=args, directory=directory,

@@ -463,3 +463,218 @@ def _job() -> Any:
     if importlib.util.find_spec("executive.job") is None:
         return None
     return importlib.import_module("executive.job")
+
+
+# -- stand-in backends and a toy job ---------------------------------------------------------------
+
+class ToyMotion:
+    """A :class:`~skills.robot.arm.MotionHandle` of :class:`ToyArm`."""
+
+    def __init__(self, arm: ToyArm, start: np.ndarray, target: np.ndarray, t0: float, duration: float) -> None:
+        self.arm = arm
+        self.start = start
+        self.target = target
+        self.t0 = t0
+        self.t1 = t0 + duration
+        self.status: Any = None
+        self.message = ""
+
+    def pose(self, t: float) -> np.ndarray:
+        s = 1.0 if self.t1 <= self.t0 else min(1.0, max(0.0, (t - self.t0) / (self.t1 - self.t0)))
+        pose = (self.target if s >= 1.0 else self.start).copy()
+        pose[:3, 3] = self.start[:3, 3] + s * (self.target[:3, 3] - self.start[:3, 3])
+        return pose
+
+    def done(self) -> bool:
+        return self.status is not None or self.arm.clock.now() >= self.t1
+
+    def cancel(self) -> None:
+        if not self.done():
+            self.target = self.pose(self.arm.clock.now())
+            self.t1 = self.arm.clock.now()
+            self.status, self.message = "cancelled", "cancelled"
+
+    def result(self) -> Any:
+        from skills.robot.arm import MotionResult, MotionStatus
+
+        if not self.done():
+            msg = "ToyMotion.result: the move is still under way; poll done() first"
+            raise RuntimeError(msg)
+        status = MotionStatus(self.status) if self.status else MotionStatus.REACHED
+        return MotionResult(status, self.target.copy(), self.message)
+
+
+class ToyArm:
+    """A stand-in arm: straight moves of the flange position at the commanded speed on the injected
+    clock (the orientation switches at the end), no kinematics, never unreachable."""
+
+    def __init__(self, clock: Any, F2B: np.ndarray | None = None) -> None:
+        self.clock = clock
+        self._pose = np.eye(4) if F2B is None else np.array(F2B, float)
+        self._move: ToyMotion | None = None
+        self.moves = 0
+
+    def move_linear(self, F2B_target: np.ndarray, speed_mm_s: float, acc_mm_s2: float) -> ToyMotion:
+        if self.is_moving():
+            msg = "ToyArm.move_linear: a move is still under way; wait for done() or cancel() it first"
+            raise RuntimeError(msg)
+        start = self.F2B()
+        target = np.array(F2B_target, float)
+        distance = float(np.linalg.norm(target[:3, 3] - start[:3, 3]))
+        self._move = ToyMotion(self, start, target, self.clock.now(), distance / float(speed_mm_s))
+        self.moves += 1
+        return self._move
+
+    def stop(self) -> None:
+        if self._move is not None:
+            self._move.cancel()
+
+    def F2B(self) -> np.ndarray:
+        if self._move is not None:
+            self._pose = self._move.pose(self.clock.now())
+            if self._move.done():
+                self._pose, self._move = self._move.target.copy(), None
+        return self._pose.copy()
+
+    def is_moving(self) -> bool:
+        self.F2B()
+        return self._move is not None
+
+
+class ToyVision:
+    """A stand-in vision service: exact target poses from where the targets are and where the arm is.
+
+    Args:
+        arm: gives the flange pose (``F2B()``).
+        targets: code -> target pose in the base frame (``M2B``, 4x4).
+        cameras: camera name -> camera pose on the flange (``C2F``); default identity for both.
+        range_mm: targets farther than this, or behind the camera, are not seen.
+    """
+
+    def __init__(self, arm: Any, targets: Mapping[str, np.ndarray], cameras: Mapping[str, np.ndarray] | None = None,
+                 range_mm: float = 3000.0, clock: Any = None) -> None:
+        self.arm = arm
+        self.targets = {code: np.array(M2B, float) for code, M2B in targets.items()}
+        self.cameras = {name: np.array(C2F, float) for name, C2F in (cameras or {"global": np.eye(4),
+                                                                                 "local": np.eye(4)}).items()}
+        self.range_mm = range_mm
+        self.clock = clock or getattr(arm, "clock", None)
+        self.frames = 0
+
+    def _visible(self, camera: str) -> dict[str, np.ndarray]:
+        if camera not in self.cameras:
+            msg = f"ToyVision: no camera {camera!r}; cameras are {sorted(self.cameras)}"
+            raise KeyError(msg)
+        self.frames += 1
+        B2C = np.linalg.inv(self.arm.F2B() @ self.cameras[camera])
+        seen = {}
+        for code, M2B in self.targets.items():
+            M2C = B2C @ M2B
+            if 0.0 < M2C[2, 3] <= self.range_mm:
+                seen[code] = M2C
+        return seen
+
+    def locate(self, camera: str, code: str, dots_mm: Any = None, dot_diameter_mm: float = 5.0) -> Any:
+        from skills.vision.service import TargetObservation
+
+        seen = self._visible(camera)
+        now = self.clock.now() if self.clock is not None else 0.0
+        others = tuple(c for c in seen if c != code)
+        if code not in seen:
+            return TargetObservation(camera, now, f"toy{self.frames}", code, False, others=others)
+        M2C = seen[code]
+        return TargetObservation(camera, now, f"toy{self.frames}", code, True, M2C, None, 0.0, None, None,
+                                 M2C[:2, 3].copy(), others)
+
+    def survey(self, camera: str) -> Any:
+        from skills.vision.service import SceneObservation
+
+        seen = self._visible(camera)
+        now = self.clock.now() if self.clock is not None else 0.0
+        return SceneObservation(camera, now, f"toy{self.frames}", tuple(seen),
+                                tuple((float(M[0, 3]), float(M[1, 3])) for M in seen.values()), (0, 0))
+
+
+def _translation(values: Any) -> np.ndarray:
+    pose = np.eye(4)
+    pose[:3, 3] = np.asarray(values, float)
+    return pose
+
+
+def toy_registry(registry: Registry | None = None) -> Registry:
+    """A registry with two leaves that use real backends, for tests of the executive's machinery.
+
+    - ``toy_move`` (``to_mm: [x, y, z]``, ``speed_mm_s``): move the flange there; writes ``moved``
+      (the motion's status); fails unless it was reached.
+    - ``toy_look`` (``camera``, ``code``): locate the target; writes ``seen`` (its position in the
+      camera, mm); fails when it is not found or the camera gives no frame.
+    """
+    from skills.robot.arm import ArmFault, MotionStatus
+    from skills.vision.frames import CameraFault
+
+    registry = registry or Registry()
+
+    class ToyMove(Leaf):
+        """Move the flange to ``to_mm`` and wait until the move ends."""
+
+        PARAMS = (Param("to_mm", list, [0.0, 0.0, 0.0], "mm", "where to"),
+                  Param("speed_mm_s", float, 100.0, "mm/s", "how fast"))
+        PORTS = (Write("moved", "moved", "how the move ended"),)
+        BACKENDS = ("arm",)
+
+        def initialise(self) -> None:
+            self.handle = None
+            self.error = None
+            try:
+                self.handle = self.backend("arm").move_linear(_translation(self.params["to_mm"]),
+                                                              self.params["speed_mm_s"], 500.0)
+            except ArmFault as error:
+                self.error = str(error)
+
+        def update(self) -> Status:
+            if self.handle is None:
+                self.feedback_message = f"arm: {self.error}"
+                return Status.FAILURE
+            if not self.handle.done():
+                return Status.RUNNING
+            result = self.handle.result()
+            self.write("moved", result.status.value)
+            self.handle = None
+            return Status.SUCCESS if result.status == MotionStatus.REACHED else Status.FAILURE
+
+        def terminate(self, new_status: Status) -> None:
+            if getattr(self, "handle", None) is not None and not self.handle.done():
+                self.handle.cancel()
+
+    class ToyLook(Leaf):
+        """Locate ``code`` with ``camera``; succeed with its position when found."""
+
+        PARAMS = (Param("camera", str, "local", "", "which camera", choices=("global", "local")),
+                  Param("code", str, description="the target code"))
+        PORTS = (Write("seen", "seen", "the target's position in the camera (mm)"),)
+        BACKENDS = ("vision",)
+
+        def update(self) -> Status:
+            try:
+                observation = self.backend("vision").locate(self.params["camera"], self.params["code"], None, 5.0)
+            except CameraFault as error:
+                self.feedback_message = str(error)
+                return Status.FAILURE
+            if not observation.found:
+                self.feedback_message = f"{self.params['code']} not found"
+                return Status.FAILURE
+            self.write("seen", [round(float(v), 6) for v in observation.M2C[:3, 3]])
+            return Status.SUCCESS
+
+    registry.add("toy_move", ToyMove)
+    registry.add("toy_look", ToyLook)
+    return registry
+
+
+def toy_backends(clock: Any = None, targets: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """A :class:`ToyArm` at the origin and a :class:`ToyVision` with target ``A`` 500 mm ahead (``clock``,
+    ``arm``, ``vision``)."""
+    clock = clock or TestClock()
+    arm = ToyArm(clock)
+    targets = targets if targets is not None else {"A": _translation([0.0, 0.0, 500.0])}
+    return {"clock": clock, "arm": arm, "vision": ToyVision(arm, targets, clock=clock)}

@@ -253,6 +253,7 @@ class LocalFineServo(_CapturingLeaf):
         if reason is not None:
             return self.fail(reason)
         self._steps += 1
+        self.write("fine_steps", self._steps)
         self._state = "moving"
         return Status.RUNNING
 

@@ -256,3 +256,30 @@ class TestFaults:
         assert sim.call("dashboard_command", "stop") == "Stopped"
         with pytest.raises(ControlScriptNotRunning, match="runtime state STOPPED"):
             poll_until_fault(healthy)
+
+
+@pytest.mark.slow
+def test_console_script_with_a_scheduled_fault():
+    """ur-sim-controller TASK.yaml --fault protective_stop@move=2: the second move ends in a protective stop."""
+    import subprocess
+    from pathlib import Path
+
+    task = Path(__file__).resolve().parents[1] / "tasks" / "line3.yaml"
+    host = "127.0.0.23"
+    process = subprocess.Popen(
+        ["ur-sim-controller", "--host", host, "--speedup", "4", "--fault", "protective_stop@move=2+0.05", str(task)],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert "listening" in run_bounded(process.stderr.readline, 30.0, "ur-sim-controller start-up")
+        arm = run_bounded(lambda: URRTDEArm(host), 15.0, "URRTDEArm()")
+        try:
+            assert finish(arm.move_linear(offset(arm.F2B(), dz=-20.0), SPEED, ACC)).status is MotionStatus.REACHED
+            result = finish(arm.move_linear(offset(arm.F2B(), dz=-100.0), SPEED, ACC))
+            assert result.status is MotionStatus.FAULT and "protective stop" in result.message
+        finally:
+            run_bounded(arm.close, 10.0, "close()")
+    finally:
+        process.terminate()
+        process.wait(timeout=10)

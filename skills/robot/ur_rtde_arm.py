@@ -50,7 +50,10 @@ _FAULT = 1 << 9
 # robot_status_bits
 _PROGRAM_RUNNING = 1 << 1
 ROBOT_MODE_RUNNING = 7
-ROBOT_MODES = {-1: "NO_CONTROLLER", 0: "DISCONNECTED", 1: "CONFIRM_SAFETY", 2: "BOOTING", 3: "POWER_OFF", 4: "POWER_ON", 5: "IDLE", 6: "BACKDRIVE", 7: "RUNNING"}
+ROBOT_MODES = {
+    -1: "NO_CONTROLLER", 0: "DISCONNECTED", 1: "CONFIRM_SAFETY", 2: "BOOTING",
+    3: "POWER_OFF", 4: "POWER_ON", 5: "IDLE", 6: "BACKDRIVE", 7: "RUNNING",
+}
 RUNTIME_STATES = {0: "STOPPING", 1: "STOPPED", 2: "PLAYING", 3: "PAUSING", 4: "PAUSED", 5: "RESUMING"}
 
 
@@ -207,7 +210,15 @@ class _Worker:
 class URMotionHandle:
     """The handle of one ``moveL`` (see :class:`skills.robot.arm.MotionHandle`)."""
 
-    def __init__(self, arm: URRTDEArm, F2B_target: np.ndarray, started_s: float, deadline_s: float, expected_s: float, deceleration_m_s2: float) -> None:
+    def __init__(
+        self,
+        arm: URRTDEArm,
+        F2B_target: np.ndarray,
+        started_s: float,
+        deadline_s: float,
+        expected_s: float,
+        deceleration_m_s2: float,
+    ) -> None:
         self._arm = arm
         self.F2B_target = F2B_target
         self.expected_s = expected_s
@@ -447,7 +458,8 @@ class URRTDEArm:
             msg = f"move_linear: a move to {_describe(self._active.F2B_target)} is still under way; wait for done() or cancel() it"
             raise RuntimeError(msg)
         pose = transform_to_tcp_pose(target @ self.TCP2F)
-        if self.check_reach and not self._call(lambda: self._control.getInverseKinematicsHasSolution(pose), "getInverseKinematicsHasSolution"):
+        has_solution = self._control.getInverseKinematicsHasSolution if self.check_reach else None
+        if has_solution is not None and not self._call(lambda: has_solution(pose), "getInverseKinematicsHasSolution"):
             self._poll_faults(confirm=True)  # a stopped script also answers "no"
             msg = f"move_linear target {_describe(target)}: the controller finds no inverse kinematics solution"
             raise UnreachablePose(msg)
@@ -553,7 +565,8 @@ class URRTDEArm:
                 dashboard.disconnect()
             except RuntimeError:
                 pass
-        self._wait(lambda: not int(self._receive.getSafetyStatusBits()) & (_PROTECTIVE_STOP | _SAFEGUARD_STOP), 2.0, "the protective stop to clear")
+        stopped = _PROTECTIVE_STOP | _SAFEGUARD_STOP
+        self._wait(lambda: not int(self._receive.getSafetyStatusBits()) & stopped, 2.0, "the protective stop to clear")
         if not self._program_running():
             self._call(lambda: self._control.reuploadScript(), "reuploadScript")
             self._wait(self._program_running, 5.0, "the control script to run after re-upload")
@@ -647,7 +660,8 @@ class URRTDEArm:
         if timestamp <= self._script_down_since:
             if not confirm:
                 return
-            self._wait(lambda: float(self._receive.getTimestamp()) > timestamp, max(self.stream_timeout_s, 0.05), "fresh RTDE data", StreamLost)
+            newer = lambda: float(self._receive.getTimestamp()) > timestamp  # noqa: E731
+            self._wait(newer, max(self.stream_timeout_s, 0.05), "fresh RTDE data", StreamLost)
             self._poll_faults(stream_only=True)
             self._raise_for_state(int(self._receive.getSafetyStatusBits()), int(self._receive.getRobotMode()))
         runtime = RUNTIME_STATES.get(int(self._receive.getRuntimeState()), "unknown")
@@ -662,14 +676,21 @@ class URRTDEArm:
         if safety_bits & (_EMERGENCY_STOP | _SYSTEM_EMERGENCY_STOP | _ROBOT_EMERGENCY_STOP):
             self._fault_now(EmergencyStop(f"{prefix}emergency stop engaged on {self.host} (safety status bits 0x{safety_bits:03x})"))
         if safety_bits & _PROTECTIVE_STOP:
-            self._fault_now(ProtectiveStop(f"{prefix}protective stop on {self.host} (safety status bits 0x{safety_bits:03x}); inspect the cause, then reset()"))
+            self._fault_now(
+                ProtectiveStop(
+                    f"{prefix}protective stop on {self.host} (safety status bits 0x{safety_bits:03x}); "
+                    "inspect the cause, then reset()"
+                )
+            )
         if safety_bits & _SAFEGUARD_STOP:
             self._fault_now(ProtectiveStop(f"{prefix}safeguard stop on {self.host} (safety status bits 0x{safety_bits:03x})"))
         if safety_bits & (_VIOLATION | _FAULT):
             self._fault_now(ArmFault(f"{prefix}safety violation or fault on {self.host} (safety status bits 0x{safety_bits:03x})"))
         if robot_mode != ROBOT_MODE_RUNNING:
             mode = ROBOT_MODES.get(robot_mode, str(robot_mode))
-            self._fault_now(ArmFault(f"{prefix}the robot at {self.host} is not running (robot mode {mode}): power it on and release the brakes"))
+            self._fault_now(
+                ArmFault(f"{prefix}the robot at {self.host} is not running (robot mode {mode}): power it on and release the brakes")
+            )
 
     def _fault_now(self, fault: ArmFault) -> None:
         """Record the first fault, stop motion best-effort, and raise it."""

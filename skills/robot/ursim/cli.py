@@ -80,7 +80,8 @@ def main(argv: list[str] | None = None) -> int:
     done = threading.Event()
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, lambda *_: done.set())
-    print(f"ur-sim-controller: listening on {args.host} (RTDE 30004, script 30003, dashboard 29999), speedup {args.speedup:g}", file=sys.stderr, flush=True)
+    ports = "RTDE 30004, script 30003, dashboard 29999"
+    print(f"ur-sim-controller: listening on {args.host} ({ports}), speedup {args.speedup:g}", file=sys.stderr, flush=True)
     done.wait()
     simulator.stop()
     return 0

@@ -279,8 +279,9 @@ class ControllerSimulator:
         ):
             for index, value in enumerate(bank):
                 snapshot[f"{prefix}{index}"] = value
-        for name in ("output_bit_registers0_to_31", "output_bit_registers32_to_63", "input_bit_registers0_to_31", "input_bit_registers32_to_63"):
-            snapshot[name] = registers.read(name)
+        for bank_name in ("output", "input"):
+            for name in (f"{bank_name}_bit_registers0_to_31", f"{bank_name}_bit_registers32_to_63"):
+                snapshot[name] = registers.read(name)
         self._snapshot = snapshot
 
     # --- state seen by clients -------------------------------------------------------------------

@@ -46,7 +46,7 @@ from typing import Any
 
 import numpy as np
 
-from executive.problems import Problem, TreeError, describe, suggest
+from executive.problems import Problem, TreeError, describe, in_file_order, suggest
 from skills import yamlsource
 from skills.robot.arm import ArmFault, MotionResult, MotionStatus
 from skills.vision.frames import CameraFault
@@ -278,7 +278,7 @@ class FaultPlan:
 
     def attach(self, runner: Any, tree: Any, *, backends: Mapping[str, Any] | None = None, cell: Any = None,
                recording: Any = None) -> None:
-        """Arm the triggers on ``runner`` and the tree's nodes.
+        """Arm the triggers on ``runner`` and the tree's nodes (after ``recording.attach(runner)``).
 
         Args:
             tree: a loaded :class:`~executive.tree_loader.Tree` (its ``nodes`` by path).
@@ -330,7 +330,7 @@ class FaultPlan:
                 for fault in by_tick.get(r.tick_count + 1, ()):
                     fire(fault)
 
-            runner.pre_tick.insert(0, before_tick)
+            runner.pre_tick.append(before_tick)  # after the recording's hook: the note lands in its tick
 
 
 def path_pattern(glob: str) -> re.Pattern[str]:
@@ -503,7 +503,8 @@ class FaultyArm:
 
             start = self.arm.F2B()
             relative = geometry.invert(start) @ np.asarray(F2B_target, float)
-            short = start @ geometry.from_rotvec(fraction * geometry.to_rotvec(relative), fraction * relative[:3, 3])
+            rotvec, translation = geometry.to_rotvec(relative)
+            short = start @ geometry.from_rotvec(fraction * rotvec, fraction * translation)
             handle = _FaultyMotion(self, self.arm.move_linear(short, speed_mm_s, acc_mm_s2), MotionStatus.STOPPED_SHORT,
                                    f"stopped short at {fraction:.0%} of the path (injected)")
         self._moves = [m for m in self._moves if not m.handle.done()] + [handle]
@@ -654,7 +655,7 @@ def parse_faults(doc: Any, file: str = "<faults>") -> FaultPlan:
             if fault is not None:
                 faults.append(fault)
     if problems:
-        raise TreeError(problems)
+        raise TreeError(in_file_order(problems))
     return FaultPlan(faults)
 
 

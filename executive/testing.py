@@ -176,9 +176,20 @@ class Harness:
         self.recording.setup_tree(tree.root, **backends)
         self.runner = Runner(tree.root, self.clock if auto_advance else _NowOnly(self.clock), tick_period_s)
         self.recording.attach(self.runner)
+        self._tick_time: float | None = None
+        self.runner.post_tick.append(self._note_time)
         self.faults = plan
         if plan is not None:
             plan.attach(self.runner, tree, backends=backends, cell=cell, recording=self.recording)
+
+    def _note_time(self, runner: Any) -> None:
+        self._tick_time = self.clock.now()  # post-tick hooks run before the clock advances
+
+    def when(self) -> str:
+        """``after tick 12 (t = 0.220 s)``: where the run is, for messages."""
+        if self._tick_time is None:
+            return f"before the first tick (t = {self.clock.now():.3f} s)"
+        return f"after tick {self.ticks} (t = {self._tick_time:.3f} s)"
 
     # -- building --------------------------------------------------------------------------------
 
@@ -347,8 +358,8 @@ class Harness:
         """The backend calls so far, as journal entries with their ``tick``, oldest first.
 
         Args:
-            call: keep calls named like this: ``arm.move_linear``, ``vision.locate``, or a backend
-                (``arm``: its calls and its motion handles').
+            call: keep calls named like this: ``arm.move_linear``, ``vision.locate``; a backend
+                (``arm``: its calls and its motion handles'); or one returned object (``arm:1``).
             node: keep calls made by the node at this path.
         """
         records = [*self.recording.writer.records]
@@ -360,7 +371,8 @@ class Harness:
                 continue
             for entry in record.get("calls", ()):
                 name = entry["c"]
-                if call is not None and name != call and name.split(".")[0].split(":")[0] != call:
+                target = name.split(".")[0]
+                if call is not None and call not in (name, target, target.split(":")[0]):
                     continue
                 if node is not None and entry["n"] != node:
                     continue
@@ -386,7 +398,7 @@ class Harness:
         try:
             found = self.blackboard(key)
         except KeyError as error:
-            raise ExpectationFailed(f"tick {self.ticks} (t = {self.clock.now():.3f} s): {error.args[0]}") from None
+            raise ExpectationFailed(f"{self.when()}: {error.args[0]}") from None
         if value is _NO_DEFAULT:
             return
         if tolerance is not None:
@@ -401,7 +413,7 @@ class Harness:
             writers = [w for w in self._writers(key)]
             who = f"; last written by {writers[-1][1]} at tick {writers[-1][0]}" if writers else ""
             within = f" within {tolerance:g}" if tolerance is not None else ""
-            raise ExpectationFailed(f"tick {self.ticks} (t = {self.clock.now():.3f} s): blackboard {key} is "
+            raise ExpectationFailed(f"{self.when()}: blackboard {key} is "
                                     f"{_short(found)}, expected {_short(value)}{within}{who}")
 
     def expect_called(self, call: str, times: int | None = None, *, node: str | None = None) -> list[dict[str, Any]]:
@@ -415,7 +427,7 @@ class Harness:
             made = sorted({entry["c"] for entry in self.calls()})
             by = f" by {node}" if node else ""
             want = "at least once" if times is None else f"{times} times"
-            raise ExpectationFailed(f"tick {self.ticks}: expected {call}{by} {want}, found {len(found)}; "
+            raise ExpectationFailed(f"{self.when()}: expected {call}{by} {want}, found {len(found)}; "
                                     f"calls made: {', '.join(made) or 'none'}")
         return found
 
@@ -427,7 +439,7 @@ class Harness:
 
     def _explain(self, path: str, headline: str) -> str:
         """The failure headline, then what a person needs to see why: history, feedback, the parents."""
-        lines = [f"tick {self.ticks} (t = {self.clock.now():.3f} s): {headline}"]
+        lines = [f"{self.when()}: {headline}"]
         node = self.tree.nodes[path]
         changes = self.changes(path)
         if changes:

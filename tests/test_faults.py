@@ -1,0 +1,275 @@
+"""Fault injection: the YAML format and its errors, triggers at a tick or a node's start, the wrappers
+that bend any backend's answers, and the switches of the simulated cell."""
+
+from __future__ import annotations
+
+import logging
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import structlog
+from py_trees.common import Status
+
+from executive.faults import (
+    Fault,
+    FaultPlan,
+    FaultyArm,
+    FaultyVision,
+    SimTarget,
+    arm_disconnects,
+    arm_protective_stop,
+    arm_stops_short,
+    at_tick,
+    camera_hides_code,
+    camera_loses_target,
+    camera_second_target,
+    camera_timeout,
+    camera_wrong_target,
+    load_faults,
+    loads_faults,
+    path_pattern,
+    when_running,
+)
+from executive.problems import TreeError
+from executive.testing import Harness, TestClock, ToyArm, ToyVision, toy_backends, toy_registry
+from skills.robot.arm import ArmFault, MotionStatus
+from skills.sim.cell import CameraFaults
+from skills.vision.frames import CameraFault
+
+LOOKS = """
+format: tree/1
+root:
+  sequence: job
+  children:
+    - toy_look: first
+      params: {code: A}
+    - toy_move: out
+      params: {to_mm: [0, 0, 100], speed_mm_s: 100}
+    - toy_look: second
+      params: {code: A}
+"""
+
+
+def translation(z: float) -> np.ndarray:
+    pose = np.eye(4)
+    pose[2, 3] = z
+    return pose
+
+
+def harness(plan: FaultPlan, text: str = LOOKS) -> Harness:
+    return Harness.from_tree(text, registry=toy_registry(), backends=toy_backends(), tick_period_s=0.125, faults=plan)
+
+
+class TestYaml:
+    def test_a_faults_file(self, tmp_path):
+        """Every kind of fault and trigger reads from YAML into the same Faults the Python API builds."""
+        path = tmp_path / "faults.yaml"
+        path.write_text("""
+format: faults/1
+faults:
+  - when: {running: "*/station[020812]/*/fine_servo"}
+    local_camera: {lose_target: 3}
+  - when: {running: "*/coarse", occurrence: 2}
+    global_camera: {timeout: 2}
+  - when: {tick: 40}
+    global_camera: {wrong_target: 1}
+  - global_camera: second_target
+  - global_camera: {hide_code: "031012"}
+  - arm: {stop_short: 0.4}
+  - when: {tick: 9}
+    arm: protective_stop
+  - arm: disconnect
+""")
+        plan = load_faults(path)
+        assert plan.source == path
+        assert plan.faults == [
+            camera_loses_target("local", 3, when_running("*/station[020812]/*/fine_servo")),
+            camera_timeout("global", 2, when_running("*/coarse", 2)),
+            camera_wrong_target("global", 1, at_tick(40)),
+            camera_second_target("global"),
+            camera_hides_code("global", "031012"),
+            arm_stops_short(0.4),
+            arm_protective_stop(at_tick(9)),
+            arm_disconnects(),
+        ]
+        assert plan.describe()[0] == ("local camera loses the target for 3 frames when */station[020812]/*/fine_servo "
+                                      "becomes RUNNING")
+
+    def test_every_problem_with_its_line(self):
+        """Unknown effects, bad triggers and values are all reported, each at file:line:column."""
+        text = """format: faults/1
+faults:
+  - local_camera: {lose_targt: 3}
+  - when: {tick: 0}
+    arm: disconnect
+  - when: {tick: 3, running: job}
+    arm: protective_stop
+  - arm: {stop_short: 1.5}
+  - camera: local
+"""
+        with pytest.raises(TreeError) as caught:
+            loads_faults(text, "f.yaml")
+        problems = [str(p) for p in caught.value.problems]
+        assert problems == [
+            "f.yaml:3:19: unknown local_camera fault: expected one of lose_target, timeout, wrong_target, "
+            "second_target, hide_code, found 'lose_targt' (did you mean 'lose_target'?)",
+            "f.yaml:4:18: bad tick: expected an integer >= 1, found 0 (integer)",
+            "f.yaml:6:11: bad 'when': expected exactly one of tick: N or running: PATH-GLOB, found running, tick",
+            "f.yaml:8:10: bad stop_short: expected a fraction of the path in [0, 1), found 1.5 (number)",
+            "f.yaml:9:5: bad fault: expected exactly one of global_camera, local_camera, arm, found none",
+            "f.yaml:9:13: unknown key in a fault: expected when, global_camera, local_camera, arm, found 'camera' "
+            "(did you mean 'local_camera'?)",
+        ]
+
+    def test_a_file_that_is_not_a_faults_file(self):
+        """Another format is refused with what was expected."""
+        with pytest.raises(TreeError, match="unknown faults format: expected format: faults/1"):
+            loads_faults("format: tree/1\nfaults: []\n", "x.yaml")
+
+    def test_bad_python_faults(self):
+        """The Python constructors check their arguments."""
+        with pytest.raises(ValueError, match="expected camera 'global' or 'local'"):
+            camera_timeout("side")
+        with pytest.raises(ValueError, match="expected a tick number >= 1"):
+            at_tick(0)
+        with pytest.raises(ValueError, match="unknown fault 'explode'"):
+            Fault("explode")
+
+
+class TestTriggers:
+    def test_a_fault_at_a_node_start_is_seen_by_its_first_capture(self):
+        """Losing the target when `second` starts makes that very look fail; `first` saw it."""
+        h = harness(FaultPlan([camera_loses_target("local", 1, when_running("job/second"))]))
+        assert h.run() == Status.FAILURE
+        assert (h.status("job/first"), h.status("job/second")) == (Status.SUCCESS, Status.FAILURE)
+        assert h.node("job/second").feedback_message == "A not found"
+        assert [(tick, f.effect) for tick, f in h.faults.fired] == [(9, "lose_target")]
+
+    def test_a_fault_at_a_tick(self):
+        """A camera timeout before tick 1 makes the first capture raise; the look reports it."""
+        h = harness(FaultPlan([camera_timeout("local", 1, at_tick(1))]))
+        assert h.tick() == Status.FAILURE
+        assert "no frame within the timeout (injected)" in h.node("job/first").feedback_message
+        assert h.calls("vision.locate")[0]["e"]["type"] == "skills.vision.frames:CameraFault"
+
+    def test_the_nth_start(self):
+        """occurrence=3 fires at the third start among the nodes the glob matches (first, out, second)."""
+        h = harness(FaultPlan([camera_loses_target("local", 1, when_running("job/*", occurrence=3))]))
+        h.run()
+        assert (h.status("job/first"), h.status("job/second")) == (Status.SUCCESS, Status.FAILURE)
+
+    def test_a_pattern_that_matches_no_node(self):
+        """A trigger on a node that is not in the tree is refused with the closest path."""
+        with pytest.raises(ValueError, match=r"no node path matches 'job/secnd'; did you mean 'job/second'\?"):
+            harness(FaultPlan([camera_timeout("local", 1, when_running("job/secnd"))]))
+
+    def test_brackets_in_paths_are_literal(self):
+        """Only * is special in a node glob: station[020812] matches itself."""
+        pattern = path_pattern("*/station[020812]/*/fine_servo")
+        assert pattern.fullmatch("job/station[020812]/a/b/fine_servo")
+        assert not pattern.fullmatch("job/station0/a/fine_servo")
+
+    def test_fired_faults_are_noted_in_the_journal(self):
+        """The tick where a fault fired carries a note saying which."""
+        h = harness(FaultPlan([camera_timeout("local", 1, at_tick(1))]))
+        h.tick()
+        assert h.recording.writer.records[1]["tick"] == 1
+        assert h.recording.writer.records[1]["notes"] == ["fault: local camera gives no frame (timeout) for 1 "
+                                                          "capture at tick 1"]
+
+
+class TestFaultyVision:
+    @pytest.fixture
+    def vision(self):
+        clock = TestClock()
+        arm = ToyArm(clock)
+        return FaultyVision(ToyVision(arm, {"A": translation(500.0), "B": translation(800.0)}, clock=clock))
+
+    def test_effects_last_their_frames(self, vision):
+        """Each effect bends as many captures as it has frames, then the camera is itself again."""
+        vision.pending["local"] += [["lose_target", 2], ["timeout", 1], ["wrong_target", 1], ["second_target", 1]]
+        assert [vision.locate("local", "A").found for _ in range(2)] == [False, False]
+        with pytest.raises(CameraFault, match="injected"):
+            vision.locate("local", "A")
+        wrong = vision.locate("local", "A")
+        assert not wrong.found and wrong.others == ("B", "040911")
+        second = vision.locate("local", "A")
+        assert not second.found and second.others == ("B", "A")
+        assert vision.locate("local", "A").found
+        assert vision.locate("global", "A").found
+
+    def test_survey_and_hidden_codes(self, vision):
+        """A hidden code is never surveyed or located; a wrong target replaces what was in view."""
+        vision.hidden["global"].add("B")
+        assert vision.survey("global").codes == ("A",)
+        assert not vision.locate("global", "B").found
+        vision.pending["global"].append(["wrong_target", 1])
+        assert vision.survey("global").codes == ("040911",)
+        vision.pending["global"].append(["lose_target", 1])
+        assert vision.survey("global").codes == ()
+
+
+class TestFaultyArm:
+    @pytest.fixture
+    def arm(self):
+        clock = TestClock()
+        return clock, FaultyArm(ToyArm(clock))
+
+    def test_stop_short(self, arm):
+        """The next move ends STOPPED_SHORT part of the way; the one after is whole again."""
+        clock, faulty = arm
+        faulty.inject(arm_stops_short(0.25))
+        handle = faulty.move_linear(translation(100.0), 100.0, 500.0)
+        clock.advance(2.0)
+        result = handle.result() if handle.done() else None
+        assert result.status == MotionStatus.STOPPED_SHORT and "25%" in result.message
+        assert result.F2B_reported[2, 3] == pytest.approx(25.0)
+        again = faulty.move_linear(translation(0.0), 100.0, 500.0)
+        clock.advance(2.0)
+        assert again.done() and again.result().status == MotionStatus.REACHED
+
+    def test_protective_stop_and_disconnect(self, arm):
+        """A protective stop ends the move with FAULT and refuses moves; a disconnection refuses everything."""
+        clock, faulty = arm
+        handle = faulty.move_linear(translation(100.0), 100.0, 500.0)
+        clock.advance(0.5)
+        faulty.inject(arm_protective_stop())
+        assert handle.done() and handle.result().status == MotionStatus.FAULT
+        with pytest.raises(ArmFault, match="no motion until reset"):
+            faulty.move_linear(translation(0.0), 100.0, 500.0)
+        faulty.F2B()  # still readable
+        faulty.inject(arm_disconnects())
+        with pytest.raises(ArmFault, match="connection to the controller lost"):
+            faulty.F2B()
+        faulty.reset()
+        assert faulty.F2B()[2, 3] == pytest.approx(50.0)
+
+
+class TestSimulatedCell:
+    def test_faults_flip_the_cells_switches(self):
+        """On the simulated cell, faults set SimCamera.faults and call the SimArm's inject methods."""
+        calls = []
+        arm = SimpleNamespace(inject_stop_short=lambda f: calls.append(("stop_short", f)),
+                              inject_protective_stop=lambda: calls.append(("protective_stop",)),
+                              inject_disconnect=lambda: calls.append(("disconnect",)))
+        cameras = {"global": SimpleNamespace(faults=CameraFaults()), "local": SimpleNamespace(faults=CameraFaults())}
+        target = SimTarget(SimpleNamespace(arm=arm, cameras=cameras))
+        for fault in (camera_loses_target("local", 3), camera_timeout("global", 2), camera_wrong_target("global", 1),
+                      camera_second_target("local", 4), camera_hides_code("global", "031012"), arm_stops_short(0.3),
+                      arm_protective_stop(), arm_disconnects()):
+            target.apply(fault)
+        assert cameras["local"].faults == CameraFaults(lose_target_frames=3, extra_target_frames=4)
+        assert cameras["global"].faults == CameraFaults(lose_target_frames=1, timeout_frames=2, extra_target_frames=1,
+                                                        hidden_codes={"031012"})
+        assert calls == [("stop_short", 0.3), ("protective_stop",), ("disconnect",)]
+
+    def test_line3_with_a_protective_stop_during_the_coarse_move(self):
+        """A protective stop as station 020812's coarse move starts: that station fails, the arm refuses the rest."""
+        structlog.configure(wrapper_class=structlog.make_filtering_bound_logger(logging.CRITICAL))
+        plan = FaultPlan([arm_protective_stop(when_running("*/station[020812]/*/coarse"))])
+        h = Harness.from_task("tasks/line3.yaml", only=["020812"], faults=plan)
+        h.run(max_ticks=5000)
+        result = h.blackboard("station/020812/result")
+        assert not result["aligned"] and result["reason"].startswith("arm:")
+        assert h.faults.fired and h.faults.fired[0][1].effect == "protective_stop"

@@ -61,6 +61,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--summary-json", metavar="FILE", help="write the run's summary as JSON")
     parser.add_argument("--save-frames", metavar="DIR", help="save every captured frame as PNG")
     parser.add_argument("--journal", metavar="FILE", help="write the run journal (JSON lines)")
+    parser.add_argument("--robot", metavar="ur://HOST", help="drive a UR arm through ur-rtde (default: the task's cell)")
     parser.add_argument("--only", metavar="CODE", action="append", default=[],
                         help="run only this station of the task table (repeatable)")
     parser.add_argument("--set", metavar="NAME=VALUE", action="append", default=[], dest="overrides",

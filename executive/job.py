@@ -25,7 +25,10 @@ from executive.problems import TreeError
 from executive.report import station_summary, station_table, summary
 from executive.runner import Runner, setup_tree, shutdown_tree
 from executive.task import Task
+from skills.robot.arm import ArmFault
 from skills.robot.safety import SafetyEnvelope
+from skills.vision.frames import CameraFault
+from skills.clock import WallClock
 from skills.sim.cell import SimCell, build_sim_cell
 from skills.sim.fixture import SimFixture
 from skills.vision.drawing import FrameSaver
@@ -70,13 +73,26 @@ def truth_for(cell: SimCell):
     return truth
 
 
-def build_backends(prepared: Prepared, seed: int, save_frames: str | None = None) -> Backends:
-    """The simulated cell's arm and cameras behind the calibrated vision service."""
+def build_backends(prepared: Prepared, seed: int, save_frames: str | None = None, robot: str | None = None) -> Backends:
+    """The simulated cell's arm and cameras behind the calibrated vision service.
+
+    With ``robot`` (``ur://HOST``) the arm is a real UR controller reached through ur-rtde (the
+    controller simulator in tests), on the wall clock; the simulated cameras then render from the
+    true pose that simulator publishes.
+    """
     task = prepared.task
-    if task.cell.kind != "sim":
-        msg = f"{task.path}: cell kind {task.cell.kind!r} is not supported by this build (only 'sim')"
+    robot = robot or task.cell.robot
+    if task.cell.kind != "sim" and robot is None:
+        msg = f"{task.path}: cell kind {task.cell.kind!r} needs a robot address (ur://HOST)"
         raise ValueError(msg)
-    cell = build_sim_cell(task.cell.scene, seed)
+    if robot is not None:
+        from skills.robot.ur_rtde_arm import URRTDEArm
+
+        clock = WallClock()
+        arm = URRTDEArm.from_uri(robot, clock=clock)
+        cell = build_sim_cell(task.cell.scene, seed, arm=arm, clock=clock)
+    else:
+        cell = build_sim_cell(task.cell.scene, seed)
     calibration = prepared.calibration
     models = {name: calibration.cameras[name].camera_model() for name in ("global", "local")}
     vision = VisionService(cell.cameras, models, FrameSaver(save_frames) if save_frames else None)
@@ -158,6 +174,18 @@ def report_other_job(prepared: Prepared, runner: Runner, root, backends: Backend
     return EXIT_OK if ok else EXIT_STATION_FAILED
 
 
+def stop_arm(arm, clock, period_s: float) -> None:
+    """Stop the arm and let it brake to rest; a faulted arm is already stopped by its controller."""
+    try:
+        arm.stop()
+        wait_until_still(arm, clock, period_s)
+    except ArmFault as error:
+        log.warning("arm_stop_failed", reason=str(error))
+    finally:
+        if hasattr(arm, "close"):
+            arm.close()
+
+
 def wait_until_still(arm, clock, period_s: float, timeout_s: float = 10.0) -> bool:
     """Let a stopping arm brake to rest (simulated time advances; a wall clock is polled)."""
     deadline = clock.now() + timeout_s
@@ -210,21 +238,30 @@ def run_job(task: Task, args: Any, *, tick_hooks: tuple = ()) -> int:
         return EXIT_BAD_INPUT
     seed = args.seed if getattr(args, "seed", None) is not None else (task.cell.seed or 0)
     py_trees.blackboard.Blackboard.storage.clear()
-    backends = build_backends(prepared, seed, getattr(args, "save_frames", None))
+    try:
+        backends = build_backends(prepared, seed, getattr(args, "save_frames", None), getattr(args, "robot", None))
+    except ArmFault as error:
+        print(f"run-tree: robot: {error}", file=sys.stderr)
+        return EXIT_FAULT
     root = prepared.tree.root
     setup_tree(root, **backends.values)
-    runner = Runner(root, backends.values["clock"], task.tick_period_s, realtime=bool(getattr(args, "realtime", False)))
+    realtime = bool(getattr(args, "realtime", False)) or not hasattr(backends.values["clock"], "advance")
+    runner = Runner(root, backends.values["clock"], task.tick_period_s, realtime=realtime)
     for hook in tick_hooks:
         runner.pre_tick.append(lambda r, hook=hook: hook(r, backends))
     started = time.perf_counter()
     log.info("job_started", task=str(task.path), seed=seed, lists={k: len(v) for k, v in prepared.context.items()})
     max_ticks = int(MAX_SIM_TIME_S / task.tick_period_s)
+    fault = None
     try:
         with runner.sigint_halts():
             status = runner.run(max_ticks=max_ticks)
+    except (ArmFault, CameraFault) as error:
+        # The runner halted the tree on the way out (motion cancelled); say what happened, no traceback.
+        fault, status = error, Status.INVALID
+        print(f"run-tree: {'robot' if isinstance(error, ArmFault) else 'camera'} fault: {error}", file=sys.stderr)
     finally:
-        backends.values["arm"].stop()
-        wait_until_still(backends.values["arm"], backends.values["clock"], task.tick_period_s)
+        stop_arm(backends.values["arm"], backends.values["clock"], task.tick_period_s)
         shutdown_tree(root)
     if status == Status.RUNNING:
         runner.halt(f"no result after {MAX_SIM_TIME_S:.0f} s of simulated time")
@@ -242,6 +279,8 @@ def run_job(task: Task, args: Any, *, tick_hooks: tuple = ()) -> int:
         document = summary(results, search, grid_poses) | {"seed": seed, "ticks": runner.tick_count,
                                                            "sim_time_s": backends.values["clock"].now(), "wall_s": wall}
         Path(args.summary_json).write_text(json.dumps(document, indent=2, default=float) + "\n")
+    if fault is not None:
+        return EXIT_FAULT
     if runner.halted:
         return EXIT_FAULT if runner.halt_reason != "SIGINT" else EXIT_STATION_FAILED
     return exit_code(results)

@@ -66,7 +66,7 @@ class SimCamera:
         if faults.extra_target_frames > 0:
             faults.extra_target_frames -= 1
             discs = discs + self._cell.wrong_target_discs()
-        W2C = geometry.invert(self._cell.arm.true_F2B() @ self.C2F())
+        W2C = geometry.invert(self._cell.pose_source.true_F2B() @ self.C2F())
         image = render(self.model, W2C, discs, self._cell.frame_rng(), self._cell.settings[self.name])
         self.frames_captured += 1
         return Frame(image, self.name, self._cell.clock.now(), Frame.digest_of(image))
@@ -75,10 +75,13 @@ class SimCamera:
 class SimCell:
     """Arm, rig, world and clock of a simulated cell, with camera backends that render pixels."""
 
-    def __init__(self, world: World, rig: Rig, arm: SimArm, clock: SimClock, seed: int, settings: dict[str, RenderSettings] | None = None):
+    def __init__(self, world: World, rig: Rig, arm: SimArm, clock: SimClock, seed: int, settings: dict[str, RenderSettings] | None = None,
+                 pose_source=None):
         self.world = world
         self.rig = rig
         self.arm = arm
+        # Where the cameras render from: the arm's true pose (a SimArm), or a remote simulator's.
+        self.pose_source = pose_source or arm
         self.clock = clock
         self.seed = seed
         self.settings = settings or {"global": RenderSettings(), "local": RenderSettings()}
@@ -129,7 +132,7 @@ class SimCell:
         return out
 
     def true_T2B(self) -> np.ndarray:
-        return self.arm.true_F2B() @ self.rig.T2F
+        return self.pose_source.true_F2B() @ self.rig.T2F
 
     def true_pin_error(self, code: str) -> PinError:
         """The true pin-to-hole error at a station now (evaluation only)."""
@@ -141,11 +144,28 @@ class SimCell:
         return self.rig.F2P @ self.rig.T2F @ station.M2H
 
 
-def build_sim_cell(scene_path: str | Path, seed: int, rig: Rig | None = None, q_start=None) -> SimCell:
-    """A simulated cell from a scene file; the arm starts at the scene's start pose."""
+class RemoteArmTruth:
+    """The cameras' view of an arm simulated elsewhere (the UR controller simulator publishes its true
+    flange pose), so the simulated world renders from where that arm really is."""
+
+    def __init__(self, arm) -> None:
+        self._arm = arm
+
+    def true_F2B(self) -> np.ndarray:
+        return self._arm.simulated_true_F2B()
+
+
+def build_sim_cell(scene_path: str | Path, seed: int, rig: Rig | None = None, q_start=None, arm=None, clock=None) -> SimCell:
+    """A simulated cell from a scene file; the arm starts at the scene's start pose.
+
+    ``arm`` and ``clock`` replace the simulated arm and clock: a ur-rtde backend talking to the
+    controller simulator, whose published true pose the cameras render from.
+    """
     world = load_scene(scene_path)
-    rng = np.random.default_rng(seed)
     rig = rig or default_rig()
+    if arm is not None:
+        return SimCell(world, rig, arm, clock, seed, pose_source=RemoteArmTruth(arm))
+    rng = np.random.default_rng(seed)
     clock = SimClock()
     if q_start is None:
         q_start = inverse(DHParameters.ur10(), world.start_F2B, ELBOW_UP_SEED, name="scene start_pose")

@@ -1,0 +1,66 @@
+"""line3 through the real ur-rtde client, against the controller simulator in its own process.
+
+The simulator (ur-sim-controller) builds the same simulated arm as the direct simulation; the job's
+cameras render from the true pose it publishes. Address 127.0.0.24 is this module's own.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from skills.robot.ursim.testing import hang_guard
+
+pytest.importorskip("rtde_control")
+
+ROOT = Path(__file__).resolve().parents[1]
+HOST = "127.0.0.24"
+
+
+@pytest.fixture(scope="module")
+def controller():
+    """ur-sim-controller for tasks/line3.yaml's cell, 10x faster than real time."""
+    process = subprocess.Popen([sys.executable, "-m", "skills.robot.ursim.cli", "--host", HOST, str(ROOT / "tasks/line3.yaml"),
+                                "--speedup", "10"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    time.sleep(1.5)
+    yield process
+    process.terminate()
+    process.wait(timeout=10)
+
+
+def run_tree(*arguments, timeout=120):
+    return subprocess.run([sys.executable, "-m", "executive.cli", str(ROOT / "tasks/line3.yaml"), *arguments],
+                          capture_output=True, text=True, timeout=timeout, cwd=ROOT)
+
+
+def test_a_station_through_ur_rtde(controller, tmp_path):
+    """One station aligns through ur-rtde with the accuracy of the direct simulation."""
+    with hang_guard(150.0):
+        summary = tmp_path / "summary.json"
+        result = run_tree("--robot", f"ur://{HOST}", "--only", "010812", "--summary-json", str(summary))
+    assert result.returncode == 0, result.stderr[-3000:]
+    station = json.loads(summary.read_text())["stations"][0]
+    assert station["aligned"] and station["true_lateral_mm"] < 0.2
+
+
+def test_unreachable_controller_is_a_fault(tmp_path):
+    """No controller at the address: exit code 3 within seconds, a message, no traceback."""
+    started = time.monotonic()
+    result = run_tree("--robot", "ur://127.0.0.25", "--only", "010812", timeout=60)
+    assert result.returncode == 3
+    assert "run-tree: robot:" in result.stderr and "Traceback" not in result.stderr
+    assert time.monotonic() - started < 30
+
+
+@pytest.mark.slow
+def test_line3_through_ur_rtde(controller, tmp_path):
+    """All three stations align through the real ur-rtde client."""
+    summary = tmp_path / "summary.json"
+    result = run_tree("--robot", f"ur://{HOST}", "--summary-json", str(summary), timeout=300)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert json.loads(summary.read_text())["ok"]

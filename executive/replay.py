@@ -456,24 +456,19 @@ def _finish_tick(source: ReplaySource, checker: _Checker, record: Mapping[str, A
         raise divergence
 
 
-def _repeats(record: Mapping[str, Any], previous: list | None) -> bool:
-    """Whether a tick only repeats the previous tick's calls and answers (a wait on a motion)."""
-    calls = record.get("calls")
-    if not calls or calls != previous or len(record) > 3:  # tick, t, calls: nothing else happened
-        return False
-    return all("e" not in c for c in calls)
-
-
 def _run_exact(journal: Journal, records: list, runner: Runner, source: ReplaySource, checker: _Checker,
                clock: ReplayClock, order: list[str], result: ReplayResult, fast_forward: bool) -> None:
-    previous = None
+    previous: list | None = None
+    repeatable = False  # the previous tick's calls all returned (none raised)
     for record in records:
-        tick, t = record["tick"], record.get("t")
-        if fast_forward and _repeats(record, previous):
+        # A repeat holds exactly tick, t and the same calls as the tick before: nothing else happened.
+        if fast_forward and repeatable and len(record) == 3 and record.get("calls") == previous:
             result.ticks += 1
             result.skipped += 1
             continue
+        tick, t = record["tick"], record.get("t")
         previous = record.get("calls")
+        repeatable = bool(previous) and all("e" not in c for c in previous)
         clock.t = t
         source.begin(tick, list(record.get("calls", ())), t)
         recorded_error = record.get("error")

@@ -107,6 +107,35 @@ class MotionLeaf(Leaf):
         self._segments = []
 
 
+class SingleMoveLeaf(MotionLeaf):
+    """A leaf whose work is one move to a known pose: ``initialise`` picks it and calls ``begin``
+    (or ``refuse``), ``update`` waits for the arm, ``on_reached`` decides the result."""
+
+    WHAT = "move"
+
+    def begin(self, F2B_target: np.ndarray) -> None:
+        self._status = None
+        reason = self.start_move(F2B_target, segmented=True)
+        if reason is not None:
+            self._status = self.fail(reason)
+
+    def refuse(self, reason: str) -> None:
+        self._status = self.fail(reason)
+
+    def update(self) -> Status:
+        if self._status is not None:
+            return self._status
+        result = self.poll_move()
+        if result is None:
+            return Status.RUNNING
+        if not moved_ok(result):
+            return self.fail(f"{self.WHAT} ended {result.status.value}: {result.message}")
+        return self.on_reached(result)
+
+    def on_reached(self, result: MotionResult) -> Status:
+        return Status.SUCCESS
+
+
 def _segments(current: np.ndarray, target: np.ndarray, safety) -> list[np.ndarray]:
     """Intermediate poses (slerp in rotation, straight in translation) within the per-step limits."""
     relative = geometry.invert(current) @ target

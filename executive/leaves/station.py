@@ -11,7 +11,8 @@ from __future__ import annotations
 import numpy as np
 from py_trees.common import Status
 
-from executive.leaves.common import ACC, SETTLE, SPEED, MotionLeaf, append, log, moved_ok, standoff
+from executive.leaves.common import ACC, SETTLE, SPEED, MotionLeaf, SingleMoveLeaf, append, log, moved_ok, standoff
+from skills.robot.arm import MotionResult
 from executive.registry import Param, Read, Write, register
 from skills import geometry
 from skills.robot.motion import limited_correction, next_flange_pose
@@ -56,7 +57,7 @@ class _CapturingLeaf(MotionLeaf):
 
 
 @register("move_to_start_pose")
-class MoveToStartPose(MotionLeaf):
+class MoveToStartPose(SingleMoveLeaf):
     """Move to the start pose the search recorded for this station's code."""
 
     PARAMS = (CODE, SPEED, ACC, SETTLE)
@@ -67,25 +68,17 @@ class MoveToStartPose(MotionLeaf):
         FAILURE_W,
     )
 
+    WHAT = "move to the start pose"
+
     def initialise(self) -> None:
-        self._status = None
         self.write("started_at", self.backend("clock").now())
         pose = self.read("start_poses").get(self.params["code"])
         if pose is None:
-            self._status = self.fail(f"target {self.params['code']} was not found by the start-pose search")
-            return
-        reason = self.start_move(pose, segmented=True)
-        if reason is not None:
-            self._status = self.fail(reason)
+            self.refuse(f"target {self.params['code']} was not found by the start-pose search")
+        else:
+            self.begin(pose)
 
-    def update(self) -> Status:
-        if self._status is not None:
-            return self._status
-        result = self.poll_move()
-        if result is None:
-            return Status.RUNNING
-        if not moved_ok(result):
-            return self.fail(f"move to the start pose ended {result.status.value}: {result.message}")
+    def on_reached(self, result: MotionResult) -> Status:
         append(self, "waypoints", {"F2B": result.F2B_reported, "camera": "global"})
         return Status.SUCCESS
 
@@ -259,18 +252,19 @@ class LocalFineServo(_CapturingLeaf):
 
 
 @register("retreat_to_waypoint")
-class RetreatToWaypoint(MotionLeaf):
+class RetreatToWaypoint(SingleMoveLeaf):
     """On target loss: go back to the nearest waypoint (local-camera ones first) to re-localise."""
 
     PARAMS = (CODE, SPEED, ACC, Param("rotation_weight_mm_per_rad", float, 300.0, "mm/rad",
                                       "how a rotation counts against a translation when finding the nearest waypoint", minimum=0.0))
     PORTS = (WAYPOINTS_R, FAILURE_W, Write("retreats", "station/{code}/retreats", "how many retreats this station made"))
 
+    WHAT = "retreat"
+
     def initialise(self) -> None:
-        self._status = None
         waypoints = self.read("waypoints", [])
         if not waypoints:
-            self._status = self.fail("no waypoint recorded to retreat to")
+            self.refuse("no waypoint recorded to retreat to")
             return
         here = self.backend("arm").F2B()
         local = [w for w in waypoints if w["camera"] == "local"]
@@ -283,19 +277,7 @@ class RetreatToWaypoint(MotionLeaf):
         nearest = min(pool, key=distance)
         self.write("retreats", int(self.read("retreats", 0)) + 1)
         log.info("retreat", path=self.path, camera=nearest["camera"], distance=round(distance(nearest), 2))
-        reason = self.start_move(nearest["F2B"], segmented=True)
-        if reason is not None:
-            self._status = self.fail(reason)
-
-    def update(self) -> Status:
-        if self._status is not None:
-            return self._status
-        result = self.poll_move()
-        if result is None:
-            return Status.RUNNING
-        if not moved_ok(result):
-            return self.fail(f"retreat ended {result.status.value}: {result.message}")
-        return Status.SUCCESS
+        self.begin(nearest["F2B"])
 
 
 @register("next_station")

@@ -6,6 +6,8 @@ front of the global camera at a nominal flange pose, the global one turned off t
 camera's axis (by default 12 deg to the image left) so the local board, which the global camera
 sees defocused at the right of its image, does not hide it. Each board's plate hides what lies
 behind it; :meth:`CalibrationScene.discs_seen_from` drops those dots before rendering.
+A scene file places the boards with a :class:`BoardPlacement` (its ``calibration_boards:`` block);
+the cell builds the :class:`CalibrationScene` from it with its true rig.
 """
 
 from __future__ import annotations
@@ -90,3 +92,20 @@ def calibration_scene(
     aim = Rotation.from_euler("yx", [yaw, -pitch])
     far = board_facing(global_board, F2B_nominal @ rig.G2F, global_distance_mm, aim)
     return CalibrationScene(local_board, local, global_board, far, radiance)
+
+
+@dataclass(frozen=True)
+class BoardPlacement:
+    """Where a scene puts the two boards: the arguments of :func:`calibration_scene` but the rig."""
+
+    F2B_nominal: np.ndarray = field(repr=False)
+    local_board: DotBoard = LOCAL_BOARD
+    global_board: DotBoard = GLOBAL_BOARD
+    local_distance_mm: float = 300.0
+    global_distance_mm: float = 1500.0
+    global_aim_deg: tuple[float, float] = (-12.0, 0.0)
+
+    def scene(self, rig: Rig, radiance: float = 1.0) -> CalibrationScene:
+        """The boards placed in front of ``rig``'s (true) cameras at the nominal flange pose."""
+        return calibration_scene(rig, self.F2B_nominal, self.local_board, self.global_board, self.local_distance_mm,
+                                 self.global_distance_mm, self.global_aim_deg, radiance)

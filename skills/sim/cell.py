@@ -1,5 +1,8 @@
 """The simulated cell: the arm, the two-camera rig and the world, on one simulated clock.
 
+A scene with ``calibration_boards`` also shows the two fixed calibration boards (each plate hiding
+what lies behind it), for calibrating the rig as a tree.
+
 Cameras render real pixels from the TRUE pose of the arm (the controller only knows its nominal
 model), so every error of an uncalibrated arm reaches the vision as it would on a real cell.
 Ground truth (`true_pin_error`) is for evaluation and reports only; nothing in the control path
@@ -17,6 +20,7 @@ from skills import geometry
 from skills.clock import SimClock
 from skills.robot.sim_arm import SimArm
 from skills.robot.ur_kinematics import DHParameters, inverse
+from skills.sim.boards import CalibrationScene
 from skills.sim.render import Disc, RenderSettings, render, target_discs
 from skills.sim.rig import Rig, default_rig
 from skills.sim.scene import load_scene
@@ -66,7 +70,10 @@ class SimCamera:
         if faults.extra_target_frames > 0:
             faults.extra_target_frames -= 1
             discs = discs + self._cell.wrong_target_discs()
-        W2C = geometry.invert(self._cell.pose_source.true_F2B() @ self.C2F())
+        C2B = self._cell.pose_source.true_F2B() @ self.C2F()
+        if self._cell.calibration_scene is not None and self._cell.held_code is None:
+            discs = discs + self._cell.calibration_scene.discs_seen_from(C2B)
+        W2C = geometry.invert(C2B)
         image = render(self.model, W2C, discs, self._cell.frame_rng(), self._cell.settings[self.name])
         self.frames_captured += 1
         return Frame(image, self.name, self._cell.clock.now(), Frame.digest_of(image))
@@ -90,6 +97,9 @@ class SimCell:
         self._decoy_discs = [(d.target.code, target_discs(d.target, d.M2B)) for d in world.decoys]
         self._blob_discs = [Disc(b.centre_B, b.normal_B, b.radius_mm, b.radiance) for b in world.blobs]
         self.cameras = {"global": SimCamera("global", self), "local": SimCamera("local", self)}
+        # Calibration boards stand where the scene says, in front of the TRUE cameras at its nominal pose.
+        boards = getattr(world, "calibration_boards", None)
+        self.calibration_scene: CalibrationScene | None = boards.scene(rig) if boards is not None else None
 
     def frame_rng(self) -> np.random.Generator:
         """A generator per frame, from the cell seed and the frame count: same seed, same frames."""

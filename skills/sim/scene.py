@@ -13,6 +13,15 @@ Example (positions in mm in the robot base frame, ``facing`` is the surface's ou
         target: {offset_mm: [62, -20], spin_deg: 15, tilt_deg: 3, manufacturing_sigma_mm: 0.05}
         decoys: [{code: "030912", offset_mm: [-250, 120], spin_deg: 40}]
         blobs: 6                # stray bright blobs around the station
+    calibration_boards:         # optional: two fixed dot boards for calibrating the rig
+      flange_pose: {position_mm: [600, 0, 700], look_at_mm: [1600, 0, 700]}  # default start_pose
+      local_board: local        # board names (skills.vision.calibration.board.BOARDS)
+      global_board: global
+      local_distance_mm: 300    # in front of the local camera at that flange pose
+      global_distance_mm: 1500  # in front of the global camera ...
+      global_aim_deg: [-12, 0]  # ... turned off its axis (towards image +x, +y)
+
+A scene with calibration boards may have no stations (``stations: []`` or none).
 
 Every error names file:line:column, what was expected and what was found.
 """
@@ -24,7 +33,9 @@ from pathlib import Path
 import numpy as np
 
 from skills import geometry
+from skills.sim.boards import BoardPlacement
 from skills.sim.world import PlacedTarget, Station, StrayBlob, World, surface_frame, target_mount
+from skills.vision.calibration.board import board_named
 from skills.vision.targets import CodedTarget, parse_code
 from skills.yamlsource import SourceError, field, load, reject_unknown_keys, vector, where_of
 
@@ -38,16 +49,22 @@ def load_scene(path: str | Path) -> World:
 
 
 def scene_from_data(data) -> World:
-    reject_unknown_keys(data, {"format", "seed", "start_pose", "stations"}, "scene")
+    reject_unknown_keys(data, {"format", "seed", "start_pose", "stations", "calibration_boards"}, "scene")
     fmt = field(data, "format", str, context="scene")
     if fmt != FORMAT:
         raise SourceError(data.where_of("format"), f"scene: expected format {FORMAT!r}, found {fmt!r}")
     rng = np.random.default_rng(field(data, "seed", int, 0, "scene"))
     start = field(data, "start_pose", dict, context="scene")
     reject_unknown_keys(start, {"position_mm", "look_at_mm"}, "start_pose")
-    start_F2B = geometry.look_at(vector(start, "position_mm", 3, context="start_pose"), vector(start, "look_at_mm", 3, context="start_pose"))
-    stations_data = field(data, "stations", list, context="scene")
-    if not stations_data:
+    start_F2B = _flange_pose(start, "start_pose")
+    boards = None
+    if "calibration_boards" in data:
+        boards = _calibration_boards(field(data, "calibration_boards", dict, context="scene"), start_F2B)
+    if boards is None:
+        stations_data = field(data, "stations", list, context="scene")
+    else:
+        stations_data = field(data, "stations", list, [], "scene")
+    if not stations_data and boards is None:
         raise SourceError(data.where_of("stations"), "scene: expected at least one station, found an empty list")
     stations, decoys, blobs = [], [], []
     for index, item in enumerate(stations_data):
@@ -57,7 +74,36 @@ def scene_from_data(data) -> World:
         stations.append(station)
         decoys += station_decoys
         blobs += station_blobs
-    return World(tuple(stations), tuple(decoys), tuple(blobs), start_F2B)
+    return World(tuple(stations), tuple(decoys), tuple(blobs), start_F2B, boards)
+
+
+def _flange_pose(mapping, context: str) -> np.ndarray:
+    """A flange pose looking along its +z from ``position_mm`` at ``look_at_mm``."""
+    reject_unknown_keys(mapping, {"position_mm", "look_at_mm"}, context)
+    return geometry.look_at(vector(mapping, "position_mm", 3, context=context), vector(mapping, "look_at_mm", 3, context=context))
+
+
+def _calibration_boards(item, start_F2B: np.ndarray) -> BoardPlacement:
+    context = "calibration_boards"
+    reject_unknown_keys(item, {"flange_pose", "local_board", "global_board", "local_distance_mm", "global_distance_mm",
+                               "global_aim_deg"}, context)
+    F2B = _flange_pose(field(item, "flange_pose", dict, context=context), f"{context} flange_pose") if "flange_pose" in item else start_F2B
+    defaults = BoardPlacement(F2B)
+    boards = {}
+    for key, default in (("local_board", defaults.local_board), ("global_board", defaults.global_board)):
+        name = field(item, key, str, default.name, context)
+        try:
+            boards[key] = board_named(name)
+        except ValueError as error:
+            raise SourceError(item.where_of(key), f"{context}: {error}") from None
+    distances = {}
+    for key, default in (("local_distance_mm", defaults.local_distance_mm), ("global_distance_mm", defaults.global_distance_mm)):
+        distances[key] = field(item, key, float, default, context)
+        if not distances[key] > 0:
+            raise SourceError(item.where_of(key), f"{context}: expected {key} > 0, found {distances[key]}")
+    aim = vector(item, "global_aim_deg", 2, np.asarray(defaults.global_aim_deg), context)
+    return BoardPlacement(F2B, boards["local_board"], boards["global_board"], distances["local_distance_mm"],
+                          distances["global_distance_mm"], (float(aim[0]), float(aim[1])))
 
 
 def _code(mapping, context: str) -> str:

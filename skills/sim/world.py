@@ -10,6 +10,7 @@ towards the robot. Ground truth lives here and is used for evaluation only.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -95,6 +96,7 @@ class World:
     decoys: tuple[PlacedTarget, ...] = ()
     blobs: tuple[StrayBlob, ...] = ()
     start_F2B: np.ndarray = field(default_factory=lambda: np.eye(4), repr=False)
+    calibration_boards: Any = None  # a skills.sim.boards.BoardPlacement: two fixed calibration boards
 
     def station(self, code: str) -> Station:
         for station in self.stations:

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
+from skills.vision.calibration.board import DotBoard, detect_board
 from skills.vision.camera import CameraModel
 from skills.vision.decode import Detection, detect_targets
 from skills.vision.frames import CameraBackend, Frame
@@ -61,35 +62,85 @@ class SceneObservation:
     image_size: tuple[int, int]
 
 
+@dataclass(frozen=True)
+class BoardObservation:
+    """One camera's view of a calibration board: its dots in board order, or why not.
+
+    Attributes:
+        camera, timestamp, digest: which frame.
+        board: the board's name.
+        points_px: (N, 2) dot centres in board order, or None when the board was not found.
+        reason: empty when found, else what went wrong (for a log line).
+        blur_px: edge blur (Gaussian sigma, px) at the dots; NaN when unknown.
+        image_size: (width, height) of the frame.
+    """
+
+    camera: str
+    timestamp: float
+    digest: str
+    board: str
+    points_px: np.ndarray | None = field(default=None, repr=False)
+    reason: str = ""
+    blur_px: float = float("nan")
+    image_size: tuple[int, int] = (0, 0)
+
+    @property
+    def found(self) -> bool:
+        return self.points_px is not None
+
+
 FrameSink = Callable[[Frame, list[Detection]], None]
 
 
 class VisionService:
-    """Cameras plus the calibrated models the measurements use (never the simulator's truth)."""
+    """Cameras plus the calibrated models the measurements use (never the simulator's truth).
 
-    def __init__(self, cameras: Mapping[str, CameraBackend], models: Mapping[str, CameraModel], frame_sink: FrameSink | None = None) -> None:
-        missing = sorted(set(cameras) - set(models))
+    ``models=None`` is a service for a rig not calibrated yet: it finds calibration boards
+    (:meth:`board`, pixels only) and refuses to measure targets.
+    """
+
+    def __init__(self, cameras: Mapping[str, CameraBackend], models: Mapping[str, CameraModel] | None, frame_sink: FrameSink | None = None) -> None:
+        missing = sorted(set(cameras) - set(models)) if models is not None else []
         if missing:
             msg = f"VisionService: no calibrated camera model for {missing}; models given for {sorted(models)}"
             raise ValueError(msg)
         self.cameras = dict(cameras)
-        self.models = dict(models)
+        self.models = dict(models) if models is not None else {}
         self.frame_sink = frame_sink
 
-    def _capture(self, camera: str) -> tuple[Frame, list[Detection]]:
+    def _model(self, camera: str) -> CameraModel:
+        if camera not in self.models:
+            msg = f"VisionService: no calibrated model for the {camera} camera (an uncalibrated service only finds boards)"
+            raise KeyError(msg)
+        return self.models[camera]
+
+    def _frame(self, camera: str) -> Frame:
         if camera not in self.cameras:
             msg = f"VisionService: no camera {camera!r}; cameras are {sorted(self.cameras)}"
             raise KeyError(msg)
-        frame = self.cameras[camera].capture()
+        return self.cameras[camera].capture()
+
+    def _capture(self, camera: str) -> tuple[Frame, list[Detection]]:
+        frame = self._frame(camera)
         detections = detect_targets(frame.image)
         if self.frame_sink is not None:
             self.frame_sink(frame, detections)
         return frame, detections
 
+    def board(self, camera: str, board: DotBoard) -> BoardObservation:
+        """Capture and find a calibration board's dots (pixels only: no camera model needed)."""
+        frame = self._frame(camera)
+        if self.frame_sink is not None:
+            self.frame_sink(frame, [])
+        detection = detect_board(frame.image, board)
+        height, width = frame.image.shape[:2]
+        return BoardObservation(camera, frame.timestamp, frame.digest, board.name, detection.points_px,
+                                detection.reason, float(detection.blur_px), (int(width), int(height)))
+
     def survey(self, camera: str) -> SceneObservation:
         """Capture and decode every target in view."""
+        model = self._model(camera)
         frame, detections = self._capture(camera)
-        model = self.models[camera]
         return SceneObservation(
             camera,
             frame.timestamp,
@@ -101,13 +152,14 @@ class VisionService:
 
     def locate(self, camera: str, code: str, dots_mm: ArrayLike, dot_diameter_mm: float = 5.0) -> TargetObservation:
         """Capture, find ``code`` (exactly once, or not found) and solve its pose with the task-table dots."""
+        model = self._model(camera)
         frame, detections = self._capture(camera)
         matches = [d for d in detections if d.code == code]
         others = tuple(d.code for d in detections if d.code != code)
         if len(matches) != 1:
             return TargetObservation(camera, frame.timestamp, frame.digest, code, False, others=others)
         detection = matches[0]
-        pose = estimate_pose(detection.points_px, dots_mm, self.models[camera], detection.sigmas_px, dot_diameter_mm=dot_diameter_mm)
+        pose = estimate_pose(detection.points_px, dots_mm, model, detection.sigmas_px, dot_diameter_mm=dot_diameter_mm)
         return TargetObservation(
             camera,
             frame.timestamp,

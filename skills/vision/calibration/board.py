@@ -95,6 +95,14 @@ class DotBoard:
         return low, np.asarray(self.size_mm) - low
 
 
+def board_named(name: str) -> DotBoard:
+    """One of the known boards (:data:`BOARDS`) by name, for files and trees that name a board."""
+    if name not in BOARDS:
+        msg = f"calibration board: expected one of {', '.join(sorted(BOARDS))}, found {name!r}"
+        raise ValueError(msg)
+    return BOARDS[name]
+
+
 def hidden_by_plate(eye_W: ArrayLike, points_W: ArrayLike, board: DotBoard, board2W: ArrayLike) -> np.ndarray:
     """Which points (N, 3) a board's plate hides from an eye (3,), all in one frame W.
 
@@ -116,6 +124,7 @@ def hidden_by_plate(eye_W: ArrayLike, points_W: ArrayLike, board: DotBoard, boar
 
 LOCAL_BOARD = DotBoard("local", rows=7, cols=9, pitch_mm=25.0, dot_diameter_mm=8.0, mark_diameter_mm=12.0)
 GLOBAL_BOARD = DotBoard("global", rows=6, cols=8, pitch_mm=90.0, dot_diameter_mm=30.0, mark_diameter_mm=54.0)
+BOARDS: dict[str, DotBoard] = {board.name: board for board in (LOCAL_BOARD, GLOBAL_BOARD)}
 # Accepted measured mark area ratio, as factors of the designed one: the boards' ratios (2.25 and
 # 3.24) fall outside each other's band.
 MARK_TOLERANCE = (0.8, 1.25)

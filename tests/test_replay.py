@@ -246,8 +246,11 @@ class TestJob:
         record_job(ROOT / "tasks" / "line3.yaml", journal=again, only=["020812"])
         first = line3_one_station.read_text().splitlines()
         second = again.read_text().splitlines()
-        assert without_time_fields(json.loads(first[0])) == without_time_fields(json.loads(second[0]))
-        assert first[1:] == second[1:]
+        header1, header2 = (without_time_fields(json.loads(lines[0])) for lines in (first, second))
+        assert [k for k in header1 if header1[k] != header2.get(k)] == []
+        differing = next((k for k, (a, b) in enumerate(zip(first, second)) if k > 0 and a != b), None)
+        assert differing is None and len(first) == len(second), f"line {differing} differs: " \
+            f"{first[differing][:300] if differing else ''}\nvs {second[differing][:300] if differing else ''}"
 
     def test_resume_continues_from_the_first_station_not_completed(self, tmp_path, capsys):
         """A job halted during its second station resumes there: the first is skipped, the rest aligned."""

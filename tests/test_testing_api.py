@@ -214,3 +214,17 @@ class TestTask:
         harness.tick(3)
         harness.expect("job/search_once/search", Status.RUNNING)
         assert harness.calls() == []
+
+
+def test_the_readme_example():
+    """The README's example runs as written: target lost in the fine servo, retreat, aligned."""
+    from executive.faults import FaultPlan, camera_loses_target, when_running
+
+    structlog.configure(wrapper_class=structlog.make_filtering_bound_logger(logging.ERROR))
+    plan = FaultPlan([camera_loses_target("local", frames=2, when=when_running("*/station[020812]/*/fine_servo"))])
+    h = Harness.from_task("tasks/line3.yaml", only=["020812"], faults=plan)
+    h.tick_until("*/station[020812]/*/recover/retreat", Status.SUCCESS, max_ticks=3000)
+    h.expect("job/station[020812]", Status.RUNNING)
+    h.run()
+    h.expect_blackboard("station/020812/aligned", True)
+    assert h.expect_called("vision.locate")[-1]["r"]["v"]["found"]

@@ -44,7 +44,8 @@ from executive.journal import (
     type_name,
 )
 
-RECORDED = ("arm", "vision", "rng", "truth")
+RECORDED = ("arm", "vision", "rng", "truth", "fixture")
+WALL_CLOCK_RECORDED = (*RECORDED, "clock")  # on a wall clock every now() is an observation too
 
 
 class _Proxy:
@@ -166,6 +167,10 @@ class Recording:
         self._open = True  # the current record is a tick (or the setup) not yet written
         self._after: dict[str, Any] = {}  # calls and writes between ticks, after the last one
         self._halt: str | None = None
+        self._halting: dict[str, Any] | None = None  # what a halt between ticks does
+        self._halt_record: dict[str, Any] = {}
+        self._nodes_map = dict(nodes)
+        self.plan: Any = None  # an executive.faults.FaultPlan armed by attach()
         self.finished = False
         self.listeners: list[Callable[[int, str, Status, Status], None]] = []
 
@@ -191,8 +196,12 @@ class Recording:
         py_trees.blackboard.Blackboard.set(key, value)
         self.on_write("", key if key.startswith("/") else "/" + key, value)
 
-    def attach(self, runner: Any) -> None:
-        """Record every tick of ``runner``: a pre-tick hook opens the tick, a post-tick hook writes it."""
+    def attach(self, runner: Any, *, cell: Any = None, backends: Mapping[str, Any] | None = None) -> None:
+        """Record every tick of ``runner``: a pre-tick hook opens the tick, a post-tick hook writes it.
+
+        When :attr:`plan` holds faults they are armed too (on the simulated ``cell``, or on
+        ``backends`` from ``FaultPlan.wrap``).
+        """
         if self.clock is None:
             self.clock = runner.clock
         runner.pre_tick.append(self._pre_tick)
@@ -200,11 +209,24 @@ class Recording:
         halt = runner.halt
 
         def recorded_halt(reason: str = "halt") -> None:
-            if not self._open:  # between ticks (Ctrl-C, the job stopping the tree): replay halts too
-                self._halt = reason
-            halt(reason)
+            if self._open or self.finished:
+                halt(reason)
+                return
+            # Between ticks (Ctrl-C, the job stopping the tree): replay halts the same way.
+            self._halt = reason
+            self._halting = self._halt_record
+            try:
+                halt(reason)
+            finally:
+                self._halting = None
+                self._halt_record["status"] = self._scan()
 
         runner.halt = recorded_halt
+        if self.plan is not None:
+            from types import SimpleNamespace
+
+            self.plan.attach(runner, SimpleNamespace(nodes=self._nodes_map), backends=backends, cell=cell,
+                             recording=self)
 
     # -- the recorder protocol -----------------------------------------------------------------
 
@@ -216,6 +238,8 @@ class Recording:
     def _target(self) -> dict[str, Any]:
         if self.finished:
             return {}  # after the end record (shutdown, the job's own clean-up): not journaled
+        if self._halting is not None:
+            return self._halting
         return self.record if self._open else self._after
 
     def on_write(self, path: str, key: str, value: Any) -> None:
@@ -319,6 +343,7 @@ class Recording:
             end["status"] = runner.root.status.value
         if self._halt is not None:
             end["halt"] = self._halt
+            end["halt_record"] = self._halt_record
         if error is not None:
             end["error"] = encode_opaque(error)
         changed = self._scan()
@@ -360,6 +385,52 @@ def seed_resumed(recording: Recording, journal_path: str | Path) -> dict[str, An
     return state
 
 
+def journal_job(prepared: Any, args: Any, seed: int | None, *, directory: str | Path = "runs") -> Recording:
+    """The journal of a ``run-tree`` run, from its options: header written, ``--resume`` seeded.
+
+    ``args`` may hold ``journal`` (the file; default under ``directory``), ``resume`` (a previous
+    journal: its completed stations are seeded), ``faults`` (a faults file, armed by
+    :meth:`Recording.attach`), ``only``, ``overrides``, ``robot`` and ``realtime`` (kept in the header;
+    with a wall clock every ``now()`` is journaled too).
+
+    Use in a job::
+
+        recording = journal_job(prepared, args, seed)
+        recording.setup_tree(root, **backends)          # instead of setup_tree(root, **backends)
+        runner = Runner(root, clock, period)
+        recording.attach(runner, cell=cell)             # ticks journaled; --faults armed
+        ... run; on an exception from a tick: recording.finish(runner, error=error) ...
+        ... after any final runner.halt(...): recording.finish(runner) ...
+    """
+    def option(name: str) -> Any:
+        return getattr(args, name, None)
+
+    plan = None
+    extra_files: list[Path] = []
+    if option("faults") is not None:
+        from executive.faults import FaultPlan, load_faults
+
+        plan = option("faults") if isinstance(option("faults"), FaultPlan) else load_faults(option("faults"))
+        if plan.source is not None:
+            extra_files.append(plan.source)
+    wall = bool(option("robot") or option("realtime"))
+    header_args = {
+        "only": list(option("only") or []),
+        "overrides": list(option("overrides") or []),
+        "resume": None if option("resume") is None else str(option("resume")),
+        "faults": None if plan is None else plan.describe(),
+        "robot": option("robot"),
+        "realtime": bool(option("realtime")),
+    }
+    recording = start_journal(prepared, seed=seed, path=option("journal"), args=header_args, directory=directory,
+                              extra_files=extra_files, clock="wall" if wall else "sim",
+                              recorded=WALL_CLOCK_RECORDED if wall else RECORDED)
+    recording.plan = plan
+    if option("resume") is not None:
+        seed_resumed(recording, option("resume"))
+    return recording
+
+
 class RecordedRun:
     """What :func:`record_job` ran: the prepared task, backends, runner, recording and final status."""
 
@@ -378,7 +449,7 @@ class RecordedRun:
 def record_job(task: Any, *, seed: int | None = None, journal: str | Path | None = None,
                resume: str | Path | None = None, faults: Any = None, only: Iterable[str] = (),
                max_sim_time_s: float = 3600.0, directory: str | Path = "runs") -> RecordedRun:
-    """Run a task on its simulated cell as ``run-tree`` does, journaling every tick (no report).
+    """Run a task on its simulated cell the way ``run-tree`` does, journaling every tick (no report).
 
     Args:
         task: a task file or :class:`~executive.task.Task`.
@@ -389,6 +460,8 @@ def record_job(task: Any, *, seed: int | None = None, journal: str | Path | None
         only: run only these stations (``run-tree --only``).
         max_sim_time_s: halt the tree after this much simulated time (as the job does).
     """
+    from types import SimpleNamespace
+
     import py_trees
 
     from executive import job
@@ -401,38 +474,22 @@ def record_job(task: Any, *, seed: int | None = None, journal: str | Path | None
     only = list(only)
     prepared = prepare(task, job.only_stations(only) if only else None)
     seed = seed if seed is not None else (task.cell.seed or 0)
-    plan = None
-    extra_files: list[Path] = []
-    if faults is not None:
-        from executive.faults import FaultPlan, load_faults
-
-        plan = faults if isinstance(faults, FaultPlan) else load_faults(faults)
-        if plan.source is not None:
-            extra_files.append(Path(plan.source))
-    args = {"only": only, "resume": None if resume is None else str(resume),
-            "faults": None if plan is None else plan.describe()}
     py_trees.blackboard.Blackboard.storage.clear()
     backends = job.build_backends(prepared, seed)
-    recording = start_journal(prepared, seed=seed, path=journal, args=args, directory=directory,
-                              extra_files=extra_files)
-    for key, value in task.blackboard.items():
-        recording.seed_blackboard(key, value)
-    if resume is not None:
-        seed_resumed(recording, resume)
+    options = SimpleNamespace(journal=journal, resume=resume, faults=faults, only=only)
+    recording = journal_job(prepared, options, seed, directory=directory)
     root = prepared.tree.root
     recording.setup_tree(root, **backends.values)
     runner = Runner(root, backends.values["clock"], task.tick_period_s)
-    recording.attach(runner)
-    if plan is not None:
-        plan.attach(runner, prepared.tree, backends=backends.values, cell=backends.cell, recording=recording)
+    recording.attach(runner, cell=backends.cell)
     try:
         status = runner.run(max_ticks=int(max_sim_time_s / task.tick_period_s))
-        if status == Status.RUNNING:
-            runner.halt(f"no result after {max_sim_time_s:.0f} s of simulated time")
     except BaseException as error:
         recording.finish(runner, error=error)
         raise
     finally:
         backends.values["arm"].stop()
+    if status == Status.RUNNING:
+        runner.halt(f"no result after {max_sim_time_s:.0f} s of simulated time")
     recording.finish(runner)
     return RecordedRun(prepared, backends, runner, recording, runner.root.status)

@@ -491,10 +491,11 @@ def _run_exact(journal: Journal, records: list, runner: Runner, source: ReplaySo
                                f"{len(records)} ticks); replayed the ticks it has")
         return
     if end.get("halt") is not None:
-        source.begin(-1, list(end.get("calls", ())), clock.t)
+        halted = end.get("halt_record", {})
+        source.begin(-1, list(halted.get("calls", ())), clock.t)
         runner.halt(end["halt"])
-        _finish_tick(source, checker, {"tick": -1, "t": None, "status": end.get("status_changes", {}),
-                                       "writes": end.get("writes", [])}, order)
+        _finish_tick(source, checker, {"tick": -1, "t": None, "status": halted.get("status", {}),
+                                       "writes": halted.get("writes", [])}, order)
     if "status" in end and end["status"] != runner.root.status.value:
         raise Divergence(-1, order[0] if order else "", "final status", end["status"], runner.root.status.value)
 
@@ -564,6 +565,8 @@ class JobAdapter:
 
     def static_backends(self, prepared: Any, header: Mapping[str, Any]) -> dict[str, Any]:
         out = default_static_backends(prepared)
+        out["task"] = prepared.task
+        out["seed"] = header.get("seed")
         job = _job_module()
         if job is not None and hasattr(job, "safety_envelope"):
             out["safety"] = job.safety_envelope(prepared.task)

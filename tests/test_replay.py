@@ -256,7 +256,10 @@ class TestJob:
         """A job halted during its second station resumes there: the first is skipped, the rest aligned."""
         stopped = tmp_path / "stopped.jsonl"
         run = record_job(ROOT / "tasks" / "line3.yaml", journal=stopped, max_sim_time_s=18.0)
-        assert run.runner.halted and read_journal(stopped).end["halt"].startswith("no result")
+        end = read_journal(stopped).end
+        assert run.runner.halted and end["halt"].startswith("no result")
+        assert any(c["c"].endswith(".cancel") for c in end["halt_record"]["calls"])  # the move under way
+        assert main(["--replay", str(stopped)]) == 0  # the halt is replayed too
         resumed = tmp_path / "resumed.jsonl"
         run = record_job(ROOT / "tasks" / "line3.yaml", journal=resumed, resume=stopped)
         journal = read_journal(resumed)
@@ -321,3 +324,36 @@ def test_golden_stories():
     assert aligned == {"020812": True, "010812": False, "031012": True}
     failure = [v for _, _, k, v in journal.writes() if k == "/station/010812/failure"]
     assert failure and "not seen by the global camera" in failure[-1]
+
+
+class _JitterClock:
+    """A wall clock stand-in: every now() is a little later, as on real hardware."""
+
+    def __init__(self) -> None:
+        self.t = 0.0
+
+    def now(self) -> float:
+        self.t += 0.0137
+        return self.t
+
+
+def test_a_wall_clock_run_replays_from_its_recorded_clock_readings():
+    """On a wall clock every now() the tree makes is journaled, and replay answers with those readings."""
+    from executive.recording import WALL_CLOCK_RECORDED
+
+    text = TOY_TREE + "    - wait: settle\n      params: {seconds: 0.3}\n"
+    tree = toy_tree(text)
+    clock = _JitterClock()
+    backends = toy_backends(clock)
+    header = dict(HEADER, recorded=list(WALL_CLOCK_RECORDED), clock="wall")
+    writer = MemoryWriter(header)
+    recording = Recording(writer, tree.nodes, WALL_CLOCK_RECORDED)
+    recording.setup_tree(tree.root, **backends)
+    runner = Runner(tree.root, clock, 0.1)
+    recording.attach(runner)
+    assert runner.run(max_ticks=500) == Status.SUCCESS
+    recording.finish(runner)
+    journal = Journal.from_records(header, writer.records)
+    assert any(c["c"] == "clock.now" for r in journal.ticks for c in r.get("calls", ()))
+    result = replay_tree(journal, toy_tree(text))
+    assert result.identical, result.summary()

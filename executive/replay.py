@@ -257,6 +257,7 @@ class ReplayResult:
     wall_s: float = 0.0
     recorded_ticks: int = 0
     skipped: int = 0
+    exact: bool = True
 
     def summary(self) -> str:
         """One or a few lines for a person."""
@@ -264,9 +265,12 @@ class ReplayResult:
             return f"stopped after {self.ticks} ticks: {self.off_record}"
         if self.divergence is not None and not self.identical:
             return self.divergence.describe()
-        text = f"identical, {self.ticks} ticks"
+        if self.exact:
+            return f"identical, {self.ticks} ticks"
+        text = (f"the edited tree ran {self.ticks} ticks on the recorded observations only and ended "
+                f"{self.status.value} (recorded: {self.recorded_ticks} ticks)")
         if self.divergence is not None:
-            text += f"; first status difference: {self.divergence.describe()}"
+            text += "; its first status difference with the recording " + self.divergence.describe()
         return text
 
 
@@ -391,7 +395,7 @@ def replay_tree(journal: Journal, tree: Any, static_backends: Mapping[str, Any] 
     order = list(tree.nodes)
     # Setup: each node with its own proxies, tick 0's calls expected.
     source.begin(0, list(setup.get("calls", ())), setup.get("t"))
-    result = ReplayResult(identical=True, ticks=0, status=tree.root.status, recorded_ticks=len(records))
+    result = ReplayResult(identical=True, ticks=0, status=tree.root.status, recorded_ticks=len(records), exact=exact)
     if warnings_between:
         result.warnings.append(warnings_between)
     started = time.perf_counter()

@@ -357,3 +357,17 @@ def test_a_wall_clock_run_replays_from_its_recorded_clock_readings():
     assert any(c["c"] == "clock.now" for r in journal.ticks for c in r.get("calls", ()))
     result = replay_tree(journal, toy_tree(text))
     assert result.identical, result.summary()
+
+
+def test_what_if_that_finishes_says_so():
+    """A what-if replay that needs no other observation reports how the edited tree ended."""
+    journal = record_toy()
+    result = replay_tree(journal, toy_tree(TOY_TREE.replace("toy_look: look", "toy_look: peek")), exact=False)
+    assert result.summary().startswith("the edited tree ran") and "ended SUCCESS" in result.summary()
+
+
+def test_replay_options_need_a_journal_and_no_task(capsys):
+    """--tree without --replay, or a task with --replay, is a usage error (exit 2)."""
+    assert main(["--tree", "trees/job.yaml"]) == 2
+    assert main(["tasks/line3.yaml", "--replay", "x.jsonl"]) == 2
+    assert "--replay JOURNAL takes no task file" in capsys.readouterr().err

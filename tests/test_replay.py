@@ -14,7 +14,7 @@ from py_trees.common import Status
 
 from executive.cli import main
 from executive.faults import FaultPlan, arm_disconnects, when_running
-from executive.journal import FORMAT, Journal, JournalWriter, file_digest, read_journal, without_time_fields
+from executive.journal import FORMAT, Journal, file_digest, read_journal, without_time_fields
 from executive.recording import MemoryWriter, Recording, record_job
 from executive.registry import load_plugins
 from executive.replay import check_files, replay, replay_tree

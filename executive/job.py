@@ -94,7 +94,8 @@ def build_backends(prepared: Prepared, seed: int, save_frames: str | None = None
     else:
         cell = build_sim_cell(task.cell.scene, seed)
     calibration = prepared.calibration
-    models = {name: calibration.cameras[name].camera_model() for name in ("global", "local")}
+    # No calibration file (a calibration job): the vision service only finds boards.
+    models = None if calibration is None else {name: calibration.cameras[name].camera_model() for name in ("global", "local")}
     vision = VisionService(cell.cameras, models, FrameSaver(save_frames) if save_frames else None)
     values = {
         "arm": cell.arm,

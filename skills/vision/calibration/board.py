@@ -103,11 +103,12 @@ def board_named(name: str) -> DotBoard:
     return BOARDS[name]
 
 
-def hidden_by_plate(eye_W: ArrayLike, points_W: ArrayLike, board: DotBoard, board2W: ArrayLike) -> np.ndarray:
+def hidden_by_plate(eye_W: ArrayLike, points_W: ArrayLike, board: DotBoard, board2W: ArrayLike, margin_mm: float = 0.0) -> np.ndarray:
     """Which points (N, 3) a board's plate hides from an eye (3,), all in one frame W.
 
     A point is hidden when the segment from the eye to it crosses the plate strictly between them
-    (a board's own dots, on the plate, are not hidden by it).
+    (a board's own dots, on the plate, are not hidden by it). ``margin_mm`` grows the plate on
+    every side (planning with a board pose known only roughly).
     """
     T = np.asarray(board2W, dtype=np.float64)
     W2board_R, W2board_t = T[:3, :3].T, -T[:3, :3].T @ T[:3, 3]
@@ -118,7 +119,7 @@ def hidden_by_plate(eye_W: ArrayLike, points_W: ArrayLike, board: DotBoard, boar
         s = np.where(np.abs(denominator) > 1e-12, eye[2] / denominator, -1.0)
     crossing = eye[None, :2] + s[:, None] * (points[:, :2] - eye[None, :2])
     low, high = board.plate_mm()
-    inside = np.all((crossing >= low) & (crossing <= high), axis=1)
+    inside = np.all((crossing >= low - margin_mm) & (crossing <= high + margin_mm), axis=1)
     return (s > 1e-9) & (s < 1.0 - 1e-6) & inside
 
 

@@ -80,6 +80,7 @@ def plan_calibration_poses(
     max_attempts: int | None = None,
     pivot_mm: float | None = None,
     occluders: Sequence[tuple[DotBoard, np.ndarray]] = (),
+    occlusion_margin_mm: float = 0.0,
 ) -> PosePlan:
     """Plan ``n`` flange poses for calibrating with ``board`` fixed at ``board2B``.
 
@@ -102,6 +103,8 @@ def plan_calibration_poses(
             the board across the image (coverage for intrinsics) and keep the arm's motion short.
         occluders: board plates ``(board, board2B)`` that must not hide any dot of the boards
             to be seen (a plate never hides its own dots).
+        occlusion_margin_mm: how much bigger than they are the occluding plates are taken (for
+            board poses known only roughly: a column hidden by the other plate loses the board).
 
     Returns:
         The accepted poses (at most ``n``) and the skipped candidates with reasons.
@@ -131,8 +134,9 @@ def plan_calibration_poses(
         for shrink in (1.0, 0.7, 0.5, 0.3):
             C2board = _camera_pose(board, distance * scale, tilt * shrink, azimuth, roll * shrink, aim * shrink, pivot * scale)
             F2B = board2B @ C2board @ F2C
-            if _visible(camera, board2B @ C2board, board, board2B, margin_px, occluders) and all(
-                _visible(v.camera, F2B @ geometry.invert(v.F2C), v.board, v.board2B, margin_px, occluders) for v in also_visible
+            if _visible(camera, board2B @ C2board, board, board2B, margin_px, occluders, occlusion_margin_mm) and all(
+                _visible(v.camera, F2B @ geometry.invert(v.F2C), v.board, v.board2B, margin_px, occluders, occlusion_margin_mm)
+                for v in also_visible
             ):
                 candidate = PlannedPose(F2B, geometry.invert(C2board), tilt * shrink, roll * shrink)
                 break
@@ -162,14 +166,15 @@ def _camera_pose(board: DotBoard, distance: float, tilt: float, azimuth: float, 
 
 def _visible(
     camera: CameraModel, C2B: np.ndarray, board: DotBoard, board2B: np.ndarray, margin_px: float,
-    occluders: Sequence[tuple[DotBoard, np.ndarray]],
+    occluders: Sequence[tuple[DotBoard, np.ndarray]], occlusion_margin_mm: float = 0.0,
 ) -> bool:
     """Every dot of the board in the image (with margin) and not hidden by another board's plate."""
     if not _in_view(camera, geometry.invert(C2B) @ board2B, board, margin_px):
         return False
     dots_B = geometry.transform_points(board2B, board.points_mm())
     return not any(
-        np.any(hidden_by_plate(C2B[:3, 3], dots_B, other, other2B)) for other, other2B in occluders
+        np.any(hidden_by_plate(C2B[:3, 3], dots_B, other, other2B, occlusion_margin_mm))
+        for other, other2B in occluders
     )
 
 

@@ -159,6 +159,11 @@ def main(argv: Sequence[str] | None = None) -> int:
               file=sys.stderr)
         return EXIT_BAD_INPUT
     job = importlib.import_module(JOB_MODULE)
+    if (args.resume or args.faults) and not hasattr(job, "journal_job"):
+        # The job journals through executive.recording.journal_job, which also seeds --resume and arms --faults.
+        print("run-tree: --resume and --faults need a job that journals (executive.job does not use "
+              "executive.recording.journal_job yet)", file=sys.stderr)
+        return EXIT_BAD_INPUT
     return int(job.run_job(task, args))
 
 

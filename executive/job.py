@@ -161,7 +161,7 @@ def baseline_grid_poses(prepared: Prepared, seed: int) -> int | None:
         py_trees.blackboard.Blackboard.storage.update(saved)
 
 
-def report_other_job(prepared: Prepared, runner: Runner, root, backends: Backends, started: float) -> int:
+def report_other_job(prepared: Prepared, runner: Runner, root, backends: Backends, wall_s: float) -> int:
     """A job that aligns no stations (teaching, calibration): its outcome and what its leaves said."""
     for node in root.iterate():
         message = getattr(node, "feedback_message", "")
@@ -169,7 +169,7 @@ def report_other_job(prepared: Prepared, runner: Runner, root, backends: Backend
             print(f"{getattr(node, 'path', node.name)}: {node.status.value}: {message}")
     ok = root.status == Status.SUCCESS
     print(f"{prepared.task.name}: {'done' if ok else 'FAILED'}; {runner.tick_count} ticks, "
-          f"{backends.values['clock'].now():.1f} s simulated, {time.perf_counter() - started:.1f} s wall")
+          f"{backends.values['clock'].now():.1f} s simulated, {wall_s:.1f} s wall")
     if runner.halted:
         print(f"run-tree: halted ({runner.halt_reason}); the arm was stopped", file=sys.stderr)
     return EXIT_OK if ok else EXIT_STATION_FAILED
@@ -225,11 +225,28 @@ def only_stations(codes: list[str]) -> TaskHooks:
     return dataclasses.replace(hooks, context=context)
 
 
-def run_job(task: Task, args: Any, *, tick_hooks: tuple = ()) -> int:
-    """Run ``task`` as the CLI asked (``args``: seed, realtime, summary_json, save_frames, journal, only).
+@dataclass
+class Execution:
+    """A finished run: what was prepared, the backends, the runner, how it ended, its journal."""
 
+    prepared: Prepared
+    backends: Backends
+    runner: Runner
+    status: Status
+    fault: BaseException | None
+    recording: Any
+    seed: int
+    wall_s: float
+
+
+def execute(task: Task, args: Any, *, tick_hooks: tuple = (), journal: bool = True) -> Execution | int:
+    """Prepare, build the backends, tick the tree to the end (journaled); no report.
+
+    Returns the :class:`Execution`, or an exit code when the run could not start (bad input, no robot).
     ``tick_hooks`` are called as ``hook(runner, backends)`` before every tick (tests, fault injection).
     """
+    from executive.recording import journal_job
+
     try:
         prepared = prepare(task, hooks=only_stations(getattr(args, "only", None) or []))
     except TreeError as error:
@@ -245,42 +262,63 @@ def run_job(task: Task, args: Any, *, tick_hooks: tuple = ()) -> int:
         print(f"run-tree: robot: {error}", file=sys.stderr)
         return EXIT_FAULT
     root = prepared.tree.root
-    setup_tree(root, **backends.values)
+    recording = journal_job(prepared, args, seed, directory=getattr(args, "journal_directory", None) or "runs") if journal else None
+    (recording.setup_tree if recording else setup_tree)(root, **backends.values)
     realtime = bool(getattr(args, "realtime", False)) or not hasattr(backends.values["clock"], "advance")
     runner = Runner(root, backends.values["clock"], task.tick_period_s, realtime=realtime)
+    if recording:
+        recording.attach(runner, cell=backends.cell)
     for hook in tick_hooks:
         runner.pre_tick.append(lambda r, hook=hook: hook(r, backends))
     started = time.perf_counter()
     log.info("job_started", task=str(task.path), seed=seed, lists={k: len(v) for k, v in prepared.context.items()})
-    max_ticks = int(MAX_SIM_TIME_S / task.tick_period_s)
     fault = None
+    limit_s = getattr(args, "max_sim_time_s", None) or MAX_SIM_TIME_S
     try:
         with runner.sigint_halts():
-            status = runner.run(max_ticks=max_ticks)
+            status = runner.run(max_ticks=int(round(limit_s / task.tick_period_s)))
+        if status == Status.RUNNING:
+            # Out of time: halt the tree first, so the leaf cancels its own move (and it is journaled).
+            runner.halt(f"no result after {limit_s:.0f} s of simulated time")
     except (ArmFault, CameraFault) as error:
         # The runner halted the tree on the way out (motion cancelled); say what happened, no traceback.
         fault, status = error, Status.INVALID
         print(f"run-tree: {'robot' if isinstance(error, ArmFault) else 'camera'} fault: {error}", file=sys.stderr)
+    except BaseException as error:
+        if recording:
+            recording.finish(runner, error=error)
+        raise
     finally:
         stop_arm(backends.values["arm"], backends.values["clock"], task.tick_period_s)
         shutdown_tree(root)
-    if status == Status.RUNNING:
-        runner.halt(f"no result after {MAX_SIM_TIME_S:.0f} s of simulated time")
+    if recording:
+        recording.finish(runner, error=fault)
+    return Execution(prepared, backends, runner, status, fault, recording, seed, time.perf_counter() - started)
+
+
+def run_job(task: Task, args: Any, *, tick_hooks: tuple = ()) -> int:
+    """Run ``task`` as the CLI asked (``args``: seed, realtime, summary_json, save_frames, journal, only,
+    robot, resume, faults) and report; returns the exit code."""
+    run = execute(task, args, tick_hooks=tick_hooks)
+    if isinstance(run, int):
+        return run
+    prepared, backends, runner = run.prepared, run.backends, run.runner
+    if run.recording:
+        print(f"journal: {run.recording.path}")
     if "stations" not in prepared.context:
-        return report_other_job(prepared, runner, root, backends, started)
+        return report_other_job(prepared, runner, prepared.tree.root, backends, run.wall_s)
     results = station_results(prepared)
     search = py_trees.blackboard.Blackboard.storage.get("/search")
     print_report(prepared, results, search)
-    wall = time.perf_counter() - started
-    print(f"{runner.tick_count} ticks, {backends.values['clock'].now():.1f} s simulated, {wall:.1f} s wall")
+    print(f"{runner.tick_count} ticks, {backends.values['clock'].now():.1f} s simulated, {run.wall_s:.1f} s wall")
     if runner.halted:
         print(f"run-tree: halted ({runner.halt_reason}); the arm was stopped", file=sys.stderr)
     if getattr(args, "summary_json", None):
-        grid_poses = baseline_grid_poses(prepared, seed) if backends.cell is not None else None
-        document = summary(results, search, grid_poses) | {"seed": seed, "ticks": runner.tick_count,
-                                                           "sim_time_s": backends.values["clock"].now(), "wall_s": wall}
+        grid_poses = baseline_grid_poses(prepared, run.seed) if backends.cell is not None else None
+        document = summary(results, search, grid_poses) | {"seed": run.seed, "ticks": runner.tick_count,
+                                                           "sim_time_s": backends.values["clock"].now(), "wall_s": run.wall_s}
         Path(args.summary_json).write_text(json.dumps(document, indent=2, default=float) + "\n")
-    if fault is not None:
+    if run.fault is not None:
         return EXIT_FAULT
     if runner.halted:
         return EXIT_FAULT if runner.halt_reason != "SIGINT" else EXIT_STATION_FAILED

@@ -462,34 +462,16 @@ def record_job(task: Any, *, seed: int | None = None, journal: str | Path | None
     """
     from types import SimpleNamespace
 
-    import py_trees
-
     from executive import job
-    from executive.prepare import prepare
-    from executive.runner import Runner
     from executive.task import load_task
 
     if not hasattr(task, "tree"):
         task = load_task(task)
-    only = list(only)
-    prepared = prepare(task, job.only_stations(only) if only else None)
-    seed = seed if seed is not None else (task.cell.seed or 0)
-    py_trees.blackboard.Blackboard.storage.clear()
-    backends = job.build_backends(prepared, seed)
-    options = SimpleNamespace(journal=journal, resume=resume, faults=faults, only=only)
-    recording = journal_job(prepared, options, seed, directory=directory)
-    root = prepared.tree.root
-    recording.setup_tree(root, **backends.values)
-    runner = Runner(root, backends.values["clock"], task.tick_period_s)
-    recording.attach(runner, cell=backends.cell)
-    try:
-        status = runner.run(max_ticks=int(max_sim_time_s / task.tick_period_s))
-    except BaseException as error:
-        recording.finish(runner, error=error)
-        raise
-    finally:
-        backends.values["arm"].stop()
-    if status == Status.RUNNING:
-        runner.halt(f"no result after {max_sim_time_s:.0f} s of simulated time")
-    recording.finish(runner)
+    options = SimpleNamespace(seed=seed, journal=journal, resume=resume, faults=faults, only=list(only), realtime=False,
+                              save_frames=None, robot=None, max_sim_time_s=max_sim_time_s, journal_directory=directory)
+    run = job.execute(task, options)
+    if isinstance(run, int):
+        msg = f"record_job: {task.path} did not start (exit code {run})"
+        raise RuntimeError(msg)
+    prepared, backends, runner, recording = run.prepared, run.backends, run.runner, run.recording
     return RecordedRun(prepared, backends, runner, recording, runner.root.status)

@@ -33,7 +33,7 @@ def station_summary(result: dict) -> str:
                 f"{_number(result['residual_mm'])} mm")
     else:
         text = f"  FAILED: {result['reason']}"
-    if result.get("true_error_mm") is not None:
+    if result.get("true_error_mm") is not None and result.get("residual_mm") is not None:
         text += (f"; true pin-to-hole error {_number(result['true_lateral_mm'])} mm lateral, "
                  f"{_number(result['true_tilt_deg'])} deg tilt ({_number(result['true_error_mm'])} mm, "
                  f"{_number(result['true_error_deg'])} deg in all), "

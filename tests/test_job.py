@@ -94,6 +94,24 @@ class TestAddedStation:
         assert code == 0 and all(s["aligned"] for s in document["stations"])
 
 
+class TestStationNotFound:
+    def test_a_hidden_station_fails_cleanly_and_the_others_align(self, tmp_path, capsys):
+        """A code no camera can see: the search sweeps every view, comes back, that station fails, the rest align."""
+        load_plugins()
+
+        def hide(runner, backends):
+            if runner.tick_count == 0:
+                for camera in backends.cell.cameras.values():
+                    camera.faults.hidden_codes = {"010812"}
+
+        summary = tmp_path / "summary.json"
+        code = run_job(load_task(ROOT / "tasks/line3.yaml"), args(summary_json=str(summary)), tick_hooks=(hide,))
+        stations = {s["code"]: s for s in json.loads(summary.read_text())["stations"]}
+        assert code == 1
+        assert stations["020812"]["aligned"] and stations["031012"]["aligned"]
+        assert not stations["010812"]["aligned"] and "not found by the start-pose search" in stations["010812"]["reason"]
+
+
 class TestSafety:
     def test_envelope_refuses_the_coarse_move_and_the_arm_stays(self, task_dir, capsys):
         """A per-step limit smaller than the coarse move refuses it; the station fails with the reason."""

@@ -323,7 +323,7 @@ def test_golden_stories():
     journal, _, _, _, aligned = _story("station_not_found")
     assert aligned == {"020812": True, "010812": False, "031012": True}
     failure = [v for _, _, k, v in journal.writes() if k == "/station/010812/failure"]
-    assert failure and "not seen by the global camera" in failure[-1]
+    assert failure and "not found by the start-pose search" in failure[-1]
 
 
 class _JitterClock:

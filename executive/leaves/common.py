@@ -69,8 +69,27 @@ class MotionLeaf(Leaf):
             return f"arm: {error}"
         return None
 
+    def start_route(self, F2B_target: np.ndarray, trail: list[np.ndarray]) -> str | None:
+        """Move to a known pose; when its straight path is refused (out of reach, a singularity on the
+        way), step back along ``trail`` (poses passed through on the way out, in order) and try the
+        direct path again from each, the way the arm came."""
+        self._route = (F2B_target, list(trail))
+        return self._route_step()
+
+    def _route_step(self) -> str | None:
+        target, trail = self._route
+        reason = self.start_move(target, segmented=True)
+        while reason is not None and _is_path_refusal(reason) and trail:
+            log.info("route_back_along_trail", path=self.path, reason=reason, steps_left=len(trail))
+            reason = self.start_move(trail.pop(), segmented=True)
+            if reason is None:
+                self._on_trail = True
+                return None
+        self._on_trail = False
+        return reason
+
     def poll_move(self) -> MotionResult | None:
-        """The move's result once it is done (every segment), else None."""
+        """The move's result once it is done (every segment, every step of a route), else None."""
         if self._handle is None or not self._handle.done():
             return None
         result = self._handle.result()
@@ -81,6 +100,11 @@ class MotionLeaf(Leaf):
                 return None
             return MotionResult(MotionStatus.FAULT, result.F2B_reported, reason)
         self._segments = []
+        if result.status == MotionStatus.REACHED and getattr(self, "_on_trail", False):
+            reason = self._route_step()
+            if reason is None:
+                return None
+            return MotionResult(MotionStatus.FAULT, result.F2B_reported, reason)
         return result
 
     def start_settle(self) -> None:
@@ -113,9 +137,9 @@ class SingleMoveLeaf(MotionLeaf):
 
     WHAT = "move"
 
-    def begin(self, F2B_target: np.ndarray) -> None:
+    def begin(self, F2B_target: np.ndarray, trail: list[np.ndarray] | None = None) -> None:
         self._status = None
-        reason = self.start_move(F2B_target, segmented=True)
+        reason = self.start_route(F2B_target, trail or [])
         if reason is not None:
             self._status = self.fail(reason)
 
@@ -134,6 +158,11 @@ class SingleMoveLeaf(MotionLeaf):
 
     def on_reached(self, result: MotionResult) -> Status:
         return Status.SUCCESS
+
+
+def _is_path_refusal(reason: str) -> bool:
+    """The arm refused a straight path it cannot follow (not a fault, not the envelope)."""
+    return reason.startswith("arm:") and ("unreachable" in reason or "singularit" in reason)
 
 
 def _segments(current: np.ndarray, target: np.ndarray, safety) -> list[np.ndarray]:

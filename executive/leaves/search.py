@@ -31,6 +31,7 @@ class SearchStartPoses(MotionLeaf):
     )
     PORTS = (
         Write("start_poses", "start_poses", "code -> flange pose F2B (4x4) from which the global camera saw it"),
+        Write("start_trails", "start_trails", "code -> the views passed through from the search's start to its start pose"),
         Write("search", "search", "summary: strategy, views used, views planned, codes seen"),
     )
     BACKENDS = ("arm", "clock", "safety", "vision", "calibration", "task_table")
@@ -48,12 +49,20 @@ class SearchStartPoses(MotionLeaf):
         self._wanted = set(self.backend("task_table").codes)
         self._index = 0
         self._used = 0
-        self._best: dict[str, tuple[float, np.ndarray]] = {}
+        self._best: dict[str, tuple[float, np.ndarray, list]] = {}
+        self._trail: list[np.ndarray] = []  # reported poses of the views visited so far, in order
         self._seen: list[str] = []
         self._state = "capture"  # the first view is where the arm already is
         self.start_settle()
 
     def update(self) -> Status:
+        if self._state == "returning":
+            result = self.poll_move()
+            if result is None:
+                return Status.RUNNING
+            if not moved_ok(result):
+                return self.fail(f"return to the search's start view ended {result.status.value}: {result.message}")
+            return self._status
         if self._state == "moving":
             result = self.poll_move()
             if result is None:
@@ -84,7 +93,8 @@ class SearchStartPoses(MotionLeaf):
             # The best start pose sees the target nearest the image centre (least distortion, most margin).
             off_centre = float(np.hypot(centre[0] - width / 2.0, centre[1] - height / 2.0))
             if code in self._wanted and (code not in self._best or off_centre < self._best[code][0]):
-                self._best[code] = (off_centre, pose)
+                self._best[code] = (off_centre, pose, list(self._trail))
+        self._trail.append(pose)
         log.info("search_view", path=self.path, view=self._index, codes=list(observation.codes))
         if self.params["stop_when_all_found"] and self._wanted <= set(self._best):
             return self._finish()
@@ -107,6 +117,7 @@ class SearchStartPoses(MotionLeaf):
         start_poses = {code: self._best[code][1] for code in sorted(self._best)}
         missing = sorted(self._wanted - set(start_poses))
         self.write("start_poses", start_poses)
+        self.write("start_trails", {code: self._best[code][2] for code in sorted(self._best)})
         self.write("search", {
             "strategy": self.params["strategy"],
             "poses": self._used,
@@ -117,5 +128,13 @@ class SearchStartPoses(MotionLeaf):
         log.info("search_done", path=self.path, poses=self._used, found=sorted(start_poses), missing=missing)
         if not start_poses:
             return self.fail(f"the global camera saw none of the task codes {sorted(self._wanted)} in {self._used} views")
-        return Status.SUCCESS
+        self._status = Status.SUCCESS
+        if self._index == 0:
+            return self._status
+        # End where the search began: every start pose is then one view away, never a far turn.
+        reason = self.start_route(self._views[0], self._trail[:-1])
+        if reason is not None:
+            return self.fail(f"return to the search's start view: {reason}")
+        self._state = "returning"
+        return Status.RUNNING
 

@@ -63,6 +63,7 @@ class MoveToStartPose(SingleMoveLeaf):
     PARAMS = (CODE, SPEED, ACC, SETTLE)
     PORTS = (
         Read("start_poses", "start_poses", "code -> flange pose from the search"),
+        Read("start_trails", "start_trails", "code -> views passed through on the way to it", optional=True),
         WAYPOINTS_W,
         Write("started_at", "station/{code}/started_at", "clock time the station began"),
         FAILURE_W,
@@ -76,7 +77,8 @@ class MoveToStartPose(SingleMoveLeaf):
         if pose is None:
             self.refuse(f"target {self.params['code']} was not found by the start-pose search")
         else:
-            self.begin(pose)
+            # The way the search went there, backwards from the search's start, in case the direct path is refused.
+            self.begin(pose, list(reversed(self.read("start_trails", {}).get(self.params["code"], []))))
 
     def on_reached(self, result: MotionResult) -> Status:
         append(self, "waypoints", {"F2B": result.F2B_reported, "camera": "global"})

@@ -1,6 +1,8 @@
 format: faults/1
-doc: From the second station on, the global camera never shows target 010812; that station fails
-  cleanly (its attempts find nothing) and the job completes the others, as trees/station.yaml says.
+doc: Neither camera ever shows target 010812; the start-pose search sweeps every view and comes back,
+  that station fails cleanly (not found) and the job completes the others, as trees/station.yaml says.
 faults:
-  - when: {running: "job/station[010812]"}
+  - when: {tick: 1}
     global_camera: {hide_code: "010812"}
+  - when: {tick: 1}
+    local_camera: {hide_code: "010812"}

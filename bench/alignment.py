@@ -34,7 +34,9 @@ TASK = ROOT / "tasks" / "line3.yaml"
 
 
 def run_once(task, seed: int, only: list[str], summary: Path) -> dict:
-    args = SimpleNamespace(seed=seed, realtime=False, summary_json=str(summary), save_frames=None, journal=None, only=only)
+    # One scratch journal, overwritten run after run: the journal stays on, as in a user's run.
+    args = SimpleNamespace(seed=seed, realtime=False, summary_json=str(summary), save_frames=None,
+                           journal=str(summary.parent / "journal.jsonl"), only=only)
     with redirect_stdout(io.StringIO()):
         run_job(task, args)
     return json.loads(summary.read_text())

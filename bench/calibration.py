@@ -1,29 +1,28 @@
-"""Benchmark the rig calibration in simulation against the simulator's ground truth.
+"""Benchmark the rig calibration in simulation: run the calibration TREE, compare with the simulator's truth.
 
 Usage: ``python bench/calibration.py --json FILE [--seed N] [--poses N] [--intrinsic-views N]
-[--arm-model-error-mm X]``
+[--arm-model-error-mm X] [--write-calibration FILE]``
 
-The simulated cell: the default rig on a simulated UR10 (reported poses from the nominal model,
-the true arm ~1.5 mm RMS off, ~0.1 mm joint-noise repeatability), two fixed dot boards
-(``skills.sim.boards.calibration_scene``). Every measurement comes from rendered 2448 x 2048 frames
-(``skills.sim.render``) in which the boards are detected in pixels; the arm's poses are the ones it
-REPORTS. Steps:
-
-1. intrinsics of each camera from ``--intrinsic-views`` views of its own board;
-2. ``--poses`` poses (default 20) seeing both boards: G2P by AX = ZB (OpenCV LI, then refinement);
-   F2P by hand-eye AX = XB on the reported flange poses (OpenCV TSAI, then refinement).
+It runs ``tasks/calibrate.yaml`` (``trees/calibrate.yaml``: the same leaves and steps as
+``run-tree tasks/calibrate.yaml``) on its simulated cell: the default rig on a simulated UR10
+(reported poses from the nominal model, the true arm ~1.5 mm RMS off, ~0.1 mm joint-noise
+repeatability) and two fixed dot boards; every measurement comes from rendered 2448 x 2048 frames,
+the arm's poses are the ones it REPORTS. The tree: locate the boards with the nominal rig;
+``--intrinsic-views`` views of each camera's own board (intrinsics); ``--poses`` poses seeing both
+boards: G2P by AX = ZB (OpenCV LI, then refinement), F2P by hand-eye AX = XB on the reported flange
+poses (OpenCV TSAI, then refinement).
 
 JSON keys: ``G2P_rot_deg``, ``G2P_trans_mm``, ``F2P_rot_deg``, ``F2P_trans_mm`` (refined), the same
 with suffix ``_initial`` (OpenCV's answer from the same data: LI for G2P, TSAI for F2P),
 ``focal_rel_err_local``, ``focal_rel_err_global``, ``reproj_rms_px_local``, ``reproj_rms_px_global``,
-plus context (every OpenCV method's error, one-sigma estimates, rejected views, timings).
+plus context (every OpenCV method's error, one-sigma estimates, skipped poses, timings).
 
 The hand-eye F2P is computed from the poses the arm REPORTS; the simulated arm's kinematic model
 is off by ~1.4 mm (nearly the same offset over the calibration poses), and a constant flange-side
 error is indistinguishable from a different F2P, so no hand-eye method can recover the true F2P
-from reported poses. ``F2P_*_true_poses`` runs the same pipeline on the arm's true poses
-(evaluation only) to show what the method itself achieves; ``--arm-model-error-mm 0`` gives an
-arm whose model is exact.
+from reported poses. ``F2P_*_true_poses`` solves the same views with the arm's true poses (noted
+beside every pose the tree read, evaluation only) to show what the method itself achieves;
+``--arm-model-error-mm 0`` gives an arm whose model is exact.
 """
 
 from __future__ import annotations
@@ -36,37 +35,34 @@ for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_name, "1")
 
 import argparse
+import dataclasses
 import json
+import logging
 import pathlib
 import sys
+import tempfile
 import time
 
 import numpy as np
+import py_trees
+import structlog
+from py_trees.common import Status
 
-from skills import geometry
-from skills.clock import SimClock
-from skills.robot.sim_arm import SimArm
-from skills.robot.ur_kinematics import DHParameters, inverse
-from skills.sim.boards import calibration_scene
-from skills.sim.render import render
-from skills.sim.rig import GLOBAL_ORIGIN_F_MM, GLOBAL_TILT_RAD, LOCAL_ORIGIN_F_MM, default_rig
-from skills.vision.calibration.board import detect_board
-from skills.vision.calibration.handeye import calibrate_hand_eye
-from skills.vision.calibration.intrinsics import calibrate_intrinsics
-from skills.vision.calibration.poses import BoardView, plan_calibration_poses
-from skills.vision.calibration.robot_world import calibrate_G2P
-from skills.vision.calibration_file import make_rig_calibration, save_calibration
-from skills.vision.camera import CameraModel
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
 
+from executive.job import build_backends  # noqa: E402
+from executive.prepare import prepare  # noqa: E402
+from executive.registry import load_plugins  # noqa: E402
+from executive.runner import Runner, setup_tree, shutdown_tree  # noqa: E402
+from executive.task import load_task  # noqa: E402
+from skills import geometry  # noqa: E402
+from skills.robot.sim_arm import SimArm  # noqa: E402
+from skills.vision.calibration.procedure import solve_extrinsics  # noqa: E402
+
+TASK = ROOT / "tasks" / "calibrate.yaml"
 TARGETS = {"rot_deg": 0.02, "trans_mm": 0.3, "focal_rel_err": 1e-3}
-# Flange looking along base +x, image down = base -z: the boards stand in front of the arm.
-F2B_NOMINAL = geometry.make_transform(np.column_stack([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]]), (600.0, 0.0, 700.0))
-Q_NEAR = np.array([0.0, -1.6, 1.6, -1.6, -1.6, 0.0])
-SPEED_MM_S, ACC_MM_S2 = 250.0, 500.0
-# The global board covers a small part of the global view: aim far off so it visits the corners
-# (distortion). Measured here: aiming up to 12 deg off covers 40 % of the image cells and leaves G2P
-# 0.25 mm off; 25-30 deg cover 65-75 % and leave 0.01-0.06 mm.
-AIM_GLOBAL_DEG = 30.0
+DEFAULT_ARM_MODEL_ERROR_MM = 1.5  # SimArm's own default: the cell is used as the scene builds it
 
 
 def errors(estimate: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
@@ -75,120 +71,89 @@ def errors(estimate: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
     return float(rotation), float(np.linalg.norm(estimate[:3, 3] - truth[:3, 3]))
 
 
-class Cell:
-    """The simulated arm, rig and boards; frames rendered from the TRUE flange pose."""
+class TruthTap:
+    """Evaluation only: the arm, noting its TRUE flange pose beside every pose it reports to the tree."""
 
-    def __init__(self, seed: int, arm_model_error_mm: float = 1.5) -> None:
-        self.rig = default_rig()
-        self.scene = calibration_scene(self.rig, F2B_NOMINAL)
-        self.clock = SimClock()
-        self.rng = np.random.default_rng(seed)
-        nominal = DHParameters.ur10()
-        q_start = inverse(nominal, F2B_NOMINAL, Q_NEAR)
-        if arm_model_error_mm > 0:
-            self.arm = SimArm(self.clock, self.rng, q_start, model_error_rms_mm=arm_model_error_mm)
-        else:
-            self.arm = SimArm(self.clock, self.rng, q_start, dh_true=nominal)
-        self.frames = 0
+    def __init__(self, arm) -> None:
+        self._arm = arm
+        self.pairs: list[tuple[np.ndarray, np.ndarray]] = []
 
-    def reachable(self, F2B: np.ndarray) -> bool | str:
-        try:
-            inverse(self.arm.dh_nominal, F2B, self.arm.joints(), self.arm.joint_limits)
-        except RuntimeError as error:
-            return str(error)
-        return True
+    def __getattr__(self, name: str):
+        return getattr(self._arm, name)
 
-    def move(self, F2B: np.ndarray) -> np.ndarray:
-        """Move there and wait; returns the pose the controller reports."""
-        handle = self.arm.move_linear(F2B, SPEED_MM_S, ACC_MM_S2)
-        while not handle.done():
-            self.clock.advance(0.05)
-        self.clock.advance(0.2)  # settle
-        return self.arm.F2B()
+    def F2B(self) -> np.ndarray:
+        reported = self._arm.F2B()
+        self.pairs.append((reported.copy(), self._arm.true_F2B()))
+        return reported
 
-    def capture(self, name: str) -> np.ndarray:
-        camera = self.rig.camera(name)
-        C2B = self.arm.true_F2B() @ self.rig.C2F(name)
-        self.frames += 1
-        return render(camera, geometry.invert(C2B), self.scene.discs_seen_from(C2B), np.random.default_rng((7, self.frames)))
+    def true_pose_of(self, reported: np.ndarray) -> np.ndarray:
+        for seen, true in reversed(self.pairs):
+            if np.array_equal(seen, reported):
+                return true
+        msg = "bench: a view's flange pose was not read through the arm"
+        raise KeyError(msg)
 
 
-def nominal_setup():
-    """What the planner knows: nominal lenses and mounting (no ground truth)."""
-    local = CameraModel.from_lens("local", 8.0, 300.0)
-    global_ = CameraModel.from_lens("global", 6.0, 1500.0)
-    F2P = geometry.invert(geometry.make_transform(np.eye(3), LOCAL_ORIGIN_F_MM))
-    F2G = geometry.invert(geometry.from_rotvec((0.0, GLOBAL_TILT_RAD, 0.0), GLOBAL_ORIGIN_F_MM))
-    return local, global_, F2P, F2G
-
-
-def run(seed: int, n_poses: int, n_intrinsic: int, arm_model_error_mm: float = 1.5, log=print, keep_data: bool = False) -> dict:
-    """One simulated calibration; ``keep_data`` adds the raw detections and cell under ``_data``."""
+def run(seed: int, n_poses: int, n_intrinsic: int, arm_model_error_mm: float = DEFAULT_ARM_MODEL_ERROR_MM,
+        output: pathlib.Path | None = None) -> dict:
+    """One simulated calibration by the tree; ``output`` keeps the rig-calibration file it writes."""
     started = time.perf_counter()
-    cell = Cell(seed, arm_model_error_mm)
-    rng = np.random.default_rng(seed + 1)
-    local_nominal, global_nominal, F2P_nominal, F2G_nominal = nominal_setup()
-    scene = cell.scene
-    plates = [(scene.local_board, scene.local_board2B), (scene.global_board, scene.global_board2B)]
-    out: dict = {"seed": seed, "poses": n_poses, "intrinsic_views": n_intrinsic, "arm_model_error_rms_mm": arm_model_error_mm, "skipped": []}
+    load_plugins()
+    base = load_task(TASK)
+    with tempfile.TemporaryDirectory() as scratch:
+        written = output or pathlib.Path(scratch) / "rig.calibration.yaml"
+        parameters = {**base.parameters, "intrinsic_views": n_intrinsic, "extrinsic_poses": n_poses, "output": str(written.resolve())}
+        prepared = prepare(dataclasses.replace(base, parameters=parameters))
+        py_trees.blackboard.Blackboard.storage.clear()
+        backends = build_backends(prepared, seed)
+        cell = backends.cell
+        if arm_model_error_mm != DEFAULT_ARM_MODEL_ERROR_MM:
+            rng = np.random.default_rng(seed)
+            nominal = cell.arm.dh_nominal
+            options = {"dh_true": nominal} if arm_model_error_mm == 0 else {"model_error_rms_mm": arm_model_error_mm}
+            cell.arm = SimArm(cell.clock, rng, cell.arm.joints(), **options)
+            if hasattr(cell, "pose_source"):
+                cell.pose_source = cell.arm
+        tap = TruthTap(cell.arm)
+        values = {**backends.values, "arm": tap}
+        root = prepared.tree.root
+        setup_tree(root, **values)
+        runner = Runner(root, cell.clock, prepared.task.tick_period_s)
+        try:
+            status = runner.run(max_ticks=int(3600 / prepared.task.tick_period_s))
+        finally:
+            shutdown_tree(root)
+        tree_s = time.perf_counter() - started
+        if status != Status.SUCCESS:
+            failed = [f"{n.name}: {n.feedback_message}" for n in root.iterate() if n.status == Status.FAILURE and not n.children]
+            msg = f"bench: the calibration tree ended {status.value}: {'; '.join(failed)}"
+            raise RuntimeError(msg)
+        board = py_trees.blackboard.Blackboard.storage
+        out = evaluate(board, tap, cell)
+    out.update({"seed": seed, "poses": n_poses, "intrinsic_views": n_intrinsic, "arm_model_error_rms_mm": arm_model_error_mm})
+    frames = sum(camera.frames_captured for camera in cell.cameras.values())
+    out["timings"] = {"tree_s": tree_s, "total_s": time.perf_counter() - started, "frames": frames,
+                      "ticks": runner.tick_count, "sim_time_s": cell.clock.now()}
+    return out
 
-    # 1. Intrinsics: each camera sweeps its own board (tilts about a point between camera and board).
-    intrinsics = {}
-    timings = {"detect_s": 0.0, "render_s": 0.0}
-    for name, camera, F2C, board, board2B, pivot, aim in (
-        ("local", local_nominal, F2P_nominal, scene.local_board, scene.local_board2B, 150.0, 12.0),
-        ("global", global_nominal, F2G_nominal, scene.global_board, scene.global_board2B, 300.0, AIM_GLOBAL_DEG),
-    ):
-        plan = plan_calibration_poses(
-            board2B, camera, F2C, n=n_intrinsic, rng=rng, reach_check=cell.reachable, board=board,
-            max_aim_rad=np.radians(aim), pivot_mm=pivot, occluders=plates,
-        )
-        out["skipped"] += [f"{name} intrinsics: {s.reason}" for s in plan.skipped]
-        views = []
-        for pose in plan.poses:
-            cell.move(pose.F2B)
-            t0 = time.perf_counter()
-            image = cell.capture(name)
-            t1 = time.perf_counter()
-            views.append(detect_board(image, board))
-            timings["render_s"] += t1 - t0
-            timings["detect_s"] += time.perf_counter() - t1
-        result = calibrate_intrinsics(board, views, (camera.width, camera.height))
-        intrinsics[name] = result
-        for r in result.rejected:
-            out["skipped"].append(f"{name} intrinsics view {r.index}: {r.reason}")
-        log(f"{name} intrinsics: {len(result.used)} views, RMS {result.rms_px:.4f} px, coverage {result.coverage:.2f}")
-    local_camera = intrinsics["local"].camera_model("local", local_nominal)
-    global_camera = intrinsics["global"].camera_model("global", global_nominal)
 
-    # 2. Extrinsics: poses that keep both boards in view.
-    plan = plan_calibration_poses(
-        scene.local_board2B, local_nominal, F2P_nominal, n=n_poses, rng=rng, reach_check=cell.reachable,
-        board=scene.local_board, also_visible=[BoardView(scene.global_board, scene.global_board2B, global_nominal, F2G_nominal)],
-        occluders=plates,
-    )
-    out["skipped"] += [f"extrinsics: {s.reason}" for s in plan.skipped]
-    local_points, global_points, F2B_reported, F2B_true = [], [], [], []
-    for k, pose in enumerate(plan.poses):
-        reported = cell.move(pose.F2B)
-        local = detect_board(cell.capture("local"), scene.local_board)
-        far = detect_board(cell.capture("global"), scene.global_board)
-        if not (local.ok and far.ok):
-            out["skipped"].append(f"extrinsics pose {k}: local {local.reason or 'ok'}, global {far.reason or 'ok'}")
-            continue
-        local_points.append(local.points_px)
-        global_points.append(far.points_px)
-        F2B_reported.append(reported)
-        F2B_true.append(cell.arm.true_F2B())
-    t0 = time.perf_counter()
-    g2p = calibrate_G2P(scene.local_board, local_points, local_camera, scene.global_board, global_points, global_camera, "LI")
-    t1 = time.perf_counter()
-    pixel_sigma = intrinsics["local"].rms_px / np.sqrt(2.0)
-    f2p = calibrate_hand_eye(scene.local_board, local_points, local_camera, F2B_reported, "TSAI", pixel_sigma_px=pixel_sigma)
-    t2 = time.perf_counter()
-
-    rig = cell.rig
-    f2p_true_poses = calibrate_hand_eye(scene.local_board, local_points, local_camera, F2B_true, "TSAI", pixel_sigma_px=pixel_sigma)
+def evaluate(board, tap: TruthTap, cell) -> dict:
+    """The tree's results (on the blackboard) against the simulator's truth."""
+    rig, scene = cell.rig, cell.calibration_scene
+    setup = board["/calibration/setup"]
+    intrinsics = {name: board[f"/calibration/{name}/intrinsics"] for name in ("local", "global")}
+    g2p, f2p = board["/calibration/G2P"], board["/calibration/F2P"]
+    views = board["/calibration/extrinsics/views"]
+    true_views = [dataclasses.replace(v, F2B=tap.true_pose_of(v.F2B)) for v in views]
+    _, f2p_true_poses = solve_extrinsics(setup, true_views, intrinsics["local"], intrinsics["global"])
+    out: dict = {"skipped": []}
+    for purpose in ("local_intrinsics", "global_intrinsics", "extrinsics"):
+        plan = board[f"/calibration/{purpose}/plan"]
+        used = {v.index for v in board[f"/calibration/{purpose}/views"]}
+        out["skipped"] += [f"{purpose} plan: {reason}" for reason in plan.skipped]
+        out["skipped"] += [f"{purpose} pose {k}: not captured (see the log)" for k in range(len(plan.poses)) if k not in used]
+    for name, result in intrinsics.items():
+        out["skipped"] += [f"{name} intrinsics view {r.index}: {r.reason}" for r in result.rejected]
     for key, estimate, truth in (
         ("G2P", g2p.G2P, rig.G2P), ("G2P_initial", g2p.G2P_initial, rig.G2P),
         ("F2P", f2p.F2P, rig.F2P), ("F2P_initial", f2p.F2P_initial, rig.F2P),
@@ -205,9 +170,8 @@ def run(seed: int, n_poses: int, n_intrinsic: int, arm_model_error_mm: float = 1
         out[f"focal_rel_err_{name}_opencv"] = float(abs((result.opencv_K[0, 0] + result.opencv_K[1, 1]) / 2.0 / camera.focal_px - 1.0))
         out[f"principal_err_px_{name}"] = float(np.linalg.norm(result.K[:2, 2] - camera.K[:2, 2]))
         out[f"intrinsics_views_{name}"] = len(result.used)
-    out["reproj_rms_px_local"] = intrinsics["local"].rms_px
-    out["reproj_rms_px_global"] = intrinsics["global"].rms_px
-    out["extrinsic_poses_used"] = len(local_points)
+        out[f"reproj_rms_px_{name}"] = result.rms_px
+    out["extrinsic_poses_used"] = len(views)
     out["G2P_start_method"] = g2p.start_method
     out["G2P_by_method"] = {m: dict(zip(("rot_deg", "trans_mm"), errors(T, rig.G2P))) for m, T in g2p.G2P_by_method.items()}
     out["F2P_by_method"] = {m: dict(zip(("rot_deg", "trans_mm"), errors(T, rig.F2P))) for m, T in f2p.F2P_by_method.items()}
@@ -217,14 +181,13 @@ def run(seed: int, n_poses: int, n_intrinsic: int, arm_model_error_mm: float = 1
     out["F2P_rms_px"] = f2p.rms_px
     out["G2P_opencv_failures"] = list(g2p.failures)
     # Context: the arm's own error over these poses (reported vs true flange pose).
-    arm_error = [errors(r, t)[1] for r, t in zip(F2B_reported, F2B_true)]
+    arm_error = [errors(v.F2B, t.F2B)[1] for v, t in zip(views, true_views)]
     out["arm_reported_error_mm"] = {"mean": float(np.mean(arm_error)), "min": float(np.min(arm_error)), "max": float(np.max(arm_error))}
-    if keep_data:
-        out["_data"] = {"local_points": local_points, "global_points": global_points, "F2B_reported": F2B_reported,
-                        "F2B_true": F2B_true, "cell": cell, "intrinsics": intrinsics, "local_camera": local_camera, "global_camera": global_camera,
-                        "G2P": g2p, "F2P": f2p}
-    timings.update({"G2P_s": t1 - t0, "F2P_s": t2 - t1, "total_s": time.perf_counter() - started, "frames": cell.frames})
-    out["timings"] = timings
+    # Context: how far off the planner's rough board poses (from the nominal rig) were.
+    out["board_located_error"] = {
+        camera: dict(zip(("rot_deg", "trans_mm"), errors(setup.boards[camera].board2B, truth)))
+        for camera, truth in (("local", scene.local_board2B), ("global", scene.global_board2B))
+    }
     return out
 
 
@@ -234,17 +197,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=20221213)
     parser.add_argument("--poses", type=int, default=20)
     parser.add_argument("--intrinsic-views", type=int, default=20)
-    parser.add_argument("--arm-model-error-mm", type=float, default=1.5, help="RMS error of the simulated arm's kinematic model; 0 = exact")
-    parser.add_argument("--write-calibration", type=pathlib.Path, help="also write the result as a rig-calibration/1 file")
+    parser.add_argument("--arm-model-error-mm", type=float, default=DEFAULT_ARM_MODEL_ERROR_MM,
+                        help="RMS error of the simulated arm's kinematic model; 0 = exact")
+    parser.add_argument("--write-calibration", type=pathlib.Path, help="keep the rig-calibration/1 file the tree writes here")
     args = parser.parse_args(argv)
-    result = run(args.seed, args.poses, args.intrinsic_views, args.arm_model_error_mm, keep_data=args.write_calibration is not None)
-    data = result.pop("_data", None)
+    structlog.configure(wrapper_class=structlog.make_filtering_bound_logger(logging.WARNING))
+    result = run(args.seed, args.poses, args.intrinsic_views, args.arm_model_error_mm, args.write_calibration)
     if args.write_calibration is not None:
-        calibration = make_rig_calibration(
-            data["intrinsics"]["local"], data["intrinsics"]["global"], data["G2P"], data["F2P"],
-            date="simulation", seed=args.seed, notes=f"bench/calibration.py, simulated cell, arm model error {args.arm_model_error_mm} mm RMS",
-        )
-        save_calibration(args.write_calibration, calibration)
         print(f"wrote {args.write_calibration}")
     rows = []
     for what in ("G2P", "F2P"):
@@ -258,15 +217,19 @@ def main(argv: list[str] | None = None) -> int:
         rows.append((f"F2P_{unit} (true poses)", f"{refined:.4f}", f"{initial:.4f}", f"<= {limit}", "ok" if ok else "MISS"))
     for name in ("local", "global"):
         value = result[f"focal_rel_err_{name}"]
-        rows.append((f"focal_rel_err_{name}", f"{value:.2e}", f"{result[f'focal_rel_err_{name}_opencv']:.2e}", "<= 1e-3", "ok" if value <= TARGETS["focal_rel_err"] else "MISS"))
+        rows.append((f"focal_rel_err_{name}", f"{value:.2e}", f"{result[f'focal_rel_err_{name}_opencv']:.2e}", "<= 1e-3",
+                     "ok" if value <= TARGETS["focal_rel_err"] else "MISS"))
         rows.append((f"reproj_rms_px_{name}", f"{result[f'reproj_rms_px_{name}']:.4f}", "", "", ""))
     print(f"{'quantity':<28}{'refined':>12}{'OpenCV':>12}{'target':>10}{'':>6}")
     for row in rows:
         print(f"{row[0]:<28}{row[1]:>12}{row[2]:>12}{row[3]:>10}{row[4]:>6}")
     arm = result["arm_reported_error_mm"]
+    timings = result["timings"]
     print(f"arm: reported flange pose off the true one by {arm['min']:.2f}-{arm['max']:.2f} mm over the extrinsic poses")
-    print(f"poses used: extrinsics {result['extrinsic_poses_used']}, intrinsics local {result['intrinsics_views_local']}, global {result['intrinsics_views_global']}")
-    print(f"skipped: {len(result['skipped'])}; frames {result['timings']['frames']}, total {result['timings']['total_s']:.1f} s")
+    print(f"poses used: extrinsics {result['extrinsic_poses_used']}, intrinsics local {result['intrinsics_views_local']}, "
+          f"global {result['intrinsics_views_global']}")
+    print(f"skipped: {len(result['skipped'])}; frames {timings['frames']}, {timings['ticks']} ticks, "
+          f"{timings['sim_time_s']:.0f} s simulated, total {timings['total_s']:.1f} s wall")
     for line in result["skipped"]:
         print("  " + line)
     args.json.write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")

@@ -1,4 +1,4 @@
-"""The whole calibration on rendered frames of the simulated cell (a short run of bench/calibration.py)."""
+"""The whole calibration on rendered frames of the simulated cell (a short run of bench/calibration.py, i.e. the calibration tree)."""
 
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ def load_bench():
 @pytest.mark.slow
 def test_short_simulated_calibration_meets_the_targets():
     """Ten poses per step: G2P within 0.02 deg and 0.3 mm and better than LI; focal lengths within 0.1 %."""
-    result = load_bench().run(seed=5, n_poses=10, n_intrinsic=12, log=lambda *_: None)
+    result = load_bench().run(seed=5, n_poses=10, n_intrinsic=12)
     assert result["G2P_rot_deg"] <= 0.02 and result["G2P_trans_mm"] <= 0.3
     assert result["G2P_trans_mm"] < result["G2P_trans_mm_initial"]
     assert result["focal_rel_err_local"] <= 1e-3 and result["focal_rel_err_global"] <= 1e-3

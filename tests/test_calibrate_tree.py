@@ -87,6 +87,19 @@ class TestCalibrationTree:
         out = capsys.readouterr().out
         assert "calibrate: done" in out and f"wrote {output}" in out
 
+    def test_a_calibration_journal_replays_identically(self, tmp_path):
+        """Board observations, plans and results journal and replay tick for tick, without rendering."""
+        from executive.recording import record_job
+        from executive.replay import replay
+
+        load_plugins()
+        task = load_task(TASK)
+        parameters = {**task.parameters, "intrinsic_views": 5, "extrinsic_poses": 5, "output": str(tmp_path / "rig.yaml")}
+        journal = tmp_path / "calibrate.jsonl"
+        record_job(dataclasses.replace(task, parameters=parameters), journal=journal)
+        result = replay(journal)
+        assert result.identical, result.divergence
+
     @pytest.mark.slow
     def test_the_full_calibration_meets_the_benchmark_targets(self, tmp_path):
         """Twenty poses per stage: focal length within 0.1 %, G2P within 0.02 deg and 0.3 mm."""

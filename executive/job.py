@@ -272,7 +272,7 @@ def execute(task: Task, args: Any, *, tick_hooks: tuple = (), journal: bool = Tr
         runner.pre_tick.append(lambda r, hook=hook: hook(r, backends))
     started = time.perf_counter()
     log.info("job_started", task=str(task.path), seed=seed, lists={k: len(v) for k, v in prepared.context.items()})
-    fault = None
+    fault: BaseException | None = None
     limit_s = getattr(args, "max_sim_time_s", None) or MAX_SIM_TIME_S
     try:
         with runner.sigint_halts():
@@ -289,6 +289,8 @@ def execute(task: Task, args: Any, *, tick_hooks: tuple = (), journal: bool = Tr
             recording.finish(runner, error=error)
         raise
     finally:
+        # A fault a leaf turned into a clean failure still makes the run a faulted one (exit 3).
+        fault = fault or getattr(backends.values["arm"], "fault", None)
         stop_arm(backends.values["arm"], backends.values["clock"], task.tick_period_s)
         shutdown_tree(root)
     if recording:
@@ -319,6 +321,7 @@ def run_job(task: Task, args: Any, *, tick_hooks: tuple = ()) -> int:
                                                            "sim_time_s": backends.values["clock"].now(), "wall_s": run.wall_s}
         Path(args.summary_json).write_text(json.dumps(document, indent=2, default=float) + "\n")
     if run.fault is not None:
+        print(f"run-tree: robot or camera fault: {run.fault}; no further motion until the operator resets", file=sys.stderr)
         return EXIT_FAULT
     if runner.halted:
         return EXIT_FAULT if runner.halt_reason != "SIGINT" else EXIT_STATION_FAILED

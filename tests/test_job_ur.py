@@ -57,6 +57,26 @@ def test_unreachable_controller_is_a_fault(tmp_path):
     assert time.monotonic() - started < 30
 
 
+def test_protective_stop_mid_job_is_a_fault(tmp_path):
+    """A protective stop during the job: the station fails with the reason, run-tree exits 3, no hang."""
+    host = "127.0.0.26"
+    process = subprocess.Popen([sys.executable, "-m", "skills.robot.ursim.cli", "--host", host, str(ROOT / "tasks/line3.yaml"),
+                                "--speedup", "10", "--fault", "protective_stop@move=4"],
+                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        time.sleep(1.5)
+        with hang_guard(150.0):
+            summary = tmp_path / "summary.json"
+            result = run_tree("--robot", f"ur://{host}", "--only", "010812", "--summary-json", str(summary))
+        assert result.returncode == 3, result.stdout[-2000:] + result.stderr[-2000:]
+        station = json.loads(summary.read_text())["stations"][0]
+        assert not station["aligned"]
+        assert "protective stop" in result.stderr.lower() and "Traceback" not in result.stderr
+    finally:
+        process.terminate()
+        process.wait(timeout=10)
+
+
 @pytest.mark.slow
 def test_line3_through_ur_rtde(controller, tmp_path):
     """All three stations align through the real ur-rtde client."""

@@ -453,6 +453,11 @@ class SimArm:
             self._version += 1
             self._settle()
 
+    @property
+    def fault(self) -> ArmFault | None:
+        """The fault that stopped the arm (protective stop, disconnection), or None when healthy."""
+        return ArmFault(f"SimArm: {self._fault}") if self._fault else None
+
     def _raise_if_disconnected(self) -> None:
         if self._disconnected:
             msg = f"SimArm: {self._fault}; call reset() to reconnect"

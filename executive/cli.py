@@ -20,7 +20,6 @@ import argparse
 import dataclasses
 import difflib
 import importlib
-import importlib.util
 import logging
 import sys
 from collections.abc import Sequence
@@ -154,16 +153,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except TreeError as error:
         _print_problems(error, args.task)
         return EXIT_BAD_INPUT
-    if importlib.util.find_spec(JOB_MODULE) is None:
-        print(f"run-tree: running a job is not built yet (no module {JOB_MODULE}); try --check or --show-tree",
-              file=sys.stderr)
-        return EXIT_BAD_INPUT
-    job = importlib.import_module(JOB_MODULE)
-    if (args.resume or args.faults) and not hasattr(job, "journal_job"):
-        # The job journals through executive.recording.journal_job, which also seeds --resume and arms --faults.
-        print("run-tree: --resume and --faults need a job that journals (executive.job does not use "
-              "executive.recording.journal_job yet)", file=sys.stderr)
-        return EXIT_BAD_INPUT
+    job = importlib.import_module(JOB_MODULE)  # late: --check and --show-tree need no cell
     return int(job.run_job(task, args))
 
 

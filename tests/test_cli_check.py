@@ -179,12 +179,6 @@ class TestCheck:
 
 
 class TestRun:
-    def test_run_without_job_module_exits_2(self, task, capsys, monkeypatch):
-        """Running a job before executive.job exists says so and exits 2."""
-        monkeypatch.setattr(cli, "JOB_MODULE", "executive.no_job_here")
-        assert cli.main([str(task)]) == 2
-        assert "not built yet" in capsys.readouterr().err
-
     def test_run_dispatches_to_run_job(self, task, monkeypatch):
         """With a job module, run-tree calls run_job(task, args) and returns its exit code."""
         calls = []

@@ -141,7 +141,7 @@ class SingleMoveLeaf(MotionLeaf):
         self._status = None
         reason = self.start_route(F2B_target, trail or [])
         if reason is not None:
-            self._status = self.fail(reason)
+            self._status = self.on_refused(reason)
 
     def refuse(self, reason: str) -> None:
         self._status = self.fail(reason)
@@ -153,11 +153,17 @@ class SingleMoveLeaf(MotionLeaf):
         if result is None:
             return Status.RUNNING
         if not moved_ok(result):
-            return self.fail(f"{self.WHAT} ended {result.status.value}: {result.message}")
+            return self.on_not_reached(result)
         return self.on_reached(result)
 
     def on_reached(self, result: MotionResult) -> Status:
         return Status.SUCCESS
+
+    def on_refused(self, reason: str) -> Status:
+        return self.fail(reason)
+
+    def on_not_reached(self, result: MotionResult) -> Status:
+        return self.fail(f"{self.WHAT} ended {result.status.value}: {result.message}")
 
 
 def _is_path_refusal(reason: str) -> bool:

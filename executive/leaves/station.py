@@ -283,7 +283,7 @@ class RetreatToWaypoint(SingleMoveLeaf):
 
 
 @register("next_station")
-class NextStation(MotionLeaf):
+class NextStation(SingleMoveLeaf):
     """Record the station's result and leave it: back off along the pin axis (then the next station's
     start pose is reached by its own move_to_start_pose)."""
 
@@ -302,17 +302,20 @@ class NextStation(MotionLeaf):
     def initialise(self) -> None:
         self._status = None
         self._record()
-        arm = self.backend("arm")
-        here = arm.F2B()
         if self.params["retract_mm"] <= 0:
             self._status = Status.SUCCESS
             return
-        away = here @ geometry.from_rotvec((0.0, 0.0, 0.0), (0.0, 0.0, -self.params["retract_mm"]))
-        reason = self.start_move(away)
-        if reason is not None:
-            # Leaving is best effort: the next move_to_start_pose goes through the envelope anyway.
-            log.warning("retract_refused", path=self.path, reason=reason)
-            self._status = Status.SUCCESS
+        here = self.backend("arm").F2B()
+        self.begin(here @ geometry.from_rotvec((0.0, 0.0, 0.0), (0.0, 0.0, -self.params["retract_mm"])))
+
+    # Leaving is best effort: the next station's move_to_start_pose goes through the envelope anyway.
+    def on_refused(self, reason: str) -> Status:
+        log.warning("retract_refused", path=self.path, reason=reason)
+        return Status.SUCCESS
+
+    def on_not_reached(self, result: MotionResult) -> Status:
+        log.warning("retract_incomplete", path=self.path, status=result.status.value, reason=result.message)
+        return Status.SUCCESS
 
     def _record(self) -> None:
         code = self.params["code"]
@@ -335,13 +338,3 @@ class NextStation(MotionLeaf):
             result.update(truth(code))
         self.write("result", result)
         log.info("station_done", path=self.path, **{k: v for k, v in result.items() if k != "code"}, code=code)
-
-    def update(self) -> Status:
-        if self._status is not None:
-            return self._status
-        result = self.poll_move()
-        if result is None:
-            return Status.RUNNING
-        if not moved_ok(result):
-            log.warning("retract_incomplete", path=self.path, status=result.status.value, reason=result.message)
-        return Status.SUCCESS

@@ -132,13 +132,15 @@ class SimCell:
         return out
 
     def wrong_target_discs(self) -> list[Disc]:
-        """A second target with another code, 60 mm beside each station target (fault injection)."""
-        from skills.vision.targets import CodedTarget
+        """A second target with a code no station or decoy uses, 60 mm beside each station target (fault injection)."""
+        from skills.vision.targets import CodedTarget, all_codes
 
+        used = {t.target.code for t in self.world.placed_targets()}
+        stranger = next(code for code in all_codes() if code not in used)
         out = []
         for station in self.world.stations:
             shifted = station.M2B @ geometry.from_rotvec((0, 0, 0.3), (60.0, 0.0, 0.0))
-            out += target_discs(CodedTarget.nominal("040911"), shifted)
+            out += target_discs(CodedTarget.nominal(stranger), shifted)
         return out
 
     def true_T2B(self) -> np.ndarray:

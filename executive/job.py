@@ -89,7 +89,10 @@ def build_backends(prepared: Prepared, seed: int, save_frames: str | None = None
         from skills.robot.ur_rtde_arm import URRTDEArm
 
         clock = WallClock()
-        arm = URRTDEArm.from_uri(robot, clock=clock)
+        # The leaves command flange poses, so the controller's TCP stays the flange; the payload is the rig's.
+        parameters = task.parameters
+        arm = URRTDEArm.from_uri(robot, clock=clock, payload_kg=float(parameters.get("payload_kg", 0.0)),
+                                 payload_cog_mm=tuple(float(v) for v in parameters.get("payload_cog_mm", (0.0, 0.0, 0.0))))
         cell = build_sim_cell(task.cell.scene, seed, arm=arm, clock=clock)
     else:
         cell = build_sim_cell(task.cell.scene, seed)

@@ -82,18 +82,11 @@ def build_backends(prepared: Prepared, seed: int, save_frames: str | None = None
     """
     task = prepared.task
     robot = robot or task.cell.robot
-    if task.cell.kind != "sim" and robot is None:
-        msg = f"{task.path}: cell kind {task.cell.kind!r} needs a robot address (ur://HOST)"
-        raise ValueError(msg)
+    if task.cell.kind == "robot":
+        return real_cell_backends(prepared, seed, save_frames, robot)
     if robot is not None:
-        from skills.robot.ur_rtde_arm import URRTDEArm
-
         clock = WallClock()
-        # The leaves command flange poses, so the controller's TCP stays the flange; the payload is the rig's.
-        parameters = task.parameters
-        arm = URRTDEArm.from_uri(robot, clock=clock, payload_kg=float(parameters.get("payload_kg", 0.0)),
-                                 payload_cog_mm=tuple(float(v) for v in parameters.get("payload_cog_mm", (0.0, 0.0, 0.0))))
-        cell = build_sim_cell(task.cell.scene, seed, arm=arm, clock=clock)
+        cell = build_sim_cell(task.cell.scene, seed, arm=ur_arm(task, robot, clock), clock=clock)
     else:
         cell = build_sim_cell(task.cell.scene, seed)
     calibration = prepared.calibration
@@ -114,6 +107,45 @@ def build_backends(prepared: Prepared, seed: int, save_frames: str | None = None
         "seed": seed,
     }
     return Backends(values, cell)
+
+
+def ur_arm(task: Task, robot: str, clock):
+    """The UR arm through ur-rtde; the leaves command flange poses, so the controller's TCP stays the
+    flange; the payload is the rig's (task parameters ``payload_kg``, ``payload_cog_mm``)."""
+    from skills.robot.ur_rtde_arm import URRTDEArm
+
+    parameters = task.parameters
+    return URRTDEArm.from_uri(robot, clock=clock, payload_kg=float(parameters.get("payload_kg", 0.0)),
+                              payload_cog_mm=tuple(float(v) for v in parameters.get("payload_cog_mm", (0.0, 0.0, 0.0))))
+
+
+def real_cell_backends(prepared: Prepared, seed: int, save_frames: str | None, robot: str) -> Backends:
+    """A real cell (``cell: {kind: robot, robot: ur://HOST, cameras: {global: ..., local: ...}}``): the
+    arm through ur-rtde, cameras from devices or recorded image files; no simulator, so no truth."""
+    from skills.vision.camera_backends import camera_from_config
+
+    task = prepared.task
+    config = task.cell.cameras or {}
+    missing = sorted({"global", "local"} - set(config))
+    if missing:
+        msg = f"{task.path}: the robot cell needs cameras {missing} under cell.cameras (files: GLOB or device: N)"
+        raise ValueError(msg)
+    clock = WallClock()
+    cameras = {name: camera_from_config(name, config[name], task.path.parent, clock) for name in ("global", "local")}
+    calibration = prepared.calibration
+    models = None if calibration is None else {name: calibration.cameras[name].camera_model() for name in ("global", "local")}
+    values = {
+        "arm": ur_arm(task, robot, clock),
+        "vision": VisionService(cameras, models, FrameSaver(save_frames) if save_frames else None),
+        "clock": clock,
+        "rng": np.random.default_rng(seed),
+        "calibration": calibration,
+        "task_table": prepared.task_table,
+        "safety": safety_envelope(task),
+        "task": task,
+        "seed": seed,
+    }
+    return Backends(values, None)
 
 
 def station_results(prepared: Prepared) -> list[dict]:
@@ -264,6 +296,12 @@ def execute(task: Task, args: Any, *, tick_hooks: tuple = (), journal: bool = Tr
     except ArmFault as error:
         print(f"run-tree: robot: {error}", file=sys.stderr)
         return EXIT_FAULT
+    except CameraFault as error:
+        print(f"run-tree: camera: {error}", file=sys.stderr)
+        return EXIT_FAULT
+    except ValueError as error:
+        print(f"run-tree: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     root = prepared.tree.root
     recording = journal_job(prepared, args, seed, directory=getattr(args, "journal_directory", None) or "runs") if journal else None
     (recording.setup_tree if recording else setup_tree)(root, **backends.values)

@@ -84,3 +84,36 @@ def test_line3_through_ur_rtde(controller, tmp_path):
     result = run_tree("--robot", f"ur://{HOST}", "--summary-json", str(summary), timeout=300)
     assert result.returncode == 0, result.stderr[-3000:]
     assert json.loads(summary.read_text())["ok"]
+
+
+class TestRealCellTask:
+    """A task for a real cell: `cell: {kind: robot, robot: ur://HOST, cameras: {...}}`."""
+
+    def write(self, tmp_path, cameras: str) -> Path:
+        text = (ROOT / "tasks/line3.yaml").read_text()
+        text = text.replace("cell: {kind: sim, scene: line3.scene.yaml, seed: 3}", f"cell: {{kind: robot, robot: 'ur://127.0.0.28', cameras: {cameras}}}")
+        for name in ("rig.calibration.yaml", "line3.tasktable.yaml"):
+            (tmp_path / name).write_text((ROOT / "tasks" / name).read_text())
+        (tmp_path / "trees").mkdir()
+        for tree in (ROOT / "trees").glob("*.yaml"):
+            (tmp_path / "trees" / tree.name).write_text(tree.read_text())
+        path = tmp_path / "real.yaml"
+        path.write_text(text.replace("tree: ../trees/job.yaml", "tree: trees/job.yaml"))
+        return path
+
+    def test_missing_cameras_is_bad_input(self, tmp_path):
+        """Without both cameras configured the job does not start: exit 2 and what is missing."""
+        task = self.write(tmp_path, "{global: {device: 0}}")
+        result = subprocess.run([sys.executable, "-m", "executive.cli", str(task)], capture_output=True, text=True, timeout=60)
+        assert result.returncode == 2 and "needs cameras ['local']" in result.stderr
+
+    def test_recorded_cameras_and_no_controller_is_a_fault(self, tmp_path):
+        """Cameras from recorded files are set up; the unreachable controller then exits 3 with a message."""
+        import cv2
+        import numpy as np
+
+        (tmp_path / "session").mkdir()
+        cv2.imwrite(str(tmp_path / "session" / "g_000.png"), np.zeros((2048, 2448), np.uint8))
+        task = self.write(tmp_path, "{global: {files: 'session/g_*.png'}, local: {files: 'session/g_*.png'}}")
+        result = subprocess.run([sys.executable, "-m", "executive.cli", str(task)], capture_output=True, text=True, timeout=60)
+        assert result.returncode == 3 and "run-tree: robot:" in result.stderr and "Traceback" not in result.stderr

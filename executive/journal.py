@@ -576,3 +576,17 @@ def resume_state(journal_path: str | Path, pattern: str = "/station/*/aligned") 
             else:
                 state.pop(key, None)
     return state
+
+
+#: Keys a resumed job carries over as last written: what the start-pose search found, so a
+#: resumed job does not sweep the cell again (the stations have not moved).
+CARRIED_KEYS = ("/start_poses", "/start_trails", "/search")
+
+
+def carried_state(journal_path: str | Path, keys: tuple[str, ...] = CARRIED_KEYS) -> dict[str, Any]:
+    """The last value the journal's run wrote to each of ``keys`` (absent keys are left out)."""
+    state: dict[str, Any] = {}
+    for _, _, key, value in read_journal(journal_path).writes():
+        if key in keys:
+            state[key] = decode(value)
+    return state

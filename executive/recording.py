@@ -40,6 +40,7 @@ from executive.journal import (
     encode,
     encode_opaque,
     make_header,
+    carried_state,
     resume_state,
     type_name,
 )
@@ -379,7 +380,7 @@ def seed_resumed(recording: Recording, journal_path: str | Path) -> dict[str, An
     Returns:
         the keys seeded.
     """
-    state = resume_state(journal_path)
+    state = {**carried_state(journal_path), **resume_state(journal_path)}
     for key, value in state.items():
         recording.seed_blackboard(key, value)
     return state

@@ -264,9 +264,12 @@ class TestJob:
         run = record_job(ROOT / "tasks" / "line3.yaml", journal=resumed, resume=stopped)
         journal = read_journal(resumed)
         setup = journal.ticks[0]
-        assert setup["writes"] == [["", "/station/020812/aligned", True]]
+        seeded = {key: value for _, key, value in setup["writes"]}
+        assert seeded["/station/020812/aligned"] is True
+        assert set(seeded) == {"/station/020812/aligned", "/start_poses", "/start_trails", "/search"}
         statuses = {p: s for r in journal.ticks for p, s in r.get("status", {}).items()}
         assert "job/station[020812]/align_or_record_failure/align" not in statuses  # never started again
+        assert "job/search_once/search" not in statuses  # the start poses it found are kept
         results = run.runner.root.status, [c for c in run.prepared.task_table.codes]
         assert results[0] == Status.SUCCESS
         assert main(["--replay", str(resumed)]) == 0

@@ -7,10 +7,13 @@ root:
   sequence: job
   memory: true
   children:
-    - one_shot: search_once
-      child:
-        search_start_poses: search
-        params: {strategy: "{search_strategy}"}
+    - selector: search_once
+      memory: true
+      children:
+        - check_blackboard: start_poses_known      # a resumed job keeps the start poses it found
+          ports: {key: start_poses}
+        - search_start_poses: search
+          params: {strategy: "{search_strategy}"}
     - for_each: stations
       as: station
       subtree: station.yaml

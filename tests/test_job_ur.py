@@ -25,7 +25,7 @@ HOST = "127.0.0.24"
 @pytest.fixture(scope="module")
 def controller():
     """ur-sim-controller for tasks/line3.yaml's cell, 10x faster than real time."""
-    process = subprocess.Popen([sys.executable, "-m", "skills.robot.ursim.cli", "--host", HOST, str(ROOT / "tasks/line3.yaml"),
+    process = subprocess.Popen([sys.executable, "-m", "skills.sim.ur_controller", "--host", HOST, str(ROOT / "tasks/line3.yaml"),
                                 "--speedup", "10"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     time.sleep(1.5)
     yield process
@@ -60,7 +60,7 @@ def test_unreachable_controller_is_a_fault(tmp_path):
 def test_protective_stop_mid_job_is_a_fault(tmp_path):
     """A protective stop during the job: the station fails with the reason, run-tree exits 3, no hang."""
     host = "127.0.0.26"
-    process = subprocess.Popen([sys.executable, "-m", "skills.robot.ursim.cli", "--host", host, str(ROOT / "tasks/line3.yaml"),
+    process = subprocess.Popen([sys.executable, "-m", "skills.sim.ur_controller", "--host", host, str(ROOT / "tasks/line3.yaml"),
                                 "--speedup", "10", "--fault", "protective_stop@move=4"],
                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:

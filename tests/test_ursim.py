@@ -17,7 +17,7 @@ import pytest
 
 from skills.robot.ursim import packets
 from skills.robot.ursim.arms import ur10_sim_arm
-from skills.robot.ursim.cli import main as cli_main
+from skills.sim.ur_controller import main as cli_main
 from skills.robot.ursim.faults import ScheduledFault, parse_fault
 from skills.robot.ursim.process import SimulatorProcess
 from skills.robot.ursim.rtde_fields import recipe_struct

@@ -1,5 +1,8 @@
 """``ur-sim-controller --host ADDR TASK.yaml``: a simulated UR controller for the task's simulated cell.
 
+It lives with the simulated cell because it builds that cell's arm; the protocol itself
+(``skills/robot/ursim/``) knows only the Arm interface.
+
 The arm is built exactly as the direct simulation builds it (scene start pose, seed), so a job run
 through ur-rtde sees the same arm; its true flange pose is published in output double registers 12-17.
 """
@@ -15,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from skills import yamlsource
+from skills.sim.cell import build_sim_cell
 from skills.robot.ursim.controller import ControllerSimulator
 from skills.robot.ursim.faults import FaultSchedule, parse_fault
 
@@ -51,8 +55,6 @@ def _cell_from_task(path: str) -> tuple[Path, int]:
 
 
 def build_simulator(args: argparse.Namespace) -> ControllerSimulator:
-    # The simulated cell is the simulator's own world; only this command line reaches into it.
-    from skills.sim.cell import build_sim_cell
 
     scene, seed = (Path(args.scene), 0) if args.scene else _cell_from_task(args.task) if args.task else (None, 0)
     if args.seed is not None:

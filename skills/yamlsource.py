@@ -28,6 +28,9 @@ class Where:
 
 UNKNOWN = Where("<unknown>", 0, 0)
 
+# libyaml's parser when PyYAML has it (several times faster; it keeps line and column marks).
+_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
 
 class SourceError(ValueError):
     """A bad input file: the message starts with file:line:column."""
@@ -90,7 +93,7 @@ def _convert(file: str, node: yaml.Node, constructor: yaml.constructor.SafeConst
 def loads(text: str, file: str = "<string>") -> Any:
     """Parse YAML text, keeping positions; a syntax error becomes a :class:`SourceError`."""
     try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
+        node = yaml.compose(text, Loader=_LOADER)
     except yaml.MarkedYAMLError as error:
         mark = error.problem_mark or error.context_mark
         where = Where(file, mark.line + 1, mark.column + 1) if mark else Where(file, 0, 0)

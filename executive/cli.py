@@ -68,6 +68,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--resume", metavar="JOURNAL", help="continue a stopped job: stations the journal "
                         "completed are skipped")
     parser.add_argument("--faults", metavar="FILE", help="inject the faults of a faults/1 YAML file")
+    mode.add_argument("--skills", action="store_true",
+                      help="list every leaf a tree can use, with its parameters and blackboard ports (no task)")
     mode.add_argument("--replay", metavar="JOURNAL", help="re-execute a journal against its recorded "
                       "observations and compare (no task argument)")
     parser.add_argument("--tree", metavar="FILE", help="with --replay: replay against this edited tree (what-if)")
@@ -126,6 +128,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(stop.code or 0)
     configure_logging(args.log_format)
     load_plugins()
+    if args.skills:
+        from executive.registry import REGISTRY
+
+        for name in REGISTRY.names():
+            print(REGISTRY.get(name).describe())
+            print()
+        return EXIT_OK
     if args.replay or args.tree or args.every_tick:
         if not args.replay or args.task:
             print("run-tree: --replay JOURNAL takes no task file; --tree and --every-tick go with --replay",

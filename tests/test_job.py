@@ -170,3 +170,14 @@ def test_readme_main_command_from_a_clean_checkout(tmp_path):
                             capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr[-2000:]
     assert "3/3 stations aligned" in result.stdout
+
+
+def test_skills_lists_every_leaf_with_its_parameters(capsys):
+    """run-tree --skills prints every registered leaf, its parameters with units and defaults, its ports."""
+    assert main(["--skills"]) == 0
+    out = capsys.readouterr().out
+    for skill in ("search_start_poses", "global_coarse_move", "local_fine_servo", "retreat_to_waypoint", "next_station",
+                  "teach_target", "solve_extrinsics", "wait", "check_blackboard"):
+        assert f"\n{skill}: " in "\n" + out
+    assert "param theta_deg: number (deg) >= 0, default 0.1" in out
+    assert "write aligned -> station/{code}/aligned" in out

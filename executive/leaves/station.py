@@ -87,8 +87,10 @@ class MoveToStartPose(SingleMoveLeaf):
 
 @register("global_coarse_move")
 class GlobalCoarseMove(_CapturingLeaf):
-    """Measure the target with the global camera and move to the expected pose (eq. 2-4), held back
-    by a stand-off along the pin axis so that a coarse error cannot push the pin into the part."""
+    """Measure the target with the global camera and move near the expected pose (eq. 2-4).
+
+    The move stops a stand-off short along the pin axis, so a coarse error cannot push the pin into the part.
+    """
 
     PARAMS = (
         CODE,
@@ -147,8 +149,10 @@ class GlobalCoarseMove(_CapturingLeaf):
 
 @register("local_fine_servo")
 class LocalFineServo(_CapturingLeaf):
-    """Servo with the local camera until eq. 5 holds: measure dT, move by eq. 4 in slerp-limited
-    steps that keep the target in view, record every reached pose as a waypoint."""
+    """Servo with the local camera until eq. 5 holds (measure dT, move by eq. 4, repeat).
+
+    Steps are slerp-limited so the target stays in view; every reached pose is recorded as a waypoint.
+    """
 
     PARAMS = (
         CODE,
@@ -284,8 +288,10 @@ class RetreatToWaypoint(SingleMoveLeaf):
 
 @register("next_station")
 class NextStation(SingleMoveLeaf):
-    """Record the station's result and leave it: back off along the pin axis (then the next station's
-    start pose is reached by its own move_to_start_pose)."""
+    """Record the station's result and leave it, backing off along the pin axis.
+
+    The next station's start pose is then reached by that station's own move_to_start_pose.
+    """
 
     PARAMS = (CODE, Param("retract_mm", float, 60.0, "mm", "how far to back off along the pin axis", minimum=0.0), SPEED, ACC)
     PORTS = (

@@ -30,7 +30,7 @@ def station_table(code: str, steps: list[dict]) -> str:
 def station_summary(result: dict) -> str:
     if result["aligned"]:
         text = (f"  aligned after {result['fine_steps']} fine steps: residual {_number(result['residual_deg'])} deg, "
-                f"{_number(result['residual_mm'])} mm")
+                f"{_number(result['residual_mm'])} mm (pin tip {_number(result.get('residual_tool_mm'))} mm)")
     else:
         text = f"  FAILED: {result['reason']}"
     if result.get("true_error_mm") is not None and result.get("residual_mm") is not None:

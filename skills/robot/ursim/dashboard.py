@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import logging
-import socket
-import threading
 from typing import Protocol
+
+from skills.robot.ursim.session import SocketSession
 
 log = logging.getLogger(__name__)
 
@@ -18,14 +18,11 @@ class DashboardHost(Protocol):
     def dashboard_command(self, command: str) -> str: ...
 
 
-class DashboardSession:
+class DashboardSession(SocketSession):
     """Serves one dashboard client; replies come from the controller."""
 
-    def __init__(self, sock: socket.socket, host: DashboardHost, name: str) -> None:
-        self.sock = sock
-        self.host = host
-        self.closed = False
-        self.thread = threading.Thread(target=self._serve, name=f"dashboard-{name}", daemon=True)
+    KIND = "dashboard"
+    host: DashboardHost
 
     def _serve(self) -> None:
         buffer = b""
@@ -50,13 +47,3 @@ class DashboardSession:
             log.info("dashboard: connection ended (%s)", error)
         finally:
             self.close()
-
-    def close(self) -> None:
-        if self.closed:
-            return
-        self.closed = True
-        try:
-            self.sock.shutdown(socket.SHUT_RDWR)
-        except OSError:
-            pass
-        self.sock.close()

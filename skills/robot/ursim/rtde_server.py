@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from skills.robot.ursim import packets
+from skills.robot.ursim.session import SocketSession
 from skills.robot.ursim.rtde_fields import (
     IN_USE,
     INPUT_FIELDS,
@@ -58,21 +59,20 @@ def default_value(type_name: str) -> object:
     return 0
 
 
-class RTDESession:
+class RTDESession(SocketSession):
     """Serves one client socket; the controller's cycle calls :meth:`send_data` on started sessions."""
 
+    KIND = "rtde"
+    host: SessionHost
+
     def __init__(self, sock: socket.socket, host: SessionHost, name: str) -> None:
-        self.sock = sock
-        self.host = host
-        self.name = name
+        super().__init__(sock, host, name)
         self.protocol_version = 1
         self.output: Recipe | None = None
         self.frequency = 125.0
         self.inputs: dict[int, Recipe] = {}
         self.started = False
-        self.closed = False
         self._send_lock = threading.Lock()
-        self.thread = threading.Thread(target=self._serve, name=f"rtde-{name}", daemon=True)
 
     # --- sending ---------------------------------------------------------------------------------
     def _send(self, kind: int, payload: bytes = b"") -> None:
@@ -172,14 +172,8 @@ class RTDESession:
         flat = recipe.layout.unpack(bytes([recipe_id]) + payload[1:] if self.protocol_version >= 2 else bytes([1]) + payload)
         self.host.write_inputs(recipe.names, unflatten(recipe.types, flat[1:]))
 
-    def close(self) -> None:
-        if self.closed:
-            return
-        self.closed = True
+    def _before_close(self) -> None:
         self.started = False
-        try:
-            self.sock.shutdown(socket.SHUT_RDWR)
-        except OSError:
-            pass
-        self.sock.close()
+
+    def _after_close(self) -> None:
         self.host.session_closed(self)

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import logging
 import re
-import socket
-import threading
 from typing import Protocol
+
+from skills.robot.ursim.session import SocketSession
 
 log = logging.getLogger(__name__)
 
@@ -32,14 +32,11 @@ def split_programs(buffer: str) -> tuple[list[tuple[str, str, bool]], str]:
         buffer = buffer[end.end() :]
 
 
-class ScriptSession:
+class ScriptSession(SocketSession):
     """Reads programs sent by one client and hands each to the controller."""
 
-    def __init__(self, sock: socket.socket, host: ScriptHost, name: str) -> None:
-        self.sock = sock
-        self.host = host
-        self.closed = False
-        self.thread = threading.Thread(target=self._serve, name=f"script-{name}", daemon=True)
+    KIND = "script"
+    host: ScriptHost
 
     def _serve(self) -> None:
         buffer = ""
@@ -56,13 +53,3 @@ class ScriptSession:
             log.info("script socket: connection ended (%s)", error)
         finally:
             self.close()
-
-    def close(self) -> None:
-        if self.closed:
-            return
-        self.closed = True
-        try:
-            self.sock.shutdown(socket.SHUT_RDWR)
-        except OSError:
-            pass
-        self.sock.close()

@@ -47,12 +47,15 @@ class TaskHooks:
         load_task_table: path -> task table object (raise on a bad file).
         context: (task, task table or None) -> for_each lists by name.
         seeded_keys: blackboard keys the job writes before the first tick (count as written).
+        placeholder_context: task -> for_each lists to check the trees with when the task table is
+            unreadable, so that ``--check`` still reports the problems inside the subtrees.
     """
 
     load_calibration: Callable[[Path], Any] = _yaml
     load_task_table: Callable[[Path], Any] = _yaml
     context: Callable[[Task, Any], Mapping[str, Any]] = _default_context
     seeded_keys: tuple[str, ...] = ()
+    placeholder_context: Callable[[Task], Mapping[str, Any]] | None = None
 
 
 _hooks = TaskHooks()
@@ -116,11 +119,16 @@ def prepare(task: Task | str | Path, hooks: TaskHooks | None = None, *, registry
             where = Where(str(task.task_table or task.path), 0, 0)
             problems.append(Problem(where, "", "cannot take the for_each lists from the task table",
                                     found=str(error)))
+    if context is None and hooks.placeholder_context is not None:
+        try:
+            context = dict(hooks.placeholder_context(task))
+        except (ValueError, KeyError, TypeError, AttributeError):
+            context = None
     seeded = [*task.blackboard, *hooks.seeded_keys, *extra_seeded_keys]
     tree = None
     try:
-        # With a broken task table the context is unknown (None): for_each expands to nothing, but
-        # everything else in the trees is still checked.
+        # With a broken task table the context is the hooks' placeholder (or, without one, unknown:
+        # for_each then expands to nothing), and everything else in the trees is still checked.
         tree = load_tree(task.tree, registry=registry, parameters=task.parameters, context=context,
                          seeded_keys=seeded, stand_ins=stand_ins)
     except TreeError as error:

@@ -70,6 +70,19 @@ class TestLine3:
         assert results[0] == results[1]
 
 
+class TestCheck:
+    def test_check_reports_a_broken_table_and_the_station_tree_together(self, task_dir, capsys):
+        """--check with a bad task table still checks the station subtree: every problem at once, exit 2."""
+        table = task_dir / "line3.tasktable.yaml"
+        table.write_text(table.read_text().replace("t_mm: [", "t_mm: [1, ", 1))
+        station_tree = task_dir.parent / "trees" / "station.yaml"
+        station_tree.write_text(station_tree.read_text().replace("local_fine_servo: fine_servo", "local_fine_sevro: fine_servo"))
+        assert main(["--check", str(task_dir / "line3.yaml")]) == 2
+        err = capsys.readouterr().err
+        assert "line3.tasktable.yaml:" in err and "expected 3 numbers, found 4" in err
+        assert "station.yaml:" in err and "found 'local_fine_sevro' (did you mean 'local_fine_servo'?)" in err
+
+
 class TestAddedStation:
     def test_a_fourth_station_needs_no_code(self, task_dir, capsys):
         """A station added to the scene and taught into the task table runs with no code change."""

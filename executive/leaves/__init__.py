@@ -20,4 +20,10 @@ def _context(task, table):
     return {"stations": [{"code": code} for code in table.codes]}
 
 
-set_task_hooks(TaskHooks(load_calibration=load_calibration, load_task_table=load_task_table, context=_context))
+def _placeholder(task):
+    """One stand-in station, so a task whose table is unreadable still has its station tree checked."""
+    return {"stations": [{"code": "CODE"}]} if task.task_table is not None else _context(task, None)
+
+
+set_task_hooks(TaskHooks(load_calibration=load_calibration, load_task_table=load_task_table, context=_context,
+                         placeholder_context=_placeholder))

@@ -85,13 +85,17 @@ def main() -> int:
     parser.add_argument("--json", required=True, help="write the results here")
     parser.add_argument("--runs", type=int, default=20, help="line3 runs per threshold set (default 20)")
     parser.add_argument("--repeats", type=int, default=50, help="station-1 repeats per threshold set (default 50)")
+    parser.add_argument("--criterion", choices=("tool", "camera"), default="tool",
+                        help="where L applies: the pin tip (ours, default) or dT's translation (the paper's eq. 5)")
     args = parser.parse_args()
     structlog.configure(wrapper_class=structlog.make_filtering_bound_logger(logging.CRITICAL))
     load_plugins()
     scratch = Path(args.json).resolve().parent / ".alignment-bench"
     scratch.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
-    results = {name: campaign(name, thresholds, args.runs, args.repeats, scratch) for name, thresholds in THRESHOLDS.items()}
+    results = {name: campaign(name, {**thresholds, "criterion": args.criterion}, args.runs, args.repeats, scratch)
+               for name, thresholds in THRESHOLDS.items()}
+    results["criterion"] = args.criterion
     results["wall_s"] = time.perf_counter() - started
     keys = ["success_rate", "station_success_rate", "fine_steps_median", "true_err_mm_median", "true_err_deg_median",
             "true_err_mm_p95", "true_err_deg_p95", "std_mm", "std_deg", "insertable_rate", "residual_mm_median", "residual_deg_median"]

@@ -16,6 +16,7 @@ safety:
 parameters:
   theta_deg: 0.1           # eq. 5 rotation threshold (paper: 0.1 deg)
   L_mm: 0.2                # eq. 5 translation threshold (paper: 0.2 mm)
+  criterion: tool          # L bounds the pin tip's residual (ours); camera = dT's translation (the paper)
   search_strategy: pan     # pan (ours) or grid (the paper's 0.5 m sweep)
   payload_kg: 1.6          # the two cameras, their mount and the pin (sent to a real UR controller)
   payload_cog_mm: [0, 0, 70]

@@ -34,7 +34,7 @@ root:
                     memory: true
                     children:
                       - local_fine_servo: fine_servo
-                        params: {code: "{code}", theta_deg: "{theta_deg}", L_mm: "{L_mm}"}
+                        params: {code: "{code}", theta_deg: "{theta_deg}", L_mm: "{L_mm}", criterion: "{criterion}"}
                       - sequence: recover
                         memory: true
                         children:

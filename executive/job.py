@@ -26,6 +26,7 @@ from executive.report import station_summary, station_table, summary
 from executive.runner import Runner, setup_tree, shutdown_tree
 from executive.task import Task
 from skills.robot.arm import ArmFault
+from skills.robot.ur_kinematics import DHParameters
 from skills.robot.safety import SafetyEnvelope
 from skills.vision.frames import CameraFault
 from skills.clock import WallClock
@@ -115,8 +116,12 @@ def ur_arm(task: Task, robot: str, clock):
     from skills.robot.ur_rtde_arm import URRTDEArm
 
     parameters = task.parameters
+    # With the arm's model known, a straight path through a singularity is refused before it starts, so
+    # the leaves' way back along known poses applies on a real arm as in simulation.
+    model = {"ur10": DHParameters.ur10}.get(str(parameters.get("robot_model", "ur10")).lower())
     return URRTDEArm.from_uri(robot, clock=clock, payload_kg=float(parameters.get("payload_kg", 0.0)),
-                              payload_cog_mm=tuple(float(v) for v in parameters.get("payload_cog_mm", (0.0, 0.0, 0.0))))
+                              payload_cog_mm=tuple(float(v) for v in parameters.get("payload_cog_mm", (0.0, 0.0, 0.0))),
+                              path_model=None if model is None else model())
 
 
 def real_cell_backends(prepared: Prepared, seed: int, save_frames: str | None, robot: str) -> Backends:

@@ -514,7 +514,7 @@ class _Loader:
         if mapped is not None and not isinstance(mapped, dict):
             self.problem(at_ports, spec.path, f"ports of {kind!r}", "a mapping port -> blackboard key",
                          describe(mapped))
-            ok, mapped = False, None
+            mapped = None
         mapped = mapped or {}
         for port in mapped:
             if port not in declared:

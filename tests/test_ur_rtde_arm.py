@@ -177,6 +177,23 @@ class TestMotion:
         assert sim.call("moves_started") == moves
         assert healthy.fault is None
 
+    def test_path_through_the_base_axis_is_refused_before_moving(self, healthy, sim):
+        """With the arm's model, a reachable target whose straight path crosses the base axis is refused."""
+        from skills.geometry import make_transform
+        from skills.robot.ur_kinematics import DHParameters
+
+        here = healthy.F2B()
+        across = make_transform(np.diag([-1.0, -1.0, 1.0]), (0.0, 0.0, 0.0)) @ here  # the same pose, turned 180 deg about the base
+        moves = sim.call("moves_started")
+        healthy.path_model = DHParameters.ur10()
+        try:
+            with pytest.raises(UnreachablePose, match="straight path"):
+                healthy.move_linear(across, SPEED, ACC)
+        finally:
+            healthy.path_model = None
+        assert sim.call("moves_started") == moves
+        assert healthy.fault is None
+
     def test_speed_above_the_limit_is_refused(self, healthy):
         """Speeds and accelerations above the configured limits are refused with the limit in the message."""
         with pytest.raises(ValueError, match=r"speed_mm_s in \(0, 1000\]"):

@@ -21,16 +21,15 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.spatial.transform import Rotation, Slerp
 
 from skills.clock import Clock
 from skills.geometry import check_transform
 from skills.robot.arm import ArmFault, MotionResult, MotionStatus, UnreachablePose
+from skills.robot.straight_path import StraightPath, plan_straight_path
 from skills.robot.ur_kinematics import (
     DEFAULT_JOINT_LIMITS,
     DHParameters,
     check_joint_limits,
-    describe_pose,
     forward,
     inverse,
 )
@@ -50,12 +49,6 @@ def _noise_scale(distance_mm: float, angle_rad: float) -> float:
     return float(np.clip(math.sqrt(size), SMALL_MOVE_NOISE_FLOOR, 1.0))
 
 
-#: Spacing of the inverse-kinematics samples checked along a path when it is planned (mm, rad).
-_PATH_SAMPLE_MM = 25.0
-_PATH_SAMPLE_RAD = 0.05
-_MAX_PATH_SAMPLES = 200
-#: A joint that jumps more than this between path samples means a branch flip near a singularity.
-_MAX_JOINT_JUMP_RAD = 1.0
 
 
 @dataclass(frozen=True)
@@ -143,28 +136,10 @@ class _Profile:
         return _Profile([*kept, _Segment(t, s, 0.0, 0.0)], t, s, self.deceleration)
 
 
-class _StraightPath:
-    """Commanded flange poses from ``start`` to ``end``: straight line in translation, slerp in rotation."""
-
-    def __init__(self, start: np.ndarray, end: np.ndarray) -> None:
-        self.start = start
-        self.end = end
-        self.distance_mm = float(np.linalg.norm(end[:3, 3] - start[:3, 3]))
-        self.angle_rad = float(np.linalg.norm(Rotation.from_matrix(start[:3, :3].T @ end[:3, :3]).as_rotvec()))
-        self._slerp = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([start[:3, :3], end[:3, :3]])))
-
-    def pose(self, s: float) -> np.ndarray:
-        """The flange pose a fraction ``s`` in [0, 1] of the way."""
-        out = np.eye(4)
-        out[:3, :3] = self._slerp(s).as_matrix()
-        out[:3, 3] = (1.0 - s) * self.start[:3, 3] + s * self.end[:3, 3]
-        return out
-
-
 class _Move:
     """One planned straight-line flange move and how it ended."""
 
-    def __init__(self, path: _StraightPath, profile: _Profile, path_joints: np.ndarray, noise: np.ndarray, end_status: MotionStatus) -> None:
+    def __init__(self, path: StraightPath, profile: _Profile, path_joints: np.ndarray, noise: np.ndarray, end_status: MotionStatus) -> None:
         self.path = path
         self.profile = profile
         self.path_joints = path_joints  # (N + 1, 6) IK at s = k / N, seeds for the pose at any s
@@ -289,9 +264,9 @@ class SimArm:
         start = forward(self.dh_nominal, self._q)
         fraction = self._stop_short_fraction
         end_status = MotionStatus.REACHED if fraction is None else MotionStatus.STOPPED_SHORT
-        path = _StraightPath(start, target)
+        path = StraightPath(start, target)
         if fraction is not None:
-            path = _StraightPath(start, path.pose(fraction))
+            path = StraightPath(start, path.pose(fraction))
         path_joints = self._plan_path(path, target)
         # One profile in the path fraction s that respects both the linear and the angular limits.
         rates = [(speed_mm_s / path.distance_mm, acc_mm_s2 / path.distance_mm)] if path.distance_mm > 0 else []
@@ -363,29 +338,9 @@ class SimArm:
 
     # -- internals ------------------------------------------------------------------------------------
 
-    def _plan_path(self, path: _StraightPath, target: np.ndarray) -> np.ndarray:
+    def _plan_path(self, path: StraightPath, target: np.ndarray) -> np.ndarray:
         """Joints at evenly spaced fractions of the path; raises UnreachablePose if any is unreachable."""
-        count = int(min(_MAX_PATH_SAMPLES, max(1, math.ceil(max(path.distance_mm / _PATH_SAMPLE_MM, path.angle_rad / _PATH_SAMPLE_RAD)))))
-        # Check the end first, so an unreachable target is reported as such.
-        inverse(self.dh_nominal, path.end, q_near=self._q, joint_limits=self.joint_limits, name="move_linear target")
-        joints = [self._q]
-        for k in range(1, count + 1):
-            s = k / count
-            try:
-                q = inverse(self.dh_nominal, path.pose(s), q_near=joints[-1], joint_limits=self.joint_limits, name="path")
-            except UnreachablePose as error:
-                msg = f"move_linear target {describe_pose(target)}: the straight path is unreachable at {s:.0%}: {error}"
-                raise UnreachablePose(msg) from None
-            jump = np.abs(q - joints[-1])
-            if jump.max() > _MAX_JOINT_JUMP_RAD:
-                k_joint = int(np.argmax(jump))
-                msg = (
-                    f"move_linear target {describe_pose(target)}: the straight path passes a singularity near {s:.0%} "
-                    f"(joint {k_joint + 1} would jump by {jump[k_joint]:.2f} rad)"
-                )
-                raise UnreachablePose(msg)
-            joints.append(q)
-        return np.array(joints)
+        return plan_straight_path(self.dh_nominal, path, self._q, self.joint_limits, target)
 
     def _settle(self) -> None:
         """End the current move if its time is up: set the final joints and its result."""

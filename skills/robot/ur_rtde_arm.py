@@ -33,6 +33,8 @@ from scipy.spatial.transform import Rotation
 from skills.clock import Clock, WallClock
 from skills.geometry import check_transform, from_rotvec, invert, to_rotvec
 from skills.robot.arm import ArmFault, MotionResult, MotionStatus, UnreachablePose
+from skills.robot.straight_path import StraightPath, plan_straight_path
+from skills.robot.ur_kinematics import DEFAULT_JOINT_LIMITS, DHParameters
 
 T = TypeVar("T")
 
@@ -304,6 +306,9 @@ class URRTDEArm:
         motion_timeout_factor, motion_timeout_margin_s: a move faults after factor x expected + margin.
         reached_tolerance_mm, reached_tolerance_rad: a finished move within these of its target is REACHED.
         check_reach: ask the controller's inverse kinematics before each move (UnreachablePose if none).
+        path_model: the arm's nominal kinematics (e.g. ``DHParameters.ur10()``): when given, the straight
+            path of every move is checked from the actual joints before it is commanded, so a path
+            through a singularity is refused (UnreachablePose, nothing moves) instead of faulting mid-way.
         connect: connect in the constructor (else call :meth:`connect`).
     """
 
@@ -327,6 +332,7 @@ class URRTDEArm:
         angular_speed_rad_s: float = 1.0,
         angular_acc_rad_s2: float = 2.0,
         check_reach: bool = True,
+        path_model: DHParameters | None = None,
         connect: bool = True,
     ) -> None:
         self.host = host
@@ -350,6 +356,7 @@ class URRTDEArm:
         self.angular_speed_rad_s = angular_speed_rad_s
         self.angular_acc_rad_s2 = angular_acc_rad_s2
         self.check_reach = check_reach
+        self.path_model = path_model
         self._control: Any = None
         self._receive: Any = None
         self._worker: _Worker | None = None
@@ -464,6 +471,8 @@ class URRTDEArm:
             msg = f"move_linear target {_describe(target)}: the controller finds no inverse kinematics solution"
             raise UnreachablePose(msg)
         start = self.F2B()
+        if self.path_model is not None:
+            plan_straight_path(self.path_model, StraightPath(start, target), self.joints(), DEFAULT_JOINT_LIMITS, target)
         expected = max(
             trapezoid_time(float(np.linalg.norm(target[:3, 3] - start[:3, 3])), speed_mm_s, acc_mm_s2),
             trapezoid_time(_angle(invert(start) @ target), self.angular_speed_rad_s, self.angular_acc_rad_s2),

@@ -1,0 +1,67 @@
+"""Straight-line flange moves: the commanded poses along the way, and the check that the arm can follow
+them (every sample reachable, no joint flipping branch at a singularity), before anything moves."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+from skills.robot.arm import UnreachablePose
+from skills.robot.ur_kinematics import DHParameters, describe_pose, inverse
+
+#: Spacing of the inverse-kinematics samples checked along a path when it is planned (mm, rad).
+PATH_SAMPLE_MM = 25.0
+PATH_SAMPLE_RAD = 0.05
+MAX_PATH_SAMPLES = 200
+#: A joint that jumps more than this between path samples means a branch flip near a singularity.
+MAX_JOINT_JUMP_RAD = 1.0
+
+
+class StraightPath:
+    """Commanded flange poses from ``start`` to ``end``: straight line in translation, slerp in rotation."""
+
+    def __init__(self, start: np.ndarray, end: np.ndarray) -> None:
+        self.start = start
+        self.end = end
+        self.distance_mm = float(np.linalg.norm(end[:3, 3] - start[:3, 3]))
+        self.angle_rad = float(np.linalg.norm(Rotation.from_matrix(start[:3, :3].T @ end[:3, :3]).as_rotvec()))
+        self._slerp = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([start[:3, :3], end[:3, :3]])))
+
+    def pose(self, s: float) -> np.ndarray:
+        """The flange pose a fraction ``s`` in [0, 1] of the way."""
+        out = np.eye(4)
+        out[:3, :3] = self._slerp(s).as_matrix()
+        out[:3, 3] = (1.0 - s) * self.start[:3, 3] + s * self.end[:3, 3]
+        return out
+
+
+def plan_straight_path(dh: DHParameters, path: StraightPath, q_start: np.ndarray, joint_limits, target: np.ndarray) -> np.ndarray:
+    """Joints (N + 1, 6) at evenly spaced fractions of ``path``, starting from ``q_start``.
+
+    Raises:
+        UnreachablePose: the target, or a pose on the way, is out of reach or past a joint limit, or the
+            path passes a singularity (a joint would jump by more than ``MAX_JOINT_JUMP_RAD``).
+    """
+    count = int(min(MAX_PATH_SAMPLES, max(1, math.ceil(max(path.distance_mm / PATH_SAMPLE_MM, path.angle_rad / PATH_SAMPLE_RAD)))))
+    # Check the end first, so an unreachable target is reported as such.
+    inverse(dh, path.end, q_near=q_start, joint_limits=joint_limits, name="move_linear target")
+    joints = [np.asarray(q_start, dtype=np.float64)]
+    for k in range(1, count + 1):
+        s = k / count
+        try:
+            q = inverse(dh, path.pose(s), q_near=joints[-1], joint_limits=joint_limits, name="path")
+        except UnreachablePose as error:
+            msg = f"move_linear target {describe_pose(target)}: the straight path is unreachable at {s:.0%}: {error}"
+            raise UnreachablePose(msg) from None
+        jump = np.abs(q - joints[-1])
+        if jump.max() > MAX_JOINT_JUMP_RAD:
+            k_joint = int(np.argmax(jump))
+            msg = (
+                f"move_linear target {describe_pose(target)}: the straight path passes a singularity near {s:.0%} "
+                f"(joint {k_joint + 1} would jump by {jump[k_joint]:.2f} rad)"
+            )
+            raise UnreachablePose(msg)
+        joints.append(q)
+    return np.array(joints)

@@ -34,6 +34,18 @@ from skills.clock import Clock, WallClock
 from skills.geometry import check_transform, from_rotvec, invert, to_rotvec
 from skills.robot.arm import ArmFault, MotionResult, MotionStatus, UnreachablePose
 from skills.robot.straight_path import StraightPath, plan_straight_path
+from skills.robot.ur_codes import (
+    ROBOT_PROGRAM_RUNNING,
+    SAFETY_EMERGENCY_STOP,
+    SAFETY_FAULT,
+    SAFETY_PROTECTIVE_STOP,
+    SAFETY_ROBOT_EMERGENCY_STOP,
+    SAFETY_SAFEGUARD_STOP,
+    SAFETY_SYSTEM_EMERGENCY_STOP,
+    SAFETY_VIOLATION,
+    RobotMode,
+    RuntimeState,
+)
 from skills.robot.ur_kinematics import DEFAULT_JOINT_LIMITS, DHParameters
 
 T = TypeVar("T")
@@ -41,22 +53,10 @@ T = TypeVar("T")
 RTDE_PORT = 30004
 M_TO_MM = 1000.0
 
-# safety_status_bits
-_PROTECTIVE_STOP = 1 << 2
-_SAFEGUARD_STOP = 1 << 4
-_SYSTEM_EMERGENCY_STOP = 1 << 5
-_ROBOT_EMERGENCY_STOP = 1 << 6
-_EMERGENCY_STOP = 1 << 7
-_VIOLATION = 1 << 8
-_FAULT = 1 << 9
-# robot_status_bits
-_PROGRAM_RUNNING = 1 << 1
-ROBOT_MODE_RUNNING = 7
-ROBOT_MODES = {
-    -1: "NO_CONTROLLER", 0: "DISCONNECTED", 1: "CONFIRM_SAFETY", 2: "BOOTING",
-    3: "POWER_OFF", 4: "POWER_ON", 5: "IDLE", 6: "BACKDRIVE", 7: "RUNNING",
-}
-RUNTIME_STATES = {0: "STOPPING", 1: "STOPPED", 2: "PLAYING", 3: "PAUSING", 4: "PAUSED", 5: "RESUMING"}
+# The mode names as the controller reports them (codes in skills/robot/ur_codes.py).
+ROBOT_MODE_RUNNING = int(RobotMode.RUNNING)
+ROBOT_MODES = {int(mode): mode.name for mode in RobotMode}
+RUNTIME_STATES = {int(state): state.name for state in RuntimeState}
 
 
 class ControllerUnreachable(ArmFault):
@@ -553,13 +553,13 @@ class URRTDEArm:
         timestamp = float(self._receive.getTimestamp())
         self._wait(lambda: float(self._receive.getTimestamp()) != timestamp, max(self.stream_timeout_s, 0.1), "fresh RTDE data", StreamLost)
         bits = int(self._receive.getSafetyStatusBits())
-        if bits & (_EMERGENCY_STOP | _SYSTEM_EMERGENCY_STOP | _ROBOT_EMERGENCY_STOP):
+        if bits & (SAFETY_EMERGENCY_STOP | SAFETY_SYSTEM_EMERGENCY_STOP | SAFETY_ROBOT_EMERGENCY_STOP):
             msg = f"reset: the emergency stop on {self.host} is still engaged; release it, then reset again"
             raise EmergencyStop(msg)
         dashboard = dashboard_client.DashboardClient(self.host)
         try:
             dashboard.connect()
-            if bits & _PROTECTIVE_STOP:
+            if bits & SAFETY_PROTECTIVE_STOP:
                 dashboard.unlockProtectiveStop()
             dashboard.closeSafetyPopup()
             if int(self._receive.getRobotMode()) != ROBOT_MODE_RUNNING:
@@ -574,7 +574,7 @@ class URRTDEArm:
                 dashboard.disconnect()
             except RuntimeError:
                 pass
-        stopped = _PROTECTIVE_STOP | _SAFEGUARD_STOP
+        stopped = SAFETY_PROTECTIVE_STOP | SAFETY_SAFEGUARD_STOP
         self._wait(lambda: not int(self._receive.getSafetyStatusBits()) & stopped, 2.0, "the protective stop to clear")
         if not self._program_running():
             self._call(lambda: self._control.reuploadScript(), "reuploadScript")
@@ -614,7 +614,7 @@ class URRTDEArm:
         return bool(self._control.getAsyncOperationProgressEx().isAsyncOperationRunning())
 
     def _program_running(self) -> bool:
-        return bool(int(self._control.getRobotStatus()) & _PROGRAM_RUNNING)
+        return bool(int(self._control.getRobotStatus()) & ROBOT_PROGRAM_RUNNING)
 
     def _last_F2B(self) -> np.ndarray:
         if self._receive is None:
@@ -682,18 +682,18 @@ class URRTDEArm:
         )
 
     def _raise_for_state(self, safety_bits: int, robot_mode: int, prefix: str = "") -> None:
-        if safety_bits & (_EMERGENCY_STOP | _SYSTEM_EMERGENCY_STOP | _ROBOT_EMERGENCY_STOP):
+        if safety_bits & (SAFETY_EMERGENCY_STOP | SAFETY_SYSTEM_EMERGENCY_STOP | SAFETY_ROBOT_EMERGENCY_STOP):
             self._fault_now(EmergencyStop(f"{prefix}emergency stop engaged on {self.host} (safety status bits 0x{safety_bits:03x})"))
-        if safety_bits & _PROTECTIVE_STOP:
+        if safety_bits & SAFETY_PROTECTIVE_STOP:
             self._fault_now(
                 ProtectiveStop(
                     f"{prefix}protective stop on {self.host} (safety status bits 0x{safety_bits:03x}); "
                     "inspect the cause, then reset()"
                 )
             )
-        if safety_bits & _SAFEGUARD_STOP:
+        if safety_bits & SAFETY_SAFEGUARD_STOP:
             self._fault_now(ProtectiveStop(f"{prefix}safeguard stop on {self.host} (safety status bits 0x{safety_bits:03x})"))
-        if safety_bits & (_VIOLATION | _FAULT):
+        if safety_bits & (SAFETY_VIOLATION | SAFETY_FAULT):
             self._fault_now(ArmFault(f"{prefix}safety violation or fault on {self.host} (safety status bits 0x{safety_bits:03x})"))
         if robot_mode != ROBOT_MODE_RUNNING:
             mode = ROBOT_MODES.get(robot_mode, str(robot_mode))

@@ -23,7 +23,7 @@ from skills.robot.ursim import modes
 from skills.robot.ursim.arm_adapter import ArmAdapter
 from skills.robot.ursim.control_script import ControlScript
 from skills.robot.ursim.dashboard import DashboardSession
-from skills.robot.ursim.modes import RobotMode, RuntimeState, SafetyMode
+from skills.robot.ur_codes import ROBOT_POWER_ON, ROBOT_PROGRAM_RUNNING, RobotMode, RuntimeState, SafetyMode
 from skills.robot.ursim.registers import RegisterFile
 from skills.robot.ursim.rtde_fields import INPUT_FIELDS, IN_USE
 from skills.robot.ursim.rtde_server import RTDESession
@@ -257,7 +257,7 @@ class ControllerSimulator:
             "safety_mode": int(self.safety_mode),
             "safety_status": int(self.safety_mode),
             "runtime_state": int(self.runtime_state),
-            "robot_status_bits": (modes.ROBOT_POWER_ON if powered else 0) | (modes.ROBOT_PROGRAM_RUNNING if running else 0),
+            "robot_status_bits": (ROBOT_POWER_ON if powered else 0) | (ROBOT_PROGRAM_RUNNING if running else 0),
             "safety_status_bits": modes.safety_status_bits(self.safety_mode),
             "speed_scaling": 1.0,
             "target_speed_fraction": 1.0,

@@ -613,6 +613,21 @@ def _translation(values: Any) -> np.ndarray:
     return pose
 
 
+#: A small tree over the toy leaves (out, look, back), for tests of journals and replay.
+TOY_TREE = """
+format: tree/1
+root:
+  sequence: job
+  children:
+    - toy_move: out
+      params: {to_mm: [0, 0, 200], speed_mm_s: 100}
+    - toy_look: look
+      params: {code: A}
+    - toy_move: back
+      params: {to_mm: [0, 0, 0], speed_mm_s: 100}
+"""
+
+
 def toy_registry(registry: Registry | None = None) -> Registry:
     """A registry with two leaves that use real backends, for tests of the executive's machinery.
 

@@ -38,7 +38,7 @@ from executive.journal import (
 )
 from executive.recording import MemoryWriter, Recording
 from executive.runner import Runner
-from executive.testing import toy_backends, toy_registry
+from executive.testing import TOY_TREE, toy_backends, toy_registry
 from executive.tree_loader import loads_tree
 from skills.robot.arm import ArmFault, MotionResult, MotionStatus, UnreachablePose
 from skills.vision.frames import CameraFault
@@ -48,18 +48,6 @@ ROOT = Path(__file__).resolve().parents[1]
 HEADER = {"format": FORMAT, "task": "tasks/x.yaml", "tick_period_s": 0.1, "recorded": ["arm", "vision"],
           "started": "2026-01-01T00:00:00Z"}
 
-TOY_TREE = """
-format: tree/1
-root:
-  sequence: job
-  children:
-    - toy_move: out
-      params: {to_mm: [0, 0, 200], speed_mm_s: 100}
-    - toy_look: look
-      params: {code: A}
-    - toy_move: back
-      params: {to_mm: [0, 0, 0], speed_mm_s: 100}
-"""
 
 
 def round_trip(value):

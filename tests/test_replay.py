@@ -19,25 +19,13 @@ from executive.recording import MemoryWriter, Recording, record_job
 from executive.registry import load_plugins
 from executive.replay import check_files, replay, replay_tree
 from executive.runner import Runner
-from executive.testing import toy_backends, toy_registry
+from executive.testing import TOY_TREE, toy_backends, toy_registry
 from executive.tree_loader import loads_tree
 
 ROOT = Path(__file__).resolve().parents[1]
 REPLAYS = ROOT / "tests" / "replays"
 HEADER = {"format": FORMAT, "task": "tasks/x.yaml", "tick_period_s": 0.1, "recorded": ["arm", "vision", "rng"],
           "started": "2026-01-01T00:00:00Z"}
-TOY_TREE = """
-format: tree/1
-root:
-  sequence: job
-  children:
-    - toy_move: out
-      params: {to_mm: [0, 0, 200], speed_mm_s: 100}
-    - toy_look: look
-      params: {code: A}
-    - toy_move: back
-      params: {to_mm: [0, 0, 0], speed_mm_s: 100}
-"""
 
 
 @pytest.fixture(autouse=True)

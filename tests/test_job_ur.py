@@ -22,12 +22,17 @@ ROOT = Path(__file__).resolve().parents[1]
 HOST = "127.0.0.24"
 
 
+def start_controller(host: str, *options: str) -> subprocess.Popen:
+    """ur-sim-controller for tasks/line3.yaml's cell on ``host``, 10x faster than real time."""
+    process = subprocess.Popen([sys.executable, "-m", "skills.sim.ur_controller", "--host", host, str(ROOT / "tasks/line3.yaml"),
+                                "--speedup", "10", *options], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    time.sleep(1.5)
+    return process
+
+
 @pytest.fixture(scope="module")
 def controller():
-    """ur-sim-controller for tasks/line3.yaml's cell, 10x faster than real time."""
-    process = subprocess.Popen([sys.executable, "-m", "skills.sim.ur_controller", "--host", HOST, str(ROOT / "tasks/line3.yaml"),
-                                "--speedup", "10"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    time.sleep(1.5)
+    process = start_controller(HOST)
     yield process
     process.terminate()
     process.wait(timeout=10)
@@ -60,11 +65,8 @@ def test_unreachable_controller_is_a_fault(tmp_path):
 def test_protective_stop_mid_job_is_a_fault(tmp_path):
     """A protective stop during the job: the station fails with the reason, run-tree exits 3, no hang."""
     host = "127.0.0.26"
-    process = subprocess.Popen([sys.executable, "-m", "skills.sim.ur_controller", "--host", host, str(ROOT / "tasks/line3.yaml"),
-                                "--speedup", "10", "--fault", "protective_stop@move=4"],
-                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    process = start_controller(host, "--fault", "protective_stop@move=4")
     try:
-        time.sleep(1.5)
         with hang_guard(150.0):
             summary = tmp_path / "summary.json"
             result = run_tree("--robot", f"ur://{host}", "--only", "010812", "--summary-json", str(summary))

@@ -327,6 +327,7 @@ class NextStation(SingleMoveLeaf):
         code = self.params["code"]
         aligned = bool(self.read("aligned", False))
         residual = self.read("residual", None)
+        tip = self.read("residual_tool", None)
         started = self.read("started_at", None)
         now = self.backend("clock").now()
         result = {
@@ -336,7 +337,7 @@ class NextStation(SingleMoveLeaf):
             "fine_steps": int(self.read("fine_steps", 0) or 0),
             "residual_deg": None if residual is None else float(np.degrees(geometry.rotation_angle(residual))),
             "residual_mm": None if residual is None else geometry.translation_norm(residual),
-            "residual_tool_mm": None if self.read("residual_tool", None) is None else float(np.linalg.norm(self.read("residual_tool"))),
+            "residual_tool_mm": None if tip is None else float(np.linalg.norm(tip)),
             "sim_time_s": None if started is None else float(now - started),
         }
         truth = self.backends.get("truth")

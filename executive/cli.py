@@ -20,13 +20,12 @@ import argparse
 import dataclasses
 import difflib
 import importlib
-import logging
 import sys
 from collections.abc import Sequence
 
-import structlog
 import yaml
 
+from executive.console import configure as configure_console
 from executive.display import render_tree, show_tree
 from executive.prepare import prepare
 from executive.problems import Problem, TreeError
@@ -56,7 +55,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--seed", type=int, help="seed everything (overrides the task's cell seed)")
     parser.add_argument("--realtime", action="store_true", help="pace ticks to the wall clock")
     parser.add_argument("--log-format", choices=("console", "json"), default="console",
-                        help="structlog output (default: console)")
+                        help="structlog output on stderr with -v (json: always on stderr, one object per line)")
+    parser.add_argument("-v", "--verbose", action="store_true",
+                        help="the structured log on stderr too (it always goes to the .log file beside the journal)")
     parser.add_argument("--summary-json", metavar="FILE", help="write the run's summary as JSON")
     parser.add_argument("--save-frames", metavar="DIR", help="save every captured frame as PNG")
     parser.add_argument("--journal", metavar="FILE", help="write the run journal (JSON lines)")
@@ -78,18 +79,9 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def configure_logging(log_format: str, stream=None) -> None:
-    """structlog to stderr, human-readable (console) or one JSON object per line (json)."""
-    stream = stream or sys.stderr
-    renderer = (structlog.processors.JSONRenderer() if log_format == "json"
-                else structlog.dev.ConsoleRenderer(colors=False))
-    structlog.configure(
-        processors=[structlog.processors.add_log_level, structlog.processors.TimeStamper(fmt="iso"),
-                    renderer],
-        wrapper_class=structlog.make_filtering_bound_logger(logging.INFO),
-        logger_factory=structlog.PrintLoggerFactory(stream),
-        cache_logger_on_first_use=False,
-    )
+def configure_logging(log_format: str, stream=None, verbose: bool = False) -> None:
+    """Stage lines on stdout; the structured log to the journal's folder, and on stderr with -v or json."""
+    configure_console(log_format, verbose=verbose, stream=stream)
 
 
 def _print_problems(error: TreeError, task: str) -> None:
@@ -126,7 +118,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = build_parser().parse_args(argv)
     except SystemExit as stop:  # argparse: --help (0) or a usage error (2)
         return int(stop.code or 0)
-    configure_logging(args.log_format)
+    configure_logging(args.log_format, verbose=args.verbose)
     load_plugins()
     if args.skills:
         from executive.registry import REGISTRY

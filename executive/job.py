@@ -20,6 +20,7 @@ import py_trees
 import structlog
 from py_trees.common import Status
 
+from executive.console import SINKS, open_log_beside
 from executive.prepare import Prepared, TaskHooks, get_task_hooks, prepare
 from executive.problems import TreeError
 from executive.report import station_summary, station_table, summary
@@ -309,6 +310,8 @@ def execute(task: Task, args: Any, *, tick_hooks: tuple = (), journal: bool = Tr
         return EXIT_BAD_INPUT
     root = prepared.tree.root
     recording = journal_job(prepared, args, seed, directory=getattr(args, "journal_directory", None) or "runs") if journal else None
+    if recording:
+        open_log_beside(recording.path)
     (recording.setup_tree if recording else setup_tree)(root, **backends.values)
     realtime = bool(getattr(args, "realtime", False)) or not hasattr(backends.values["clock"], "advance")
     runner = Runner(root, backends.values["clock"], task.tick_period_s, realtime=realtime)
@@ -352,7 +355,8 @@ def run_job(task: Task, args: Any, *, tick_hooks: tuple = ()) -> int:
         return run
     prepared, backends, runner = run.prepared, run.backends, run.runner
     if run.recording:
-        print(f"journal: {run.recording.path}")
+        log_file = SINKS.file_path
+        print(f"journal: {run.recording.path}" + (f" (log: {log_file})" if log_file else ""))
     if "stations" not in prepared.context:
         return report_other_job(prepared, runner, prepared.tree.root, backends, run.wall_s)
     results = station_results(prepared)

@@ -15,7 +15,7 @@ HEADER = f"{'step':>4}  {'stage':<8}{'rx/deg':>9}{'ry/deg':>9}{'rz/deg':>9}{'X/m
 def _number(value: Any, digits: int = 3) -> str:
     if value is None or (isinstance(value, float) and math.isnan(value)):
         return "-"
-    return f"{value:.{digits}f}"
+    return f"{round(float(value), digits) + 0.0:.{digits}f}"  # + 0.0: no "-0.00"
 
 
 def station_table(code: str, steps: list[dict]) -> str:
@@ -23,23 +23,26 @@ def station_table(code: str, steps: list[dict]) -> str:
     lines = [f"station {code}", HEADER]
     for row in steps:
         rx, ry, rz, x, y, z = table2_row(np.asarray(row["dT"]))
-        lines.append(f"{row['step']:>4}  {row['stage']:<8}{rx:9.3f}{ry:9.3f}{rz:9.3f}{x:10.3f}{y:10.3f}{z:10.3f}")
+        # Hundredths of a degree and micrometres: what the eq. 5 thresholds (0.1 deg, 0.2 mm) can resolve.
+        lines.append(f"{row['step']:>4}  {row['stage']:<8}{_number(rx, 2):>9}{_number(ry, 2):>9}{_number(rz, 2):>9}"
+                     f"{_number(x):>10}{_number(y):>10}{_number(z):>10}")
     return "\n".join(lines)
 
 
 def station_summary(result: dict) -> str:
+    """Under a station's table: how it ended, the residual and, in simulation, the true error (2 lines)."""
     if result["aligned"]:
-        text = (f"  aligned after {result['fine_steps']} fine steps: residual {_number(result['residual_deg'])} deg, "
+        steps = result["fine_steps"]
+        text = (f"  aligned after {steps} fine step{'s' if steps != 1 else ''}: residual {_number(result['residual_deg'], 2)} deg, "
                 f"{_number(result['residual_mm'])} mm (pin tip {_number(result.get('residual_tool_mm'))} mm)")
     else:
         text = f"  FAILED: {result['reason']}"
-    if result.get("true_error_mm") is not None and result.get("residual_mm") is not None:
-        text += (f"; true pin-to-hole error {_number(result['true_lateral_mm'])} mm lateral, "
-                 f"{_number(result['true_tilt_deg'])} deg tilt ({_number(result['true_error_mm'])} mm, "
-                 f"{_number(result['true_error_deg'])} deg in all), "
-                 f"{'insertable' if result['insertable'] else 'NOT insertable'} (clearance {_number(result['clearance_mm'])} mm)")
     if result.get("sim_time_s") is not None:
         text += f"; {result['sim_time_s']:.1f} s"
+    if result.get("true_error_mm") is not None and result.get("residual_mm") is not None:
+        text += (f"\n  true pin-to-hole error {_number(result['true_lateral_mm'])} mm lateral, "
+                 f"{_number(result['true_tilt_deg'], 2)} deg tilt: "
+                 f"{'insertable' if result['insertable'] else 'NOT insertable'} (clearance {_number(result['clearance_mm'])} mm)")
     return text
 
 

@@ -222,6 +222,7 @@ class CaptureCalibrationViews(MotionLeaf):
         if self._pending:
             return Status.RUNNING
         self._views.append(CalibrationView(self._index, self._F2B, dict(self._observations)))
+        log.info("calibration_view", path=self.path, purpose=self._plan.purpose, view=self._index, of=len(self._plan.poses))
         return self._next()
 
     def _next(self) -> Status:

@@ -95,7 +95,7 @@ class SearchStartPoses(MotionLeaf):
             if code in self._wanted and (code not in self._best or off_centre < self._best[code][0]):
                 self._best[code] = (off_centre, pose, list(self._trail))
         self._trail.append(pose)
-        log.info("search_view", path=self.path, view=self._index, codes=list(observation.codes))
+        log.info("search_view", path=self.path, view=self._index, of=len(self._views), codes=list(observation.codes))
         if self.params["stop_when_all_found"] and self._wanted <= set(self._best):
             return self._finish()
         return self._next_view()

@@ -1,0 +1,93 @@
+"""The console speaks to a person: stage lines and tables by default, the structured log in a file."""
+
+from __future__ import annotations
+
+import io
+import json
+from pathlib import Path
+
+import pytest
+import structlog
+
+from executive.cli import main
+from executive.console import Console, log_file_for, wants_progress
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(autouse=True)
+def reset_structlog():
+    """main() configures structlog globally: put the defaults back after each test."""
+    yield
+    structlog.reset_defaults()
+
+
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+class TestLine3Console:
+    def test_default_output_fits_a_screen_and_the_log_goes_to_a_file(self, tmp_path, capsys, monkeypatch):
+        """run-tree tasks/line3.yaml: <= 60 lines of <= 120 characters, no log events; they are in the .log file."""
+        monkeypatch.chdir(tmp_path)  # the journal goes to runs/ under the working directory, as for a user
+        assert main([str(ROOT / "tasks/line3.yaml")]) == 0
+        (journal,) = (tmp_path / "runs").glob("*.jsonl")
+        captured = capsys.readouterr()
+        lines = (captured.out + captured.err).splitlines()
+        assert 10 < len(lines) <= 60, "\n".join(lines)
+        assert max(len(line) for line in lines) <= 120
+        assert "[info" not in captured.out + captured.err and "0.0699999" not in captured.out
+        assert "search: " in captured.out and "station 020812: aligned" in captured.out
+        assert "3/3 stations aligned" in captured.out
+        events = [json.loads(line) for line in log_file_for(journal).read_text().splitlines()]
+        names = [event["event"] for event in events]
+        assert names.count("station_done") == 3 and "search_done" in names and "move" in names
+        done = next(e for e in events if e["event"] == "station_done")
+        assert isinstance(done["clearance_mm"], float)  # the file keeps full precision
+
+    def test_verbose_puts_the_structured_log_on_stderr(self, tmp_path, capsys):
+        """-v: the log events on stderr as well, in console format; --log-format json: JSON objects."""
+        assert main([str(ROOT / "tasks/line3.yaml"), "--only", "020812", "-v", "--journal", str(tmp_path / "a.jsonl")]) == 0
+        err = capsys.readouterr().err
+        assert "station_done" in err and "[info" in err
+        assert main([str(ROOT / "tasks/line3.yaml"), "--only", "020812", "--log-format", "json",
+                     "--journal", str(tmp_path / "b.jsonl")]) == 0
+        err_lines = [line for line in capsys.readouterr().err.splitlines() if line.startswith("{")]
+        assert any(json.loads(line)["event"] == "station_done" for line in err_lines)
+
+
+class TestProgress:
+    def test_progress_shows_n_of_total_with_eta_on_a_terminal(self):
+        """On a TTY: 'search: 2 of 4, 10 s, ETA 10 s' in place; a stage line clears it first."""
+        times = iter([0.0, 10.0])
+        out, err = io.StringIO(), _Terminal()
+        console = Console(out, err, clock=lambda: next(times))
+        assert console.progress_on
+        console.event("search_view", {"view": 0, "of": 4, "codes": []})
+        console.event("search_view", {"view": 1, "of": 4, "codes": []})
+        assert "search: 2 of 4, 10 s, ETA 10 s" in err.getvalue()
+        console.event("search_done", {"poses": 2, "found": ["010812"], "missing": []})
+        assert err.getvalue().endswith("\r\x1b[K")
+        assert out.getvalue() == "search: 2 views, found 010812\n"
+
+    def test_no_progress_when_not_a_terminal_or_in_ci(self):
+        """Piped output or CI: no progress line at all, stage lines still print."""
+        assert not wants_progress(io.StringIO(), {})
+        assert not wants_progress(_Terminal(), {"CI": "true"})
+        assert wants_progress(_Terminal(), {})
+        out, err = io.StringIO(), io.StringIO()
+        console = Console(out, err)
+        console.event("calibration_view", {"purpose": "local", "view": 3, "of": 12})
+        console.event("calibration_views_captured", {"purpose": "local", "views": 11, "skipped": 1})
+        assert err.getvalue() == ""
+        assert out.getvalue() == "calibration local: 11 views captured, 1 skipped\n"
+
+    def test_stage_lines_round_to_what_they_mean(self):
+        """A station line: hundredths of a degree, micrometres, no float noise."""
+        out = io.StringIO()
+        Console(out, io.StringIO()).event("station_done", {
+            "code": "020812", "aligned": True, "fine_steps": 2, "residual_deg": 0.0038343297727886478,
+            "residual_tool_mm": 0.0661234567, "true_lateral_mm": 0.06299999999, "sim_time_s": 8.4123})
+        assert out.getvalue() == ("station 020812: aligned after 2 fine steps, residual 0.00 deg, 0.066 mm at the "
+                                  "pin tip (true 0.063 mm), 8.4 s\n")

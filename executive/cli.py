@@ -73,6 +73,10 @@ def build_parser() -> argparse.ArgumentParser:
                       help="list every leaf a tree can use, with its parameters and blackboard ports (no task)")
     mode.add_argument("--replay", metavar="JOURNAL", help="re-execute a journal against its recorded "
                       "observations and compare (no task argument)")
+    parser.add_argument("--report", metavar="FILE.html",
+                        help="write a self-contained HTML run report: after the run, or of JOURNAL given instead of a task")
+    parser.add_argument("--export-mcap", metavar="FILE.mcap",
+                        help="write JOURNAL's poses, frames, residuals and node statuses as MCAP (Foxglove schemas)")
     parser.add_argument("--tree", metavar="FILE", help="with --replay: replay against this edited tree (what-if)")
     parser.add_argument("--every-tick", action="store_true",
                         help="with --replay: re-execute every tick (no fast-forward through repeated waits)")
@@ -112,6 +116,33 @@ def with_overrides(task, overrides: Sequence[str]):
     return dataclasses.replace(task, parameters=parameters)
 
 
+def is_journal(path: str) -> bool:
+    """A journal by its name (``.jsonl``, ``.jsonl.gz``): ``--report``/``--export-mcap`` then read it, no run."""
+    return path.endswith((".jsonl", ".jsonl.gz"))
+
+
+def report_journal(journal: str, report: str | None, mcap: str | None) -> int:
+    """``run-tree --report FILE.html JOURNAL`` and ``run-tree --export-mcap FILE.mcap JOURNAL``."""
+    from executive.journal import JournalError
+
+    try:
+        if report:
+            from executive.report_html import write_report
+
+            write_report(journal, report)
+        if mcap:
+            from executive.mcap_export import export_mcap
+
+            export_mcap(journal, mcap)
+    except (JournalError, OSError) as error:
+        print(f"run-tree: {journal}: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except ImportError as error:
+        print(f"run-tree: {error.name or error} is missing: pip install 'station-align[report,mcap]'", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    return EXIT_OK
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Parse arguments and dispatch; returns the exit code."""
     try:
@@ -135,6 +166,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         from executive.replay import main as replay_main
 
         return replay_main(args.replay, tree=args.tree, every_tick=args.every_tick)
+    if args.task is not None and is_journal(args.task) and (args.report or args.export_mcap):
+        return report_journal(args.task, args.report, args.export_mcap)
+    if args.export_mcap:
+        print("run-tree: --export-mcap FILE takes a JOURNAL (a run's .jsonl), not a task file", file=sys.stderr)
+        return EXIT_BAD_INPUT
     if args.task is None:
         print("run-tree: expected a task file (TASK.yaml), or --replay JOURNAL", file=sys.stderr)
         return EXIT_BAD_INPUT

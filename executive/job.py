@@ -280,11 +280,13 @@ class Execution:
     wall_s: float
 
 
-def execute(task: Task, args: Any, *, tick_hooks: tuple = (), journal: bool = True) -> Execution | int:
+def execute(task: Task, args: Any, *, tick_hooks: tuple = (), journal: bool = True,
+            frame_sink: Any = None) -> Execution | int:
     """Prepare, build the backends, tick the tree to the end (journaled); no report.
 
     Returns the :class:`Execution`, or an exit code when the run could not start (bad input, no robot).
     ``tick_hooks`` are called as ``hook(runner, backends)`` before every tick (tests, fault injection).
+    ``frame_sink(frame, detections)`` sees every captured frame (the run report keeps snapshots).
     """
     from executive.recording import journal_job
 
@@ -308,6 +310,8 @@ def execute(task: Task, args: Any, *, tick_hooks: tuple = (), journal: bool = Tr
     except ValueError as error:
         print(f"run-tree: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    if frame_sink is not None:
+        _add_frame_sink(backends.values["vision"], frame_sink)
     root = prepared.tree.root
     recording = journal_job(prepared, args, seed, directory=getattr(args, "journal_directory", None) or "runs") if journal else None
     if recording:
@@ -347,16 +351,36 @@ def execute(task: Task, args: Any, *, tick_hooks: tuple = (), journal: bool = Tr
     return Execution(prepared, backends, runner, status, fault, recording, seed, time.perf_counter() - started)
 
 
+def _add_frame_sink(vision: VisionService, sink: Any) -> None:
+    previous = vision.frame_sink
+
+    def both(frame, detections) -> None:
+        if previous is not None:
+            previous(frame, detections)
+        sink(frame, detections)
+
+    vision.frame_sink = both
+
+
 def run_job(task: Task, args: Any, *, tick_hooks: tuple = ()) -> int:
     """Run ``task`` as the CLI asked (``args``: seed, realtime, summary_json, save_frames, journal, only,
     robot, resume, faults) and report; returns the exit code."""
-    run = execute(task, args, tick_hooks=tick_hooks)
+    collector = None
+    if getattr(args, "report", None):
+        from skills.vision.snapshots import SnapshotCollector
+
+        collector = SnapshotCollector()
+    run = execute(task, args, tick_hooks=tick_hooks, frame_sink=collector)
     if isinstance(run, int):
         return run
     prepared, backends, runner = run.prepared, run.backends, run.runner
     if run.recording:
         log_file = SINKS.file_path
         print(f"journal: {run.recording.path}" + (f" (log: {log_file})" if log_file else ""))
+    if collector is not None and run.recording:
+        from executive.report_html import write_report
+
+        write_report(run.recording.path, args.report, collector)
     if "stations" not in prepared.context:
         return report_other_job(prepared, runner, prepared.tree.root, backends, run.wall_s)
     results = station_results(prepared)

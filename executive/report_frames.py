@@ -1,0 +1,66 @@
+"""The frames a run report shows: from the run itself, or re-rendered from its journal in simulation.
+
+A journal keeps each frame's digest, not its pixels. In simulation the same task, seed and options
+run again give the same frames (the simulated cell renders them from its own truth, on its side);
+each snapshot is matched to the journal by digest, so a frame that came out different (another
+machine's floating point) is shown with a note rather than passed off as the run's.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+from contextlib import redirect_stdout
+from types import SimpleNamespace
+from typing import Any
+
+import structlog
+
+from executive.journal import Journal, decode, resolve_path
+from executive.run_data import RunData
+from skills.vision.snapshots import SnapshotCollector
+
+log = structlog.get_logger("executive.report")
+
+
+def load_task_of(journal: Journal) -> Any:
+    """The journal's task, with the run's parameters (its --set overrides included)."""
+    from executive.task import load_task
+
+    task = load_task(resolve_path(journal.header["task"]))
+    if "parameters" in journal.header:
+        task = dataclasses.replace(task, parameters=decode(journal.header["parameters"]))
+    return task
+
+
+def rerender(journal: Journal, data: RunData) -> tuple[SnapshotCollector | None, str]:
+    """Run the journal's task again on the simulated cell, keeping the frames the journal names.
+
+    Returns:
+        (the collector, a sentence saying where the frames come from); (None, why not) when the run
+        was not simulated or its task no longer loads.
+    """
+    from executive import job
+
+    if journal.header.get("clock") != "sim" or (journal.header.get("args") or {}).get("robot"):
+        return None, "no frames: the run was not simulated and saved none"
+    try:
+        task = load_task_of(journal)
+    except Exception as error:  # a moved or broken task file: the report still shows everything else
+        return None, f"no frames: the task {journal.header.get('task')} does not load ({error})"
+    if task.cell.kind != "sim":
+        return None, "no frames: a real cell's run that saved none"
+    recorded = dict(journal.header.get("args") or {})
+    faults = recorded.get("faults")
+    args = SimpleNamespace(seed=journal.header.get("seed"), only=list(recorded.get("only") or []), overrides=[],
+                           resume=None if not recorded.get("resume") else str(resolve_path(recorded["resume"])),
+                           faults=None if not faults else str(resolve_path(faults)), robot=None, realtime=False,
+                           save_frames=None, journal=None, max_sim_time_s=data.sim_time_s + 60.0)
+    collector = SnapshotCollector({m.digest for m in data.measurements})
+    with redirect_stdout(io.StringIO()), structlog.testing.capture_logs():  # the re-run is silent
+        run = job.execute(task, args, journal=False, frame_sink=collector)
+    if isinstance(run, int):
+        return None, f"no frames: re-running the task in simulation failed (exit {run})"
+    matched = sum(m.digest in collector.snapshots for m in data.measurements)
+    return collector, (f"re-rendered in simulation from the journal: {matched} of {len(data.measurements)} "
+                       f"frames identical to the run's (matched by digest)")

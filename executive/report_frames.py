@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import io
 from contextlib import redirect_stdout
+from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
@@ -33,6 +34,17 @@ def load_task_of(journal: Journal) -> Any:
     return task
 
 
+def faults_file(journal: Journal) -> Path | None:
+    """The faults/1 file a run injected: the header names its description, and lists the file among its files."""
+    for name in journal.header.get("files") or {}:
+        path = resolve_path(name)
+        if path.suffix in (".yaml", ".yml") and path.is_file():
+            with path.open(encoding="utf-8") as stream:
+                if any(line.strip() == "format: faults/1" for line in stream.read(400).splitlines()):
+                    return path
+    return None
+
+
 def rerender(journal: Journal, data: RunData) -> tuple[SnapshotCollector | None, str]:
     """Run the journal's task again on the simulated cell, keeping the frames the journal names.
 
@@ -51,16 +63,20 @@ def rerender(journal: Journal, data: RunData) -> tuple[SnapshotCollector | None,
     if task.cell.kind != "sim":
         return None, "no frames: a real cell's run that saved none"
     recorded = dict(journal.header.get("args") or {})
-    faults = recorded.get("faults")
+    faults = faults_file(journal) if recorded.get("faults") else None
+    if recorded.get("faults") and faults is None:
+        return None, "no frames: the run injected faults whose file is not among the journal's files"
     args = SimpleNamespace(seed=journal.header.get("seed"), only=list(recorded.get("only") or []), overrides=[],
                            resume=None if not recorded.get("resume") else str(resolve_path(recorded["resume"])),
-                           faults=None if not faults else str(resolve_path(faults)), robot=None, realtime=False,
+                           faults=None if faults is None else str(faults), robot=None, realtime=False,
                            save_frames=None, journal=None, max_sim_time_s=data.sim_time_s + 60.0)
-    collector = SnapshotCollector({m.digest for m in data.measurements})
+    # Every frame, not only the digests the journal names: on another machine the re-run's pixels may
+    # differ in the last bit, and the frame at the same call is then shown with a note.
+    collector = SnapshotCollector(limit=max(50, 2 * len(data.measurements)))
     with redirect_stdout(io.StringIO()), structlog.testing.capture_logs():  # the re-run is silent
         run = job.execute(task, args, journal=False, frame_sink=collector)
     if isinstance(run, int):
         return None, f"no frames: re-running the task in simulation failed (exit {run})"
     matched = sum(m.digest in collector.snapshots for m in data.measurements)
     return collector, (f"re-rendered in simulation from the journal: {matched} of {len(data.measurements)} "
-                       f"frames identical to the run's (matched by digest)")
+                       f"frames identical to the run's (matched by digest; any other is the re-run's frame at the same call)")

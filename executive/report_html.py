@@ -110,8 +110,8 @@ def frame_figures(data: RunData, collector: SnapshotCollector | None, models: Ma
     """Per station (None: the search) the frames of its measurements, drawn, as data URIs."""
     out: dict[str | None, list[dict]] = {}
     for m in data.measurements:
-        snapshot = None if collector is None else collector.snapshots.get(m.digest)
-        figure = {"m": m, "view": None, "crop": None}
+        snapshot, identical = (None, False) if collector is None else collector.find(m.digest, m.index)
+        figure = {"m": m, "view": None, "crop": None, "identical": identical}
         if snapshot is not None:
             model_px = None
             if m.found and models and m.camera in models and m.dots_mm is not None:

@@ -106,6 +106,14 @@ class SnapshotCollector:
             return
         self.snapshots[frame.digest] = snapshot_of(frame, detections)
 
+    def find(self, digest: str, index: int) -> tuple[Snapshot | None, bool]:
+        """The snapshot with ``digest``, else the ``index``-th frame captured; and whether the digest matched."""
+        if digest in self.snapshots:
+            return self.snapshots[digest], True
+        if 0 <= index < len(self.order):
+            return self.snapshots.get(self.order[index]), False
+        return None, False
+
 
 def reproject(model: CameraModel, M2C: ArrayLike, dots_mm: ArrayLike) -> np.ndarray:
     """The target's dots (N, 3 mm in {M}) seen through the measured pose ``M2C``: pixels (N, 2)."""

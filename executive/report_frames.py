@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import io
+import tempfile
 from contextlib import redirect_stdout
 from pathlib import Path
 from types import SimpleNamespace
@@ -46,7 +47,7 @@ def faults_file(journal: Journal) -> Path | None:
 
 
 def rerender(journal: Journal, data: RunData) -> tuple[SnapshotCollector | None, str]:
-    """Run the journal's task again on the simulated cell, keeping the frames the journal names.
+    """Run the journal's task again on the simulated cell (faults and all), keeping a snapshot of every frame.
 
     Returns:
         (the collector, a sentence saying where the frames come from); (None, why not) when the run
@@ -66,15 +67,18 @@ def rerender(journal: Journal, data: RunData) -> tuple[SnapshotCollector | None,
     faults = faults_file(journal) if recorded.get("faults") else None
     if recorded.get("faults") and faults is None:
         return None, "no frames: the run injected faults whose file is not among the journal's files"
-    args = SimpleNamespace(seed=journal.header.get("seed"), only=list(recorded.get("only") or []), overrides=[],
-                           resume=None if not recorded.get("resume") else str(resolve_path(recorded["resume"])),
-                           faults=None if faults is None else str(faults), robot=None, realtime=False,
-                           save_frames=None, journal=None, max_sim_time_s=data.sim_time_s + 60.0)
-    # Every frame, not only the digests the journal names: on another machine the re-run's pixels may
-    # differ in the last bit, and the frame at the same call is then shown with a note.
+    # Faults are armed by the run's recording: the re-run journals too, into a directory thrown away after.
     collector = SnapshotCollector(limit=max(50, 2 * len(data.measurements)))
-    with redirect_stdout(io.StringIO()), structlog.testing.capture_logs():  # the re-run is silent
-        run = job.execute(task, args, journal=False, frame_sink=collector)
+    with tempfile.TemporaryDirectory(prefix="rerender-") as scratch:
+        args = SimpleNamespace(seed=journal.header.get("seed"), only=list(recorded.get("only") or []), overrides=[],
+                               resume=None if not recorded.get("resume") else str(resolve_path(recorded["resume"])),
+                               faults=None if faults is None else str(faults), robot=None, realtime=False,
+                               save_frames=None, journal=str(Path(scratch) / "rerender.jsonl"), journal_directory=scratch,
+                               max_sim_time_s=data.sim_time_s + 60.0)
+        # Every frame, not only the digests the journal names: on another machine the re-run's pixels may
+        # differ in the last bit, and the frame at the same call is then shown with a note.
+        with redirect_stdout(io.StringIO()), structlog.testing.capture_logs():  # the re-run is silent
+            run = job.execute(task, args, frame_sink=collector)
     if isinstance(run, int):
         return None, f"no frames: re-running the task in simulation failed (exit {run})"
     matched = sum(m.digest in collector.snapshots for m in data.measurements)

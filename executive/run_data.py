@@ -123,7 +123,8 @@ def _norms(dT: np.ndarray) -> tuple[float, float]:
     return float(np.degrees(Rotation.from_matrix(dT[:3, :3]).magnitude())), float(np.linalg.norm(dT[:3, 3]))
 
 
-def _steps(raw: Any) -> list[Step]:
+def steps_of(raw: Any) -> list[Step]:
+    """Table 2 rows from a decoded ``/station/CODE/steps`` value."""
     steps = []
     for row in raw or []:
         dT = np.asarray(row["dT"], float)
@@ -229,7 +230,7 @@ def run_data(journal: Journal, tree: Any = None) -> RunData:
     for code in codes:
         result = decode(latest.get(f"/station/{code}/result")) or {"code": code, "aligned": False, "reason": "not finished"}
         start = start_poses.get(code)
-        stations.append(Station(code, dict(result), _steps(decode(latest.get(f"/station/{code}/steps"))),
+        stations.append(Station(code, dict(result), steps_of(decode(latest.get(f"/station/{code}/steps"))),
                                 first.get(code), last.get(code), None if start is None else np.asarray(start, float)))
     results = {s.code: s.result for s in stations}
     parameters = decode(journal.header.get("parameters")) or {}

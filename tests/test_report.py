@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import json
 import os
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 import structlog
 
@@ -160,3 +162,38 @@ class TestReportInChromium:
         assert not errors, errors
         assert not failed and not blocked, (failed, blocked)
         assert shot.stat().st_size > 50_000
+
+
+class TestMcapExport:
+    def test_mcap_reads_back_with_its_topics_schemas_and_counts(self, lost_target_journal, tmp_path):
+        """run-tree --export-mcap: Foxglove schemas per topic; one transform per arm pose and measured target,
+        one image and one annotation set per frame, one residual per Table 2 row, one log per status change."""
+        from mcap.reader import make_reader
+
+        from executive.mcap_export import TOPICS
+
+        out = tmp_path / "run.mcap"
+        assert main(["--export-mcap", str(out), str(lost_target_journal)]) == 0
+        structlog.reset_defaults()
+        journal = read_journal(lost_target_journal)
+        data = run_data(journal)
+        with out.open("rb") as stream:
+            reader = make_reader(stream)
+            summary = reader.get_summary()
+            schemas = {channel.topic: summary.schemas[channel.schema_id].name for channel in summary.channels.values()}
+            counts = {channel.topic: summary.statistics.channel_message_counts.get(cid, 0)
+                      for cid, channel in summary.channels.items()}
+            first_tf = next(m for _, c, m in reader.iter_messages(topics=["/tf"]))
+        assert schemas == TOPICS
+        assert schemas["/tf"] == "foxglove.FrameTransforms" and schemas["/tree/status"] == "foxglove.Log"
+        found = sum(m.found for m in data.measurements if m.call == "vision.locate")  # a pose of the target
+        assert counts["/tf"] == 1 + len(data.poses) + found  # the camera mounts once, then every pose
+        for camera in ("local", "global"):
+            frames = sum(m.camera == camera for m in data.measurements)
+            assert counts[f"/camera/{camera}/image"] == counts[f"/camera/{camera}/annotations"] == frames > 0
+        assert counts["/residual"] == sum(len(s.steps) for s in data.stations)
+        assert counts["/tree/status"] == sum(len(r.get("status") or {}) for r in journal.ticks)
+        assert counts["/events"] == len(data.events) >= 2
+        mounts = {t["child_frame_id"]: t for t in json.loads(first_tf.data)["transforms"]}
+        assert set(mounts) == {"local_camera", "global_camera"}
+        assert 0.01 < np.linalg.norm([mounts["local_camera"]["translation"][k] for k in "xyz"]) < 1.0  # metres

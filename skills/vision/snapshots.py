@@ -196,3 +196,9 @@ def draw_snapshot(snapshot: Snapshot, code: str | None = None, points_px: ArrayL
                      thickness=max(1, round(side / 220)), font_scale=max(0.45, side / 420))
         crop_bytes = _encode(crop_view, ".png")
     return _encode(view, ".jpg"), crop_bytes
+
+
+def encode_view(snapshot: Snapshot) -> bytes:
+    """The downscaled view alone (stretched for a person, nothing drawn), as JPEG: for viewers that draw
+    annotations themselves (the MCAP export's foxglove.CompressedImage)."""
+    return _encode(_stretch(snapshot.view), ".jpg")

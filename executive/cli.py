@@ -76,7 +76,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--report", metavar="FILE.html",
                         help="write a self-contained HTML run report: after the run, or of JOURNAL given instead of a task")
     parser.add_argument("--export-mcap", metavar="FILE.mcap",
-                        help="write JOURNAL's poses, frames, residuals and node statuses as MCAP (Foxglove schemas)")
+                        help="write the run's (or JOURNAL's) poses, frames, residuals and node statuses as MCAP (Foxglove schemas)")
     parser.add_argument("--tree", metavar="FILE", help="with --replay: replay against this edited tree (what-if)")
     parser.add_argument("--every-tick", action="store_true",
                         help="with --replay: re-execute every tick (no fast-forward through repeated waits)")
@@ -123,17 +123,21 @@ def is_journal(path: str) -> bool:
 
 def report_journal(journal: str, report: str | None, mcap: str | None) -> int:
     """``run-tree --report FILE.html JOURNAL`` and ``run-tree --export-mcap FILE.mcap JOURNAL``."""
-    from executive.journal import JournalError
+    from executive.journal import JournalError, read_journal
 
     try:
+        recorded = read_journal(journal, repair=True)
+        from executive.report_frames import journal_frames
+
+        collector, note = journal_frames(recorded)  # re-rendered once for both outputs
         if report:
             from executive.report_html import write_report
 
-            write_report(journal, report)
+            write_report(recorded, report, collector, note)
         if mcap:
             from executive.mcap_export import export_mcap
 
-            export_mcap(journal, mcap)
+            export_mcap(recorded, mcap, collector, note)
     except (JournalError, OSError) as error:
         print(f"run-tree: {journal}: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -168,9 +172,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         return replay_main(args.replay, tree=args.tree, every_tick=args.every_tick)
     if args.task is not None and is_journal(args.task) and (args.report or args.export_mcap):
         return report_journal(args.task, args.report, args.export_mcap)
-    if args.export_mcap:
-        print("run-tree: --export-mcap FILE takes a JOURNAL (a run's .jsonl), not a task file", file=sys.stderr)
-        return EXIT_BAD_INPUT
     if args.task is None:
         print("run-tree: expected a task file (TASK.yaml), or --replay JOURNAL", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -14,7 +14,8 @@ import logging
 import os
 import sys
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -68,8 +69,8 @@ def _station_done(e: Mapping[str, Any]) -> str:
 
 # Stage events -> the one line a person reads when the stage ends (rounded to what the numbers mean).
 STAGE_LINES: dict[str, Callable[[Mapping[str, Any]], str]] = {
-    "job_started": lambda e: f"{Path(str(e.get('task'))).stem}: seed {e.get('seed')}, "
-                             + ", ".join(f"{n} {k}" for k, n in (e.get("lists") or {}).items()),
+    "job_started": lambda e: f"{Path(str(e.get('task'))).stem}: seed {e.get('seed')}"
+                             + "".join(f", {n} {k}" for k, n in (e.get("lists") or {}).items() if n),
     "search_done": _search_done,
     "retreat": lambda e: f"{_short(e.get('path'))}: target lost, retreat to the nearest waypoint ({e.get('camera')} camera)",
     "station_done": _station_done,
@@ -225,6 +226,20 @@ def configure(log_format: str = "console", verbose: bool = False, stream: TextIO
         cache_logger_on_first_use=False,
     )
     return SINKS
+
+
+@contextmanager
+def console_muted() -> Iterator[None]:
+    """No stage lines meanwhile (work the person did not ask about, e.g. the grid baseline); the file still logs."""
+    console = SINKS.console
+    quiet = console.quiet if console is not None else False
+    if console is not None:
+        console.quiet = True
+    try:
+        yield
+    finally:
+        if console is not None:
+            console.quiet = quiet
 
 
 def log_file_for(journal_path: str | Path) -> Path:

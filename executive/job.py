@@ -20,7 +20,7 @@ import py_trees
 import structlog
 from py_trees.common import Status
 
-from executive.console import SINKS, open_log_beside
+from executive.console import SINKS, console_muted, open_log_beside
 from executive.prepare import Prepared, TaskHooks, get_task_hooks, prepare
 from executive.problems import TreeError
 from executive.report import station_summary, station_table, summary
@@ -190,11 +190,12 @@ def baseline_grid_poses(prepared: Prepared, seed: int) -> int | None:
         backends = build_backends(prepared, seed)
         leaf = SearchStartPoses("baseline_grid", {"strategy": "grid"})
         leaf.setup(**backends.values)
-        for _ in range(200_000):
-            leaf.tick_once()
-            if leaf.status != Status.RUNNING:
-                break
-            backends.cell.clock.advance(prepared.task.tick_period_s)
+        with console_muted():  # the person asked for the job, not for this comparison's search lines
+            for _ in range(200_000):
+                leaf.tick_once()
+                if leaf.status != Status.RUNNING:
+                    break
+                backends.cell.clock.advance(prepared.task.tick_period_s)
         search = py_trees.blackboard.Blackboard.storage.get("/search")
         return None if search is None else int(search["poses"]) if not search["missing"] else int(search["views_planned"])
     finally:
@@ -366,7 +367,7 @@ def run_job(task: Task, args: Any, *, tick_hooks: tuple = ()) -> int:
     """Run ``task`` as the CLI asked (``args``: seed, realtime, summary_json, save_frames, journal, only,
     robot, resume, faults) and report; returns the exit code."""
     collector = None
-    if getattr(args, "report", None):
+    if getattr(args, "report", None) or getattr(args, "export_mcap", None):
         from skills.vision.snapshots import SnapshotCollector
 
         collector = SnapshotCollector()
@@ -377,10 +378,14 @@ def run_job(task: Task, args: Any, *, tick_hooks: tuple = ()) -> int:
     if run.recording:
         log_file = SINKS.file_path
         print(f"journal: {run.recording.path}" + (f" (log: {log_file})" if log_file else ""))
-    if collector is not None and run.recording:
+    if collector is not None and run.recording and getattr(args, "report", None):
         from executive.report_html import write_report
 
         write_report(run.recording.path, args.report, collector)
+    if collector is not None and run.recording and getattr(args, "export_mcap", None):
+        from executive.mcap_export import export_mcap
+
+        export_mcap(run.recording.path, args.export_mcap, collector)
     if "stations" not in prepared.context:
         return report_other_job(prepared, runner, prepared.tree.root, backends, run.wall_s)
     results = station_results(prepared)

@@ -32,6 +32,8 @@ from scipy.spatial.transform import Rotation
 
 from executive.foxglove_schemas import LOG_LEVEL, SCHEMAS
 from executive.journal import Journal, decode, read_journal
+from executive.replay import JobAdapter
+from executive.report_frames import load_task_of, rerender
 from executive.run_data import RunData, run_data, steps_of
 from skills.vision.snapshots import SnapshotCollector, encode_view, reproject
 
@@ -167,11 +169,10 @@ def write_mcap(out: str | Path, stream: Iterable[tuple[str, int, dict[str, Any]]
     return counts
 
 
-def export_mcap(journal: Journal | str | Path, out: str | Path, collector: SnapshotCollector | None = None) -> dict[str, int]:
-    """Export ``journal`` to ``out``; frames from ``collector`` or re-rendered in simulation. Returns counts per topic."""
-    from executive.replay import JobAdapter
-    from executive.report_frames import load_task_of, rerender
-
+def export_mcap(journal: Journal | str | Path, out: str | Path, collector: SnapshotCollector | None = None,
+                frames_note: str | None = None) -> dict[str, int]:
+    """Export ``journal`` to ``out``; frames from ``collector``, else re-rendered in simulation (unless
+    ``frames_note`` already says why there are none). Returns the message count per topic."""
     journal = journal if isinstance(journal, Journal) else read_journal(journal, repair=True)
     tree, models, rig = None, None, None
     try:
@@ -185,8 +186,8 @@ def export_mcap(journal: Journal | str | Path, out: str | Path, collector: Snaps
     except Exception:  # the task moved or changed: no tree order, no camera mounts, no reprojection
         pass
     data = run_data(journal, tree)
-    note = ""
-    if collector is None:
+    note = frames_note or ""
+    if collector is None and frames_note is None:
         collector, note = rerender(journal, data)
     # One time-ordered stream (stable: a tick's messages keep their order), as players read it.
     ordered = sorted(messages(data, collector, rig, models, _start_ns(journal.header)), key=lambda item: item[1])

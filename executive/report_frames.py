@@ -19,7 +19,7 @@ from typing import Any
 import structlog
 
 from executive.journal import Journal, decode, resolve_path
-from executive.run_data import RunData
+from executive.run_data import RunData, run_data
 from skills.vision.snapshots import SnapshotCollector
 
 log = structlog.get_logger("executive.report")
@@ -44,6 +44,11 @@ def faults_file(journal: Journal) -> Path | None:
                 if any(line.strip() == "format: faults/1" for line in stream.read(400).splitlines()):
                     return path
     return None
+
+
+def journal_frames(journal: Journal) -> tuple[SnapshotCollector | None, str]:
+    """The frames of a journal's measurements (re-rendered in simulation) and where they come from."""
+    return rerender(journal, run_data(journal))
 
 
 def rerender(journal: Journal, data: RunData) -> tuple[SnapshotCollector | None, str]:

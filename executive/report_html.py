@@ -25,6 +25,8 @@ import jinja2
 import numpy as np
 
 from executive.journal import Journal, read_journal
+from executive.replay import JobAdapter
+from executive.report_frames import load_task_of, rerender
 from executive.report_plots import convergence_svg, top_view_svg
 from executive.run_data import Measurement, RunData, run_data
 from skills.vision.snapshots import SnapshotCollector, draw_snapshot, reproject
@@ -145,7 +147,7 @@ def render_report(data: RunData, collector: SnapshotCollector | None = None, mod
     for station in data.stations:
         stations.append({
             "s": station,
-            "convergence": convergence_svg(station, theta, L, station.result.get("residual_tool_mm")),
+            "convergence": convergence_svg(station, theta, L, station.result.get("residual_tool_mm")) if station.steps else None,
             "top_view": top_view_svg(data, station.code),
             "frames": figures.get(station.code, []),
         })
@@ -159,18 +161,15 @@ def render_report(data: RunData, collector: SnapshotCollector | None = None, mod
 
 def write_report(journal: Journal | str | Path, out: str | Path, collector: SnapshotCollector | None = None,
                  frames_note: str | None = None) -> Path:
-    """Write the report of ``journal`` to ``out``; frames from ``collector`` or re-rendered in simulation.
+    """Write the report of ``journal`` to ``out``; frames from ``collector``, else re-rendered in simulation
+    (unless ``frames_note`` already says why there are none).
 
     Returns the file written.
     """
-    from executive.replay import JobAdapter
-
     started = time.perf_counter()
     journal = journal if isinstance(journal, Journal) else read_journal(journal, repair=True)
     tree, models = None, None
     try:
-        from executive.report_frames import load_task_of
-
         prepared = JobAdapter().prepare(load_task_of(journal), dict(journal.header))
         tree = prepared.tree
         if prepared.calibration is not None:
@@ -178,13 +177,12 @@ def write_report(journal: Journal | str | Path, out: str | Path, collector: Snap
     except Exception:  # the task moved or changed: the tree comes from the journal's paths, no reprojection
         pass
     data = run_data(journal, tree)
-    if collector is None:
-        from executive.report_frames import rerender
-
+    if collector is None and frames_note is None:
         collector, note = rerender(journal, data)
         frames_note = frames_note or note
     elif frames_note is None:
         frames_note = f"frames from the run ({len(collector.snapshots)} kept)"
+    frames_note = frames_note or ""
     html = render_report(data, collector, models, frames_note, journal.path)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)

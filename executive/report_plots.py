@@ -19,7 +19,8 @@ FLOOR = 1e-4  # a zero deviation still has a place on a log axis
 
 def _svg(figure) -> str:
     buffer = io.StringIO()
-    figure.savefig(buffer, format="svg", bbox_inches="tight", metadata={"Date": None})
+    # Fixed margins (set by each plot) rather than tight layout: a tight bbox costs a second full draw.
+    figure.savefig(buffer, format="svg", metadata={"Date": None})
     plt.close(figure)
     text = buffer.getvalue()
     return text[text.index("<svg"):]  # inline: no XML prolog or doctype
@@ -46,7 +47,7 @@ def convergence_svg(station: Station, theta_deg: float | None, L_mm: float | Non
             trans.semilogy([steps[-1]], [max(residual_tool_mm, FLOOR)], "s", color="#e67e22", label="pin tip residual")
         trans.legend(fontsize=7, loc="upper right")
         rot.legend(fontsize=7, loc="upper right")
-        figure.tight_layout()
+        figure.subplots_adjust(left=0.09, right=0.99, bottom=0.2, top=0.9, wspace=0.3)
         return _svg(figure)
 
 
@@ -77,6 +78,6 @@ def top_view_svg(data: RunData, code: str | None = None) -> str:
         axis.set_xlabel("X / mm (base)")
         axis.set_ylabel("Y / mm (base)")
         axis.set_aspect("equal", adjustable="datalim")
-        axis.legend(fontsize=7, loc="best")
-        figure.tight_layout()
+        axis.legend(fontsize=7, loc="upper left")
+        figure.subplots_adjust(left=0.19, right=0.97, bottom=0.14, top=0.97)
         return _svg(figure)

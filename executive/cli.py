@@ -33,6 +33,7 @@ from executive.problems import Problem, TreeError
 from skills.yamlsource import Where
 from executive.registry import load_plugins
 from executive.task import load_task
+from executive.tolerance import DEFAULT as DEFAULT_TOLERANCE, Tolerance
 
 EXIT_OK = 0
 EXIT_STATION_FAILED = 1
@@ -75,6 +76,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--tree", metavar="FILE", help="with --replay: replay against this edited tree (what-if)")
     parser.add_argument("--every-tick", action="store_true",
                         help="with --replay: re-execute every tick (no fast-forward through repeated waits)")
+    parser.add_argument("--rtol", type=float, default=DEFAULT_TOLERANCE.rel, metavar="R",
+                        help=f"with --replay: relative tolerance for floats (default {DEFAULT_TOLERANCE.rel:g})")
+    parser.add_argument("--atol", type=float, default=DEFAULT_TOLERANCE.abs, metavar="A",
+                        help=f"with --replay: absolute tolerance for floats, mm / rad / s (default {DEFAULT_TOLERANCE.abs:g})")
+    parser.add_argument("--bit-exact", action="store_true",
+                        help="with --replay: floats must match bit for bit (same machine and libraries)")
     return parser
 
 
@@ -142,7 +149,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             return EXIT_BAD_INPUT
         from executive.replay import main as replay_main
 
-        return replay_main(args.replay, tree=args.tree, every_tick=args.every_tick)
+        try:
+            tolerance = Tolerance.exact() if args.bit_exact else Tolerance(args.rtol, args.atol)
+        except ValueError as error:
+            print(f"run-tree: --rtol / --atol: {error}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        return replay_main(args.replay, tree=args.tree, every_tick=args.every_tick, tolerance=tolerance)
     if args.task is None:
         print("run-tree: expected a task file (TASK.yaml), or --replay JOURNAL", file=sys.stderr)
         return EXIT_BAD_INPUT

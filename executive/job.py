@@ -308,7 +308,7 @@ def execute(task: Task, args: Any, *, tick_hooks: tuple = (), journal: bool = Tr
         print(f"run-tree: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
     root = prepared.tree.root
-    recording = journal_job(prepared, args, seed, directory=getattr(args, "journal_directory", None) or "runs") if journal else None
+    recording = journal_job(prepared, args, seed, directory=getattr(args, "journal_directory", None)) if journal else None
     (recording.setup_tree if recording else setup_tree)(root, **backends.values)
     realtime = bool(getattr(args, "realtime", False)) or not hasattr(backends.values["clock"], "advance")
     runner = Runner(root, backends.values["clock"], task.tick_period_s, realtime=realtime)

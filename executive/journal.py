@@ -361,8 +361,21 @@ def make_header(prepared: Any, *, seed: int | None, recorded: Iterable[str], clo
     }
 
 
-def default_journal_path(task_name: str, started: datetime | None = None, directory: str | Path = "runs") -> Path:
-    """``runs/<task>-<UTC start time>.jsonl`` (a suffix is added if that file already exists)."""
+#: The environment variable that names the folder journals go to when no path is given (default ``runs``).
+RUNS_ENV = "RUN_TREE_RUNS"
+
+
+def runs_directory() -> Path:
+    """Where journals go by default: ``$RUN_TREE_RUNS``, else ``runs`` in the working directory."""
+    return Path(os.environ.get(RUNS_ENV) or "runs")
+
+
+def default_journal_path(task_name: str, started: datetime | None = None, directory: str | Path | None = None) -> Path:
+    """``runs/<task>-<UTC start time>.jsonl`` (a suffix is added if that file already exists).
+
+    ``directory`` defaults to :func:`runs_directory`.
+    """
+    directory = runs_directory() if directory is None else directory
     started = started or datetime.now(timezone.utc)
     stem = f"{task_name}-{started.strftime('%Y%m%dT%H%M%SZ')}"
     path = Path(directory) / f"{stem}.jsonl"

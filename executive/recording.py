@@ -359,7 +359,7 @@ class Recording:
 
 def start_journal(prepared: Any, *, seed: int | None, path: str | Path | None = None,
                   args: Mapping[str, Any] | None = None, recorded: Iterable[str] = RECORDED,
-                  directory: str | Path = "runs", extra_files: Iterable[str | Path] = (),
+                  directory: str | Path | None = None, extra_files: Iterable[str | Path] = (),
                   clock: str = "sim") -> Recording:
     """Open a journal for a prepared task (header written) and return its :class:`Recording`.
 
@@ -386,7 +386,7 @@ def seed_resumed(recording: Recording, journal_path: str | Path) -> dict[str, An
     return state
 
 
-def journal_job(prepared: Any, args: Any, seed: int | None, *, directory: str | Path = "runs") -> Recording:
+def journal_job(prepared: Any, args: Any, seed: int | None, *, directory: str | Path | None = None) -> Recording:
     """The journal of a ``run-tree`` run, from its options: header written, ``--resume`` seeded.
 
     ``args`` may hold ``journal`` (the file; default under ``directory``), ``resume`` (a previous
@@ -449,7 +449,7 @@ class RecordedRun:
 
 def record_job(task: Any, *, seed: int | None = None, journal: str | Path | None = None,
                resume: str | Path | None = None, faults: Any = None, only: Iterable[str] = (),
-               max_sim_time_s: float = 3600.0, directory: str | Path = "runs") -> RecordedRun:
+               max_sim_time_s: float = 3600.0, directory: str | Path | None = None) -> RecordedRun:
     """Run a task on its simulated cell the way ``run-tree`` does, journaling every tick (no report).
 
     Args:

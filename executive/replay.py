@@ -38,10 +38,10 @@ from executive.journal import (
     file_digest,
     read_journal,
     resolve_path,
-    same,
 )
 from executive.recording import _Proxy, encode_argument
 from executive.runner import Runner
+from executive.tolerance import DEFAULT, Difference, Tolerance, first_difference
 
 class Divergence(BaseException):
     """The replay differs from the journal (a BaseException, so a leaf's ``except Exception`` cannot hide it).
@@ -51,9 +51,13 @@ class Divergence(BaseException):
         node: the path of the node concerned ('' when none).
         what: what differs (``command arm.move_linear``, ``status``, ``blackboard /station/A/aligned``...).
         recorded, replayed: short texts of both sides.
+        difference: where the two values first differ (a field, an element index) with both elements
+            in full, when the values could be compared element by element.
+        tolerance: the float tolerance the comparison used.
     """
 
-    def __init__(self, tick: int, node: str, what: str, recorded: str, replayed: str, t: float | None = None) -> None:
+    def __init__(self, tick: int, node: str, what: str, recorded: str, replayed: str, t: float | None = None,
+                 difference: Difference | None = None, tolerance: Tolerance = DEFAULT) -> None:
         super().__init__(f"tick {tick}: {node or '(no node)'}: {what}")
         self.tick = tick
         self.node = node
@@ -61,13 +65,18 @@ class Divergence(BaseException):
         self.recorded = recorded
         self.replayed = replayed
         self.t = t
+        self.difference = difference
+        self.tolerance = tolerance
 
     def describe(self) -> str:
         when = f"tick {self.tick}" if self.tick >= 0 else "after the last tick"
         if self.t is not None:
             when += f" (t = {self.t:.3f} s)"
-        return (f"diverged at {when}\n  node:     {self.node or '(none)'}\n  what:     {self.what}\n"
+        text = (f"diverged at {when}\n  node:     {self.node or '(none)'}\n  what:     {self.what}\n"
                 f"  recorded: {self.recorded}\n  replayed: {self.replayed}")
+        if self.difference is not None:
+            text += f"\n  differs:  {self.difference.describe(self.tolerance)}"
+        return text
 
 
 class OffRecord(BaseException):
@@ -102,11 +111,13 @@ class ReplaySource:
     Args:
         journal: the journal.
         exact: tick by tick (True) or one stream of calls (what-if).
+        tolerance: how far a replayed float may be from the recorded one (see :mod:`executive.tolerance`).
     """
 
-    def __init__(self, journal: Journal, exact: bool = True) -> None:
+    def __init__(self, journal: Journal, exact: bool = True, tolerance: Tolerance = DEFAULT) -> None:
         self.journal = journal
         self.exact = exact
+        self.tolerance = tolerance
         self.tick = 0
         self.t: float | None = None
         self.calls: list[dict[str, Any]] = []
@@ -130,8 +141,9 @@ class ReplaySource:
     def remaining(self) -> list[dict[str, Any]]:
         return self.calls[self.index:]
 
-    def _diverge(self, node: str, what: str, recorded: str, replayed: str) -> Divergence:
-        return self.fail(Divergence(self.tick, node, what, recorded, replayed, self.t))
+    def _diverge(self, node: str, what: str, recorded: str, replayed: str,
+                 difference: Difference | None = None) -> Divergence:
+        return self.fail(Divergence(self.tick, node, what, recorded, replayed, self.t, difference, self.tolerance))
 
     def fail(self, failure: Any) -> Any:
         """Stop answering and keep the first failure (an exception while halting must not hide it)."""
@@ -165,12 +177,17 @@ class ReplaySource:
             raise self.fail(OffRecord(self.tick, node, f"tick {self.tick}: {node} asks {describe_call(made)}, "
                                                        "but the journal has no further observations"))
         entry = self.calls[self.index]
-        matches = (entry["c"] == name and not entry.get("get") and same(entry.get("a", []), encoded_args)
-                   and same(entry.get("k", {}), encoded_kwargs))
+        difference = None
+        if entry["c"] == name and not entry.get("get"):
+            difference = (first_difference(entry.get("a", []), encoded_args, self.tolerance, "args")
+                          or first_difference(entry.get("k", {}), encoded_kwargs, self.tolerance, "kwargs"))
+            matches = difference is None
+        else:
+            matches = False
         if self.exact and (not matches or entry["n"] != node):
             what = f"command {name}" if entry["c"] == name else f"call {name}"
             recorded = describe_call(entry) + ("" if entry["n"] == node else f" by {entry['n']}")
-            raise self._diverge(node, what, recorded, describe_call(made))
+            raise self._diverge(node, what, recorded, describe_call(made), difference)
         if not matches:
             raise self.fail(OffRecord(self.tick, node, (
                 f"tick {self.tick}: {node} asks {describe_call(made)}, but the journal's next observation is "
@@ -335,23 +352,28 @@ def _compare_statuses(tick: int, t: float | None, recorded: Mapping[str, str], r
     return None
 
 
-def _compare_writes(tick: int, t: float | None, recorded: list, replayed: list) -> Divergence | None:
+def _compare_writes(tick: int, t: float | None, recorded: list, replayed: list,
+                    tolerance: Tolerance = DEFAULT) -> Divergence | None:
     for k in range(max(len(recorded), len(replayed))):
         a = recorded[k] if k < len(recorded) else None
         b = replayed[k] if k < len(replayed) else None
-        if a is not None and b is not None and a[0] == b[0] and a[1] == b[1] and (
-                same(a[2], b[2]) or (isinstance(a[2], dict) and a[2].get("$") == "opaque" and a[2] == b[2])):
-            continue
+        difference = None
+        if a is not None and b is not None and a[0] == b[0] and a[1] == b[1]:
+            difference = first_difference(a[2], b[2], tolerance, "value")
+            if difference is None:
+                continue
         node = (a or b)[0]
         key = (a or b)[1]
         return Divergence(tick, node, f"blackboard {key}",
                           "(no write)" if a is None else f"{a[0]} wrote {a[1]} = {_short(a[2])}",
-                          "(no write)" if b is None else f"{b[0]} wrote {b[1]} = {_short(b[2])}", t)
+                          "(no write)" if b is None else f"{b[0]} wrote {b[1]} = {_short(b[2])}", t,
+                          difference, tolerance)
     return None
 
 
 def replay_tree(journal: Journal, tree: Any, static_backends: Mapping[str, Any] | None = None, *,
-                exact: bool = True, fast_forward: bool = True, max_extra_ticks: int = 10_000) -> ReplayResult:
+                exact: bool = True, fast_forward: bool = True, max_extra_ticks: int = 10_000,
+                tolerance: Tolerance = DEFAULT) -> ReplayResult:
     """Replay ``journal`` on an already loaded (not set up) tree.
 
     The blackboard is seeded from the journal's setup writes (node path ``""``) unless a value was not
@@ -368,10 +390,13 @@ def replay_tree(journal: Journal, tree: Any, static_backends: Mapping[str, Any] 
             blackboard), not from how often they were ticked; False re-executes every tick.
         max_extra_ticks: what-if: ticks allowed after the journal's last one while the tree still runs
             without asking for observations.
+        tolerance: how far replayed floats (command arguments, blackboard values) may be from the
+            recorded ones; :meth:`Tolerance.exact` compares bits. Statuses, strings and structure
+            always compare exactly.
     """
     header = journal.header
     recorded = list(header.get("recorded", ()))
-    source = ReplaySource(journal, exact=exact)
+    source = ReplaySource(journal, exact=exact, tolerance=tolerance)
     static = dict(static_backends or {})
     period = float(header["tick_period_s"])
     records = [r for r in journal.ticks if r["tick"] > 0]
@@ -452,7 +477,7 @@ def _finish_tick(source: ReplaySource, checker: _Checker, record: Mapping[str, A
         writes_recorded = [w for w in record.get("writes", ()) if w[0] != ""]
     else:
         writes_recorded = list(record.get("writes", ()))
-    divergence = _compare_writes(tick, t, writes_recorded, writes)
+    divergence = _compare_writes(tick, t, writes_recorded, writes, source.tolerance)
     if divergence is None and not setup_only:
         divergence = _compare_statuses(tick, t, record.get("status", {}), checker.scan(), order)
     if divergence is not None:
@@ -591,7 +616,8 @@ def _header_seeded(header: Mapping[str, Any]) -> list[str]:
 
 
 def replay(journal_path: str | Path, *, tree: str | Path | None = None, registry: Any = None,
-           adapter: JobAdapter | None = None, fast_forward: bool = True) -> ReplayResult:
+           adapter: JobAdapter | None = None, fast_forward: bool = True,
+           tolerance: Tolerance = DEFAULT) -> ReplayResult:
     """Replay a journal file: rebuild its task's tree (or ``tree``) and re-execute it.
 
     Args:
@@ -599,7 +625,7 @@ def replay(journal_path: str | Path, *, tree: str | Path | None = None, registry
         tree: an edited tree file for a what-if replay (default: the task's own tree, exact replay).
         registry: leaf kinds (default: the global registry; the caller loads the job's plugins).
         adapter: how the job's tree and static backends are rebuilt (default :class:`JobAdapter`).
-        fast_forward: see :func:`replay_tree`.
+        fast_forward, tolerance: see :func:`replay_tree`.
 
     Raises:
         JournalError: an unreadable journal. TreeError: the task or tree no longer loads.
@@ -622,7 +648,8 @@ def replay(journal_path: str | Path, *, tree: str | Path | None = None, registry
     header = dict(header, seeded_keys=_seeded_keys(journal))
     prepared = adapter.prepare(task, header, registry)
     static = adapter.static_backends(prepared, header)
-    result = replay_tree(journal, prepared.tree, static, exact=tree is None, fast_forward=fast_forward)
+    result = replay_tree(journal, prepared.tree, static, exact=tree is None, fast_forward=fast_forward,
+                         tolerance=tolerance)
     result.warnings = warnings + result.warnings
     return result
 
@@ -635,8 +662,9 @@ def _seeded_keys(journal: Journal) -> list[str]:
 
 
 def main(journal_path: str | Path, *, tree: str | Path | None = None, every_tick: bool = False,
-         out: Any = None, err: Any = None) -> int:
-    """``run-tree --replay JOURNAL [--tree FILE] [--every-tick]``: print the outcome, return the exit code.
+         tolerance: Tolerance = DEFAULT, out: Any = None, err: Any = None) -> int:
+    """``run-tree --replay JOURNAL [--tree FILE] [--every-tick] [--rtol R --atol A | --bit-exact]``: print
+    the outcome, return the exit code.
 
     Returns:
         0 identical (or, what-if, the edited tree ran on recorded observations only), 1 diverged
@@ -651,7 +679,7 @@ def main(journal_path: str | Path, *, tree: str | Path | None = None, every_tick
     err = err or sys.stderr
     what = f"what-if replay of {journal_path} against {tree}" if tree else f"replay of {journal_path}"
     try:
-        result = replay(journal_path, tree=tree, fast_forward=not every_tick)
+        result = replay(journal_path, tree=tree, fast_forward=not every_tick, tolerance=tolerance)
     except TreeError as error:
         print(f"run-tree: {what}: the tree no longer loads ({len(error.problems)} problems)", file=err)
         for problem in error.problems:
@@ -665,8 +693,9 @@ def main(journal_path: str | Path, *, tree: str | Path | None = None, every_tick
     if result.identical:
         detail = f"{result.ticks - result.skipped} re-executed, {result.skipped} repeated waits fast-forwarded; " \
             if result.skipped else ""
-        print(f"run-tree: {what}: {result.summary()} ({detail}{result.wall_s:.2f} s, root {result.status.value})",
-              file=out)
+        floats = "bit-exact" if tolerance.is_exact else f"floats within {tolerance.describe()}"
+        print(f"run-tree: {what}: {result.summary()} ({detail}{floats}; {result.wall_s:.2f} s, "
+              f"root {result.status.value})", file=out)
         return 0
     print(f"run-tree: {what}: {result.summary()}", file=out)
     return 1

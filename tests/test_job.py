@@ -56,14 +56,13 @@ class TestLine3:
         out = capsys.readouterr().out
         assert "station 020812" in out and "rx/deg" in out and "3/3 stations aligned" in out
 
-    def test_same_seed_same_result(self):
+    def test_same_seed_same_result(self, tmp_path):
         """Two runs with one seed give identical results (no wall time, no unseeded randomness)."""
         load_plugins()
         task = load_task(ROOT / "tasks/line3.yaml")
         results = []
         for _ in range(2):
-            path = ROOT / "runs" / "test_same_seed.json"
-            path.parent.mkdir(exist_ok=True)
+            path = tmp_path / "test_same_seed.json"
             run_job(task, args(seed=7, summary_json=str(path), only=["010812"]))
             document = json.loads(path.read_text())
             results.append({k: v for k, v in document.items() if k != "wall_s"})

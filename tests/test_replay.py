@@ -362,3 +362,58 @@ def test_replay_options_need_a_journal_and_no_task(capsys):
     assert main(["--tree", "trees/job.yaml"]) == 2
     assert main(["tasks/line3.yaml", "--replay", "x.jsonl"]) == 2
     assert "--replay JOURNAL takes no task file" in capsys.readouterr().err
+
+
+def _perturbed_golden(tmp_path: Path, scale: float) -> tuple[Path, str, float, float]:
+    """The nominal golden journal with the first commanded pose's y translation scaled by ``scale``."""
+    import gzip
+
+    lines = gzip.open(REPLAYS / "line3_nominal.jsonl.gz", "rt", encoding="utf-8").read().splitlines()
+    for number, line in enumerate(lines):
+        record = json.loads(line)
+        move = next((c for c in record.get("calls", ()) if c["c"] == "arm.move_linear"), None)
+        if move is not None:
+            recorded = move["a"][0]["v"][1][3]
+            move["a"][0]["v"][1][3] = recorded * scale
+            lines[number] = json.dumps(record, separators=(",", ":"))
+            path = tmp_path / f"perturbed-{scale!r}.jsonl"
+            path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+            return path, record["calls"][0]["n"], recorded, recorded * scale
+    raise AssertionError("the nominal golden journal commands no linear move")
+
+
+def test_replay_tolerates_float_noise_below_the_tolerance_and_reports_it_above(tmp_path):
+    """A recorded command moved by 1e-12 relative still replays; by 1e-6 it diverges, and the message
+    names the argument's element, both values in full and how far apart they are; bit-exact sees 1e-12."""
+    from executive.tolerance import Tolerance
+
+    load_plugins()
+    below, _, _, _ = _perturbed_golden(tmp_path, 1.0 + 1e-12)
+    assert replay(below).identical
+    exact = replay(below, tolerance=Tolerance.exact())
+    assert not exact.identical and exact.divergence.difference.where == "args[0][1][3]"
+
+    above, _, recorded, perturbed = _perturbed_golden(tmp_path, 1.0 + 1e-6)
+    result = replay(above)
+    assert not result.identical
+    assert result.divergence.what == "command arm.move_linear"
+    assert result.divergence.difference.where == "args[0][1][3]"
+    text = result.summary()
+    difference = result.divergence.difference
+    assert difference.recorded == perturbed and difference.replayed == pytest.approx(recorded, rel=1e-12)
+    assert repr(perturbed) in text and repr(difference.replayed) in text
+    assert "apart by" in text and "tolerance rel 1e-09, abs 1e-09" in text
+    assert replay(above, tolerance=Tolerance(rel=1e-5, abs=0.0)).identical
+
+
+def test_replay_tolerance_on_the_command_line(tmp_path, capsys):
+    """--rtol/--atol widen the comparison, --bit-exact narrows it, a bad tolerance is bad input."""
+    load_plugins()
+    above, _, _, _ = _perturbed_golden(tmp_path, 1.0 + 1e-6)
+    assert main(["--replay", str(above)]) == 1
+    assert main(["--replay", str(above), "--rtol", "1e-5"]) == 0
+    below, _, _, _ = _perturbed_golden(tmp_path, 1.0 + 1e-12)
+    assert main(["--replay", str(below)]) == 0
+    assert main(["--replay", str(below), "--bit-exact"]) == 1
+    assert main(["--replay", str(below), "--rtol", "-1"]) == 2
+    assert "tolerance rel must be a finite number >= 0" in capsys.readouterr().err

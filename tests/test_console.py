@@ -6,20 +6,11 @@ import io
 import json
 from pathlib import Path
 
-import pytest
-import structlog
-
 from executive.cli import main
 from executive.console import Console, log_file_for, wants_progress
+from executive.journal import RUNS_ENV
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-@pytest.fixture(autouse=True)
-def reset_structlog():
-    """main() configures structlog globally: put the defaults back after each test."""
-    yield
-    structlog.reset_defaults()
 
 
 class _Terminal(io.StringIO):
@@ -31,6 +22,7 @@ class TestLine3Console:
     def test_default_output_fits_a_screen_and_the_log_goes_to_a_file(self, tmp_path, capsys, monkeypatch):
         """run-tree tasks/line3.yaml: <= 60 lines of <= 120 characters, no log events; they are in the .log file."""
         monkeypatch.chdir(tmp_path)  # the journal goes to runs/ under the working directory, as for a user
+        monkeypatch.setenv(RUNS_ENV, "runs")
         assert main([str(ROOT / "tasks/line3.yaml")]) == 0
         (journal,) = (tmp_path / "runs").glob("*.jsonl")
         captured = capsys.readouterr()

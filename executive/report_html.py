@@ -32,6 +32,9 @@ from executive.run_data import Measurement, RunData, run_data
 from skills.vision.snapshots import SnapshotCollector, draw_snapshot, reproject
 
 BRIEF_LIMIT = 140
+# Pictures drawn at most for this many measurements (a line of 100 stations would make a 40 MB page);
+# the later ones are listed with their numbers, without pictures.
+MAX_FRAMES = 150
 
 
 def brief(value: Any, limit: int = BRIEF_LIMIT) -> str:
@@ -112,15 +115,15 @@ def frame_figures(data: RunData, collector: SnapshotCollector | None, models: Ma
     """Per station (None: the search) the frames of its measurements, drawn, as data URIs."""
     out: dict[str | None, list[dict]] = {}
     for m in data.measurements:
-        snapshot, identical = (None, False) if collector is None else collector.find(m.digest, m.index)
-        figure = {"m": m, "view": None, "crop": None, "identical": identical}
+        snapshot, identical = (None, False) if collector is None or m.index >= MAX_FRAMES else collector.find(m.digest, m.index)
+        figure = {"m": m, "view": None, "crop": None, "identical": identical, "omitted": m.index >= MAX_FRAMES}
         if snapshot is not None:
             model_px = None
             if m.found and models and m.camera in models and m.dots_mm is not None:
                 model_px = reproject(models[m.camera], m.M2C, m.dots_mm)
             view, crop = draw_snapshot(snapshot, m.code, m.points_px, model_px)
             figure["view"] = _data_uri(view, "image/jpeg")
-            figure["crop"] = None if crop is None else _data_uri(crop, "image/png")
+            figure["crop"] = None if crop is None else _data_uri(crop, "image/jpeg")
             figure["size"] = snapshot.size
         out.setdefault(m.station if m.call == "vision.locate" else None, []).append(figure)
     return out
@@ -156,7 +159,7 @@ def render_report(data: RunData, collector: SnapshotCollector | None = None, mod
         data=data, header=data.header, stations=stations, search_frames=figures.get(None, []),
         search_view=top_view_svg(data) if data.poses else None, simulated=simulated, frames_note=frames_note,
         scrubber=scrubber_data(data), journal=str(journal_path or ""), theta=theta, L=L,
-        aligned=sum(bool(s.result.get("aligned")) for s in data.stations))
+        aligned=sum(bool(s.result.get("aligned")) for s in data.stations), max_frames=MAX_FRAMES)
 
 
 def write_report(journal: Journal | str | Path, out: str | Path, collector: SnapshotCollector | None = None,

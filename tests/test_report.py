@@ -74,7 +74,7 @@ class TestReportFile:
         html = report.read_text(encoding="utf-8")
         assert not re.search(r"""(src|href)\s*=\s*["']?(https?:|//)""", html)
         assert "@import" not in html and "<link" not in html
-        assert html.count("data:image/jpeg;base64,") >= 3 and "data:image/png;base64," in html
+        assert html.count("data:image/jpeg;base64,") >= 6  # views and crops
         assert html.count("<svg") >= 3
 
     def test_report_after_a_run(self, tmp_path, capsys, monkeypatch):

@@ -4,7 +4,8 @@ around each decoded target, drawn with what was detected and what the pose repro
 A :class:`SnapshotCollector` is a vision-service frame sink: it keeps, per frame digest, a downscaled
 copy (a 2448 x 2048 frame is 5 MB; its 640-pixel-wide view is 0.3 MB) and a crop around every target
 the detector decoded, so a whole job's frames fit in memory. :func:`draw_snapshot` draws on them and
-encodes the pictures (JPEG for the noisy downscaled view, PNG for the pixel-exact crops).
+encodes the pictures as JPEG (sensor noise makes a lossless PNG of a 700-pixel crop ~1 MB; JPEG at
+quality 92 keeps every pixel's place and is ten times smaller).
 """
 
 from __future__ import annotations
@@ -23,7 +24,8 @@ from skills.vision.frames import Frame
 VIEW_WIDTH_PX = 640
 CROP_MARGIN = 0.6  # of the target's size on each side: the dots and some background
 MIN_CROP_PX = 96
-JPEG_QUALITY = 85
+JPEG_QUALITY = 85  # the downscaled view
+CROP_JPEG_QUALITY = 92  # the full-resolution crops: close to lossless where the dots' edges are
 
 # BGR colours: detected frame dots, detected code dots, the reprojected model, other targets, text.
 DETECTED = (80, 220, 80)
@@ -153,8 +155,8 @@ def _draw_target(out: np.ndarray, points: np.ndarray | None, model_px: np.ndarra
                         TEXT if colour == DETECTED else colour, thickness, cv2.LINE_AA)
 
 
-def _encode(image: np.ndarray, ext: str) -> bytes:
-    params = [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY] if ext == ".jpg" else [cv2.IMWRITE_PNG_COMPRESSION, 6]
+def _encode(image: np.ndarray, ext: str, quality: int = JPEG_QUALITY) -> bytes:
+    params = [cv2.IMWRITE_JPEG_QUALITY, quality] if ext == ".jpg" else [cv2.IMWRITE_PNG_COMPRESSION, 6]
     ok, buffer = cv2.imencode(ext, image, params)
     if not ok:
         msg = f"could not encode a {image.shape} image as {ext}"
@@ -165,7 +167,7 @@ def _encode(image: np.ndarray, ext: str) -> bytes:
 def draw_snapshot(snapshot: Snapshot, code: str | None = None, points_px: ArrayLike | None = None,
                   model_px: ArrayLike | None = None, others: Mapping[str, ArrayLike] | None = None
                   ) -> tuple[bytes, bytes | None]:
-    """The view (JPEG) and, when ``code`` was decoded, its full-resolution crop (PNG), drawn on.
+    """The view and, when ``code`` was decoded, its full-resolution crop (both JPEG), drawn on.
 
     Args:
         code: the target looked for (None: draw every target the frame's detector decoded).
@@ -174,7 +176,7 @@ def draw_snapshot(snapshot: Snapshot, code: str | None = None, points_px: ArrayL
         others: further decoded targets, code -> dot centres (drawn in grey; default: the snapshot's).
 
     Returns:
-        (view JPEG bytes, crop PNG bytes or None when the target was not decoded in this frame).
+        (view JPEG bytes, crop JPEG bytes or None when the target was not decoded in this frame).
     """
     others = dict(snapshot.detections if others is None else others)
     points = None if points_px is None else np.asarray(points_px, float)
@@ -194,7 +196,7 @@ def draw_snapshot(snapshot: Snapshot, code: str | None = None, points_px: ArrayL
         side = max(crop.shape[:2])
         _draw_target(crop_view, points, model, code, 1.0, (x0, y0), max(4, round(side / 40)),
                      thickness=max(1, round(side / 220)), font_scale=max(0.45, side / 420))
-        crop_bytes = _encode(crop_view, ".png")
+        crop_bytes = _encode(crop_view, ".jpg", CROP_JPEG_QUALITY)
     return _encode(view, ".jpg"), crop_bytes
 
 

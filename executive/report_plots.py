@@ -9,6 +9,7 @@ import matplotlib
 matplotlib.use("Agg")  # files only: no display, no GUI toolkit
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.ticker import FuncFormatter, NullLocator  # noqa: E402
 
 from executive.run_data import RunData, Station, station_of  # noqa: E402
 
@@ -40,11 +41,14 @@ def convergence_svg(station: Station, theta_deg: float | None, L_mm: float | Non
             if threshold is not None:
                 axis.axhline(threshold, color="#c0392b", linestyle="--", linewidth=1,
                              label=f"threshold {threshold:g} {unit}")
+            # Plain "0.01, 0.1, 1" labels: easier to read than 10^-2, and mathtext is most of a plot's drawing time.
+            axis.yaxis.set_major_formatter(FuncFormatter(lambda value, _: f"{value:g}"))
+            axis.yaxis.set_minor_locator(NullLocator())  # a tick is an artist: decades only
             axis.set_title(title, fontsize=9)
             axis.set_ylabel(unit)
             axis.set_xticks(steps, labels, fontsize=7)
         if residual_tool_mm is not None and steps:
-            trans.semilogy([steps[-1]], [max(residual_tool_mm, FLOOR)], "s", color="#e67e22", label="pin tip residual")
+            trans.plot([steps[-1]], [max(residual_tool_mm, FLOOR)], "s", color="#e67e22", label="pin tip residual")
         trans.legend(fontsize=7, loc="upper right")
         rot.legend(fontsize=7, loc="upper right")
         figure.subplots_adjust(left=0.09, right=0.99, bottom=0.2, top=0.9, wspace=0.3)

@@ -144,8 +144,7 @@ class Console:
         now = self.clock()
         started = self._progress_started.setdefault(label, now)
         elapsed = now - started
-        eta = elapsed / done * (total - done) if done > 0 else float("nan")
-        eta_text = "" if eta != eta else f", ETA {eta:.0f} s"
+        eta_text = f", ETA {elapsed / done * (total - done):.0f} s" if done > 0 else ""
         self.err_stream.write(f"\r\x1b[K{label}: {done} of {total}, {elapsed:.0f} s{eta_text}")
         self.err_stream.flush()
         self._progress_shown = True

@@ -32,8 +32,7 @@ from scipy.spatial.transform import Rotation
 
 from executive.foxglove_schemas import LOG_LEVEL, SCHEMAS
 from executive.journal import Journal, decode, read_journal
-from executive.replay import JobAdapter
-from executive.report_frames import load_task_of, rerender
+from executive.report_frames import camera_models, prepared_of, rerender
 from executive.run_data import RunData, run_data, steps_of
 from skills.vision.snapshots import SnapshotCollector, encode_view, reproject
 
@@ -55,7 +54,7 @@ CLEAR = {"r": 0.0, "g": 0.0, "b": 0.0, "a": 0.0}
 
 def _start_ns(header: Mapping[str, Any]) -> int:
     try:
-        return int(datetime.fromisoformat(str(header["started"]).replace("Z", "+00:00")).timestamp()) * 1_000_000_000
+        return round(datetime.fromisoformat(str(header["started"]).replace("Z", "+00:00")).timestamp()) * 1_000_000_000
     except (KeyError, ValueError):
         return 0
 
@@ -103,8 +102,9 @@ def annotations(ns: int, scale: float, code: str | None, points_px: np.ndarray |
 def messages(data: RunData, collector: SnapshotCollector | None, rig: Mapping[str, np.ndarray] | None,
              models: Mapping[str, Any] | None, start_ns: int) -> Iterable[tuple[str, int, dict[str, Any]]]:
     """(topic, log time ns, message) for every message of the export, in time order within each topic."""
+
     def at(t: float) -> int:
-        return start_ns + int(round(float(t) * 1e9))
+        return start_ns + round(float(t) * 1e9)
 
     t_of_tick = {int(r["tick"]): float(r.get("t", 0.0)) for r in data.ticks}
     if rig:
@@ -174,17 +174,13 @@ def export_mcap(journal: Journal | str | Path, out: str | Path, collector: Snaps
     """Export ``journal`` to ``out``; frames from ``collector``, else re-rendered in simulation (unless
     ``frames_note`` already says why there are none). Returns the message count per topic."""
     journal = journal if isinstance(journal, Journal) else read_journal(journal, repair=True)
-    tree, models, rig = None, None, None
-    try:
-        prepared = JobAdapter().prepare(load_task_of(journal), dict(journal.header))
-        tree = prepared.tree
-        calibration = prepared.calibration
-        if calibration is not None:
-            models = {name: camera.camera_model() for name, camera in calibration.cameras.items()}
-            P2F = np.linalg.inv(np.asarray(calibration.F2P.matrix, float))
-            rig = {"local_camera": P2F, "global_camera": P2F @ np.asarray(calibration.G2P.matrix, float)}
-    except Exception:  # the task moved or changed: no tree order, no camera mounts, no reprojection
-        pass
+    prepared, _ = prepared_of(journal)  # a task that no longer loads: no camera mounts, no reprojection
+    tree = None if prepared is None else prepared.tree
+    models = camera_models(prepared)
+    rig = None
+    if prepared is not None and prepared.calibration is not None:
+        P2F = np.linalg.inv(np.asarray(prepared.calibration.F2P.matrix, float))
+        rig = {"local_camera": P2F, "global_camera": P2F @ np.asarray(prepared.calibration.G2P.matrix, float)}
     data = run_data(journal, tree)
     note = frames_note or ""
     if collector is None and frames_note is None:

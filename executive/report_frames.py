@@ -35,6 +35,28 @@ def load_task_of(journal: Journal) -> Any:
     return task
 
 
+# What a task that no longer loads raises: a bad or moved file (TreeError and SourceError are ValueErrors).
+TASK_ERRORS = (OSError, ValueError, KeyError)
+
+
+def prepared_of(journal: Journal) -> tuple[Any, str]:
+    """The journal's task prepared again (its tree, calibration, task table), or (None, why not)."""
+    from executive.replay import JobAdapter
+
+    try:
+        return JobAdapter().prepare(load_task_of(journal), dict(journal.header)), ""
+    except TASK_ERRORS as error:
+        return None, f"the task {journal.header.get('task')} does not load ({error})"
+
+
+def camera_models(prepared: Any) -> dict[str, Any] | None:
+    """Each camera's calibrated model (for reprojection), or None without a calibration."""
+    calibration = None if prepared is None else prepared.calibration
+    if calibration is None:
+        return None
+    return {name: camera.camera_model() for name, camera in calibration.cameras.items()}
+
+
 def faults_file(journal: Journal) -> Path | None:
     """The faults/1 file a run injected: the header names its description, and lists the file among its files."""
     for name in journal.header.get("files") or {}:
@@ -64,7 +86,7 @@ def rerender(journal: Journal, data: RunData) -> tuple[SnapshotCollector | None,
         return None, "no frames: the run was not simulated and saved none"
     try:
         task = load_task_of(journal)
-    except Exception as error:  # a moved or broken task file: the report still shows everything else
+    except TASK_ERRORS as error:  # a moved or broken task file: the report still shows everything else
         return None, f"no frames: the task {journal.header.get('task')} does not load ({error})"
     if task.cell.kind != "sim":
         return None, "no frames: a real cell's run that saved none"

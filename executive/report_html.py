@@ -25,10 +25,9 @@ import jinja2
 import numpy as np
 
 from executive.journal import Journal, read_journal
-from executive.replay import JobAdapter
-from executive.report_frames import load_task_of, rerender
+from executive.report_frames import camera_models, prepared_of, rerender
 from executive.report_plots import convergence_svg, top_view_svg
-from executive.run_data import Measurement, RunData, run_data
+from executive.run_data import RunData, run_data
 from skills.vision.snapshots import SnapshotCollector, draw_snapshot, reproject
 
 BRIEF_LIMIT = 140
@@ -171,21 +170,16 @@ def write_report(journal: Journal | str | Path, out: str | Path, collector: Snap
     """
     started = time.perf_counter()
     journal = journal if isinstance(journal, Journal) else read_journal(journal, repair=True)
-    tree, models = None, None
-    try:
-        prepared = JobAdapter().prepare(load_task_of(journal), dict(journal.header))
-        tree = prepared.tree
-        if prepared.calibration is not None:
-            models = {name: camera.camera_model() for name, camera in prepared.calibration.cameras.items()}
-    except Exception:  # the task moved or changed: the tree comes from the journal's paths, no reprojection
-        pass
-    data = run_data(journal, tree)
+    # A task that no longer loads: the tree comes from the journal's paths, and nothing is reprojected.
+    prepared, task_note = prepared_of(journal)
+    data = run_data(journal, None if prepared is None else prepared.tree)
+    models = camera_models(prepared)
     if collector is None and frames_note is None:
         collector, note = rerender(journal, data)
         frames_note = frames_note or note
     elif frames_note is None:
         frames_note = f"frames from the run ({len(collector.snapshots)} kept)"
-    frames_note = frames_note or ""
+    frames_note = (frames_note or "") + (f"; {task_note}: the tree is drawn from the journal's paths" if task_note else "")
     html = render_report(data, collector, models, frames_note, journal.path)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)

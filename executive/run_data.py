@@ -140,8 +140,8 @@ def _measurement(index: int, record: Mapping[str, Any], call: Mapping[str, Any])
     args = decode(call.get("a", []))
     node = str(call.get("n", ""))
     camera = str(getattr(result, "camera", args[0] if args else ""))
-    base = dict(index=index, tick=int(record["tick"]), t=float(record.get("t", 0.0)), node=node, call=call["c"],
-                camera=camera, digest=str(getattr(result, "digest", "")), station=station_of(node))
+    base = {"index": index, "tick": int(record["tick"]), "t": float(record.get("t", 0.0)), "node": node,
+            "call": call["c"], "camera": camera, "digest": str(getattr(result, "digest", "")), "station": station_of(node)}
     if call["c"] == "vision.survey":
         return Measurement(**base, code=None, found=bool(result.codes), codes=tuple(result.codes))
     found = bool(result.found)

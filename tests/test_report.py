@@ -86,6 +86,18 @@ class TestReportFile:
         assert "frames from the run" in out.read_text(encoding="utf-8")
         assert f"report: {out}" in capsys.readouterr().out
 
+    def test_a_journal_whose_task_is_gone_still_reports(self, lost_target_journal, tmp_path):
+        """The task file moved: everything from the journal is shown, the tree from its paths, no frames."""
+        lines = Path(lost_target_journal).read_text().splitlines()
+        header = json.loads(lines[0]) | {"task": str(tmp_path / "moved.yaml")}
+        moved = tmp_path / "moved.jsonl"
+        moved.write_text("\n".join([json.dumps(header), *lines[1:]]) + "\n")
+        out = tmp_path / "moved.html"
+        assert main(["--report", str(out), str(moved)]) == 0
+        html = out.read_text(encoding="utf-8")
+        assert "does not load" in html and "data:image/jpeg" not in html
+        assert f'data-path="{RETREAT}"' in html and "Station 020812" in html
+
     def test_a_journal_that_is_not_there_exits_2(self, tmp_path, capsys):
         """A missing journal: one line on stderr, exit 2, no traceback."""
         assert main(["--report", str(tmp_path / "r.html"), str(tmp_path / "missing.jsonl")]) == 2

@@ -78,6 +78,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="write a self-contained HTML run report: after the run, or of JOURNAL given instead of a task")
     parser.add_argument("--export-mcap", metavar="FILE.mcap",
                         help="write the run's (or JOURNAL's) poses, frames, residuals and node statuses as MCAP (Foxglove schemas)")
+    parser.add_argument("--frames", metavar="DIR",
+                        help="with --report/--export-mcap JOURNAL: the frames that run saved (--save-frames DIR); "
+                             "default: re-rendered in simulation")
     parser.add_argument("--tree", metavar="FILE", help="with --replay: replay against this edited tree (what-if)")
     parser.add_argument("--every-tick", action="store_true",
                         help="with --replay: re-execute every tick (no fast-forward through repeated waits)")
@@ -128,7 +131,7 @@ def is_journal(path: str) -> bool:
     return path.endswith((".jsonl", ".jsonl.gz"))
 
 
-def report_journal(journal: str, report: str | None, mcap: str | None) -> int:
+def report_journal(journal: str, report: str | None, mcap: str | None, frames: str | None = None) -> int:
     """``run-tree --report FILE.html JOURNAL`` and ``run-tree --export-mcap FILE.mcap JOURNAL``."""
     from executive.journal import JournalError, read_journal
 
@@ -136,7 +139,7 @@ def report_journal(journal: str, report: str | None, mcap: str | None) -> int:
         recorded = read_journal(journal, repair=True)
         from executive.report_frames import journal_frames
 
-        collector, note = journal_frames(recorded)  # re-rendered once for both outputs
+        collector, note = journal_frames(recorded, frames)  # read or re-rendered once for both outputs
         if report:
             from executive.report_html import write_report
 
@@ -183,7 +186,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             return EXIT_BAD_INPUT
         return replay_main(args.replay, tree=args.tree, every_tick=args.every_tick, tolerance=tolerance)
     if args.task is not None and is_journal(args.task) and (args.report or args.export_mcap):
-        return report_journal(args.task, args.report, args.export_mcap)
+        return report_journal(args.task, args.report, args.export_mcap, args.frames)
     if args.task is None:
         print("run-tree: expected a task file (TASK.yaml), or --replay JOURNAL", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -20,7 +20,7 @@ import structlog
 
 from executive.journal import Journal, decode, resolve_path
 from executive.run_data import RunData, run_data
-from skills.vision.snapshots import SnapshotCollector
+from skills.vision.snapshots import SnapshotCollector, saved_snapshots
 
 log = structlog.get_logger("executive.report")
 
@@ -68,9 +68,17 @@ def faults_file(journal: Journal) -> Path | None:
     return None
 
 
-def journal_frames(journal: Journal) -> tuple[SnapshotCollector | None, str]:
-    """The frames of a journal's measurements (re-rendered in simulation) and where they come from."""
-    return rerender(journal, run_data(journal))
+def journal_frames(journal: Journal, saved: str | Path | None = None) -> tuple[SnapshotCollector | None, str]:
+    """The frames of a journal's measurements and where they come from: the folder the run saved them in
+    (``--save-frames DIR``) when given, else re-rendered in simulation."""
+    data = run_data(journal)
+    if saved is None:
+        return rerender(journal, data)
+    targets = {m.digest: ([SimpleNamespace(code=m.code, points_px=m.points_px)] if m.found and m.points_px is not None else [])
+               for m in data.measurements}
+    collector = saved_snapshots(saved, targets)
+    found = sum(m.digest in collector.snapshots for m in data.measurements)
+    return collector, f"frames saved by the run in {saved} (with its detections drawn): {found} of {len(data.measurements)} found by digest"
 
 
 def rerender(journal: Journal, data: RunData) -> tuple[SnapshotCollector | None, str]:

@@ -86,6 +86,19 @@ class TestReportFile:
         assert "frames from the run" in out.read_text(encoding="utf-8")
         assert f"report: {out}" in capsys.readouterr().out
 
+    def test_report_from_the_frames_a_run_saved(self, tmp_path, capsys):
+        """--save-frames DIR during the run, then --report FILE --frames DIR JOURNAL: no re-render needed."""
+        journal, frames = tmp_path / "run.jsonl", tmp_path / "frames"
+        assert main([str(ROOT / "tasks/line3.yaml"), "--only", "031012", "--journal", str(journal),
+                     "--save-frames", str(frames)]) == 0
+        out = tmp_path / "saved.html"
+        assert main(["--report", str(out), "--frames", str(frames), str(journal)]) == 0
+        structlog.reset_defaults()
+        data = run_data(read_journal(journal))
+        html = out.read_text(encoding="utf-8")
+        assert f"{len(data.measurements)} of {len(data.measurements)} found by digest" in html
+        assert html.count('class="view frame"') == len(data.measurements)
+
     def test_a_journal_whose_task_is_gone_still_reports(self, lost_target_journal, tmp_path):
         """The task file moved: everything from the journal is shown, the tree from its paths, no frames."""
         lines = Path(lost_target_journal).read_text().splitlines()

@@ -75,3 +75,23 @@ class TestSnapshots:
         assert collector.find("b", 0)[0].digest == "b" and collector.find("b", 0)[1]
         snapshot, identical = collector.find("zz", 1)
         assert snapshot.digest == "b" and not identical
+
+
+class TestSavedFrames:
+    def test_frames_saved_by_a_run_are_found_by_digest(self, rng, tmp_path):
+        """--save-frames writes pictures and index.jsonl; the report reads them back by the journal's digest."""
+        from skills.vision.drawing import FrameSaver
+        from skills.vision.snapshots import saved_snapshots
+
+        points = _points()
+        saver = FrameSaver(tmp_path / "frames")
+        for digest in ("first", "second"):
+            saver(_frame(rng, points, digest), [])
+        target = SimpleNamespace(code="061015", points_px=points)
+        collector = saved_snapshots(tmp_path / "frames", {"second": [target], "absent": []})
+        assert list(collector.snapshots) == ["second"]
+        snapshot, identical = collector.find("second", 0)
+        assert identical and snapshot.view.ndim == 3 and "061015" in snapshot.crops
+        assert collector.find("absent", 1) == (None, False)  # no guessing by position among saved frames
+        view, crop = draw_snapshot(snapshot, "061015", points, points)
+        assert view[:2] == crop[:2] == b"\xff\xd8"

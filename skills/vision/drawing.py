@@ -1,7 +1,12 @@
-"""Frames with their detections drawn on them, for `run-tree --save-frames DIR`."""
+"""Frames with their detections drawn on them, for `run-tree --save-frames DIR`.
+
+Beside the pictures, ``DIR/index.jsonl`` lists each file with its camera, clock time and the frame's
+digest (the one the journal records), so a run report can find a journal's frames among them.
+"""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import cv2
@@ -27,13 +32,17 @@ def annotate(image: np.ndarray, detections: list[Detection]) -> np.ndarray:
     return out
 
 
+INDEX = "index.jsonl"
+
+
 class FrameSaver:
-    """Writes every frame as ``NNNNN_<camera>.png`` with its detections drawn."""
+    """Writes every frame as ``NNNNN_<camera>.png`` with its detections drawn, and a line of ``index.jsonl``."""
 
     def __init__(self, directory: str | Path) -> None:
         self.directory = Path(directory)
         self.directory.mkdir(parents=True, exist_ok=True)
         self.count = 0
+        (self.directory / INDEX).write_text("", encoding="utf-8")
 
     def __call__(self, frame: Frame, detections: list[Detection]) -> None:
         self.count += 1
@@ -41,3 +50,6 @@ class FrameSaver:
         if not cv2.imwrite(str(path), annotate(frame.image, detections)):
             msg = f"--save-frames: could not write {path}"
             raise OSError(msg)
+        entry = {"file": path.name, "camera": frame.camera, "timestamp": float(frame.timestamp), "digest": frame.digest}
+        with (self.directory / INDEX).open("a", encoding="utf-8") as index:
+            index.write(json.dumps(entry) + "\n")

@@ -10,8 +10,10 @@ quality 92 keeps every pixel's place and is ten times smaller).
 
 from __future__ import annotations
 
+import json
 from collections.abc import Collection, Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -69,7 +71,7 @@ def crop_box(points_px: ArrayLike, size: tuple[int, int]) -> tuple[int, int, int
 
 
 def snapshot_of(frame: Frame, detections: list[Detection]) -> Snapshot:
-    """The downscaled view and the target crops of one frame."""
+    """The downscaled view and the target crops of one frame (grey, or a saved picture in BGR)."""
     image = np.asarray(frame.image)
     if image.dtype != np.uint8:
         image = cv2.convertScaleAbs(image, alpha=255.0 / max(1.0, float(image.max())))
@@ -92,8 +94,9 @@ class SnapshotCollector:
         limit: at most this many snapshots (later frames are dropped, and counted in ``dropped``).
     """
 
-    def __init__(self, wanted: Collection[str] | None = None, limit: int = 500) -> None:
+    def __init__(self, wanted: Collection[str] | None = None, limit: int = 500, match_by_order: bool = True) -> None:
         self.wanted = None if wanted is None else set(wanted)
+        self.match_by_order = match_by_order
         self.limit = limit
         self.snapshots: dict[str, Snapshot] = {}
         self.order: list[str] = []
@@ -109,10 +112,11 @@ class SnapshotCollector:
         self.snapshots[frame.digest] = snapshot_of(frame, detections)
 
     def find(self, digest: str, index: int) -> tuple[Snapshot | None, bool]:
-        """The snapshot with ``digest``, else the ``index``-th frame captured; and whether the digest matched."""
+        """The snapshot with ``digest``, else (when capture order matches the journal's calls, as in a re-run)
+        the ``index``-th frame captured; and whether the digest matched."""
         if digest in self.snapshots:
             return self.snapshots[digest], True
-        if 0 <= index < len(self.order):
+        if self.match_by_order and 0 <= index < len(self.order):
             return self.snapshots.get(self.order[index]), False
         return None, False
 
@@ -129,7 +133,12 @@ _LIFT = np.clip(255.0 * (np.arange(256) / 255.0) ** GAMMA, 0, 255).astype(np.uin
 
 
 def _stretch(gray: np.ndarray) -> np.ndarray:
-    """A BGR copy with the dark frame stretched (min-max, then a gamma) so a person can see it."""
+    """A BGR copy with the dark frame stretched (min-max, then a gamma) so a person can see it.
+
+    A BGR picture (a frame saved with its detections drawn) is already made for a person: copied as is.
+    """
+    if gray.ndim == 3:
+        return gray.copy()
     stretched = cv2.LUT(cv2.normalize(gray, None, 0, 255, cv2.NORM_MINMAX), _LIFT)
     return cv2.cvtColor(stretched, cv2.COLOR_GRAY2BGR)
 
@@ -180,6 +189,8 @@ def draw_snapshot(snapshot: Snapshot, code: str | None = None, points_px: ArrayL
     """
     others = dict(snapshot.detections if others is None else others)
     points = None if points_px is None else np.asarray(points_px, float)
+    if snapshot.view.ndim == 3:  # a saved picture has the run's detections drawn already: add the model only
+        others, points = {}, None
     model = None if model_px is None else np.asarray(model_px, float)
     view = _stretch(snapshot.view)
     for other, other_points in others.items():
@@ -204,3 +215,30 @@ def encode_view(snapshot: Snapshot) -> bytes:
     """The downscaled view alone (stretched for a person, nothing drawn), as JPEG: for viewers that draw
     annotations themselves (the MCAP export's foxglove.CompressedImage)."""
     return _encode(_stretch(snapshot.view), ".jpg")
+
+
+def saved_snapshots(directory: str | Path, targets: Mapping[str, list]) -> SnapshotCollector:
+    """Snapshots of frames a run saved (``run-tree --save-frames DIR``, see :mod:`skills.vision.drawing`).
+
+    Args:
+        directory: the folder holding ``index.jsonl`` and the pictures.
+        targets: digest -> the decoded targets to crop around (objects with ``code`` and ``points_px``).
+
+    Raises:
+        OSError: no ``index.jsonl`` in ``directory`` (not a folder of saved frames).
+    """
+    directory = Path(directory)
+    index = directory / "index.jsonl"
+    if not index.is_file():
+        msg = f"{directory}: no index.jsonl (expected a folder written by run-tree --save-frames)"
+        raise OSError(msg)
+    collector = SnapshotCollector(set(targets), match_by_order=False)
+    for line in index.read_text(encoding="utf-8").splitlines():
+        entry = json.loads(line)
+        if entry["digest"] not in targets:
+            continue
+        image = cv2.imread(str(directory / entry["file"]), cv2.IMREAD_COLOR)
+        if image is None:
+            continue
+        collector(Frame(image, entry["camera"], float(entry["timestamp"]), entry["digest"]), targets[entry["digest"]])
+    return collector

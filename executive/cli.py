@@ -20,6 +20,7 @@ import argparse
 import dataclasses
 import difflib
 import importlib
+import importlib.util
 import sys
 from collections.abc import Sequence
 
@@ -157,6 +158,15 @@ def report_journal(journal: str, report: str | None, mcap: str | None, frames: s
     return EXIT_OK
 
 
+def missing_extras(args) -> str | None:
+    """The optional package --report or --export-mcap needs and does not find (checked before a run)."""
+    needed = (["jinja2", "matplotlib"] if args.report else []) + (["mcap"] if args.export_mcap else [])
+    for name in needed:
+        if importlib.util.find_spec(name) is None:
+            return name
+    return None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Parse arguments and dispatch; returns the exit code."""
     try:
@@ -185,6 +195,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"run-tree: --rtol / --atol: {error}", file=sys.stderr)
             return EXIT_BAD_INPUT
         return replay_main(args.replay, tree=args.tree, every_tick=args.every_tick, tolerance=tolerance)
+    missing = missing_extras(args)
+    if missing:
+        print(f"run-tree: {missing} is missing for --report/--export-mcap: pip install 'station-align[report,mcap]'",
+              file=sys.stderr)
+        return EXIT_BAD_INPUT
     if args.task is not None and is_journal(args.task) and (args.report or args.export_mcap):
         return report_journal(args.task, args.report, args.export_mcap, args.frames)
     if args.task is None:

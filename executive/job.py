@@ -35,6 +35,7 @@ from skills.sim.cell import SimCell, build_sim_cell
 from skills.sim.fixture import SimFixture
 from skills.vision.drawing import FrameSaver
 from skills.vision.service import VisionService
+from skills.vision.snapshots import SnapshotCollector
 
 log = structlog.get_logger("executive.job")
 
@@ -368,9 +369,7 @@ def run_job(task: Task, args: Any, *, tick_hooks: tuple = ()) -> int:
     robot, resume, faults) and report; returns the exit code."""
     collector = None
     if getattr(args, "report", None) or getattr(args, "export_mcap", None):
-        from skills.vision.snapshots import SnapshotCollector
-
-        collector = SnapshotCollector()
+        collector = SnapshotCollector()  # the report's pictures, kept as the frames come
     run = execute(task, args, tick_hooks=tick_hooks, frame_sink=collector)
     if isinstance(run, int):
         return run

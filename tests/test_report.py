@@ -111,6 +111,17 @@ class TestReportFile:
         assert "does not load" in html and "data:image/jpeg" not in html
         assert f'data-path="{RETREAT}"' in html and "Station 020812" in html
 
+    def test_a_missing_extra_is_named_before_anything_runs(self, tmp_path, capsys, monkeypatch):
+        """Without the mcap package: exit 2 and the pip command, no run, no traceback."""
+        import importlib.util
+
+        real = importlib.util.find_spec
+        monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "mcap" else real(name, *a))
+        assert main([str(ROOT / "tasks/line3.yaml"), "--export-mcap", str(tmp_path / "x.mcap")]) == 2
+        captured = capsys.readouterr()
+        assert "mcap is missing" in captured.err and "station-align[report,mcap]" in captured.err
+        assert "journal:" not in captured.out and not (tmp_path / "x.mcap").exists()
+
     def test_a_journal_that_is_not_there_exits_2(self, tmp_path, capsys):
         """A missing journal: one line on stderr, exit 2, no traceback."""
         assert main(["--report", str(tmp_path / "r.html"), str(tmp_path / "missing.jsonl")]) == 2

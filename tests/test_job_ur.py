@@ -7,6 +7,7 @@ cameras render from the true pose it publishes. Address 127.0.0.24 is this modul
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import time
@@ -76,6 +77,28 @@ def test_protective_stop_mid_job_is_a_fault(tmp_path):
         assert "protective stop" in result.stderr.lower() and "Traceback" not in result.stderr
     finally:
         process.terminate()
+        process.wait(timeout=10)
+
+
+@pytest.mark.parametrize(("host", "fault"), [("127.0.0.42", "close_stream@move=4"), ("127.0.0.43", "kill")])
+def test_lost_connection_mid_job_is_a_fault(tmp_path, host, fault):
+    """The controller closes the RTDE sockets (or its process dies) mid-job: run-tree reports the lost
+    connection and exits 3; it never crashes (ur-rtde's disconnect of a dead client used to abort it)."""
+    process = start_controller(host, *(["--fault", fault] if fault != "kill" else []))
+    try:
+        with hang_guard(150.0):
+            job = subprocess.Popen([sys.executable, "-m", "executive.cli", str(ROOT / "tasks/line3.yaml"), "--robot", f"ur://{host}",
+                                    "--only", "010812"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path,
+                                   env={**os.environ, "PYTHONPATH": str(ROOT)})
+            if fault == "kill":
+                time.sleep(8.0)  # the job is under way (connected, searching)
+                process.kill()
+            stdout, stderr = job.communicate(timeout=120)
+        assert job.returncode == 3, f"exit {job.returncode}: {stdout[-1500:]} {stderr[-1500:]}"
+        assert "run-tree: robot" in stderr and "connection" in stderr.split("run-tree: robot", 1)[1], stderr[-1500:]
+        assert "Traceback" not in stderr
+    finally:
+        process.kill()
         process.wait(timeout=10)
 
 

@@ -8,6 +8,7 @@ block run through ``run_bounded``, so a bug fails a test instead of hanging CI.
 from __future__ import annotations
 
 import functools
+import os
 import time
 
 import numpy as np
@@ -275,6 +276,57 @@ class TestFaults:
             poll_until_fault(healthy)
 
 
+def drop_cycles(host: str, cycles: int) -> None:
+    """Child process body: ``cycles`` times, the controller closes the RTDE sockets mid-move; the
+    move faults, the backend resets (reconnects) and moves again. A crash shows as the exit code."""
+    with hang_guard(20.0 + 6.0 * cycles), SimulatorProcess(host, functools.partial(ur10_sim_arm, seed=5), speedup=SPEEDUP) as sim:
+        arm = URRTDEArm(host)
+        for k in range(cycles):
+            handle = arm.move_linear(offset(arm.F2B(), dz=50.0 if k % 2 == 0 else -50.0), SPEED, ACC)
+            time.sleep(0.05)
+            sim.close_stream(True)
+            result = finish(handle)
+            assert result.status is MotionStatus.FAULT and "connection" in result.message, result.message
+            if k % 2 == 0:
+                time.sleep(0.3)  # refused a while (a controller restarting): ur-rtde's own reconnect fails
+            sim.close_stream(False)  # else accepted again at once: ur-rtde's own reconnect may succeed
+            arm.reset()
+            print(f"cycle {k}: {result.message}", flush=True)
+        sim.close_stream(True)
+        with pytest.raises(StreamLost):
+            poll_until_fault(arm)
+        arm.close()  # ur-rtde's disconnect of a client whose socket is gone used to abort the process here
+        print("closed", flush=True)
+
+
+class TestDroppedConnection:
+    def test_closed_sockets_never_crash_the_process(self):
+        """The controller closes the RTDE sockets mid-move, 6 times in one process: each time the move
+        ends FAULT, reset() reconnects, and the process exits 0 after close(). Before the clients had a
+        process of their own, ur-rtde aborted it (exit 134 or 139) within the first cycles."""
+        import subprocess
+        import sys
+        from pathlib import Path
+
+        root = Path(__file__).resolve().parents[1]
+        child = subprocess.run(
+            [sys.executable, __file__, "drop-cycles", "127.0.0.40", "6"],
+            capture_output=True, text=True, timeout=150, cwd=root, env={**os.environ, "PYTHONPATH": str(root)},
+        )
+        assert child.returncode == 0, f"exit {child.returncode}: {child.stdout[-1500:]} {child.stderr[-1500:]}"
+        assert child.stdout.count("cycle ") == 6 and "closed" in child.stdout
+
+    def test_dropped_stream_with_sockets_kept_reconnects(self, healthy, sim):
+        """A silent stream with open sockets: StreamLost; once data flows again reset() reconnects (the
+        old client's sockets close with its process, so the controller frees the input registers)."""
+        sim.drop_stream(True)
+        with pytest.raises(StreamLost, match="the data stream dropped"):
+            poll_until_fault(healthy)
+        sim.drop_stream(False)
+        run_bounded(healthy.reset, 15.0, "reset() (reconnects)")
+        assert finish(healthy.move_linear(offset(healthy.F2B(), dz=5.0), SPEED, ACC)).status is MotionStatus.REACHED
+
+
 @pytest.mark.slow
 def test_console_script_with_a_scheduled_fault():
     """ur-sim-controller TASK.yaml --fault protective_stop@move=2: the second move ends in a protective stop."""
@@ -300,3 +352,7 @@ def test_console_script_with_a_scheduled_fault():
     finally:
         process.terminate()
         process.wait(timeout=10)
+
+
+if __name__ == "__main__" and len(os.sys.argv) == 4 and os.sys.argv[1] == "drop-cycles":
+    drop_cycles(os.sys.argv[2], int(os.sys.argv[3]))

@@ -5,8 +5,10 @@ controller TCP poses in metres and rotation vectors. The TCP offset and payload 
 controller on connect (and again after a reset, since a fresh control script forgets them).
 
 Motion is ``moveL(..., asynchronous=True)``; a handle polls the async-operation register and the
-streamed state, never sleeping. Every ur-rtde control call runs on one worker thread and is waited for
-with a timeout, so a controller that stops answering becomes an :class:`ArmFault`, not a hang.
+streamed state, never sleeping. The ur-rtde clients live in a child process
+(:mod:`skills.robot.ur_rtde_client`, which says why); every call is waited for with a timeout, so a
+controller that stops answering becomes an :class:`ArmFault`, not a hang, and a lost connection ends
+with the child, never with a crash of this process.
 Faults (unreachable controller, control script not running, protective or emergency stop from the
 safety status bits, a data stream that stopped, a move that outlasts its expected time) are raised as
 the subclasses below, with messages; once faulted, no motion is commanded until :meth:`reset`.
@@ -18,12 +20,9 @@ on it.
 from __future__ import annotations
 
 import math
-import queue
 import socket
 import struct
-import threading
 from collections.abc import Callable
-from concurrent.futures import Future
 from typing import Any, TypeVar
 
 import numpy as np
@@ -34,6 +33,7 @@ from skills.clock import Clock, WallClock
 from skills.geometry import check_transform, from_rotvec, invert, to_rotvec
 from skills.robot.arm import ArmFault, MotionResult, MotionStatus, UnreachablePose
 from skills.robot.straight_path import StraightPath, plan_straight_path
+from skills.robot.ur_rtde_client import ClientError, ClientGone, RTDEClients
 from skills.robot.ur_codes import (
     ROBOT_PROGRAM_RUNNING,
     SAFETY_EMERGENCY_STOP,
@@ -177,36 +177,6 @@ def _read_exact(sock: socket.socket, count: int) -> bytes:
             raise ConnectionError(msg)
         data += chunk
     return data
-
-
-class _Worker:
-    """One thread that runs ur-rtde control calls in order; callers wait with a timeout."""
-
-    def __init__(self, name: str) -> None:
-        self._queue: queue.Queue[tuple[Callable[[], Any], Future[Any]] | None] = queue.Queue()
-        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        while True:
-            item = self._queue.get()
-            if item is None:
-                return
-            function, future = item
-            if not future.set_running_or_notify_cancel():
-                continue
-            try:
-                future.set_result(function())
-            except BaseException as error:  # handed to the waiting caller
-                future.set_exception(error)
-
-    def submit(self, function: Callable[[], T]) -> Future[T]:
-        future: Future[T] = Future()
-        self._queue.put((function, future))
-        return future
-
-    def close(self) -> None:
-        self._queue.put(None)
 
 
 class URMotionHandle:
@@ -357,9 +327,9 @@ class URRTDEArm:
         self.angular_acc_rad_s2 = angular_acc_rad_s2
         self.check_reach = check_reach
         self.path_model = path_model
+        self._clients: RTDEClients | None = None
         self._control: Any = None
         self._receive: Any = None
-        self._worker: _Worker | None = None
         self._fault: ArmFault | None = None
         self._active: URMotionHandle | None = None
         self._last_timestamp = -math.inf
@@ -381,21 +351,24 @@ class URRTDEArm:
         Raises:
             ControllerUnreachable, EmergencyStop, ProtectiveStop, ControllerBusy, ControlScriptNotRunning.
         """
-        import rtde_control
-        import rtde_receive
-
         state = probe_controller(self.host, self.connect_timeout_s)
         self._raise_for_state(state["safety_status_bits"], state["robot_mode"], prefix="cannot connect: ")
         try:
-            self._receive = rtde_receive.RTDEReceiveInterface(self.host)
-        except RuntimeError as error:
-            msg = f"RTDE receive interface to {self.host} failed: {error}"
+            clients = RTDEClients(self.host)
+        except ClientGone as error:
+            msg = f"the ur-rtde client process for {self.host} did not start: {error}"
             raise ControllerUnreachable(msg) from None
         try:
-            self._control = rtde_control.RTDEControlInterface(self.host)
-        except RuntimeError as error:
-            self._disconnect_receive()
-            text = str(error)
+            clients.call("host", "connect_receive", self.host, timeout_s=self.connect_timeout_s + 5.0)
+        except (ClientError, ClientGone) as error:
+            clients.kill()
+            msg = f"RTDE receive interface to {self.host} failed: {_reason(error)}"
+            raise ControllerUnreachable(msg) from None
+        try:
+            clients.call("host", "connect_control", self.host, timeout_s=self.connect_timeout_s + 10.0)  # + the script's start
+        except (ClientError, ClientGone) as error:
+            clients.kill()
+            text = _reason(error)
             if "already in use" in text:
                 msg = f"UR controller at {self.host} is busy: another RTDE client holds its input registers ({text})"
                 raise ControllerBusy(msg) from None
@@ -404,7 +377,9 @@ class URRTDEArm:
                 raise ControlScriptNotRunning(msg) from None
             msg = f"RTDE control interface to {self.host} failed: {text}"
             raise ControllerUnreachable(msg) from None
-        self._worker = _Worker(f"ur-rtde-{self.host}")
+        self._clients = clients
+        self._control = _Remote(self, "control")
+        self._receive = _Remote(self, "receive")
         self._fault = None
         self._script_down_since = None
         self._note_timestamp(force=True)
@@ -418,26 +393,17 @@ class URRTDEArm:
             self._call(lambda: self._control.setPayload(self.payload_kg, cog_m), "setPayload")
 
     def close(self) -> None:
-        """Stop the script and disconnect (bounded: a stuck client is abandoned)."""
-        control, worker = self._control, self._worker
+        """Stop the script and disconnect (bounded). After a lost connection the client process is
+        ended instead (see :mod:`skills.robot.ur_rtde_client`)."""
+        clients, self._clients = self._clients, None
         self._control = None
-        self._worker = None
-        if control is not None and worker is not None:
-            future = worker.submit(control.disconnect)  # ur-rtde stops its script on disconnect
-            try:
-                future.result(timeout=self.command_timeout_s + 1.0)
-            except Exception:  # closing: nothing more to do with a controller that does not answer
-                pass
-            worker.close()
-        self._disconnect_receive()
-
-    def _disconnect_receive(self) -> None:
-        receive, self._receive = self._receive, None
-        if receive is not None:
-            try:
-                receive.disconnect()
-            except RuntimeError:
-                pass
+        self._receive = None
+        if clients is None:
+            return
+        if isinstance(self._fault, StreamLost) or not clients.alive:
+            clients.kill()
+        else:
+            clients.close(timeout_s=self.command_timeout_s + 1.0)
 
     def __enter__(self) -> URRTDEArm:
         return self
@@ -489,7 +455,7 @@ class URRTDEArm:
 
     def stop(self) -> None:
         """Stop any motion (``stopL`` at the last move's deceleration, asynchronous)."""
-        if self._control is None:
+        if self._clients is None:
             return
         handle = self._active
         if handle is not None and not handle.done():
@@ -547,8 +513,6 @@ class URRTDEArm:
             self._fault = None
             self.connect()
             return
-        import dashboard_client
-
         # Read a package newer than this call, so the operator's last action is seen.
         timestamp = float(self._receive.getTimestamp())
         self._wait(lambda: float(self._receive.getTimestamp()) != timestamp, max(self.stream_timeout_s, 0.1), "fresh RTDE data", StreamLost)
@@ -556,9 +520,9 @@ class URRTDEArm:
         if bits & (SAFETY_EMERGENCY_STOP | SAFETY_SYSTEM_EMERGENCY_STOP | SAFETY_ROBOT_EMERGENCY_STOP):
             msg = f"reset: the emergency stop on {self.host} is still engaged; release it, then reset again"
             raise EmergencyStop(msg)
-        dashboard = dashboard_client.DashboardClient(self.host)
+        dashboard = _Remote(self, "dashboard")
         try:
-            dashboard.connect()
+            self._clients.call("host", "connect_dashboard", self.host, timeout_s=self.connect_timeout_s + 2.0)
             if bits & SAFETY_PROTECTIVE_STOP:
                 dashboard.unlockProtectiveStop()
             dashboard.closeSafetyPopup()
@@ -566,13 +530,15 @@ class URRTDEArm:
                 dashboard.powerOn()
                 dashboard.brakeRelease()
                 self._wait(lambda: int(self._receive.getRobotMode()) == ROBOT_MODE_RUNNING, 10.0, "the robot to run after power on")
+        except ArmFault:
+            raise
         except RuntimeError as error:
-            msg = f"reset on {self.host}: the dashboard refused: {error}"
+            msg = f"reset on {self.host}: the dashboard refused: {_reason(error)}"
             raise ArmFault(msg) from None
         finally:
             try:
-                dashboard.disconnect()
-            except RuntimeError:
+                self._clients.call("host", "disconnect_dashboard", timeout_s=self.command_timeout_s)
+            except (ClientError, ClientGone):
                 pass
         stopped = SAFETY_PROTECTIVE_STOP | SAFETY_SAFEGUARD_STOP
         self._wait(lambda: not int(self._receive.getSafetyStatusBits()) & stopped, 2.0, "the protective stop to clear")
@@ -587,31 +553,41 @@ class URRTDEArm:
 
     # --- internals -------------------------------------------------------------------------------
     def _call(self, function: Callable[[], T], name: str) -> T:
-        """Run a control call on the worker thread; a timeout faults the arm (StreamLost)."""
-        if self._worker is None or self._control is None:
+        """Run a control call (in the client process, with its timeout); a failure explains itself."""
+        if self._clients is None:
             msg = f"{name}: not connected to {self.host}; call connect() or reset()"
             raise StreamLost(msg)
-        future = self._worker.submit(function)
         try:
-            return future.result(timeout=self.command_timeout_s)
-        except TimeoutError:
-            future.cancel()
-            fault = StreamLost(f"the controller at {self.host} did not complete {name} within {self.command_timeout_s:.1f} s")
-            self._fault = self._fault or fault
-            raise self._fault from None
+            return function()
+        except ArmFault:
+            raise
         except RuntimeError as error:
             self._poll_faults(confirm=True)  # a stopped script or a safety stop explains it better
-            msg = f"{name} on {self.host} failed: {error}"
+            msg = f"{name} on {self.host} failed: {_reason(error)}"
             raise ArmFault(msg) from None
 
+    def _remote(self, target: str, method: str, args: tuple[Any, ...]) -> Any:
+        """One call into the client process; a process that does not answer is a lost connection."""
+        if self._clients is None:
+            msg = f"not connected to {self.host}; call connect() or reset()"
+            raise StreamLost(msg)
+        try:
+            return self._clients.call(target, method, *args, timeout_s=self.command_timeout_s)
+        except ClientGone as error:
+            fault = StreamLost(f"the controller at {self.host} did not complete {method}: {error}")
+            self._fault = self._fault or fault
+            raise self._fault from None
+
     def _send_stop(self, deceleration_m_s2: float) -> None:
-        """Submit ``stopL`` without waiting for it (its completion shows in the async status)."""
-        if self._worker is not None and self._control is not None:
-            control = self._control
-            self._worker.submit(lambda: control.stopL(deceleration_m_s2, True))
+        """Post ``stopL`` without waiting for it (its completion shows in the async status)."""
+        if self._clients is not None:
+            try:
+                self._clients.post("control", "stopL", deceleration_m_s2, True)
+            except ClientGone:
+                pass
 
     def _async_running(self) -> bool:
-        return bool(self._control.getAsyncOperationProgressEx().isAsyncOperationRunning())
+        return bool(self._remote("host", "async_running", ()))
 
     def _program_running(self) -> bool:
         return bool(int(self._control.getRobotStatus()) & ROBOT_PROGRAM_RUNNING)
@@ -705,7 +681,7 @@ class URRTDEArm:
         """Record the first fault, stop motion best-effort, and raise it."""
         if self._fault is None:
             self._fault = fault
-            if not isinstance(fault, (StreamLost, EmergencyStop)) and self._control is not None:
+            if not isinstance(fault, (StreamLost, EmergencyStop)) and self._clients is not None:
                 self._send_stop(self.max_acc_mm_s2 / M_TO_MM)
         raise self._fault
 
@@ -720,6 +696,23 @@ class URRTDEArm:
                 msg = f"{self.host}: timed out after {timeout_s:.2f} s waiting for {what}"
                 raise error(msg)
             time.sleep(0.001)
+
+
+class _Remote:
+    """``remote.getX(...)``: a ur-rtde client's method called in the arm's client process."""
+
+    def __init__(self, arm: URRTDEArm, target: str) -> None:
+        self._arm = arm
+        self._target = target
+
+    def __getattr__(self, method: str) -> Callable[..., Any]:
+        return lambda *args: self._arm._remote(self._target, method, args)
+
+
+def _reason(error: BaseException) -> str:
+    """The ur-rtde message of an error raised in the client process (without the type name)."""
+    text = str(error)
+    return text.split(": ", 1)[1] if text.startswith("RuntimeError: ") else text
 
 
 def _angle(A2B: np.ndarray) -> float:

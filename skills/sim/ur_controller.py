@@ -36,7 +36,8 @@ def _parser() -> argparse.ArgumentParser:
         action="append",
         default=[],
         metavar="KIND@WHEN",
-        help="schedule a fault: protective_stop, emergency_stop, drop_stream, stall_motion or second_client, "
+        help="schedule a fault: protective_stop, emergency_stop, drop_stream (sockets kept), close_stream (sockets closed), "
+        "stall_motion or second_client, "
         "@t=SECONDS (simulated) or @move=N[+SECONDS]; repeatable",
     )
     parser.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))

@@ -89,6 +89,7 @@ class ControllerSimulator:
         self.program_name = ""
         self.paused = False
         self.stream_dropped = False
+        self.stream_closed = False
         self.stall_moves = False
         self.events: list[tuple[float, str]] = []
         self.cycles = 0
@@ -170,6 +171,9 @@ class ControllerSimulator:
             sock.settimeout(None)
             count += 1
             name = f"{kind}{count}@{peer[0]}:{peer[1]}"
+            if kind == "rtde" and self.stream_closed:
+                sock.close()
+                continue
             if kind == "rtde":
                 session: Any = RTDESession(sock, self, name)
                 with self._lock:
@@ -502,6 +506,16 @@ class ControllerSimulator:
             self.stream_dropped = dropped
             self._event("RTDE stream dropped" if dropped else "RTDE stream resumed")
 
+    def close_stream(self, closed: bool = True) -> None:
+        """Close every RTDE connection for real (the controller ends the sessions); with ``closed`` the
+        RTDE port keeps refusing new clients (accepts and closes at once) until called with False."""
+        with self._lock:
+            self.stream_closed = closed
+            sessions = list(self._sessions) if closed else []
+            self._event("RTDE connections closed" if closed else "RTDE connections accepted again")
+        for session in sessions:
+            session.close()
+
     def stall_motion(self, stalled: bool = True) -> None:
         """New moves stop half-way and are never reported finished (or behave again)."""
         with self._lock:
@@ -524,8 +538,9 @@ class ControllerSimulator:
                 self._event("the second client left")
 
     def clear_faults(self) -> None:
-        """Undo every switched fault (stream, stall, second client) without touching safety state."""
+        """Undo every switched fault (stream dropped or closed, stall, second client) without touching safety state."""
         self.drop_stream(False)
+        self.close_stream(False)
         self.stall_motion(False)
         self.second_client(False)
 

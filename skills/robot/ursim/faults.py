@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 from skills.robot.ursim.controller import ControllerSimulator
 
-KINDS = ("protective_stop", "emergency_stop", "drop_stream", "stall_motion", "second_client")
+KINDS = ("protective_stop", "emergency_stop", "drop_stream", "close_stream", "stall_motion", "second_client")
 _SPEC = re.compile(r"^(?P<kind>[a-z_-]+)@(?:t=(?P<t>[0-9.]+)|move=(?P<move>[0-9]+)(?:\+(?P<delay>[0-9.]+))?)$")
 
 

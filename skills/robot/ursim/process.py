@@ -142,6 +142,9 @@ class SimulatorProcess:
     def drop_stream(self, dropped: bool = True) -> None:
         self.call("drop_stream", dropped)
 
+    def close_stream(self, closed: bool = True) -> None:
+        self.call("close_stream", closed)
+
     def stall_motion(self, stalled: bool = True) -> None:
         self.call("stall_motion", stalled)
 

@@ -276,6 +276,56 @@ class TestFaults:
             poll_until_fault(healthy)
 
 
+class TestSpeedScaling:
+    """Deadlines follow the controller's speed scaling and pause; tight timeouts (1.5 x expected + 0.3 s)
+    so that a wall-clock deadline would fail even at this module's 4x speed-up."""
+
+    @pytest.fixture
+    def tight(self, healthy, sim):
+        healthy.motion_timeout_factor, healthy.motion_timeout_margin_s = 1.5, 0.3
+        yield healthy
+        healthy.motion_timeout_factor, healthy.motion_timeout_margin_s = 2.0, 2.0
+        sim.call("set_speed_slider", 1.0)
+        if sim.snapshot()["runtime_state"] == 3:  # paused
+            sim.call("dashboard_command", "play")
+
+    def test_slow_slider_move_is_not_a_timeout(self, tight, sim):
+        """At 10 % slider a 60 mm move takes 10x its time: it ends REACHED, and speed_scaling says 0.1."""
+        sim.call("set_speed_slider", 0.1)
+        settle(sim, tight)
+        assert sim.snapshot()["speed_scaling"] == pytest.approx(0.1)
+        started = time.monotonic()
+        result = finish(tight.move_linear(offset(tight.F2B(), dz=60.0), SPEED, ACC), timeout_s=20.0)
+        wall = time.monotonic() - started
+        assert result.status is MotionStatus.REACHED, result.message
+        expected = trapezoid_time(60.0, SPEED, ACC)
+        assert wall > (1.5 * expected + 0.3)  # past the full-speed deadline: the scaling was followed
+
+    def test_stalled_move_at_slow_slider_still_times_out(self, tight, sim):
+        """At 30 % a move that never finishes still faults, with the scaling in the message."""
+        sim.call("set_speed_slider", 0.3)
+        sim.stall_motion(True)
+        result = finish(tight.move_linear(offset(tight.F2B(), dz=-20.0), SPEED, ACC), timeout_s=20.0)
+        assert result.status is MotionStatus.FAULT
+        assert "at 30% speed scaling" in result.message and isinstance(tight.fault, MotionTimeout)
+
+    def test_paused_program_holds_the_deadline_and_resumes(self, tight, sim):
+        """Paused from the dashboard mid-move for longer than the deadline, then played: the move goes
+        on to its target and ends REACHED."""
+        target = offset(tight.F2B(), dz=40.0)
+        handle = tight.move_linear(target, SPEED, ACC)
+        time.sleep(0.03)
+        assert sim.call("dashboard_command", "pause") == "Pausing program"
+        paused_until = time.monotonic() + 1.5 * handle.expected_s + 0.5
+        while time.monotonic() < paused_until:
+            assert not handle.done()
+            time.sleep(0.01)
+        assert sim.call("dashboard_command", "play") == "Starting program"
+        result = finish(handle)
+        assert result.status is MotionStatus.REACHED, result.message
+        assert np.linalg.norm(result.F2B_reported[:3, 3] - target[:3, 3]) < 0.5
+
+
 def drop_cycles(host: str, cycles: int) -> None:
     """Child process body: ``cycles`` times, the controller closes the RTDE sockets mid-move; the
     move faults, the backend resets (reconnects) and moves again. A crash shows as the exit code."""

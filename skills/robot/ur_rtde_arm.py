@@ -197,6 +197,10 @@ class URMotionHandle:
         self._started = started_s
         self._deadline = deadline_s
         self._deceleration = deceleration_m_s2
+        self._allowed_s = deadline_s - started_s
+        self._progress_s = 0.0  # trajectory time elapsed: wall time x speed scaling, none while paused
+        self._last_poll_s = started_s
+        self._slowest_scaling = 1.0
         self._cancelled = False
         self._finished_at_timestamp: float | None = None
         self._result: MotionResult | None = None
@@ -208,11 +212,18 @@ class URMotionHandle:
         arm = self._arm
         try:
             arm._poll_faults()
-            if arm._clock.now() > self._deadline:
+            now = arm._clock.now()
+            scaling = arm._trajectory_rate()
+            self._slowest_scaling = min(self._slowest_scaling, scaling) if scaling > 0 else self._slowest_scaling
+            self._progress_s += max(0.0, now - self._last_poll_s) * scaling
+            self._last_poll_s = now
+            if self._progress_s > self._allowed_s:
+                slower = f" at {self._slowest_scaling:.0%} speed scaling" if self._slowest_scaling < 0.995 else ""
                 arm._fault_now(
                     MotionTimeout(
-                        f"the move to {_describe(self.F2B_target)} did not finish within {self._deadline - self._started:.1f} s "
-                        f"(expected {self.expected_s:.2f} s); the arm is being stopped"
+                        f"the move to {_describe(self.F2B_target)} did not finish within {self._allowed_s:.1f} s of trajectory "
+                        f"time{slower} ({now - self._started:.1f} s wall; expected {self.expected_s:.2f} s at full speed); "
+                        "the arm is being stopped"
                     )
                 )
             if self._finished_at_timestamp is None:
@@ -586,6 +597,14 @@ class URRTDEArm:
             except ClientGone:
                 pass
 
+    def _trajectory_rate(self) -> float:
+        """How fast trajectory time passes per wall second: the controller's speed scaling (the
+        slider, and any reduction it applies), none while the program is paused. Never below 1 %
+        while playing (UR's lowest slider setting), so a stalled move still times out."""
+        if int(self._receive.getRuntimeState()) == int(RuntimeState.PAUSED):
+            return 0.0
+        return min(1.0, max(0.01, float(self._receive.getSpeedScaling())))
+
     def _async_running(self) -> bool:
         return bool(self._remote("host", "async_running", ()))
 
@@ -639,6 +658,8 @@ class URRTDEArm:
         # The control and receive interfaces are separate streams: before blaming the script, look at the
         # safety bits of a receive package at least as new as the one that showed it stopped (a protective
         # stop pauses the script, and that package may not have arrived yet).
+        if int(self._receive.getRuntimeState()) == int(RuntimeState.PAUSED) and not confirm:
+            return  # paused on the pendant or dashboard: a move waits (its deadline holds) until play
         timestamp = float(self._receive.getTimestamp())
         if self._script_down_since is None:
             self._script_down_since = timestamp
@@ -650,6 +671,9 @@ class URRTDEArm:
             self._poll_faults(stream_only=True)
             self._raise_for_state(int(self._receive.getSafetyStatusBits()), int(self._receive.getRobotMode()))
         runtime = RUNTIME_STATES.get(int(self._receive.getRuntimeState()), "unknown")
+        if runtime == "PAUSED":
+            msg = f"the program on {self.host} is paused (pendant or dashboard): press play, then command motion again"
+            raise ControlScriptNotRunning(msg)
         self._fault_now(
             ControlScriptNotRunning(
                 f"the ur-rtde control script is not running on {self.host} (runtime state {runtime}): it was stopped "

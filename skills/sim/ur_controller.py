@@ -31,6 +31,7 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--seed", type=int, help="seed of the simulated arm (instead of the task's cell.seed)")
     parser.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per wall second (default 1)")
     parser.add_argument("--cb3", action="store_true", help="report a CB3 controller (3.15, 125 Hz) instead of e-Series (5.11, 500 Hz)")
+    parser.add_argument("--speed-slider", type=float, default=100.0, metavar="PERCENT", help="the pendant's speed slider (1-100, default 100)")
     parser.add_argument(
         "--fault",
         action="append",
@@ -65,7 +66,7 @@ def build_simulator(args: argparse.Namespace) -> ControllerSimulator:
         raise ValueError(msg)
     cell = build_sim_cell(scene, seed)
     version = (3, 15, 7, 0) if args.cb3 else (5, 11, 1, 108318)
-    options: dict[str, Any] = {"speedup": args.speedup, "controller_version": version}
+    options: dict[str, Any] = {"speedup": args.speedup, "controller_version": version, "speed_slider": args.speed_slider / 100.0}
     return ControllerSimulator(cell.arm, cell.clock, args.host, **options)
 
 

@@ -43,6 +43,7 @@ class ArmAdapter:
         self.TCP2F = np.eye(4)
         self.payload_kg = 0.0
         self.payload_cog_m = [0.0, 0.0, 0.0]
+        self.speed_scale = 1.0  # the speed slider: a move runs s times slower in time (speed s, acceleration s^2)
 
     def set_tcp(self, pose: Sequence[float]) -> None:
         self.TCP2F = pose_to_transform(pose)
@@ -69,12 +70,14 @@ class ArmAdapter:
     def move_tcp(self, pose: Sequence[float], speed_m_s: float, acc_m_s2: float) -> MotionHandle:
         """Start a linear TCP move; raises UnreachablePose / ArmFault like the wrapped arm."""
         F2B_target = pose_to_transform(pose) @ invert(self.TCP2F)
-        return self.arm.move_linear(F2B_target, speed_m_s * M_TO_MM, acc_m_s2 * M_TO_MM)
+        s = self.speed_scale
+        return self.arm.move_linear(F2B_target, speed_m_s * M_TO_MM * s, acc_m_s2 * M_TO_MM * s * s)
 
     def move_joints(self, q: Sequence[float], speed: float, acc: float) -> MotionHandle:
         """Approximate ``movej``: a linear flange move to the forward kinematics of ``q``."""
         F2B_target = self.forward_flange(q)
-        return self.arm.move_linear(F2B_target, speed * M_TO_MM, acc * M_TO_MM)
+        s = self.speed_scale
+        return self.arm.move_linear(F2B_target, speed * M_TO_MM * s, acc * M_TO_MM * s * s)
 
     def forward_flange(self, q: Sequence[float]) -> np.ndarray:
         """Nominal forward kinematics (the controller's model) of joints ``q``."""

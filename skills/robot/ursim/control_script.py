@@ -100,6 +100,9 @@ class ControlScript:
         self._sync_move: _AsyncMove | None = None
         self._write_count = 0
         self._operation_id = 0
+        self._last_move: tuple[int, list[float], float, float] | None = None
+        self._paused_move: tuple[int, list[float], float, float] | None = None
+        self._restart: Callable[[], bool] | None = None
         self._write_int(0, READY)
         self._write_async_progress(-1)
 
@@ -134,6 +137,10 @@ class ControlScript:
     def step(self) -> None:
         """One controller cycle: watch running motion, then advance the command handshake."""
         if not self.running:
+            return
+        restart, self._restart = self._restart, None
+        if restart is not None and not restart():
+            self._restart = restart
             return
         if self._async is not None and not self._async.stalled and self._async.handle.done():
             self._async = None
@@ -247,19 +254,46 @@ class ControlScript:
 
         return None if start() else start
 
+    def pause(self) -> None:
+        """The program is paused: a running asynchronous move decelerates and waits for :meth:`resume`."""
+        if self._async is not None and not self._async.handle.done() and self._last_move is not None:
+            self._async.handle.cancel()
+            self._paused_move = self._last_move
+
+    def resume(self) -> None:
+        """The program plays again: a move interrupted by :meth:`pause` continues to its target (once the
+        arm has stopped)."""
+        move, self._paused_move = self._paused_move, None
+        if move is None or self._async is None:
+            return
+        command, target, speed, acceleration = move
+        pending = self._async
+
+        def restart() -> bool:
+            if self.arm.is_moving():
+                return False
+            pending.handle = self._motion(command, target, speed, acceleration)
+            return True
+
+        if not restart():
+            self._restart = restart
+
+    def _motion(self, command: int, target: list[float], speed: float, acceleration: float) -> MotionHandle:
+        if command == MOVEL:
+            return self.arm.move_tcp(target, speed, acceleration)
+        if command == MOVEL_FK:
+            return self.arm.move_tcp(self.arm.forward_tcp(target), speed, acceleration)
+        if command == MOVEJ_IK:
+            return self.arm.move_tcp(target, speed, acceleration)
+        return self.arm.move_joints(target, speed, acceleration)
+
     def _start_move(self, command: int, target: list[float], speed: float, acceleration: float, asynchronous: bool) -> _AsyncMove:
         stalled = self.stall_moves
         stop_short = getattr(self.arm.arm, "inject_stop_short", None)
         if stalled and stop_short is not None:
             stop_short(STALL_FRACTION)  # a stalled move: the arm stops part-way, the program never reports it
-        if command == MOVEL:
-            handle = self.arm.move_tcp(target, speed, acceleration)
-        elif command == MOVEL_FK:
-            handle = self.arm.move_tcp(self.arm.forward_tcp(target), speed, acceleration)
-        elif command == MOVEJ_IK:
-            handle = self.arm.move_tcp(target, speed, acceleration)
-        else:
-            handle = self.arm.move_joints(target, speed, acceleration)
+        handle = self._motion(command, target, speed, acceleration)
+        self._last_move = (command, target, speed, acceleration)
         self.moves_started += 1
         if self.on_move_started is not None:
             self.on_move_started()

@@ -51,6 +51,7 @@ class ControllerSimulator:
         speedup: simulated seconds per wall second.
         controller_version: (major, minor, bugfix, build); major > 3 means e-Series (500 Hz).
         unlock_delay_s: simulated seconds after a protective stop before it may be unlocked.
+        speed_slider: the pendant's speed slider (fraction, see :meth:`set_speed_slider`).
         wall: the wall clock that paces the cycle.
     """
 
@@ -65,6 +66,7 @@ class ControllerSimulator:
         serial_number: str = "20185500042",
         robot_model: str = "UR10",
         unlock_delay_s: float = 0.0,
+        speed_slider: float = 1.0,
         wall: Clock | None = None,
         ports: tuple[int, int, int] = (RTDE_PORT, SCRIPT_PORT, DASHBOARD_PORT),
     ) -> None:
@@ -88,6 +90,7 @@ class ControllerSimulator:
         self.script: ControlScript | None = None
         self.program_name = ""
         self.paused = False
+        self.speed_slider = 1.0
         self.stream_dropped = False
         self.stream_closed = False
         self.stall_moves = False
@@ -106,6 +109,8 @@ class ControllerSimulator:
         self._snapshot: dict[str, object] = {}
         self._last_tcp: tuple[float, list[float]] | None = None
         self._hooks: list[Callable[[ControllerSimulator], None]] = []
+        if speed_slider != 1.0:
+            self.set_speed_slider(speed_slider)
 
     # --- lifecycle -------------------------------------------------------------------------------
     def start(self) -> ControllerSimulator:
@@ -263,8 +268,8 @@ class ControllerSimulator:
             "runtime_state": int(self.runtime_state),
             "robot_status_bits": (ROBOT_POWER_ON if powered else 0) | (ROBOT_PROGRAM_RUNNING if running else 0),
             "safety_status_bits": modes.safety_status_bits(self.safety_mode),
-            "speed_scaling": 1.0,
-            "target_speed_fraction": 1.0,
+            "speed_scaling": self.speed_slider if running else 0.0,
+            "target_speed_fraction": self.speed_slider,
             "actual_main_voltage": 48.0 if powered else 0.0,
             "actual_robot_voltage": 48.0 if powered else 0.0,
             "actual_robot_current": 0.8 if powered else 0.0,
@@ -407,11 +412,15 @@ class ControllerSimulator:
         if lower == "pause":
             if self.program_running:
                 self.paused = True
+                self.script.pause()
+                self._event("program paused")
                 return "Pausing program"
             return "Failed to execute: pause"
         if lower == "play":
             if self.script is not None and self.script.running and self.paused and self.safety_mode == SafetyMode.NORMAL:
                 self.paused = False
+                self.script.resume()
+                self._event("program playing")
                 return "Starting program"
             return "Failed to execute: play"
         if lower == "power on":
@@ -515,6 +524,17 @@ class ControllerSimulator:
             self._event("RTDE connections closed" if closed else "RTDE connections accepted again")
         for session in sessions:
             session.close()
+
+    def set_speed_slider(self, fraction: float) -> None:
+        """The pendant's speed slider (0.01-1): moves that start from now run that fraction of their speed
+        (trajectory time stretched by 1/fraction), and speed_scaling reports it."""
+        if not 0.01 <= fraction <= 1.0:
+            msg = f"speed slider: expected a fraction in [0.01, 1], got {fraction}"
+            raise ValueError(msg)
+        with self._lock:
+            self.speed_slider = float(fraction)
+            self.arm.speed_scale = float(fraction)
+            self._event(f"speed slider at {fraction:.0%}")
 
     def stall_motion(self, stalled: bool = True) -> None:
         """New moves stop half-way and are never reported finished (or behave again)."""

@@ -87,7 +87,15 @@ def build_backends(prepared: Prepared, seed: int, save_frames: str | None = None
         return real_cell_backends(prepared, seed, save_frames, robot)
     if robot is not None:
         clock = WallClock()
-        cell = build_sim_cell(task.cell.scene, seed, arm=ur_arm(task, robot, clock), clock=clock)
+        arm = ur_arm(task, robot, clock)
+        if not arm.publishes_simulated_truth():
+            arm.close()
+            msg = (f"{task.path}: the cell is simulated (cell.kind: sim) and its cameras render from the true arm pose, which only "
+                   f"ur-sim-controller publishes (output registers 12-17); the controller at {robot} does not. For a real robot, "
+                   f"use a robot cell with real cameras (cell: {{kind: robot, robot: {robot}, cameras: {{global: ..., local: ...}}}}); "
+                   f"to simulate, run ur-sim-controller --host HOST {task.path} and pass --robot ur://HOST")
+            raise ValueError(msg)
+        cell = build_sim_cell(task.cell.scene, seed, arm=arm, clock=clock)
     else:
         cell = build_sim_cell(task.cell.scene, seed)
     calibration = prepared.calibration

@@ -102,6 +102,22 @@ def test_lost_connection_mid_job_is_a_fault(tmp_path, host, fault):
         process.wait(timeout=10)
 
 
+def test_simulated_cameras_need_the_simulator_truth(tmp_path):
+    """A simulated cell with a controller that does not publish the true pose (any real robot): refused
+    before any motion, exit 2, with why and what to do."""
+    host = "127.0.0.44"
+    process = start_controller(host, "--no-truth")
+    try:
+        result = subprocess.run([sys.executable, "-m", "executive.cli", str(ROOT / "tasks/line3.yaml"), "--robot", f"ur://{host}"],
+                                capture_output=True, text=True, timeout=60, cwd=tmp_path, env={**os.environ, "PYTHONPATH": str(ROOT)})
+        assert result.returncode == 2, result.stderr[-2000:]
+        assert "only ur-sim-controller publishes" in result.stderr and "cell: {kind: robot" in result.stderr
+        assert "Traceback" not in result.stderr and "search" not in result.stdout
+    finally:
+        process.kill()
+        process.wait(timeout=10)
+
+
 @pytest.mark.slow
 def test_line3_through_ur_rtde(controller, tmp_path):
     """All three stations align through the real ur-rtde client."""

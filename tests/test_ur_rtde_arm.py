@@ -132,6 +132,7 @@ class TestConnection:
     def test_true_pose_is_read_from_the_simulator_registers(self, healthy, sim):
         """simulated_true_F2B() is the simulated arm's true flange pose, published in registers 12-17."""
         np.testing.assert_allclose(healthy.simulated_true_F2B(), sim.call_arm("true_F2B"), atol=1e-6)
+        assert healthy.publishes_simulated_truth()
 
 
 class TestMotion:

@@ -52,6 +52,10 @@ T = TypeVar("T")
 
 RTDE_PORT = 30004
 M_TO_MM = 1000.0
+# The controller simulator's mark that output double registers 12-17 hold the true flange pose
+# (skills/robot/ursim/controller.py writes it; no real controller program does).
+TRUTH_MARKER_REGISTER = 12
+TRUTH_MARKER = 0x55525349
 
 # The mode names as the controller reports them (codes in skills/robot/ur_codes.py).
 ROBOT_MODE_RUNNING = int(RobotMode.RUNNING)
@@ -504,6 +508,14 @@ class URRTDEArm:
         """Actual joint angles (rad), shape (6,)."""
         self._poll_faults(stream_only=True)
         return np.asarray(self._receive.getActualQ(), dtype=np.float64)
+
+    def publishes_simulated_truth(self) -> bool:
+        """Whether the controller is the controller simulator publishing the true flange pose: its
+        marker in output_int_register_12 and a pose in registers 12-17 within 50 mm of the reported one."""
+        self._poll_faults(stream_only=True)
+        if int(self._receive.getOutputIntRegister(TRUTH_MARKER_REGISTER)) != TRUTH_MARKER:
+            return False
+        return bool(np.linalg.norm(self.simulated_true_F2B()[:3, 3] - self.F2B()[:3, 3]) < 50.0)
 
     def simulated_true_F2B(self) -> np.ndarray:
         """Evaluation only, on the controller simulator: the true flange pose it publishes in

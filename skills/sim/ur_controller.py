@@ -32,6 +32,7 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per wall second (default 1)")
     parser.add_argument("--cb3", action="store_true", help="report a CB3 controller (3.15, 125 Hz) instead of e-Series (5.11, 500 Hz)")
     parser.add_argument("--speed-slider", type=float, default=100.0, metavar="PERCENT", help="the pendant's speed slider (1-100, default 100)")
+    parser.add_argument("--no-truth", action="store_true", help="do not publish the true flange pose (registers 12-17): behave like any other controller")
     parser.add_argument(
         "--fault",
         action="append",
@@ -66,7 +67,8 @@ def build_simulator(args: argparse.Namespace) -> ControllerSimulator:
         raise ValueError(msg)
     cell = build_sim_cell(scene, seed)
     version = (3, 15, 7, 0) if args.cb3 else (5, 11, 1, 108318)
-    options: dict[str, Any] = {"speedup": args.speedup, "controller_version": version, "speed_slider": args.speed_slider / 100.0}
+    options: dict[str, Any] = {"speedup": args.speedup, "controller_version": version, "speed_slider": args.speed_slider / 100.0,
+                               "publish_truth": not args.no_truth}
     return ControllerSimulator(cell.arm, cell.clock, args.host, **options)
 
 

@@ -35,6 +35,8 @@ RTDE_PORT = 30004
 SCRIPT_PORT = 30003
 DASHBOARD_PORT = 29999
 TRUE_FLANGE_REGISTER = 12  # output_double_register_12..17: the true flange pose (m, rotation vector)
+TRUTH_MARKER_REGISTER = 12  # output_int_register_12: TRUTH_MARKER while registers 12-17 hold that pose
+TRUTH_MARKER = 0x55525349  # "URSI"; no real controller program writes it
 JOINT_MODE_RUNNING = 253
 JOINT_MODE_IDLE = 250
 JOINT_MODE_POWER_OFF = 239
@@ -52,6 +54,9 @@ class ControllerSimulator:
         controller_version: (major, minor, bugfix, build); major > 3 means e-Series (500 Hz).
         unlock_delay_s: simulated seconds after a protective stop before it may be unlocked.
         speed_slider: the pendant's speed slider (fraction, see :meth:`set_speed_slider`).
+        publish_truth: publish the true flange pose (output double registers 12-17, marked by
+            output_int_register_12 = TRUTH_MARKER) for simulated cameras; False behaves like any
+            other controller.
         wall: the wall clock that paces the cycle.
     """
 
@@ -67,6 +72,7 @@ class ControllerSimulator:
         robot_model: str = "UR10",
         unlock_delay_s: float = 0.0,
         speed_slider: float = 1.0,
+        publish_truth: bool = True,
         wall: Clock | None = None,
         ports: tuple[int, int, int] = (RTDE_PORT, SCRIPT_PORT, DASHBOARD_PORT),
     ) -> None:
@@ -91,6 +97,7 @@ class ControllerSimulator:
         self.program_name = ""
         self.paused = False
         self.speed_slider = 1.0
+        self.publish_truth = publish_truth
         self.stream_dropped = False
         self.stream_closed = False
         self.stall_moves = False
@@ -245,8 +252,10 @@ class ControllerSimulator:
             dt = now - self._last_tcp[0]
             speed = [(a - b) / dt for a, b in zip(tcp[:3], self._last_tcp[1][:3], strict=True)] + [0.0, 0.0, 0.0]
         self._last_tcp = (now, tcp)
-        for k, value in enumerate(self.arm.true_flange_pose()):
-            self.registers.output_double[TRUE_FLANGE_REGISTER + k] = value
+        if self.publish_truth:
+            for k, value in enumerate(self.arm.true_flange_pose()):
+                self.registers.output_double[TRUE_FLANGE_REGISTER + k] = value
+            self.registers.output_int[TRUTH_MARKER_REGISTER] = TRUTH_MARKER
         running = self.program_running
         powered = self.robot_mode not in (RobotMode.POWER_OFF, RobotMode.DISCONNECTED, RobotMode.NO_CONTROLLER)
         joint_mode = {

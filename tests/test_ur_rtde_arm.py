@@ -327,6 +327,30 @@ class TestSpeedScaling:
         assert np.linalg.norm(result.F2B_reported[:3, 3] - target[:3, 3]) < 0.5
 
 
+class TestPolyScopeVersions:
+    @pytest.mark.parametrize(("version", "controller_reach"), [((5, 9, 4, 0), False), ((3, 14, 3, 0), False), ((5, 12, 2, 0), True)])
+    def test_reach_check_follows_the_version(self, version, controller_reach):
+        """The version comes from the dashboard; below 5.10 / 3.15 ur-rtde has no inverse kinematics (the
+        simulator answers "no solution" like such a controller), so the arm model checks reach: moves
+        go on, and an unreachable target is still refused before moving."""
+        from skills.robot.ur_kinematics import DHParameters
+
+        host = "127.0.0.45"
+        with SimulatorProcess(host, functools.partial(ur10_sim_arm, seed=5), speedup=SPEEDUP, controller_version=version) as sim:
+            arm = run_bounded(lambda: URRTDEArm(host, path_model=DHParameters.ur10()), 15.0, "URRTDEArm()")
+            try:
+                assert arm.polyscope_version[:2] == version[:2] and arm.controller_reach is controller_reach
+                result = finish(arm.move_linear(offset(arm.F2B(), dz=-20.0), SPEED, ACC))
+                assert result.status is MotionStatus.REACHED, result.message
+                moves = sim.call("moves_started")
+                match = "no inverse kinematics solution" if controller_reach else "arm model's check: PolyScope"
+                with pytest.raises(UnreachablePose, match=match):
+                    arm.move_linear(offset(arm.F2B(), dx=2000.0), SPEED, ACC)
+                assert sim.call("moves_started") == moves
+            finally:
+                run_bounded(arm.close, 10.0, "close()")
+
+
 def drop_cycles(host: str, cycles: int) -> None:
     """Child process body: ``cycles`` times, the controller closes the RTDE sockets mid-move; the
     move faults, the backend resets (reconnects) and moves again. A crash shows as the exit code."""

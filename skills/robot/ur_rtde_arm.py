@@ -20,6 +20,7 @@ on it.
 from __future__ import annotations
 
 import math
+import re
 import socket
 import struct
 from collections.abc import Callable
@@ -46,7 +47,7 @@ from skills.robot.ur_codes import (
     RobotMode,
     RuntimeState,
 )
-from skills.robot.ur_kinematics import DEFAULT_JOINT_LIMITS, DHParameters
+from skills.robot.ur_kinematics import DEFAULT_JOINT_LIMITS, DHParameters, inverse
 
 T = TypeVar("T")
 
@@ -112,6 +113,22 @@ def trapezoid_time(distance: float, speed: float, acc: float) -> float:
     return distance / speed + speed / acc
 
 
+def parse_polyscope_version(text: str) -> tuple[int, ...] | None:
+    """``(major, minor, bugfix, build)`` from a dashboard answer such as ``5.9.4.1031232`` or
+    ``URSoftware 5.12.2.1101534 (Feb 02 2023)``; None when there is no version in it."""
+    match = re.search(r"(\d+)\.(\d+)(?:\.(\d+))?(?:\.(\d+))?", text)
+    if match is None:
+        return None
+    return tuple(int(v or 0) for v in match.groups())
+
+
+def controller_has_inverse_kinematics(version: tuple[int, ...]) -> bool:
+    """ur-rtde injects its inverse-kinematics functions (getInverseKinematics, ...HasSolution) only on
+    PolyScope >= 5.10 (e-Series) / >= 3.15 (CB3); older controllers answer "no solution" to every pose."""
+    major, minor = version[0], version[1]
+    return (major, minor) >= (5, 10) if major >= 5 else (major, minor) >= (3, 15)
+
+
 def parse_robot_uri(uri: str) -> str:
     """The host of ``ur://HOST`` (UR ports are fixed; a port in the URI is refused)."""
     if not uri.startswith("ur://") or len(uri) <= len("ur://"):
@@ -124,10 +141,10 @@ def parse_robot_uri(uri: str) -> str:
     return host
 
 
-def probe_controller(host: str, timeout_s: float) -> dict[str, int]:
+def probe_controller(host: str, timeout_s: float) -> dict[str, Any]:
     """Open a bare RTDE connection, read one data package and close it.
 
-    Returns robot_mode, safety_status_bits and runtime_state. Raises ControllerUnreachable when nothing
+    Returns robot_mode, safety_status_bits, runtime_state and version (the RTDE controller version). Raises ControllerUnreachable when nothing
     answers within ``timeout_s`` or no data package arrives.
     """
     names = ("robot_mode", "safety_status_bits", "runtime_state")
@@ -142,6 +159,7 @@ def probe_controller(host: str, timeout_s: float) -> dict[str, int]:
             if request("V", struct.pack(">H", 2))[:1] != b"\x01":
                 msg = f"UR controller at {host}: RTDE protocol version 2 refused"
                 raise ControllerUnreachable(msg)
+            version = struct.unpack(">IIII", request("v")[:16])
             reply = request("O", struct.pack(">d", 125.0) + ",".join(names).encode())
             if b"NOT_FOUND" in reply:
                 msg = f"UR controller at {host}: RTDE outputs {names} not available ({reply[1:].decode(errors='replace')})"
@@ -159,7 +177,7 @@ def probe_controller(host: str, timeout_s: float) -> dict[str, int]:
     except OSError as error:
         msg = f"cannot reach a UR controller at {host}:{RTDE_PORT}: {error}"
         raise ControllerUnreachable(msg) from None
-    return {"robot_mode": robot_mode, "safety_status_bits": safety_bits, "runtime_state": runtime_state}
+    return {"robot_mode": robot_mode, "safety_status_bits": safety_bits, "runtime_state": runtime_state, "version": version}
 
 
 def _read_reply(sock: socket.socket, kind: str) -> bytes:
@@ -343,6 +361,8 @@ class URRTDEArm:
         self.check_reach = check_reach
         self.path_model = path_model
         self._clients: RTDEClients | None = None
+        self.polyscope_version: tuple[int, ...] = (0, 0, 0, 0)
+        self.controller_reach = True
         self._control: Any = None
         self._receive: Any = None
         self._fault: ArmFault | None = None
@@ -395,10 +415,24 @@ class URRTDEArm:
         self._clients = clients
         self._control = _Remote(self, "control")
         self._receive = _Remote(self, "receive")
+        self.polyscope_version = self._read_polyscope_version(tuple(state["version"]))
+        self.controller_reach = controller_has_inverse_kinematics(self.polyscope_version)
         self._fault = None
         self._script_down_since = None
         self._note_timestamp(force=True)
         self._apply_tool()
+
+    def _read_polyscope_version(self, rtde_version: tuple[int, ...]) -> tuple[int, ...]:
+        """The controller's PolyScope version (dashboard ``PolyscopeVersion``); the RTDE controller
+        version when the dashboard does not say."""
+        assert self._clients is not None
+        try:
+            self._clients.call("host", "connect_dashboard", self.host, timeout_s=self.connect_timeout_s + 2.0)
+            text = str(self._clients.call("dashboard", "polyscopeVersion", timeout_s=self.command_timeout_s))
+            self._clients.call("host", "disconnect_dashboard", timeout_s=self.command_timeout_s)
+        except (ClientError, ClientGone):
+            text = ""
+        return parse_polyscope_version(text) or rtde_version
 
     def _apply_tool(self) -> None:
         TCP_pose = transform_to_tcp_pose(self.TCP2F)
@@ -446,11 +480,7 @@ class URRTDEArm:
             msg = f"move_linear: a move to {_describe(self._active.F2B_target)} is still under way; wait for done() or cancel() it"
             raise RuntimeError(msg)
         pose = transform_to_tcp_pose(target @ self.TCP2F)
-        has_solution = self._control.getInverseKinematicsHasSolution if self.check_reach else None
-        if has_solution is not None and not self._call(lambda: has_solution(pose), "getInverseKinematicsHasSolution"):
-            self._poll_faults(confirm=True)  # a stopped script also answers "no"
-            msg = f"move_linear target {_describe(target)}: the controller finds no inverse kinematics solution"
-            raise UnreachablePose(msg)
+        self._check_reach(target, pose, "move_linear")
         start = self.F2B()
         if self.path_model is not None:
             plan_straight_path(self.path_model, StraightPath(start, target), self.joints(), DEFAULT_JOINT_LIMITS, target)
@@ -467,6 +497,25 @@ class URRTDEArm:
         deadline = started + expected * self.motion_timeout_factor + self.motion_timeout_margin_s
         self._active = URMotionHandle(self, target, started, deadline, expected, acc)
         return self._active
+
+    def _check_reach(self, target: np.ndarray, pose: list[float], what: str) -> None:
+        """With ``check_reach``: the controller's inverse kinematics (PolyScope >= 5.10 / 3.15), else
+        the arm model's own (``path_model``; without one, the move is checked as it starts)."""
+        if not self.check_reach:
+            return
+        if self.controller_reach:
+            has_solution = self._control.getInverseKinematicsHasSolution
+            if not self._call(lambda: has_solution(pose), "getInverseKinematicsHasSolution"):
+                self._poll_faults(confirm=True)  # a stopped script also answers "no"
+                msg = f"{what} target {_describe(target)}: the controller finds no inverse kinematics solution"
+                raise UnreachablePose(msg)
+        elif self.path_model is not None:
+            version = ".".join(str(v) for v in self.polyscope_version[:2])
+            try:
+                inverse(self.path_model, target, q_near=self.joints(), joint_limits=DEFAULT_JOINT_LIMITS, name=f"{what} target")
+            except UnreachablePose as error:
+                msg = f"{error} (the arm model's check: PolyScope {version} has no inverse kinematics for ur-rtde)"
+                raise UnreachablePose(msg) from None
 
     def stop(self) -> None:
         """Stop any motion (``stopL`` at the last move's deceleration, asynchronous)."""

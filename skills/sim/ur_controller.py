@@ -31,6 +31,7 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--seed", type=int, help="seed of the simulated arm (instead of the task's cell.seed)")
     parser.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per wall second (default 1)")
     parser.add_argument("--cb3", action="store_true", help="report a CB3 controller (3.15, 125 Hz) instead of e-Series (5.11, 500 Hz)")
+    parser.add_argument("--polyscope", metavar="VERSION", help="the PolyScope version to report, e.g. 5.9 or 3.14 (default 5.11, or 3.15 with --cb3)")
     parser.add_argument("--speed-slider", type=float, default=100.0, metavar="PERCENT", help="the pendant's speed slider (1-100, default 100)")
     parser.add_argument("--no-truth", action="store_true", help="do not publish the true flange pose (registers 12-17): behave like any other controller")
     parser.add_argument(
@@ -67,6 +68,12 @@ def build_simulator(args: argparse.Namespace) -> ControllerSimulator:
         raise ValueError(msg)
     cell = build_sim_cell(scene, seed)
     version = (3, 15, 7, 0) if args.cb3 else (5, 11, 1, 108318)
+    if args.polyscope:
+        parts = [int(v) for v in args.polyscope.split(".")] if all(p.isdigit() for p in args.polyscope.split(".")) else []
+        if not 2 <= len(parts) <= 4 or parts[0] not in (3, 5):
+            msg = f"--polyscope: expected a version like 5.9 or 3.14.2, got {args.polyscope!r}"
+            raise ValueError(msg)
+        version = (*parts, *[0] * (4 - len(parts)))
     options: dict[str, Any] = {"speedup": args.speedup, "controller_version": version, "speed_slider": args.speed_slider / 100.0,
                                "publish_truth": not args.no_truth}
     return ControllerSimulator(cell.arm, cell.clock, args.host, **options)

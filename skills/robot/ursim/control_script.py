@@ -73,6 +73,9 @@ class ControlScript:
         reg_offset_int, reg_offset_float: 0, or 24 when the client uses the upper register range.
         on_protective_stop: called when a client asks for a protective stop (command 31).
         on_move_started: called when a move starts on the arm.
+        has_inverse_kinematics: ur-rtde injects its inverse-kinematics functions only for PolyScope
+            >= 5.10 (e-Series) / >= 3.15 (CB3); without them the script answers "no solution" and
+            leaves the result registers alone, as an older controller does.
     """
 
     def __init__(
@@ -83,6 +86,7 @@ class ControlScript:
         reg_offset_float: int = 0,
         on_protective_stop: Callable[[], None] | None = None,
         on_move_started: Callable[[], None] | None = None,
+        has_inverse_kinematics: bool = True,
     ) -> None:
         self.registers = registers
         self.arm = arm
@@ -90,6 +94,7 @@ class ControlScript:
         self.offset_float = reg_offset_float
         self.on_protective_stop = on_protective_stop
         self.on_move_started = on_move_started
+        self.has_inverse_kinematics = has_inverse_kinematics
         self.running = True
         self.exit_reason = ""
         self.stall_moves = False
@@ -212,6 +217,13 @@ class ControlScript:
             self._write_doubles(0, self.arm.tcp_pose())
         elif command == GET_FORWARD_KINEMATICS_ARGS:
             self._write_doubles(0, self.arm.forward_tcp(self._in_doubles(0), pose_to_transform(self._in_doubles(6))))
+        elif command in (
+            GET_INVERSE_KINEMATICS_DEFAULT,
+            GET_INVERSE_KINEMATICS_ARGS,
+            GET_INVERSE_KINEMATICS_HAS_SOLUTION_DEFAULT,
+            GET_INVERSE_KINEMATICS_HAS_SOLUTION_ARGS,
+        ) and not self.has_inverse_kinematics:
+            self._write_int(1, 0)
         elif command in (GET_INVERSE_KINEMATICS_DEFAULT, GET_INVERSE_KINEMATICS_ARGS):
             near = self._in_doubles(6) if command == GET_INVERSE_KINEMATICS_ARGS else None
             q = self.arm.inverse_tcp(self._in_doubles(0), near)

@@ -373,6 +373,7 @@ class ControllerSimulator:
                 reg_offset_float=_offset(text, "reg_offset_float"),
                 on_protective_stop=self.protective_stop,
                 on_move_started=self._move_started,
+                has_inverse_kinematics=has_inverse_kinematics(self.controller_version),
             )
             self.program_name = name
             self.paused = False
@@ -599,6 +600,13 @@ class ControllerSimulator:
         """Open RTDE connections."""
         with self._lock:
             return len(self._sessions)
+
+
+def has_inverse_kinematics(version: tuple[int, ...]) -> bool:
+    """Whether ur-rtde's script has its inverse-kinematics functions on this PolyScope version
+    (>= 5.10 on e-Series, >= 3.15 on CB3; ur-rtde's README)."""
+    major, minor = version[0], version[1]
+    return (major, minor) >= (5, 10) if major >= 5 else (major, minor) >= (3, 15)
 
 
 def _offset(text: str, name: str) -> int:

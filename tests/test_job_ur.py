@@ -127,6 +127,25 @@ def test_line3_through_ur_rtde(controller, tmp_path):
     assert json.loads(summary.read_text())["ok"]
 
 
+@pytest.mark.slow
+def test_line3_at_real_speed(tmp_path):
+    """All three stations through ur-rtde with the controller simulator at 1x: wall-clock deadlines meet
+    real durations (the default suite runs the job 10x faster)."""
+    host = "127.0.0.47"
+    process = start_controller(host, "--speedup", "1")
+    try:
+        summary = tmp_path / "summary.json"
+        result = subprocess.run([sys.executable, "-m", "executive.cli", str(ROOT / "tasks/line3.yaml"), "--robot", f"ur://{host}",
+                                 "--summary-json", str(summary)], capture_output=True, text=True, timeout=1500, cwd=tmp_path,
+                                env={**os.environ, "PYTHONPATH": str(ROOT)})
+        assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-3000:]
+        stations = json.loads(summary.read_text())["stations"]
+        assert len(stations) == 3 and all(s["aligned"] for s in stations)
+    finally:
+        process.kill()
+        process.wait(timeout=10)
+
+
 class TestRealCellTask:
     """A task for a real cell: `cell: {kind: robot, robot: ur://HOST, cameras: {...}}`."""
 

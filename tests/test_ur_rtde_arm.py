@@ -71,7 +71,20 @@ def healthy(arm, sim):
     sim.release_emergency_stop()
     if arm.fault is not None:
         settle(sim, arm)
-        run_bounded(arm.reset, 15.0, "reset()")
+        reset_when_allowed(arm)
+
+
+def reset_when_allowed(arm, timeout_s: float = 15.0) -> None:
+    """reset(), again while the controller still refuses to unlock a recent protective stop (5 s)."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            run_bounded(arm.reset, 15.0, "reset()")
+            return
+        except ProtectiveStop as error:
+            if "cannot be unlocked yet" not in str(error) or time.monotonic() > deadline:
+                raise
+            time.sleep(0.1)
 
 
 def settle(sim, arm) -> None:
@@ -219,7 +232,11 @@ class TestFaults:
         with pytest.raises(ProtectiveStop, match=r"protective stop on 127\.0\.0\.22 \(safety status bits 0x404\)"):
             healthy.move_linear(healthy.F2B(), SPEED, ACC)
         assert sim.call("moves_started") == moves
-        run_bounded(healthy.reset, 15.0, "reset()")
+        with pytest.raises(ProtectiveStop, match=r"cannot be unlocked yet \(.*5s after occurrence.*\); a UR controller refuses for 5 s"):
+            run_bounded(healthy.reset, 15.0, "reset() at once")
+        stopped_at = sim.call("_protective_stop_time")
+        sim.wait_for_time(stopped_at + 5.0)
+        run_bounded(healthy.reset, 15.0, "reset() after 5 s")
         assert finish(healthy.move_linear(offset(healthy.F2B(), dz=-10.0), SPEED, ACC)).status is MotionStatus.REACHED
 
     def test_emergency_stop_needs_release_before_reset(self, healthy, sim):
@@ -287,7 +304,7 @@ class TestSpeedScaling:
         yield healthy
         healthy.motion_timeout_factor, healthy.motion_timeout_margin_s = 2.0, 2.0
         sim.call("set_speed_slider", 1.0)
-        if sim.snapshot()["runtime_state"] == 3:  # paused
+        if sim.snapshot()["runtime_state"] == 4:  # PAUSED
             sim.call("dashboard_command", "play")
 
     def test_slow_slider_move_is_not_a_timeout(self, tight, sim):
@@ -325,6 +342,55 @@ class TestSpeedScaling:
         result = finish(handle)
         assert result.status is MotionStatus.REACHED, result.message
         assert np.linalg.norm(result.F2B_reported[:3, 3] - target[:3, 3]) < 0.5
+
+
+class TestOperatorStates:
+    def test_power_off_then_reset_waits_for_power_on_and_brakes(self, healthy, sim):
+        """Powered off mid-move: FAULT (not running); reset() powers on, waits for IDLE, releases the brakes
+        and waits for RUNNING (seconds on a real arm; the simulator takes 3 s + 2 s) before moving again."""
+        handle = healthy.move_linear(offset(healthy.F2B(), dz=60.0), SPEED, ACC)
+        time.sleep(0.05)
+        sim.call("power_off")
+        result = finish(handle)
+        assert result.status is MotionStatus.FAULT and ("not running" in result.message or "script" in result.message), result.message
+        started = sim.snapshot()["timestamp"]
+        run_bounded(healthy.reset, 20.0, "reset()")
+        assert sim.snapshot()["timestamp"] - started >= 5.0  # power on and brake release took their time
+        assert finish(healthy.move_linear(offset(healthy.F2B(), dz=-10.0), SPEED, ACC)).status is MotionStatus.REACHED
+
+    def test_local_control_is_refused_with_what_to_do(self, healthy, sim):
+        """Remote control off on the pendant: connecting is refused with RemoteControlOff and the fix."""
+        from skills.robot.ur_rtde_arm import RemoteControlOff
+
+        sim.call("set_remote_control", False)
+        try:
+            with pytest.raises(RemoteControlOff, match="in local control: switch the pendant to remote control"):
+                run_bounded(lambda: URRTDEArm(HOST), 15.0, "URRTDEArm() in local control")
+        finally:
+            sim.call("set_remote_control", True)
+
+    def test_fieldbus_needs_the_upper_register_range(self):
+        """A fieldbus owning input registers 0-23: ControllerBusy naming the option; with
+        ur://HOST?registers=upper the backend uses 24-47 and moves."""
+        host = "127.0.0.46"
+        with SimulatorProcess(host, functools.partial(ur10_sim_arm, seed=5), speedup=SPEEDUP, fieldbus=True):
+            with pytest.raises(ControllerBusy, match=r"registers 0-23; if a fieldbus .* ur://127\.0\.0\.46\?registers=upper"):
+                run_bounded(lambda: URRTDEArm(host), 15.0, "URRTDEArm() with a fieldbus")
+            arm = run_bounded(lambda: URRTDEArm.from_uri(f"ur://{host}?registers=upper"), 15.0, "URRTDEArm(upper range)")
+            try:
+                assert arm.upper_range_registers
+                assert finish(arm.move_linear(offset(arm.F2B(), dz=-20.0), SPEED, ACC)).status is MotionStatus.REACHED
+            finally:
+                run_bounded(arm.close, 10.0, "close()")
+
+    def test_robot_uri_options(self):
+        """ur://HOST?registers=upper|lower; anything else is refused with the options."""
+        from skills.robot.ur_rtde_arm import robot_uri_options
+
+        assert robot_uri_options("ur://10.0.0.5?registers=upper") == {"upper_range_registers": True}
+        assert robot_uri_options("ur://10.0.0.5") == {}
+        with pytest.raises(ValueError, match=r"unknown option 'speed=2' \(expected registers=lower\|upper\)"):
+            robot_uri_options("ur://10.0.0.5?speed=2")
 
 
 class TestPolyScopeVersions:

@@ -42,7 +42,9 @@ def _hang_guard():
 @pytest.fixture(scope="module")
 def sim():
     """One simulator (seeded UR10) for the whole module."""
-    with SimulatorProcess(HOST, functools.partial(ur10_sim_arm, seed=11), speedup=SPEEDUP) as process:
+    # Protocol tests: the operator's delays (5 s unlock, power on, brake release) are tested in test_ur_rtde_arm.
+    with SimulatorProcess(HOST, functools.partial(ur10_sim_arm, seed=11), speedup=SPEEDUP, unlock_delay_s=0.0, power_on_s=0.0,
+                          brake_release_s=0.0) as process:
         yield process
 
 

@@ -53,6 +53,8 @@ T = TypeVar("T")
 
 RTDE_PORT = 30004
 M_TO_MM = 1000.0
+FLAG_UPLOAD_SCRIPT = 1  # ur-rtde's RTDEControlInterface flags
+FLAG_UPPER_RANGE_REGISTERS = 8
 # The controller simulator's mark that output double registers 12-17 hold the true flange pose
 # (skills/robot/ursim/controller.py writes it; no real controller program does).
 TRUTH_MARKER_REGISTER = 12
@@ -70,6 +72,10 @@ class ControllerUnreachable(ArmFault):
 
 class ControllerBusy(ArmFault):
     """Another client holds the controller's RTDE input registers."""
+
+
+class RemoteControlOff(ArmFault):
+    """The controller is in local control: it takes no program or dashboard command from the network."""
 
 
 class ControlScriptNotRunning(ArmFault):
@@ -129,12 +135,31 @@ def controller_has_inverse_kinematics(version: tuple[int, ...]) -> bool:
     return (major, minor) >= (5, 10) if major >= 5 else (major, minor) >= (3, 15)
 
 
+URI_OPTIONS = {"registers": ("lower", "upper")}
+
+
+def robot_uri_options(uri: str) -> dict[str, Any]:
+    """URRTDEArm options from the query of ``ur://HOST?registers=upper``: ``registers=upper`` uses RTDE
+    input registers 24-47 (when a fieldbus adapter, EtherNet/IP, PROFINET or MODBUS, owns 0-23)."""
+    parse_robot_uri(uri)
+    options: dict[str, Any] = {}
+    query = uri.partition("?")[2]
+    for item in filter(None, query.split("&")):
+        key, _, value = item.partition("=")
+        if key not in URI_OPTIONS or value not in URI_OPTIONS[key]:
+            allowed = ", ".join(f"{k}={'|'.join(v)}" for k, v in URI_OPTIONS.items())
+            msg = f"robot address {uri!r}: unknown option {item!r} (expected {allowed})"
+            raise ValueError(msg)
+        options["upper_range_registers"] = value == "upper"
+    return options
+
+
 def parse_robot_uri(uri: str) -> str:
-    """The host of ``ur://HOST`` (UR ports are fixed; a port in the URI is refused)."""
-    if not uri.startswith("ur://") or len(uri) <= len("ur://"):
+    """The host of ``ur://HOST[?options]`` (UR ports are fixed; a port in the URI is refused)."""
+    if not uri.startswith("ur://") or len(uri.partition("?")[0]) <= len("ur://"):
         msg = f"robot address: expected ur://HOST, got {uri!r}"
         raise ValueError(msg)
-    host = uri[len("ur://") :].rstrip("/")
+    host = uri[len("ur://") :].partition("?")[0].rstrip("/")
     if ":" in host:
         msg = f"robot address: expected ur://HOST without a port (UR controllers use fixed ports), got {uri!r}"
         raise ValueError(msg)
@@ -255,6 +280,7 @@ class URMotionHandle:
             # The receive stream is a separate connection: wait for one package newer than the end.
             if arm._receive.getTimestamp() <= self._finished_at_timestamp:
                 return False
+            arm._poll_faults(confirm=True)  # that newer package's safety state: a stop that ended the move shows
             self._result = self._classify(arm.F2B())
         except ArmFault as fault:
             self._end_with_fault(fault)
@@ -312,6 +338,8 @@ class URRTDEArm:
         path_model: the arm's nominal kinematics (e.g. ``DHParameters.ur10()``): when given, the straight
             path of every move is checked from the actual joints before it is commanded, so a path
             through a singularity is refused (UnreachablePose, nothing moves) instead of faulting mid-way.
+        upper_range_registers: use RTDE input registers 24-47 instead of 0-23 (an enabled fieldbus
+            adapter owns 0-23; ``ur://HOST?registers=upper``).
         connect: connect in the constructor (else call :meth:`connect`).
     """
 
@@ -336,6 +364,7 @@ class URRTDEArm:
         angular_acc_rad_s2: float = 2.0,
         check_reach: bool = True,
         path_model: DHParameters | None = None,
+        upper_range_registers: bool = False,
         connect: bool = True,
     ) -> None:
         self.host = host
@@ -360,6 +389,8 @@ class URRTDEArm:
         self.angular_acc_rad_s2 = angular_acc_rad_s2
         self.check_reach = check_reach
         self.path_model = path_model
+        self.upper_range_registers = upper_range_registers
+        self.power_on_timeout_s = 30.0  # each of power on and brake release (a few seconds on a real arm)
         self._clients: RTDEClients | None = None
         self.polyscope_version: tuple[int, ...] = (0, 0, 0, 0)
         self.controller_reach = True
@@ -377,7 +408,7 @@ class URRTDEArm:
     @classmethod
     def from_uri(cls, uri: str, **options: Any) -> URRTDEArm:
         """``URRTDEArm.from_uri("ur://127.0.0.2", TCP2F=...)``."""
-        return cls(parse_robot_uri(uri), **options)
+        return cls(parse_robot_uri(uri), **{**robot_uri_options(uri), **options})
 
     # --- connection ------------------------------------------------------------------------------
     def connect(self) -> None:
@@ -400,13 +431,21 @@ class URRTDEArm:
             msg = f"RTDE receive interface to {self.host} failed: {_reason(error)}"
             raise ControllerUnreachable(msg) from None
         try:
-            clients.call("host", "connect_control", self.host, timeout_s=self.connect_timeout_s + 10.0)  # + the script's start
+            flags = FLAG_UPLOAD_SCRIPT | (FLAG_UPPER_RANGE_REGISTERS if self.upper_range_registers else 0)
+            clients.call("host", "connect_control", self.host, flags, timeout_s=self.connect_timeout_s + 10.0)  # + the script's start
         except (ClientError, ClientGone) as error:
             clients.kill()
             text = _reason(error)
             if "already in use" in text:
-                msg = f"UR controller at {self.host} is busy: another RTDE client holds its input registers ({text})"
+                upper = "24-47" if self.upper_range_registers else "0-23"
+                hint = "" if self.upper_range_registers else (
+                    "; if a fieldbus (EtherNet/IP, PROFINET, MODBUS) is enabled it owns registers 0-23: "
+                    f"connect with ur://{self.host}?registers=upper")
+                msg = f"UR controller at {self.host} is busy: another RTDE client holds its input registers {upper}{hint} ({text})"
                 raise ControllerBusy(msg) from None
+            if "remote control" in text:
+                msg = f"the UR controller at {self.host} is in local control: switch the pendant to remote control, then connect again ({text})"
+                raise RemoteControlOff(msg) from None
             if "control script" in text:
                 msg = f"the ur-rtde control script did not start on {self.host}: {text}"
                 raise ControlScriptNotRunning(msg) from None
@@ -596,12 +635,22 @@ class URRTDEArm:
         try:
             self._clients.call("host", "connect_dashboard", self.host, timeout_s=self.connect_timeout_s + 2.0)
             if bits & SAFETY_PROTECTIVE_STOP:
-                dashboard.unlockProtectiveStop()
+                try:
+                    dashboard.unlockProtectiveStop()
+                except ArmFault:
+                    raise
+                except RuntimeError as error:
+                    msg = (f"reset on {self.host}: the protective stop cannot be unlocked yet ({_reason(error)}); "
+                           "a UR controller refuses for 5 s after it occurred: inspect the cause, then reset again")
+                    raise ProtectiveStop(msg) from None
             dashboard.closeSafetyPopup()
-            if int(self._receive.getRobotMode()) != ROBOT_MODE_RUNNING:
-                dashboard.powerOn()
+            mode = lambda: int(self._receive.getRobotMode())  # noqa: E731
+            if mode() != ROBOT_MODE_RUNNING:
+                if mode() in (int(RobotMode.POWER_OFF), int(RobotMode.BOOTING), int(RobotMode.POWER_ON)):
+                    dashboard.powerOn()
+                    self._wait(lambda: mode() == int(RobotMode.IDLE), self.power_on_timeout_s, "the arm to power on (robot mode IDLE)")
                 dashboard.brakeRelease()
-                self._wait(lambda: int(self._receive.getRobotMode()) == ROBOT_MODE_RUNNING, 10.0, "the robot to run after power on")
+                self._wait(lambda: mode() == ROBOT_MODE_RUNNING, self.power_on_timeout_s, "the brakes to release (robot mode RUNNING)")
         except ArmFault:
             raise
         except RuntimeError as error:

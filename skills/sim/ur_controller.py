@@ -32,6 +32,8 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per wall second (default 1)")
     parser.add_argument("--cb3", action="store_true", help="report a CB3 controller (3.15, 125 Hz) instead of e-Series (5.11, 500 Hz)")
     parser.add_argument("--polyscope", metavar="VERSION", help="the PolyScope version to report, e.g. 5.9 or 3.14 (default 5.11, or 3.15 with --cb3)")
+    parser.add_argument("--local-control", action="store_true", help="the pendant is in local control (remote control off)")
+    parser.add_argument("--fieldbus", action="store_true", help="an enabled fieldbus owns input registers 0-23 (clients must use 24-47)")
     parser.add_argument("--speed-slider", type=float, default=100.0, metavar="PERCENT", help="the pendant's speed slider (1-100, default 100)")
     parser.add_argument("--no-truth", action="store_true", help="do not publish the true flange pose (registers 12-17): behave like any other controller")
     parser.add_argument(
@@ -75,7 +77,7 @@ def build_simulator(args: argparse.Namespace) -> ControllerSimulator:
             raise ValueError(msg)
         version = (*parts, *[0] * (4 - len(parts)))
     options: dict[str, Any] = {"speedup": args.speedup, "controller_version": version, "speed_slider": args.speed_slider / 100.0,
-                               "publish_truth": not args.no_truth}
+                               "publish_truth": not args.no_truth, "remote_control": not args.local_control, "fieldbus": args.fieldbus}
     return ControllerSimulator(cell.arm, cell.clock, args.host, **options)
 
 

@@ -41,6 +41,16 @@ JOINT_MODE_RUNNING = 253
 JOINT_MODE_IDLE = 250
 JOINT_MODE_POWER_OFF = 239
 PHANTOM_CLIENT = "another RTDE client"
+FIELDBUS = "a fieldbus (EtherNet/IP, PROFINET or MODBUS)"
+FIELDBUS_REGISTERS = 24  # input int and double registers 0-23 belong to an enabled fieldbus adapter
+#: A protective stop cannot be unlocked for 5 s: the dashboard's own refusal says so ("Cannot unlock
+#: protective stop until 5s after occurrence", UR Dashboard Server manual, e-Series and CB3).
+PROTECTIVE_STOP_UNLOCK_DELAY_S = 5.0
+#: Power on (POWER_OFF -> BOOTING -> IDLE) and brake release (IDLE -> RUNNING) take seconds on a real
+#: arm; UR publishes no figure, these are an assumption of the order seen on e-Series arms.
+POWER_ON_S = 3.0
+BRAKE_RELEASE_S = 2.0
+NOT_IN_REMOTE = "Command is not allowed due to safety reasons. Please switch to remote control mode"
 
 
 class ControllerSimulator:
@@ -52,7 +62,13 @@ class ControllerSimulator:
         host: the address to bind, e.g. ``"127.0.0.2"`` (one address per simulator).
         speedup: simulated seconds per wall second.
         controller_version: (major, minor, bugfix, build); major > 3 means e-Series (500 Hz).
-        unlock_delay_s: simulated seconds after a protective stop before it may be unlocked.
+        unlock_delay_s: simulated seconds after a protective stop before it may be unlocked (UR: 5 s).
+        power_on_s, brake_release_s: simulated seconds a power on (to IDLE) and a brake release (to
+            RUNNING) take.
+        remote_control: the pendant's remote control mode; off (local control), the dashboard refuses
+            power, brake and program commands and the script port ignores programs.
+        fieldbus: an enabled fieldbus adapter owns input int and double registers 0-23 (a client must
+            use the upper range, 24-47).
         speed_slider: the pendant's speed slider (fraction, see :meth:`set_speed_slider`).
         publish_truth: publish the true flange pose (output double registers 12-17, marked by
             output_int_register_12 = TRUTH_MARKER) for simulated cameras; False behaves like any
@@ -70,7 +86,11 @@ class ControllerSimulator:
         controller_version: tuple[int, int, int, int] = (5, 11, 1, 108318),
         serial_number: str = "20185500042",
         robot_model: str = "UR10",
-        unlock_delay_s: float = 0.0,
+        unlock_delay_s: float = PROTECTIVE_STOP_UNLOCK_DELAY_S,
+        power_on_s: float = POWER_ON_S,
+        brake_release_s: float = BRAKE_RELEASE_S,
+        remote_control: bool = True,
+        fieldbus: bool = False,
         speed_slider: float = 1.0,
         publish_truth: bool = True,
         wall: Clock | None = None,
@@ -87,6 +107,11 @@ class ControllerSimulator:
         self.serial_number = serial_number
         self.robot_model = robot_model
         self.unlock_delay_s = unlock_delay_s
+        self.power_on_s = power_on_s
+        self.brake_release_s = brake_release_s
+        self.remote_control = remote_control
+        self.fieldbus = fieldbus
+        self._mode_change: tuple[RobotMode, float] | None = None
         self.wall = wall or WallClock()
         self.ports = ports
         self.rate_hz = 500.0 if self.controller_version[0] > 3 else 125.0
@@ -107,6 +132,10 @@ class ControllerSimulator:
         self.last_move_time = -np.inf
         self._protective_stop_time = -np.inf
         self._input_owner: dict[str, object] = {}
+        if fieldbus:
+            for name in INPUT_FIELDS:
+                if name.startswith(("input_int_register_", "input_double_register_")) and int(name.rsplit("_", 1)[1]) < FIELDBUS_REGISTERS:
+                    self._input_owner[name] = FIELDBUS
         self._lock = threading.RLock()
         self._sessions: list[RTDESession] = []
         self._other_sessions: list[DashboardSession | ScriptSession] = []
@@ -234,6 +263,10 @@ class ControllerSimulator:
     def _step(self) -> None:
         for hook in list(self._hooks):
             hook(self)
+        if self._mode_change is not None and self.clock.now() >= self._mode_change[1]:
+            self.robot_mode = self._mode_change[0]
+            self._mode_change = None
+            self._event(f"robot mode {self.robot_mode.name}")
         step = getattr(self.arm.arm, "step", None)
         if step is not None:
             step()
@@ -354,6 +387,9 @@ class ControllerSimulator:
         if secondary:
             self._event(f"secondary program {name} ignored")
             return
+        if not self.remote_control:
+            self._event(f"program {name} ignored: the robot is in local control")
+            return
         with self._lock:
             if self.script is not None and self.script.running:
                 self.script.stop(f"replaced by program {name}")
@@ -397,7 +433,9 @@ class ControllerSimulator:
         if lower == "get robot model":
             return self.robot_model
         if lower == "is in remote control":
-            return "true"
+            return str(self.remote_control).lower()
+        if not self.remote_control and (lower in ("power on", "power off", "brake release", "play", "pause", "stop") or lower.startswith("load")):
+            return NOT_IN_REMOTE
         if lower == "robotmode":
             return f"Robotmode: {self.robot_mode.name}"
         if lower == "safetymode":
@@ -437,14 +475,14 @@ class ControllerSimulator:
             if self.safety_mode in (SafetyMode.ROBOT_EMERGENCY_STOP, SafetyMode.SYSTEM_EMERGENCY_STOP):
                 return "Powering on"  # the real controller answers, then stays powered off while the e-stop is engaged
             if self.robot_mode == RobotMode.POWER_OFF:
-                self.robot_mode = RobotMode.IDLE
+                self._change_mode(RobotMode.BOOTING, RobotMode.IDLE, self.power_on_s)
             return "Powering on"
         if lower == "power off":
             self._power_off("dashboard power off")
             return "Powering off"
         if lower == "brake release":
-            if self.robot_mode in (RobotMode.IDLE, RobotMode.POWER_ON):
-                self.robot_mode = RobotMode.RUNNING
+            if self.robot_mode in (RobotMode.IDLE, RobotMode.POWER_ON) and self._mode_change is None:
+                self._change_mode(self.robot_mode, RobotMode.RUNNING, self.brake_release_s)
             return "Brake releasing"
         if lower == "unlock protective stop":
             if self.safety_mode != SafetyMode.PROTECTIVE_STOP:
@@ -478,7 +516,16 @@ class ControllerSimulator:
             return "Setting user role"
         return f"could not understand: '{command}'"
 
+    def _change_mode(self, meanwhile: RobotMode, final: RobotMode, duration_s: float) -> None:
+        """Robot mode ``meanwhile`` for ``duration_s`` simulated seconds, then ``final`` (at once if 0)."""
+        if duration_s <= 0:
+            self.robot_mode = final
+            return
+        self.robot_mode = meanwhile
+        self._mode_change = (final, self.clock.now() + duration_s)
+
     def _power_off(self, reason: str) -> None:
+        self._mode_change = None
         if self.script is not None and self.script.running:
             self.script.stop(reason)
         self.arm.stop()
@@ -546,6 +593,18 @@ class ControllerSimulator:
             self.arm.speed_scale = float(fraction)
             self._event(f"speed slider at {fraction:.0%}")
 
+    def set_remote_control(self, remote: bool) -> None:
+        """The pendant's remote/local control switch."""
+        with self._lock:
+            self.remote_control = bool(remote)
+            self._event("remote control" if remote else "local control")
+
+    def power_off(self) -> None:
+        """Power the arm off (as from the pendant): the program stops; power on and brake release needed."""
+        with self._lock:
+            self._power_off("powered off")
+            self._event("powered off")
+
     def stall_motion(self, stalled: bool = True) -> None:
         """New moves stop half-way and are never reported finished (or behave again)."""
         with self._lock:
@@ -610,5 +669,6 @@ def has_inverse_kinematics(version: tuple[int, ...]) -> bool:
 
 
 def _offset(text: str, name: str) -> int:
-    match = re.search(rf"{name}\s*=\s*(\d+)", text)
+    # ur-rtde injects the value after the placeholder comment: "reg_offset_int = # int register offset\n24"
+    match = re.search(rf"{name}\s*=\s*(?:#[^\n]*\n)?\s*(\d+)", text)
     return int(match.group(1)) if match else 0

@@ -154,6 +154,17 @@ class SimulatorProcess:
     def clear_faults(self) -> None:
         self.call("clear_faults")
 
+    def wait_for_time(self, time_s: float, timeout_s: float = 30.0) -> None:
+        """Wait (polling) until the simulator's clock reads ``time_s`` (simulated seconds)."""
+        import time
+
+        deadline = time.monotonic() + timeout_s
+        while self.call("snapshot")["timestamp"] < time_s:
+            if time.monotonic() > deadline:
+                msg = f"ur-sim on {self.host}: simulated time {time_s:.2f} s not reached within {timeout_s} s"
+                raise SimulatorError(msg)
+            time.sleep(0.02)
+
     def snapshot(self) -> dict[str, object]:
         return self.call("snapshot")
 

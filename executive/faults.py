@@ -510,6 +510,23 @@ class FaultyArm:
         self._moves = [m for m in self._moves if not m.handle.done()] + [handle]
         return handle
 
+    def plan_joint_move(self, F2B_target: np.ndarray) -> np.ndarray:
+        """The wrapped arm's joint path; refused while a stop-short fault waits (it acts on a straight
+        line: the caller falls back to one) or when the wrapped arm has no joint moves."""
+        self._check(moving=True)
+        if self.stop_short is not None or not hasattr(self.arm, "plan_joint_move"):
+            from skills.robot.arm import UnreachablePose
+
+            msg = "FaultyArm: joint move not available (a stop-short fault is pending, or the arm has none)"
+            raise UnreachablePose(msg)
+        return self.arm.plan_joint_move(F2B_target)
+
+    def move_joint(self, F2B_target: np.ndarray, speed_mm_s: float, acc_mm_s2: float) -> _FaultyMotion:
+        self.plan_joint_move(F2B_target)
+        handle = _FaultyMotion(self, self.arm.move_joint(F2B_target, speed_mm_s, acc_mm_s2))
+        self._moves = [m for m in self._moves if not m.handle.done()] + [handle]
+        return handle
+
     def stop(self) -> None:
         self.arm.stop()
 

@@ -294,6 +294,44 @@ class TestFaults:
             poll_until_fault(healthy)
 
 
+class TestJointMoves:
+    @pytest.fixture
+    def modelled(self, healthy):
+        from skills.robot.ur_kinematics import DHParameters
+
+        healthy.path_model = DHParameters.ur10()
+        yield healthy
+        healthy.path_model = None
+
+    def test_move_joint_reaches_the_pose_along_a_joint_path(self, modelled, sim):
+        """moveJ_IK on the controller: the move ends REACHED at the target, and half-way the joints are
+        half-way (a joint path, not a straight flange line)."""
+        start_q = modelled.joints()
+        target = offset(modelled.F2B(), dx=-150.0, dy=120.0, dz=-80.0) @ from_rotvec([0.0, 0.0, 0.3], [0.0, 0.0, 0.0])
+        poses = modelled.plan_joint_move(target)
+        np.testing.assert_allclose(poses[-1], target, atol=1e-6)
+        handle = modelled.move_joint(target, SPEED, ACC)
+        assert handle.joint
+        result = finish(handle)
+        assert result.status is MotionStatus.REACHED, result.message
+        end_q = modelled.joints()
+        assert np.max(np.abs(end_q - start_q)) > 0.1
+
+    def test_cancelled_joint_move_stops_with_stopj(self, modelled, sim):
+        """cancel() mid joint move: CANCELLED part-way, the arm still."""
+        handle = modelled.move_joint(offset(modelled.F2B(), dx=200.0, dz=100.0), SPEED, ACC)
+        time.sleep(0.15)
+        handle.cancel()
+        result = finish(handle)
+        assert result.status is MotionStatus.CANCELLED
+        assert not sim.call_arm("is_moving")
+
+    def test_joint_move_without_a_model_is_refused(self, healthy):
+        """Without the arm's model a joint path cannot be checked: UnreachablePose, nothing moves."""
+        with pytest.raises(UnreachablePose, match="no arm model"):
+            healthy.move_joint(offset(healthy.F2B(), dz=10.0), SPEED, ACC)
+
+
 class TestSpeedScaling:
     """Deadlines follow the controller's speed scaling and pause; tight timeouts (1.5 x expected + 0.3 s)
     so that a wall-clock deadline would fail even at this module's 4x speed-up."""

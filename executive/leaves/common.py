@@ -12,7 +12,7 @@ from py_trees.common import Status
 
 from executive.registry import Leaf, Param
 from skills import geometry
-from skills.robot.arm import ArmFault, MotionResult, MotionStatus
+from skills.robot.arm import ArmFault, MotionResult, MotionStatus, UnreachablePose
 from skills.robot.safety import EnvelopeViolation
 
 log = structlog.get_logger("executive.leaves")
@@ -20,6 +20,8 @@ log = structlog.get_logger("executive.leaves")
 SPEED = Param("speed_mm_s", float, 150.0, "mm/s", "linear speed of the moves (capped by the task's safety block)", minimum=0.1)
 ACC = Param("acc_mm_s2", float, 600.0, "mm/s^2", "linear acceleration of the moves (capped likewise)", minimum=0.1)
 SETTLE = Param("settle_s", float, 0.1, "s", "wait after a move before a camera captures", minimum=0.0)
+TRANSIT = Param("transit", str, "joint", "", "moves to known poses: joint (movej, the path checked on the arm's model, "
+                "a straight line when refused) or linear", choices=("joint", "linear"))
 
 
 class MotionLeaf(Leaf):
@@ -34,24 +36,50 @@ class MotionLeaf(Leaf):
         self._settle_until: float | None = None
         self.reason = ""
 
-    def start_move(self, F2B_target: np.ndarray, segmented: bool = False) -> str | None:
+    def start_move(self, F2B_target: np.ndarray, segmented: bool = False, joint: bool = False) -> str | None:
         """Start a move; returns None when it started, or the reason it was refused (arm stays put).
 
         A move computed from a measurement is one command, refused whole when it leaves the safety
         envelope. A move back to a pose the arm has already been at (``segmented=True``: search
         views, start poses, waypoints) is split into slerp-interpolated segments that each respect
-        the per-step limits; every segment is still checked.
+        the per-step limits; every segment is still checked. With ``joint`` (a transit) it is one joint
+        move instead, when the arm offers them and its path passes the envelope (see
+        :meth:`_start_joint_move`); otherwise the segmented straight line.
         """
         arm = self.backend("arm")
         try:
             current = arm.F2B()
         except ArmFault as error:
             return f"arm: {error}"
+        if joint and hasattr(arm, "move_joint"):
+            reason = self._start_joint_move(current, F2B_target)
+            if reason is None or not reason.startswith("joint path refused"):
+                return reason
+            log.info("joint_move_refused", path=self.path, reason=reason)
         self._segments = _segments(current, F2B_target, self.backend("safety")) if segmented else [F2B_target]
         log.info("move", path=self.path, to_mm=[round(float(v), 2) for v in F2B_target[:3, 3]],
                  distance_mm=round(float(np.linalg.norm(F2B_target[:3, 3] - current[:3, 3])), 2),
                  segments=len(self._segments))
         return self._start_segment(current)
+
+    def _start_joint_move(self, current: np.ndarray, F2B_target: np.ndarray) -> str | None:
+        """One joint move: its path planned on the arm's model (limits, self-collision margin), every
+        sample checked against the safety envelope and keep-out boxes, then commanded. Returns None, or
+        ``joint path refused: ...`` (the caller falls back to a straight line), or a fault."""
+        arm, safety = self.backend("arm"), self.backend("safety")
+        speed = min(self.params["speed_mm_s"], safety.max_speed_mm_s)
+        acc = min(self.params["acc_mm_s2"], safety.max_acc_mm_s2)
+        try:
+            safety.check_path(arm.plan_joint_move(F2B_target), speed, acc)
+            self._handle = arm.move_joint(F2B_target, speed, acc)
+        except (UnreachablePose, EnvelopeViolation) as error:
+            return f"joint path refused: {error}"
+        except ArmFault as error:
+            return f"arm: {error}"
+        self._segments = []
+        log.info("move", path=self.path, to_mm=[round(float(v), 2) for v in F2B_target[:3, 3]], joint=True,
+                 distance_mm=round(float(np.linalg.norm(F2B_target[:3, 3] - current[:3, 3])), 2))
+        return None
 
     def _start_segment(self, current: np.ndarray) -> str | None:
         arm, safety = self.backend("arm"), self.backend("safety")
@@ -78,7 +106,7 @@ class MotionLeaf(Leaf):
 
     def _route_step(self) -> str | None:
         target, trail = self._route
-        reason = self.start_move(target, segmented=True)
+        reason = self.start_move(target, segmented=True, joint=self.params.get("transit") == "joint")
         while reason is not None and _is_path_refusal(reason) and trail:
             log.info("route_back_along_trail", path=self.path, reason=reason, steps_left=len(trail))
             reason = self.start_move(trail.pop(), segmented=True)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 from py_trees.common import Status
 
-from executive.leaves.common import ACC, SETTLE, SPEED, MotionLeaf, log, moved_ok
+from executive.leaves.common import ACC, SETTLE, SPEED, TRANSIT, MotionLeaf, log, moved_ok
 from executive.registry import Param, Write, register
 from skills import geometry
 from skills.robot.views import grid_views, pan_tilt_views
@@ -27,7 +27,7 @@ class SearchStartPoses(MotionLeaf):
         Param("grid_columns", int, 3, "", "grid: views across", minimum=1),
         Param("grid_rows", int, 3, "", "grid: views down", minimum=1),
         Param("stop_when_all_found", bool, True, "", "stop as soon as every task code has been seen"),
-        SPEED, ACC, SETTLE,
+        SPEED, ACC, SETTLE, TRANSIT,
     )
     PORTS = (
         Write("start_poses", "start_poses", "code -> flange pose F2B (4x4) from which the global camera saw it"),
@@ -105,7 +105,7 @@ class SearchStartPoses(MotionLeaf):
             self._index += 1
             if self._index >= len(self._views):
                 return self._finish()
-            reason = self.start_move(self._views[self._index], segmented=True)
+            reason = self.start_move(self._views[self._index], segmented=True, joint=self.params["transit"] == "joint")
             if reason is None:
                 self._state = "moving"
                 return Status.RUNNING

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from py_trees.common import Status
 
-from executive.leaves.common import ACC, SETTLE, SPEED, MotionLeaf, SingleMoveLeaf, append, log, moved_ok, standoff
+from executive.leaves.common import ACC, SETTLE, SPEED, TRANSIT, MotionLeaf, SingleMoveLeaf, append, log, moved_ok, standoff
 from skills.robot.arm import MotionResult
 from executive.registry import Param, Read, Write, register
 from skills import geometry
@@ -60,7 +60,7 @@ class _CapturingLeaf(MotionLeaf):
 class MoveToStartPose(SingleMoveLeaf):
     """Move to the start pose the search recorded for this station's code."""
 
-    PARAMS = (CODE, SPEED, ACC, SETTLE)
+    PARAMS = (CODE, SPEED, ACC, SETTLE, TRANSIT)
     PORTS = (
         Read("start_poses", "start_poses", "code -> flange pose from the search"),
         Read("start_trails", "start_trails", "code -> views passed through on the way to it", optional=True),

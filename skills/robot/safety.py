@@ -16,7 +16,19 @@ from skills.geometry import check_transform
 #: Fractions of a move at which the tool point is checked (it follows a curve when the flange turns).
 _TOOL_PATH_FRACTIONS = np.linspace(0.0, 1.0, 9)[1:]
 _AXES = "xyz"
-_KEYS = ("workspace_mm", "max_step_mm", "max_step_deg", "max_speed_mm_s", "max_acc_mm_s2", "tool_point_mm")
+_KEYS = ("workspace_mm", "max_step_mm", "max_step_deg", "max_speed_mm_s", "max_acc_mm_s2", "tool_point_mm", "keep_out_mm")
+
+
+@dataclass(frozen=True, eq=False)
+class KeepOutBox:
+    """A box in the base frame (mm) that neither the flange nor the tool point may enter: a fixture."""
+
+    name: str
+    min_mm: np.ndarray
+    max_mm: np.ndarray
+
+    def contains(self, point: np.ndarray) -> bool:
+        return bool(np.all(point > self.min_mm) and np.all(point < self.max_mm))
 
 
 class EnvelopeViolation(ValueError):
@@ -35,6 +47,7 @@ class SafetyEnvelope:
         max_speed_mm_s: largest commanded linear speed.
         max_acc_mm_s2: largest commanded linear acceleration.
         tool_point_mm: optional tool point in the flange frame (3,), also kept inside the box.
+        keep_out: boxes (fixtures) the flange and tool point must stay out of, along every move.
     """
 
     workspace_min_mm: np.ndarray
@@ -44,6 +57,7 @@ class SafetyEnvelope:
     max_speed_mm_s: float
     max_acc_mm_s2: float
     tool_point_mm: np.ndarray | None = None
+    keep_out: tuple[KeepOutBox, ...] = ()
 
     def __post_init__(self) -> None:
         low = _vector3(self.workspace_min_mm, "workspace_min_mm")
@@ -84,6 +98,13 @@ class SafetyEnvelope:
             raise EnvelopeViolation(msg)
         # The box is convex and the flange moves on a straight line: its end point decides.
         self._check_in_box("flange", target[:3, 3], "at the target")
+        if self.keep_out:
+            slerp = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([current[:3, :3], target[:3, :3]])))
+            fractions = np.linspace(0.0, 1.0, 17)[1:]
+            poses = np.tile(np.eye(4), (len(fractions), 1, 1))
+            poses[:, :3, :3] = slerp(fractions).as_matrix()
+            poses[:, :3, 3] = (1.0 - fractions)[:, None] * current[:3, 3] + fractions[:, None] * target[:3, 3]
+            self._check_keep_out(poses, fractions, "move")
         if self.tool_point_mm is not None:
             slerp = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([current[:3, :3], target[:3, :3]])))
             rotations = slerp(_TOOL_PATH_FRACTIONS).as_matrix()
@@ -91,6 +112,40 @@ class SafetyEnvelope:
             points = origins + rotations @ self.tool_point_mm
             for fraction, point in zip(_TOOL_PATH_FRACTIONS, points):
                 self._check_in_box("tool point", point, f"at {fraction:.0%} of the move")
+
+    def check_path(self, F2B_path: ArrayLike, speed_mm_s: float, acc_mm_s2: float) -> None:
+        """Refuse a move along a curve (a joint move), given the flange poses at samples along it: every
+        pose's flange and tool point inside the workspace box and outside the keep-out boxes, speed and
+        acceleration within their limits (the per-step limits are for moves computed from a measurement;
+        a joint move goes to a known pose).
+
+        Raises:
+            EnvelopeViolation: naming the limit, where on the path, and the value found.
+        """
+        poses = np.asarray(F2B_path, dtype=np.float64).reshape(-1, 4, 4)
+        _check_limit("speed", float(speed_mm_s), "max_speed_mm_s", self.max_speed_mm_s, "mm/s", positive=True)
+        _check_limit("acceleration", float(acc_mm_s2), "max_acc_mm_s2", self.max_acc_mm_s2, "mm/s^2", positive=True)
+        fractions = np.linspace(0.0, 1.0, len(poses)) if len(poses) > 1 else np.ones(1)
+        for fraction, pose in zip(fractions, poses):
+            when = f"at {fraction:.0%} of the joint move"
+            self._check_in_box("flange", pose[:3, 3], when)
+            if self.tool_point_mm is not None:
+                self._check_in_box("tool point", pose[:3, :3] @ self.tool_point_mm + pose[:3, 3], when)
+        self._check_keep_out(poses, fractions, "joint move")
+
+    def _check_keep_out(self, poses: np.ndarray, fractions: np.ndarray, what: str) -> None:
+        for fraction, pose in zip(fractions, poses):
+            points = [("flange", pose[:3, 3])]
+            if self.tool_point_mm is not None:
+                points.append(("tool point", pose[:3, :3] @ self.tool_point_mm + pose[:3, 3]))
+            for box in self.keep_out:
+                for name, point in points:
+                    if box.contains(point):
+                        msg = (
+                            f"safety envelope: {name} ({point[0]:.1f}, {point[1]:.1f}, {point[2]:.1f}) mm at {fraction:.0%} "
+                            f"of the {what} is inside keep-out box {box.name!r} ({box.min_mm.tolist()} to {box.max_mm.tolist()} mm)"
+                        )
+                        raise EnvelopeViolation(msg)
 
     def _check_in_box(self, what: str, point: np.ndarray, when: str) -> None:
         for axis in range(3):
@@ -112,7 +167,8 @@ class SafetyEnvelope:
         """Build from a mapping in mm and degrees, as written in a task file.
 
         Keys: ``workspace_mm: {min: [x, y, z], max: [x, y, z]}``, ``max_step_mm``, ``max_step_deg``,
-        ``max_speed_mm_s``, ``max_acc_mm_s2``, and optionally ``tool_point_mm: [x, y, z]`` (flange frame).
+        ``max_speed_mm_s``, ``max_acc_mm_s2``, and optionally ``tool_point_mm: [x, y, z]`` (flange frame)
+        and ``keep_out_mm: [{name: fixture, min: [x, y, z], max: [x, y, z]}, ...]``.
 
         Raises:
             yamlsource.SourceError: (a ValueError) for a missing, unknown or mistyped key, with
@@ -137,6 +193,23 @@ class SafetyEnvelope:
                 raise yamlsource.SourceError(where, f"{context}: key {key!r}: expected a positive number, found {value}")
             numbers[key] = value
         tool_point = yamlsource.vector(mapping, "tool_point_mm", 3, default=None, context=context)
+        keep_out = []
+        boxes = mapping.get("keep_out_mm", []) if isinstance(mapping, dict) else []
+        if not isinstance(boxes, list):
+            where = mapping.where_of("keep_out_mm") if isinstance(mapping, yamlsource.MarkedDict) else yamlsource.UNKNOWN
+            raise yamlsource.SourceError(where, f"{context}: key 'keep_out_mm': expected a list of {{name, min, max}}, found {boxes!r}")
+        for index, entry in enumerate(boxes):
+            entry_context = f"{context}.keep_out_mm[{index}]"
+            if not isinstance(entry, dict):
+                raise yamlsource.SourceError(yamlsource.where_of(boxes), f"{entry_context}: expected a mapping {{name, min, max}}, found {entry!r}")
+            yamlsource.reject_unknown_keys(entry, ("name", "min", "max"), entry_context)
+            lo = yamlsource.vector(entry, "min", 3, context=entry_context)
+            hi = yamlsource.vector(entry, "max", 3, context=entry_context)
+            if np.any(lo >= hi):
+                axis = int(np.argmax(lo >= hi))
+                msg = f"{entry_context}: expected min < max on every axis, found {_AXES[axis]}: min {lo[axis]} >= max {hi[axis]}"
+                raise yamlsource.SourceError(yamlsource.where_of(entry), msg)
+            keep_out.append(KeepOutBox(str(entry.get("name", f"keep_out_{index}")), lo, hi))
         return cls(
             workspace_min_mm=low,
             workspace_max_mm=high,
@@ -145,6 +218,7 @@ class SafetyEnvelope:
             max_speed_mm_s=numbers["max_speed_mm_s"],
             max_acc_mm_s2=numbers["max_acc_mm_s2"],
             tool_point_mm=tool_point,
+            keep_out=tuple(keep_out),
         )
 
 

@@ -25,6 +25,7 @@ from numpy.typing import ArrayLike
 from skills.clock import Clock
 from skills.geometry import check_transform
 from skills.robot.arm import ArmFault, MotionResult, MotionStatus, UnreachablePose
+from skills.robot.joint_path import JointPath, plan_joint_path
 from skills.robot.straight_path import StraightPath, plan_straight_path
 from skills.robot.ur_kinematics import (
     DEFAULT_JOINT_LIMITS,
@@ -147,6 +148,7 @@ class _Move:
         self.end_status = end_status
         self.message = ""
         self.result: MotionResult | None = None
+        self.joint_path: JointPath | None = None  # set for a joint move (move_joint)
 
     def seed(self, s: float) -> np.ndarray:
         count = len(self.path_joints) - 1
@@ -288,6 +290,57 @@ class SimArm:
         self._settle()  # a zero-length move ends at once
         return handle
 
+    def plan_joint_move(self, F2B_target: ArrayLike) -> np.ndarray:
+        """Flange poses along the joint move to ``F2B_target`` (see :meth:`move_joint`); nothing moves."""
+        target = check_transform(F2B_target, "plan_joint_move F2B_target")
+        self._raise_if_faulted()
+        self._settle()
+        return plan_joint_path(self.dh_nominal, self._q, target, self.joint_limits).flange_poses
+
+    def move_joint(self, F2B_target: ArrayLike, speed_mm_s: float, acc_mm_s2: float) -> SimMotionHandle:
+        """Start a joint-space move (UR ``movej``); returns at once. The joints interpolate linearly to
+        the inverse kinematics nearest the current joints; the flange never exceeds the speed and
+        acceleration. Raises like :meth:`move_linear` (UnreachablePose also for self-collision)."""
+        target = check_transform(F2B_target, "move_joint F2B_target")
+        for name, value in (("speed_mm_s", speed_mm_s), ("acc_mm_s2", acc_mm_s2)):
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) or not (math.isfinite(value) and value > 0):
+                msg = f"move_joint: expected a positive finite {name}, got {value!r}"
+                raise ValueError(msg)
+        self._raise_if_faulted()
+        self._settle()
+        if self._move is not None:
+            msg = f"move_joint: a move is still under way (ends at t = {self._move.profile.end_time:.3f} s); wait for done() or cancel() it first"
+            raise RuntimeError(msg)
+        joint_path = plan_joint_path(self.dh_nominal, self._q, target, self.joint_limits)
+        return self.start_joint_path(joint_path, *joint_path.rates(speed_mm_s, acc_mm_s2))
+
+    def start_joint_path(self, joint_path: JointPath, rate: float, rate_acc: float) -> SimMotionHandle:
+        """Run a planned joint path with peak path-fraction speed ``rate`` (1/s) and acceleration
+        ``rate_acc`` (1/s^2) (a controller's movej gives them as the leading joint's rad/s, rad/s^2)."""
+        fraction = self._stop_short_fraction
+        end_status = MotionStatus.REACHED if fraction is None else MotionStatus.STOPPED_SHORT
+        if fraction is not None:
+            q_end = joint_path.joints_at(fraction)
+            joint_path = JointPath(joint_path.q_start, q_end, forward(self.dh_nominal, [joint_path.joints_at(fraction * k / 8) for k in range(9)]))
+        samples = np.array([joint_path.joints_at(k / 8) for k in range(9)])
+        chord = StraightPath(joint_path.flange_poses[0], joint_path.flange_poses[-1])
+        now = self._clock.now()
+        if joint_path.span_rad > 0 and math.isfinite(rate):
+            profile = _Profile.trapezoid(now, rate, rate_acc)
+            noise = self._rng.normal(0.0, self.joint_noise_rad, 6) * _noise_scale(joint_path.flange_length_mm, chord.angle_rad)
+        else:
+            profile, noise = _Profile.still(now), np.zeros(6)
+        self._stop_short_fraction = None
+        move = _Move(chord, profile, samples, noise, end_status)
+        move.joint_path = joint_path
+        if fraction is not None:
+            move.message = f"stopped short at {fraction:.0%} of the path (injected)"
+        self._move = move
+        self._version += 1
+        handle = SimMotionHandle(self, move)
+        self._settle()
+        return handle
+
     def stop(self) -> None:
         """Stop any motion (decelerating); the move's handle ends CANCELLED."""
         if self._move is not None:
@@ -360,6 +413,8 @@ class SimArm:
         move.result = MotionResult(move.end_status, forward(self.dh_nominal, self._q), move.message)
 
     def _joints_at(self, move: _Move, s: float) -> np.ndarray:
+        if move.joint_path is not None:  # a joint move: the joints interpolate linearly
+            return move.joint_path.joints_at(s)
         try:
             return inverse(self.dh_nominal, move.path.pose(s), q_near=move.seed(s), joint_limits=self.joint_limits)
         except UnreachablePose:

@@ -33,6 +33,7 @@ from scipy.spatial.transform import Rotation
 from skills.clock import Clock, WallClock
 from skills.geometry import check_transform, from_rotvec, invert, to_rotvec
 from skills.robot.arm import ArmFault, MotionResult, MotionStatus, UnreachablePose
+from skills.robot.joint_path import JointPath, plan_joint_path
 from skills.robot.straight_path import StraightPath, plan_straight_path
 from skills.robot.ur_rtde_client import ClientError, ClientGone, RTDEClients
 from skills.robot.ur_codes import (
@@ -237,6 +238,7 @@ class URMotionHandle:
         deadline_s: float,
         expected_s: float,
         deceleration_m_s2: float,
+        joint: bool = False,
     ) -> None:
         self._arm = arm
         self.F2B_target = F2B_target
@@ -244,6 +246,7 @@ class URMotionHandle:
         self._started = started_s
         self._deadline = deadline_s
         self._deceleration = deceleration_m_s2
+        self.joint = joint  # a moveJ: cancelled with stopJ (joint space), else stopL
         self._allowed_s = deadline_s - started_s
         self._progress_s = 0.0  # trajectory time elapsed: wall time x speed scaling, none while paused
         self._last_poll_s = started_s
@@ -309,7 +312,7 @@ class URMotionHandle:
         if self._result is not None or self._cancelled:
             return
         self._cancelled = True
-        self._arm._send_stop(self._deceleration)
+        self._arm._send_stop(self._deceleration, joint=self.joint)
 
     def result(self) -> MotionResult:
         """How the move ended. Raises RuntimeError if called before ``done()``."""
@@ -556,6 +559,60 @@ class URRTDEArm:
                 msg = f"{error} (the arm model's check: PolyScope {version} has no inverse kinematics for ur-rtde)"
                 raise UnreachablePose(msg) from None
 
+    def plan_joint_move(self, F2B_target: ArrayLike) -> np.ndarray:
+        """Flange poses along the joint move to ``F2B_target`` on the arm's model (see :meth:`move_joint`).
+
+        Raises:
+            UnreachablePose: no ``path_model`` (a joint path cannot be checked without one), the target is
+                out of reach or past a limit, or the arm would come too close to itself on the way.
+        """
+        return self._plan_joint(check_transform(F2B_target, "plan_joint_move F2B_target")).flange_poses
+
+    def _plan_joint(self, target: np.ndarray) -> JointPath:
+        if self.path_model is None:
+            msg = f"move_joint target {_describe(target)}: no arm model (path_model) to check a joint path with"
+            raise UnreachablePose(msg)
+        self._poll_faults(confirm=True)
+        return plan_joint_path(self.path_model, self.joints(), target, DEFAULT_JOINT_LIMITS)
+
+    def move_joint(self, F2B_target: ArrayLike, speed_mm_s: float, acc_mm_s2: float) -> URMotionHandle:
+        """Start a joint-space move (``moveJ_IK``, the controller's inverse kinematics nearest the actual
+        joints; ``moveJ`` to the arm model's on PolyScope < 5.10 / 3.15; asynchronous), the leading
+        joint's speed chosen so that the flange stays within
+        ``speed_mm_s`` / ``acc_mm_s2``; returns at once with a handle. Raises like :meth:`move_linear`."""
+        target = check_transform(F2B_target, "move_joint F2B_target")
+        for name, value, limit in (("speed_mm_s", speed_mm_s, self.max_speed_mm_s), ("acc_mm_s2", acc_mm_s2, self.max_acc_mm_s2)):
+            if not (math.isfinite(value) and 0 < value <= limit):
+                msg = f"move_joint: expected {name} in (0, {limit:g}], got {value!r}"
+                raise ValueError(msg)
+        self._poll_faults(confirm=True)
+        if self._active is not None and not self._active.done():
+            msg = f"move_joint: a move to {_describe(self._active.F2B_target)} is still under way; wait for done() or cancel() it"
+            raise RuntimeError(msg)
+        path = self._plan_joint(target)
+        rate, rate_acc = path.rates(speed_mm_s, acc_mm_s2)
+        span = path.span_rad
+        if span <= 0 or not math.isfinite(rate):
+            rate, rate_acc, span = 1.0, 1.0, 0.0
+        joint_speed, joint_acc = rate * span, rate_acc * span
+        speed, acc = max(joint_speed, 1e-3), max(joint_acc, 1e-3)
+        if self.controller_reach:
+            # The controller's own inverse kinematics (its calibrated model) nearest the actual joints: it
+            # lands where it reports the target; the path checked above is the nominal model's.
+            pose = transform_to_tcp_pose(target @ self.TCP2F)
+            accepted = self._call(lambda: self._control.moveJ_IK(pose, speed, acc, True), "moveJ_IK")
+        else:
+            q_end = [float(v) for v in path.q_end]
+            accepted = self._call(lambda: self._control.moveJ(q_end, speed, acc, True), "moveJ")
+        if not accepted:
+            self._poll_faults(confirm=True)
+            self._fault_now(ArmFault(f"the controller at {self.host} refused moveJ to {_describe(target)}"))
+        expected = trapezoid_time(1.0, rate, rate_acc) if span > 0 else 0.0
+        started = self._clock.now()
+        deadline = started + expected * self.motion_timeout_factor + self.motion_timeout_margin_s
+        self._active = URMotionHandle(self, target, started, deadline, expected, max(joint_acc, 0.1), joint=True)
+        return self._active
+
     def stop(self) -> None:
         """Stop any motion (``stopL`` at the last move's deceleration, asynchronous)."""
         if self._clients is None:
@@ -699,11 +756,12 @@ class URRTDEArm:
             self._fault = self._fault or fault
             raise self._fault from None
 
-    def _send_stop(self, deceleration_m_s2: float) -> None:
-        """Post ``stopL`` without waiting for it (its completion shows in the async status)."""
+    def _send_stop(self, deceleration_m_s2: float, joint: bool = False) -> None:
+        """Post ``stopL`` (``stopJ`` for a joint move, deceleration in rad/s^2) without waiting for it
+        (its completion shows in the async status)."""
         if self._clients is not None:
             try:
-                self._clients.post("control", "stopL", deceleration_m_s2, True)
+                self._clients.post("control", "stopJ" if joint else "stopL", deceleration_m_s2, True)
             except ClientGone:
                 pass
 

@@ -13,6 +13,7 @@ import numpy as np
 
 from skills.geometry import from_rotvec, invert, to_rotvec
 from skills.robot.arm import ArmFault, MotionHandle, UnreachablePose
+from skills.robot.joint_path import JointPath
 from skills.robot.ur_kinematics import DEFAULT_JOINT_LIMITS, forward, inverse
 
 M_TO_MM = 1000.0
@@ -74,10 +75,31 @@ class ArmAdapter:
         return self.arm.move_linear(F2B_target, speed_m_s * M_TO_MM * s, acc_m_s2 * M_TO_MM * s * s)
 
     def move_joints(self, q: Sequence[float], speed: float, acc: float) -> MotionHandle:
-        """Approximate ``movej``: a linear flange move to the forward kinematics of ``q``."""
-        F2B_target = self.forward_flange(q)
+        """``movej``: the joints go linearly to ``q``, the leading joint at ``speed`` (rad/s) and ``acc``
+        (rad/s^2), on an arm that runs joint paths; else approximated by a linear flange move."""
         s = self.speed_scale
-        return self.arm.move_linear(F2B_target, speed * M_TO_MM * s, acc * M_TO_MM * s * s)
+        start_joint_path = getattr(self.arm, "start_joint_path", None)
+        if start_joint_path is None:
+            F2B_target = self.forward_flange(q)
+            return self.arm.move_linear(F2B_target, speed * M_TO_MM * s, acc * M_TO_MM * s * s)
+        q_start = np.asarray(self.joints(), dtype=np.float64)
+        q_end = np.asarray(q, dtype=np.float64)
+        limits = getattr(self.arm, "joint_limits", DEFAULT_JOINT_LIMITS)
+        if np.any(q_end < limits[:, 0]) or np.any(q_end > limits[:, 1]):
+            msg = f"movej: joints {np.round(q_end, 3).tolist()} outside the joint limits"
+            raise UnreachablePose(msg)
+        samples = [q_start + k / 8 * (q_end - q_start) for k in range(9)]
+        path = JointPath(q_start, q_end, forward(self.arm.dh_nominal, np.array(samples)))
+        span = max(path.span_rad, 1e-12)
+        return start_joint_path(path, speed * s / span, acc * s * s / span)
+
+    def move_joints_to_tcp(self, pose: Sequence[float], speed: float, acc: float) -> MotionHandle:
+        """``movej`` to a TCP pose (ur-rtde's moveJ_IK): inverse kinematics nearest the current joints."""
+        q = self.inverse_tcp(pose)
+        if q is None:
+            msg = f"movej: no inverse kinematics for TCP pose {np.round(pose, 4).tolist()}"
+            raise UnreachablePose(msg)
+        return self.move_joints(q, speed, acc)
 
     def forward_flange(self, q: Sequence[float]) -> np.ndarray:
         """Nominal forward kinematics (the controller's model) of joints ``q``."""

@@ -296,7 +296,7 @@ class ControlScript:
         if command == MOVEL_FK:
             return self.arm.move_tcp(self.arm.forward_tcp(target), speed, acceleration)
         if command == MOVEJ_IK:
-            return self.arm.move_tcp(target, speed, acceleration)
+            return self.arm.move_joints_to_tcp(target, speed, acceleration)
         return self.arm.move_joints(target, speed, acceleration)
 
     def _start_move(self, command: int, target: list[float], speed: float, acceleration: float, asynchronous: bool) -> _AsyncMove:

@@ -1,0 +1,177 @@
+"""Joint moves (movej) for transits: the joint path planned on the arm's model and checked before
+anything moves (limits, self-collision margin, safety envelope, keep-out boxes), run by SimArm."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from skills.clock import SimClock
+from skills.robot.arm import MotionStatus, UnreachablePose
+from skills.robot.joint_path import SELF_COLLISION_MARGIN_MM, plan_joint_path, self_clearance_mm
+from skills.robot.safety import EnvelopeViolation, SafetyEnvelope
+from skills.robot.sim_arm import SimArm
+from skills.robot.straight_path import StraightPath, plan_straight_path
+from skills.robot.ur_kinematics import DEFAULT_JOINT_LIMITS, DHParameters, forward
+
+Q_START = np.array([0.0, -1.6, 1.6, -1.57, -1.57, 0.0])
+
+
+@pytest.fixture
+def clock() -> SimClock:
+    return SimClock()
+
+
+@pytest.fixture
+def arm(clock, rng) -> SimArm:
+    return SimArm(clock, rng, Q_START, joint_noise_rad=0.0)
+
+
+def run(clock, handle, dt=0.02, limit_s=60.0):
+    for _ in range(int(limit_s / dt)):
+        if handle.done():
+            return handle.result()
+        clock.advance(dt)
+    pytest.fail("the move did not end")
+
+
+def shifted(F2B, dx=0.0, dy=0.0, dz=0.0):
+    out = F2B.copy()
+    out[:3, 3] += (dx, dy, dz)
+    return out
+
+
+class TestSimArmJointMoves:
+    def test_reaches_the_target_with_joints_moving_linearly(self, arm, clock):
+        """Mid-move the joints are half-way between start and end (not a straight flange line)."""
+        start_q = arm.joints()
+        target = shifted(arm.F2B(), dx=-300.0, dy=400.0, dz=-150.0)
+        handle = arm.move_joint(target, 200.0, 800.0)
+        end_time = handle._move.profile.end_time
+        clock.advance(end_time / 2.0)
+        end_q = handle._move.joint_path.q_end
+        np.testing.assert_allclose(arm.joints(), 0.5 * (start_q + end_q), atol=1e-9)
+        straight_mid = 0.5 * (arm.F2B()[:3, 3] * 0 + forward(arm.dh_nominal, start_q)[:3, 3] + target[:3, 3])
+        assert np.linalg.norm(arm.F2B()[:3, 3] - straight_mid) > 5.0  # the flange leaves the chord
+        result = run(clock, handle)
+        assert result.status is MotionStatus.REACHED
+        np.testing.assert_allclose(result.F2B_reported, target, atol=1e-6)
+
+    def test_flange_speed_stays_within_the_limit(self, arm, clock):
+        """Sampled along the move, the flange never goes faster than the requested speed."""
+        speed = 150.0
+        handle = arm.move_joint(shifted(arm.F2B(), dx=-400.0, dy=300.0), speed, 600.0)
+        last, fastest, dt = arm.F2B()[:3, 3], 0.0, 0.005
+        while not handle.done():
+            clock.advance(dt)
+            here = arm.F2B()[:3, 3]
+            fastest = max(fastest, float(np.linalg.norm(here - last)) / dt)
+            last = here
+        assert 0.5 * speed < fastest <= speed * 1.05
+
+    def test_cancel_decelerates_part_way(self, arm, clock):
+        handle = arm.move_joint(shifted(arm.F2B(), dx=-400.0, dy=300.0), 200.0, 800.0)
+        clock.advance(0.5)
+        handle.cancel()
+        result = run(clock, handle)
+        assert result.status is MotionStatus.CANCELLED and not arm.is_moving()
+
+    def test_unreachable_target_is_refused_before_moving(self, arm):
+        before = arm.F2B()
+        with pytest.raises(UnreachablePose, match="out of reach"):
+            arm.move_joint(shifted(arm.F2B(), dx=3000.0), 200.0, 800.0)
+        np.testing.assert_allclose(arm.F2B(), before)
+        assert not arm.is_moving()
+
+    def test_a_singularity_on_the_straight_line_is_no_obstacle(self, arm):
+        """The same pose turned 180 deg about the base: the straight path crosses the base axis (refused),
+        the joint path does not."""
+        here = arm.F2B()
+        across = np.diag([-1.0, -1.0, 1.0, 1.0]) @ here
+        with pytest.raises(UnreachablePose):
+            plan_straight_path(arm.dh_nominal, StraightPath(here, across), arm.joints(), DEFAULT_JOINT_LIMITS, across)
+        poses = arm.plan_joint_move(across)
+        np.testing.assert_allclose(poses[-1], across, atol=1e-6)
+
+
+class TestJointPathChecks:
+    def test_self_collision_is_refused(self):
+        """A path that folds the wrist onto the base column is refused with the clearance found."""
+        dh = DHParameters.ur10()
+        folded = np.array([0.0, -0.3, 2.9, -1.57, -1.57, 0.0])  # forearm folded back over the upper arm
+        assert self_clearance_mm(dh, folded)[0] < SELF_COLLISION_MARGIN_MM
+        with pytest.raises(UnreachablePose, match=r"within \d+ mm of itself at \d+% \(self-collision margin 120 mm\)"):
+            plan_joint_path(dh, Q_START, forward(dh, folded), DEFAULT_JOINT_LIMITS)
+
+    def test_the_configuration_is_kept(self):
+        """The end joints keep the start's elbow and wrist branch (a flip would put the next straight
+        moves through a singularity)."""
+        dh = DHParameters.ur10()
+        target = forward(dh, np.array([0.8, -1.2, 1.3, -1.6, -1.4, 0.4]))
+        path = plan_joint_path(dh, Q_START, target, DEFAULT_JOINT_LIMITS)
+        assert np.sign(np.sin(path.q_end[2])) == np.sign(np.sin(Q_START[2]))
+        assert np.sign(np.sin(path.q_end[4])) == np.sign(np.sin(Q_START[4]))
+
+
+class TestEnvelopeOnPaths:
+    @pytest.fixture
+    def envelope(self):
+        return SafetyEnvelope.from_mapping({
+            "workspace_mm": {"min": [-1200, -1200, 100], "max": [1200, 1200, 1500]},
+            "max_step_mm": 50, "max_step_deg": 5, "max_speed_mm_s": 250, "max_acc_mm_s2": 1000,
+            "keep_out_mm": [{"name": "fixture", "min": [-200, 300, 100], "max": [200, 700, 900]}],
+        })
+
+    def test_joint_path_through_a_keep_out_box_is_refused(self, arm):
+        """A fixture box around the middle of the flange's curve (not around its chord, nor its ends):
+        the joint path is refused, naming the box and where."""
+        from skills.robot.safety import KeepOutBox
+
+        poses = arm.plan_joint_move(shifted(arm.F2B(), dx=400.0, dy=-500.0, dz=-200.0))
+        middle = poses[len(poses) // 2][:3, 3]
+        box = KeepOutBox("fixture", middle - 30.0, middle + 30.0)
+        for end in (poses[0], poses[-1]):
+            assert not box.contains(end[:3, 3])
+        envelope = SafetyEnvelope(np.array([-1500.0, -1500.0, -500.0]), np.array([1500.0, 1500.0, 1500.0]), 50.0, 0.1, 250.0, 1000.0,
+                                  keep_out=(box,))
+        with pytest.raises(EnvelopeViolation, match=r"flange .* at \d+% of the joint move is inside keep-out box 'fixture'"):
+            envelope.check_path(poses, 200.0, 800.0)
+
+    def test_clear_joint_path_passes_and_speed_is_checked(self, envelope, arm):
+        poses = arm.plan_joint_move(shifted(arm.F2B(), dz=-100.0))
+        envelope.check_path(poses, 200.0, 800.0)
+        with pytest.raises(EnvelopeViolation, match="exceeds max_speed_mm_s"):
+            envelope.check_path(poses, 400.0, 800.0)
+
+    def test_linear_move_into_a_keep_out_box_is_refused(self, envelope):
+        start = np.eye(4)
+        start[:3, 3] = (0.0, 200.0, 500.0)
+        target = shifted(start, dy=40.0)
+        envelope.check_move(start, target, 100.0, 500.0)
+        target[:3, 3] = (0.0, 260.0, 500.0)
+        start[:3, 3] = (0.0, 310.0, 500.0)
+        with pytest.raises(EnvelopeViolation, match="keep-out box 'fixture'"):
+            envelope.check_move(shifted(start, dy=-30.0), shifted(start, dy=10.0), 100.0, 500.0)
+
+    def test_keep_out_box_is_validated(self):
+        with pytest.raises(ValueError, match=r"keep_out_mm\[0\]: expected min < max"):
+            SafetyEnvelope.from_mapping({
+                "workspace_mm": {"min": [-1, -1, -1], "max": [1, 1, 1]}, "max_step_mm": 5, "max_step_deg": 1,
+                "max_speed_mm_s": 10, "max_acc_mm_s2": 10, "keep_out_mm": [{"min": [0, 0, 0], "max": [0, 1, 1]}],
+            })
+
+
+class TestTransitLeaves:
+    def test_transits_are_joint_moves_approach_and_servo_stay_linear(self):
+        """One station of line3 on the simulated cell: the search's views and return and the move to the
+        start pose are joint moves; the coarse approach, the fine servo and the retract are straight."""
+        from executive.testing import Harness
+
+        h = Harness.from_task("tasks/line3.yaml", only=["010812"])
+        h.run()
+        h.expect_blackboard("station/010812/aligned", True)
+        joint_nodes = {entry["n"].rsplit("/", 1)[-1] for entry in h.expect_called("arm.move_joint")}
+        linear_nodes = {entry["n"].rsplit("/", 1)[-1] for entry in h.expect_called("arm.move_linear")}
+        assert {"search", "to_start"} <= joint_nodes
+        assert not joint_nodes & {"coarse", "fine_servo", "leave", "retreat"}
+        assert {"coarse", "fine_servo", "leave"} <= linear_nodes

@@ -103,14 +103,17 @@ class TestJointPathChecks:
         with pytest.raises(UnreachablePose, match=r"within \d+ mm of itself at \d+% \(self-collision margin 120 mm\)"):
             plan_joint_path(dh, Q_START, forward(dh, folded), DEFAULT_JOINT_LIMITS)
 
-    def test_the_configuration_is_kept(self):
-        """The end joints keep the start's elbow and wrist branch (a flip would put the next straight
-        moves through a singularity)."""
+    def test_targets_are_solved_near_the_reference_configuration(self):
+        """The end joints are the solution nearest the reference configuration (where the job started),
+        not the one nearest wherever the arm is: a transit never leaves the arm on another branch."""
         dh = DHParameters.ur10()
-        target = forward(dh, np.array([0.8, -1.2, 1.3, -1.6, -1.4, 0.4]))
-        path = plan_joint_path(dh, Q_START, target, DEFAULT_JOINT_LIMITS)
-        assert np.sign(np.sin(path.q_end[2])) == np.sign(np.sin(Q_START[2]))
-        assert np.sign(np.sin(path.q_end[4])) == np.sign(np.sin(Q_START[4]))
+        flipped = np.array([0.3, -1.5, 1.5, -1.6 + np.pi, 1.57, 0.2 + np.pi])  # the same kind of pose, wrist flipped
+        target = forward(dh, np.array([0.5, -1.4, 1.4, -1.5, -1.5, 0.2]))
+        near_here = plan_joint_path(dh, flipped, target, DEFAULT_JOINT_LIMITS)
+        near_reference = plan_joint_path(dh, flipped, target, DEFAULT_JOINT_LIMITS, q_near=Q_START)
+        assert np.sign(np.sin(near_here.q_end[4])) == np.sign(np.sin(flipped[4]))
+        assert np.sign(np.sin(near_reference.q_end[4])) == np.sign(np.sin(Q_START[4]))
+        np.testing.assert_allclose(forward(dh, near_reference.q_end), target, atol=1e-6)
 
 
 class TestEnvelopeOnPaths:

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from skills.robot.arm import UnreachablePose
-from skills.robot.ur_kinematics import DHParameters, analytic_solutions, check_joint_limits, describe_pose, forward, inverse
+from skills.robot.ur_kinematics import DHParameters, describe_pose, forward, inverse
 
 #: Samples along a joint path for the checks: one per this many radians of the leading joint.
 SAMPLE_RAD = 0.05
@@ -104,46 +104,22 @@ def self_clearance_mm(dh: DHParameters, q: np.ndarray) -> np.ndarray:
     return clearance
 
 
-def _branch(q: np.ndarray) -> tuple[bool, bool]:
-    """The arm's configuration: elbow up or down (sign of joint 3), wrist flipped or not (joint 5)."""
-    return bool(math.sin(q[2]) >= 0.0), bool(math.sin(q[4]) >= 0.0)
-
-
-def _same_branch(dh: DHParameters, F2B_target: np.ndarray, q_start: np.ndarray, joint_limits) -> np.ndarray:
-    """The solution on the configuration of ``q_start`` nearest it: a joint move that flipped the elbow
-    or wrist would end where the next straight moves (approach, servo) cross a singularity."""
-    limits = check_joint_limits(joint_limits)
-    structured = dh if dh.has_ur_structure() else dh.ur_structured()
-    best, best_distance = None, math.inf
-    for q in analytic_solutions(structured, F2B_target)[0]:
-        if _branch(q) != _branch(q_start):
-            continue
-        q = q + 2.0 * math.pi * np.round((q_start - q) / (2.0 * math.pi))
-        if np.any(q < limits[:, 0]) or np.any(q > limits[:, 1]):
-            continue
-        distance = float(np.sum((q - q_start) ** 2))
-        if distance < best_distance:
-            best, best_distance = q, distance
-    if best is None:
-        msg = f"move_joint target {describe_pose(F2B_target)}: no solution in the arm's current configuration (elbow, wrist)"
-        raise UnreachablePose(msg)
-    if structured is not dh:  # refine on the arm's own model from the structured solution
-        best = inverse(dh, F2B_target, q_near=best, joint_limits=joint_limits, name="move_joint target")
-    return best
-
-
 def plan_joint_path(dh: DHParameters, q_start: np.ndarray, F2B_target: np.ndarray, joint_limits,
-                    self_margin_mm: float = SELF_COLLISION_MARGIN_MM) -> JointPath:
-    """The joint move from ``q_start`` to ``F2B_target`` (inverse kinematics nearest ``q_start``).
+                    self_margin_mm: float = SELF_COLLISION_MARGIN_MM, q_near: np.ndarray | None = None) -> JointPath:
+    """The joint move from ``q_start`` to ``F2B_target``: its inverse kinematics nearest ``q_near``.
+
+    ``q_near`` should be the arm's reference configuration (where the job started, the way a UR
+    program's waypoints are taught in one configuration), not the current joints: the nearest
+    solution to wherever the arm is can be another wrist or elbow branch, from which the straight
+    approach that follows a transit crosses a singularity. Default: ``q_start``.
 
     Raises:
         UnreachablePose: the target is out of reach or past a joint limit, or the arm would come closer
             to itself than ``self_margin_mm`` on the way (with where and how close).
     """
     q_start = np.asarray(q_start, dtype=np.float64).reshape(6)
-    q_end = inverse(dh, F2B_target, q_near=q_start, joint_limits=joint_limits, name="move_joint target")
-    if _branch(q_end) != _branch(q_start):
-        q_end = _same_branch(dh, F2B_target, q_start, joint_limits)
+    near = q_start if q_near is None else np.asarray(q_near, dtype=np.float64).reshape(6)
+    q_end = inverse(dh, F2B_target, q_near=near, joint_limits=joint_limits, name="move_joint target")
     span = float(np.max(np.abs(q_end - q_start)))
     count = int(min(MAX_SAMPLES, max(1, math.ceil(span / SAMPLE_RAD))))
     fractions = np.linspace(0.0, 1.0, count + 1)

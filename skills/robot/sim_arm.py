@@ -231,6 +231,7 @@ class SimArm:
             msg = f"SimArm: q_start joint {k + 1} = {q[k]:.3f} rad is outside its limits {self.joint_limits[k].tolist()}"
             raise ValueError(msg)
         self._q = q  # joints at rest (after the last move ended)
+        self.reference_joints = q.copy()  # the configuration joint moves solve their targets near (the start)
         self._move: _Move | None = None  # the move under way, if any
         self._version = 0  # bumped whenever the state changes other than by time
         self._cache_key: tuple[float, int] | None = None
@@ -295,7 +296,7 @@ class SimArm:
         target = check_transform(F2B_target, "plan_joint_move F2B_target")
         self._raise_if_faulted()
         self._settle()
-        return plan_joint_path(self.dh_nominal, self._q, target, self.joint_limits).flange_poses
+        return plan_joint_path(self.dh_nominal, self._q, target, self.joint_limits, q_near=self.reference_joints).flange_poses
 
     def move_joint(self, F2B_target: ArrayLike, speed_mm_s: float, acc_mm_s2: float) -> SimMotionHandle:
         """Start a joint-space move (UR ``movej``); returns at once. The joints interpolate linearly to
@@ -311,7 +312,7 @@ class SimArm:
         if self._move is not None:
             msg = f"move_joint: a move is still under way (ends at t = {self._move.profile.end_time:.3f} s); wait for done() or cancel() it first"
             raise RuntimeError(msg)
-        joint_path = plan_joint_path(self.dh_nominal, self._q, target, self.joint_limits)
+        joint_path = plan_joint_path(self.dh_nominal, self._q, target, self.joint_limits, q_near=self.reference_joints)
         return self.start_joint_path(joint_path, *joint_path.rates(speed_mm_s, acc_mm_s2))
 
     def start_joint_path(self, joint_path: JointPath, rate: float, rate_acc: float) -> SimMotionHandle:

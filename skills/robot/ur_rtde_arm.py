@@ -396,6 +396,7 @@ class URRTDEArm:
         self.power_on_timeout_s = 30.0  # each of power on and brake release (a few seconds on a real arm)
         self._clients: RTDEClients | None = None
         self.polyscope_version: tuple[int, ...] = (0, 0, 0, 0)
+        self.reference_joints: np.ndarray | None = None  # joint-move targets are solved near these
         self.controller_reach = True
         self._control: Any = None
         self._receive: Any = None
@@ -573,12 +574,16 @@ class URRTDEArm:
             msg = f"move_joint target {_describe(target)}: no arm model (path_model) to check a joint path with"
             raise UnreachablePose(msg)
         self._poll_faults(confirm=True)
-        return plan_joint_path(self.path_model, self.joints(), target, DEFAULT_JOINT_LIMITS)
+        q = self.joints()
+        if self.reference_joints is None:
+            self.reference_joints = q
+        return plan_joint_path(self.path_model, q, target, DEFAULT_JOINT_LIMITS, q_near=self.reference_joints)
 
     def move_joint(self, F2B_target: ArrayLike, speed_mm_s: float, acc_mm_s2: float) -> URMotionHandle:
-        """Start a joint-space move (``moveJ_IK``, the controller's inverse kinematics nearest the actual
-        joints; ``moveJ`` to the arm model's on PolyScope < 5.10 / 3.15; asynchronous), the leading
-        joint's speed chosen so that the flange stays within
+        """Start a joint-space move (``moveJ``, asynchronous) to the joints planned on the arm model near
+        :attr:`reference_joints` (the configuration at the first joint move), refined by the controller's
+        own inverse kinematics on PolyScope >= 5.10 / 3.15, the leading joint's speed chosen so that the
+        flange stays within
         ``speed_mm_s`` / ``acc_mm_s2``; returns at once with a handle. Raises like :meth:`move_linear`."""
         target = check_transform(F2B_target, "move_joint F2B_target")
         for name, value, limit in (("speed_mm_s", speed_mm_s, self.max_speed_mm_s), ("acc_mm_s2", acc_mm_s2, self.max_acc_mm_s2)):
@@ -596,14 +601,16 @@ class URRTDEArm:
             rate, rate_acc, span = 1.0, 1.0, 0.0
         joint_speed, joint_acc = rate * span, rate_acc * span
         speed, acc = max(joint_speed, 1e-3), max(joint_acc, 1e-3)
+        q_end = [float(v) for v in path.q_end]
         if self.controller_reach:
-            # The controller's own inverse kinematics (its calibrated model) nearest the actual joints: it
+            # The controller's own inverse kinematics (its calibrated model) near the planned joints: it
             # lands where it reports the target; the path checked above is the nominal model's.
             pose = transform_to_tcp_pose(target @ self.TCP2F)
-            accepted = self._call(lambda: self._control.moveJ_IK(pose, speed, acc, True), "moveJ_IK")
-        else:
-            q_end = [float(v) for v in path.q_end]
-            accepted = self._call(lambda: self._control.moveJ(q_end, speed, acc, True), "moveJ")
+            q_end = [float(v) for v in self._call(lambda: self._control.getInverseKinematics(pose, q_end), "getInverseKinematics")]
+            if np.max(np.abs(np.asarray(q_end) - path.q_end)) > 0.1:
+                msg = f"move_joint target {_describe(target)}: the controller's inverse kinematics is not the planned configuration"
+                raise UnreachablePose(msg)
+        accepted = self._call(lambda: self._control.moveJ(q_end, speed, acc, True), "moveJ")
         if not accepted:
             self._poll_faults(confirm=True)
             self._fault_now(ArmFault(f"the controller at {self.host} refused moveJ to {_describe(target)}"))

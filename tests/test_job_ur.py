@@ -102,6 +102,39 @@ def test_lost_connection_mid_job_is_a_fault(tmp_path, host, fault):
         process.wait(timeout=10)
 
 
+MATRIX = [
+    # (controller options, expected exit code, text the message must contain)
+    (("--fault", "emergency_stop@move=4"), 3, "emergency stop engaged"),
+    (("--fault", "power_off@move=4"), 3, "not running"),
+    (("--fault", "drop_stream@move=4"), 3, "the data stream dropped"),
+    (("--fault", "stall_motion@move=4"), 3, "did not finish within"),
+    (("--local-control",), 3, "in local control: switch the pendant to remote control"),
+    (("--fieldbus",), 3, "?registers=upper"),
+    (("--speed-slider", "30"), 0, ""),
+    (("--polyscope", "5.9"), 0, ""),
+    (("--polyscope", "5.12"), 0, ""),
+]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("options", "code", "text"), MATRIX, ids=[" ".join(m[0]) for m in MATRIX])
+def test_run_tree_under_each_controller_behaviour(tmp_path, options, code, text):
+    """One station through run-tree under each case of bench/ur.py's fault matrix: exit 3 with a clear
+    message (no traceback, no crash), or success where the arm can go on (slider, PolyScope versions)."""
+    host = "127.0.0.48"
+    process = start_controller(host, *options)
+    try:
+        with hang_guard(200.0):
+            result = subprocess.run([sys.executable, "-m", "executive.cli", str(ROOT / "tasks/line3.yaml"), "--robot", f"ur://{host}",
+                                     "--only", "010812"], capture_output=True, text=True, timeout=180, cwd=tmp_path,
+                                    env={**os.environ, "PYTHONPATH": str(ROOT)})
+        assert result.returncode == code, f"exit {result.returncode}: {result.stdout[-1500:]} {result.stderr[-2000:]}"
+        assert text in result.stderr and "Traceback" not in result.stderr, result.stderr[-2000:]
+    finally:
+        process.kill()
+        process.wait(timeout=10)
+
+
 def test_simulated_cameras_need_the_simulator_truth(tmp_path):
     """A simulated cell with a controller that does not publish the true pose (any real robot): refused
     before any motion, exit 2, with why and what to do."""

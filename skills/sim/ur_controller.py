@@ -41,7 +41,7 @@ def _parser() -> argparse.ArgumentParser:
         action="append",
         default=[],
         metavar="KIND@WHEN",
-        help="schedule a fault: protective_stop, emergency_stop, drop_stream (sockets kept), close_stream (sockets closed), "
+        help="schedule a fault: protective_stop, emergency_stop, power_off, drop_stream (sockets kept), close_stream (sockets closed), "
         "stall_motion or second_client, "
         "@t=SECONDS (simulated) or @move=N[+SECONDS]; repeatable",
     )

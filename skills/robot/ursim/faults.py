@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 from skills.robot.ursim.controller import ControllerSimulator
 
-KINDS = ("protective_stop", "emergency_stop", "drop_stream", "close_stream", "stall_motion", "second_client")
+KINDS = ("protective_stop", "emergency_stop", "power_off", "drop_stream", "close_stream", "stall_motion", "second_client")
 _SPEC = re.compile(r"^(?P<kind>[a-z_-]+)@(?:t=(?P<t>[0-9.]+)|move=(?P<move>[0-9]+)(?:\+(?P<delay>[0-9.]+))?)$")
 
 
@@ -32,7 +32,7 @@ class ScheduledFault:
 
     def fire(self, simulator: ControllerSimulator) -> None:
         self.fired = True
-        if self.kind in ("protective_stop", "emergency_stop"):
+        if self.kind in ("protective_stop", "emergency_stop", "power_off"):
             getattr(simulator, self.kind)()
         else:
             getattr(simulator, self.kind)(True)

@@ -2,7 +2,8 @@
 
 Both return 2-D 8-bit (or 16-bit) frames stamped by the injected clock, and raise
 :class:`~skills.vision.frames.CameraFault` when no frame comes, never a bare OpenCV error.
-GenICam/USB3 Vision cameras (the paper's Daheng) would come in the same way through ``harvesters``.
+GenICam/USB3 Vision cameras (the paper's Daheng) come in the same way through ``harvesters``
+(:mod:`skills.vision.genicam_camera`, an optional extra).
 """
 
 from __future__ import annotations
@@ -93,16 +94,24 @@ class VideoCaptureCamera:
 
 def camera_from_config(name: str, config: Mapping[str, Any], base_dir: Path, clock: Clock):
     """A backend from a task's ``cameras:`` entry: ``{files: "session/*.png", loop: false}`` or
-    ``{device: 0, width: 2448, height: 2048, exposure: 10000}``.
+    ``{device: 0, width: 2448, height: 2048, exposure: 10000}`` or ``{genicam: {cti: PATH, device: ID,
+    features: {ExposureTime: 10000, Gain: 0, PixelFormat: Mono8}}}`` (see :mod:`skills.vision.genicam_camera`).
 
     Raises:
         ValueError: a config that names neither or both, or unknown keys (with the closest known one).
     """
-    known = {"files", "loop", "device", "width", "height", "exposure"}
+    known = {"files", "loop", "device", "width", "height", "exposure", "genicam"}
     unknown = sorted(set(config) - known)
     if unknown:
         msg = f"{name} camera: unknown keys {unknown}; expected some of {sorted(known)}"
         raise ValueError(msg)
+    if "genicam" in config:
+        if len(config) > 1:
+            msg = f"{name} camera: 'genicam' takes its settings inside it (cti, device, features, timeout_s), found also {sorted(set(config) - {'genicam'})}"
+            raise ValueError(msg)
+        from skills.vision.genicam_camera import genicam_from_config
+
+        return genicam_from_config(name, config["genicam"], base_dir, clock)
     if ("files" in config) == ("device" in config):
         msg = f"{name} camera: expected exactly one of 'files' (a glob of image files) or 'device' (an OpenCV source), found {sorted(config)}"
         raise ValueError(msg)

@@ -200,6 +200,30 @@ class TestRealCellTask:
         result = subprocess.run([sys.executable, "-m", "executive.cli", str(task)], capture_output=True, text=True, timeout=60)
         assert result.returncode == 2 and "needs cameras ['local']" in result.stderr
 
+    def test_genicam_cameras_feed_the_job(self, tmp_path):
+        """GenICam cameras (the genicam wheel's demo producer, two devices of one producer) on a robot
+        cell: the job runs its search on their frames (a bouncing ball: no target, so exit 1), without
+        a traceback. (Timeouts are CameraFaults: tests/test_genicam_camera.py; the demo producer cannot
+        be slowed below 1 frame/s, faster than the job captures.)"""
+        genicam = pytest.importorskip("genicam", reason="GenICam extra not installed: pip install -e '.[genicam]'")
+        pytest.importorskip("harvesters.core", reason="GenICam extra not installed: pip install -e '.[genicam]'")
+        cti = Path(genicam.__file__).parent / "viky.cti"
+        if not cti.is_file():
+            pytest.skip(f"the genicam wheel ships no viky.cti here ({cti})")
+        host = "127.0.0.28"
+        process = start_controller(host)
+        try:
+            camera = "{{genicam: {{cti: '{cti}', device: {device}, features: {{PixelFormat: Mono8}}}}}}"
+            task = self.write(tmp_path, f"{{global: {camera.format(cti=cti, device=0)}, local: {camera.format(cti=cti, device=1)}}}")
+            with hang_guard(120.0):
+                result = subprocess.run([sys.executable, "-m", "executive.cli", str(task), "--only", "010812"], capture_output=True,
+                                        text=True, timeout=90, cwd=tmp_path, env={**os.environ, "PYTHONPATH": str(ROOT)})
+            assert result.returncode == 1, result.stdout[-1500:] + result.stderr[-2000:]
+            assert "camera poses, saw nothing" in result.stdout and "Traceback" not in result.stderr
+        finally:
+            process.kill()
+            process.wait(timeout=10)
+
     def test_recorded_cameras_and_no_controller_is_a_fault(self, tmp_path):
         """Cameras from recorded files are set up; the unreachable controller then exits 3 with a message."""
         import cv2

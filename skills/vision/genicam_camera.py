@@ -51,6 +51,36 @@ def _info(info: Any, key: str) -> str | None:
     return None if value is None else str(value)
 
 
+# One Harvester per GenTL producer in a process: a producer is loaded once, and a second Harvester on
+# the same .cti finds no device (both cameras of a cell often come from the same maker).
+_PRODUCERS: dict[str, list[Any]] = {}  # cti path -> [harvester, users]
+
+
+def _open_producer(cti: str) -> Any:
+    entry = _PRODUCERS.get(cti)
+    if entry is None:
+        harvester = _harvester_class()()
+        try:
+            harvester.add_file(cti)
+            harvester.update()
+        except Exception:
+            harvester.reset()
+            raise
+        entry = _PRODUCERS[cti] = [harvester, 0]
+    entry[1] += 1
+    return entry[0]
+
+
+def _close_producer(cti: str) -> None:
+    entry = _PRODUCERS.get(cti)
+    if entry is None:
+        return
+    entry[1] -= 1
+    if entry[1] <= 0:
+        del _PRODUCERS[cti]
+        entry[0].reset()
+
+
 def _harvester_class() -> Any:
     try:
         from harvesters.core import Harvester
@@ -86,11 +116,10 @@ class GenICamCamera:
         if not path.is_file():
             msg = f"{name} camera: no GenTL producer at {path} (expected the camera maker's .cti file)"
             raise ValueError(msg)
-        self._harvester = _harvester_class()()
+        self._cti = str(path.resolve())
+        self._harvester = _open_producer(self._cti)
         self._acquirer = None
         try:
-            self._harvester.add_file(str(path))
-            self._harvester.update()
             self._acquirer = self._harvester.create(self._select(device))
             node_map = self._acquirer.remote_device.node_map
             for feature, value in (features or {}).items():
@@ -196,7 +225,9 @@ class GenICamCamera:
                 acquirer.stop()
             finally:
                 acquirer.destroy()
-        self._harvester.reset()
+        if self._harvester is not None:
+            self._harvester = None
+            _close_producer(self._cti)
 
 
 def genicam_from_config(name: str, config: Mapping[str, Any], base_dir: Path, clock: Clock) -> GenICamCamera:

@@ -53,7 +53,7 @@ class Backends:
 def safety_envelope(task: Task) -> SafetyEnvelope:
     s = task.safety
     return SafetyEnvelope(np.asarray(s.workspace_min_mm, float), np.asarray(s.workspace_max_mm, float),
-                          s.max_step_mm, s.max_step_rad, s.max_speed_mm_s, s.max_acc_mm_s2)
+                          s.max_step_mm, s.max_step_rad, s.max_speed_mm_s, s.max_acc_mm_s2, keep_out=s.keep_out)
 
 
 def truth_for(cell: SimCell):

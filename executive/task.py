@@ -33,6 +33,7 @@ TASK_FORMAT = "task/1"
 _TOP = ("format", "name", "tree", "calibration", "task_table", "cell", "tick_hz", "safety", "parameters",
         "blackboard")
 _SAFETY = ("workspace_mm", "max_step_mm", "max_step_deg", "max_speed_mm_s", "max_acc_mm_s2")
+_SAFETY_OPTIONAL = ("keep_out_mm",)  # [{name, min: [x, y, z], max: [x, y, z]}]: fixtures no move may enter
 _CELL = {"sim": ("kind", "scene", "seed"), "robot": ("kind", "robot", "cameras")}
 
 
@@ -57,6 +58,7 @@ class Safety:
     max_step_deg: float
     max_speed_mm_s: float
     max_acc_mm_s2: float
+    keep_out: tuple = ()  # skills.robot.safety.KeepOutBox, from keep_out_mm
 
     @property
     def max_step_rad(self) -> float:
@@ -187,7 +189,7 @@ class _Checker:
             if "safety" not in self.doc:
                 self.required(self.doc, "safety", "the task")
             return None
-        self.keys(raw, _SAFETY, "safety")
+        self.keys(raw, _SAFETY + _SAFETY_OPTIONAL, "safety")
         box = raw.get("workspace_mm")
         low = high = None
         if not self.required(raw, "workspace_mm", "safety"):
@@ -204,9 +206,17 @@ class _Checker:
                              f"min {list(low)}, max {list(high)}")
                 low = None
         values = [self.number(raw, key, "safety") for key in _SAFETY[1:]]
+        keep_out: tuple = ()
+        if "keep_out_mm" in raw:
+            from skills.robot.safety import keep_out_boxes
+
+            try:
+                keep_out = tuple(keep_out_boxes(raw["keep_out_mm"], "safety.keep_out_mm", raw.where_of("keep_out_mm")))
+            except SourceError as error:
+                self.problem(error.where, "bad safety.keep_out_mm", "a list of {name, min: [x,y,z], max: [x,y,z]} (mm)", error.detail)
         if low is None or high is None or any(v is None for v in values):
             return None
-        return Safety(low, high, *values)  # type: ignore[arg-type]
+        return Safety(low, high, *values, keep_out=keep_out)  # type: ignore[arg-type]
 
     def values(self, key: str, identifiers: bool) -> dict[str, Any]:
         raw = self.mapping(key)

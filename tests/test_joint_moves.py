@@ -178,3 +178,27 @@ class TestTransitLeaves:
         assert {"search", "to_start"} <= joint_nodes
         assert not joint_nodes & {"coarse", "fine_servo", "leave", "retreat"}
         assert {"coarse", "fine_servo", "leave"} <= linear_nodes
+
+
+class TestTaskFileKeepOut:
+    def test_keep_out_boxes_from_the_task_file_reach_the_envelope(self, tmp_path):
+        """safety.keep_out_mm in a task file: loaded, checked, and part of the job's safety envelope."""
+        from pathlib import Path
+
+        from executive.job import safety_envelope
+        from executive.task import load_task
+
+        root = Path(__file__).resolve().parents[1]
+        text = (root / "tasks/line3.yaml").read_text()
+        box = "  keep_out_mm: [{name: fixture, min: [-100, -100, -300], max: [100, 100, 200]}]\n"
+        text = text.replace("  max_acc_mm_s2: 1200\n", "  max_acc_mm_s2: 1200\n" + box)
+        for name in ("line3.scene.yaml", "rig.calibration.yaml", "line3.tasktable.yaml"):
+            (tmp_path / name).write_text((root / "tasks" / name).read_text())
+        path = tmp_path / "line3.yaml"
+        path.write_text(text.replace("tree: ../trees/job.yaml", f"tree: {root / 'trees/job.yaml'}"))
+        envelope = safety_envelope(load_task(path))
+        assert [b.name for b in envelope.keep_out] == ["fixture"]
+        assert envelope.keep_out[0].contains(np.array([0.0, 0.0, 0.0]))
+        path.write_text(path.read_text().replace("max: [100, 100, 200]", "max: [100, 100, -400]"))
+        with pytest.raises(Exception, match=r"bad safety.keep_out_mm.*expected min < max on every axis, found z"):
+            load_task(path)

@@ -193,23 +193,8 @@ class SafetyEnvelope:
                 raise yamlsource.SourceError(where, f"{context}: key {key!r}: expected a positive number, found {value}")
             numbers[key] = value
         tool_point = yamlsource.vector(mapping, "tool_point_mm", 3, default=None, context=context)
-        keep_out = []
-        boxes = mapping.get("keep_out_mm", []) if isinstance(mapping, dict) else []
-        if not isinstance(boxes, list):
-            where = mapping.where_of("keep_out_mm") if isinstance(mapping, yamlsource.MarkedDict) else yamlsource.UNKNOWN
-            raise yamlsource.SourceError(where, f"{context}: key 'keep_out_mm': expected a list of {{name, min, max}}, found {boxes!r}")
-        for index, entry in enumerate(boxes):
-            entry_context = f"{context}.keep_out_mm[{index}]"
-            if not isinstance(entry, dict):
-                raise yamlsource.SourceError(yamlsource.where_of(boxes), f"{entry_context}: expected a mapping {{name, min, max}}, found {entry!r}")
-            yamlsource.reject_unknown_keys(entry, ("name", "min", "max"), entry_context)
-            lo = yamlsource.vector(entry, "min", 3, context=entry_context)
-            hi = yamlsource.vector(entry, "max", 3, context=entry_context)
-            if np.any(lo >= hi):
-                axis = int(np.argmax(lo >= hi))
-                msg = f"{entry_context}: expected min < max on every axis, found {_AXES[axis]}: min {lo[axis]} >= max {hi[axis]}"
-                raise yamlsource.SourceError(yamlsource.where_of(entry), msg)
-            keep_out.append(KeepOutBox(str(entry.get("name", f"keep_out_{index}")), lo, hi))
+        keep_out = keep_out_boxes(mapping.get("keep_out_mm", []) if isinstance(mapping, dict) else [], f"{context}.keep_out_mm",
+                                  mapping.where_of("keep_out_mm") if isinstance(mapping, yamlsource.MarkedDict) else yamlsource.UNKNOWN)
         return cls(
             workspace_min_mm=low,
             workspace_max_mm=high,
@@ -220,6 +205,30 @@ class SafetyEnvelope:
             tool_point_mm=tool_point,
             keep_out=tuple(keep_out),
         )
+
+
+def keep_out_boxes(boxes: Any, context: str = "safety.keep_out_mm", where: Any = yamlsource.UNKNOWN) -> list[KeepOutBox]:
+    """Keep-out boxes from a task file: ``[{name: fixture, min: [x, y, z], max: [x, y, z]}, ...]`` (mm).
+
+    Raises:
+        yamlsource.SourceError: not a list of such mappings, unknown keys, or min >= max on an axis.
+    """
+    if not isinstance(boxes, list):
+        raise yamlsource.SourceError(where, f"{context}: expected a list of {{name, min, max}}, found {boxes!r}")
+    out = []
+    for index, entry in enumerate(boxes):
+        entry_context = f"{context}[{index}]"
+        if not isinstance(entry, dict):
+            raise yamlsource.SourceError(yamlsource.where_of(boxes), f"{entry_context}: expected a mapping {{name, min, max}}, found {entry!r}")
+        yamlsource.reject_unknown_keys(entry, ("name", "min", "max"), entry_context)
+        low = yamlsource.vector(entry, "min", 3, context=entry_context)
+        high = yamlsource.vector(entry, "max", 3, context=entry_context)
+        if np.any(low >= high):
+            axis = int(np.argmax(low >= high))
+            msg = f"{entry_context}: expected min < max on every axis, found {_AXES[axis]}: min {low[axis]} >= max {high[axis]}"
+            raise yamlsource.SourceError(yamlsource.where_of(entry), msg)
+        out.append(KeepOutBox(str(entry.get("name", f"keep_out_{index}")), low, high))
+    return out
 
 
 def _vector3(values: ArrayLike, name: str) -> np.ndarray:

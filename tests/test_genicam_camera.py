@@ -14,8 +14,8 @@ from skills.vision.frames import CameraFault
 harvesters = pytest.importorskip("harvesters.core", reason="GenICam extra not installed: pip install -e '.[genicam]'")
 genicam = pytest.importorskip("genicam", reason="the genicam wheel is not available for this platform")
 
-from skills.vision.camera_backends import camera_from_config  # noqa: E402
-from skills.vision.genicam_camera import GenICamCamera  # noqa: E402
+from skills.vision.camera_backends import camera_from_config
+from skills.vision.genicam_camera import GenICamCamera
 
 CTI = Path(genicam.__file__).parent / "viky.cti"
 if not CTI.is_file():

@@ -8,7 +8,11 @@ import pytest
 
 from skills.clock import SimClock
 from skills.robot.arm import MotionStatus, UnreachablePose
-from skills.robot.joint_path import SELF_COLLISION_MARGIN_MM, plan_joint_path, self_clearance_mm
+from skills.robot.joint_path import (
+    SELF_COLLISION_MARGIN_MM,
+    plan_joint_path,
+    self_clearance_mm,
+)
 from skills.robot.safety import EnvelopeViolation, SafetyEnvelope
 from skills.robot.sim_arm import SimArm
 from skills.robot.straight_path import StraightPath, plan_straight_path

@@ -95,7 +95,8 @@ def test_lost_connection_mid_job_is_a_fault(tmp_path, host, fault):
                 process.kill()
             stdout, stderr = job.communicate(timeout=120)
         assert job.returncode == 3, f"exit {job.returncode}: {stdout[-1500:]} {stderr[-1500:]}"
-        assert "run-tree: robot" in stderr and "connection" in stderr.split("run-tree: robot", 1)[1], stderr[-1500:]
+        # Killed while connecting (a loaded machine) or mid-job: either way a lost connection, exit 3.
+        assert "run-tree: robot" in stderr and "connection" in stderr.split("run-tree: robot", 1)[1].lower(), stderr[-1500:]
         assert "Traceback" not in stderr
     finally:
         process.kill()

@@ -80,10 +80,11 @@ def test_protective_stop_mid_job_is_a_fault(tmp_path):
         process.wait(timeout=10)
 
 
-@pytest.mark.parametrize(("host", "fault"), [("127.0.0.42", "close_stream@move=4"), ("127.0.0.43", "kill")])
+@pytest.mark.parametrize(("host", "fault"), [("127.0.0.42", "close_stream@move=4"), ("127.0.0.43", "die@move=4"), ("127.0.0.49", "kill")])
 def test_lost_connection_mid_job_is_a_fault(tmp_path, host, fault):
-    """The controller closes the RTDE sockets (or its process dies) mid-job: run-tree reports the lost
-    connection and exits 3; it never crashes (ur-rtde's disconnect of a dead client used to abort it)."""
+    """The controller closes the RTDE sockets, or its process dies mid-move (die@move=4), or is killed
+    from outside: run-tree reports the lost connection and exits 3; it never crashes (ur-rtde's
+    disconnect of a dead client used to abort it)."""
     process = start_controller(host, *(["--fault", fault] if fault != "kill" else []))
     try:
         with hang_guard(150.0):
@@ -91,9 +92,11 @@ def test_lost_connection_mid_job_is_a_fault(tmp_path, host, fault):
                                     "--only", "010812"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path,
                                    env={**os.environ, "PYTHONPATH": str(ROOT)})
             if fault == "kill":
-                time.sleep(8.0)  # the job is under way (connected, searching)
+                time.sleep(3.0)  # connecting or under way (the job may even be done on a fast machine)
                 process.kill()
             stdout, stderr = job.communicate(timeout=120)
+        if fault == "kill" and job.returncode == 0:
+            pytest.skip("the job finished before the controller was killed (die@move=4 covers mid-job)")
         assert job.returncode == 3, f"exit {job.returncode}: {stdout[-1500:]} {stderr[-1500:]}"
         # Killed while connecting (a loaded machine) or mid-job: either way a lost connection, exit 3.
         assert "run-tree: robot" in stderr and "connection" in stderr.split("run-tree: robot", 1)[1].lower(), stderr[-1500:]

@@ -42,7 +42,7 @@ def _parser() -> argparse.ArgumentParser:
         default=[],
         metavar="KIND@WHEN",
         help="schedule a fault: protective_stop, emergency_stop, power_off, drop_stream (sockets kept), close_stream (sockets closed), "
-        "stall_motion or second_client, "
+        "stall_motion, second_client or die (the process exits as if killed), "
         "@t=SECONDS (simulated) or @move=N[+SECONDS]; repeatable",
     )
     parser.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))

@@ -1,17 +1,19 @@
 """Faults scheduled from the command line: ``KIND@t=SECONDS`` or ``KIND@move=N[+SECONDS]``.
 
 ``t=`` counts simulated seconds from the start; ``move=N`` fires when the N-th move has started (plus an
-optional delay in simulated seconds, so a fault can land mid-move). Kinds are the simulator's switches.
+optional delay in simulated seconds, so a fault can land mid-move). Kinds are the simulator's switches,
+and ``die``: the controller process exits at once, as if killed.
 """
 
 from __future__ import annotations
 
+import os
 import re
 from dataclasses import dataclass, field
 
 from skills.robot.ursim.controller import ControllerSimulator
 
-KINDS = ("protective_stop", "emergency_stop", "power_off", "drop_stream", "close_stream", "stall_motion", "second_client")
+KINDS = ("protective_stop", "emergency_stop", "power_off", "drop_stream", "close_stream", "stall_motion", "second_client", "die")
 _SPEC = re.compile(r"^(?P<kind>[a-z_-]+)@(?:t=(?P<t>[0-9.]+)|move=(?P<move>[0-9]+)(?:\+(?P<delay>[0-9.]+))?)$")
 
 
@@ -32,6 +34,9 @@ class ScheduledFault:
 
     def fire(self, simulator: ControllerSimulator) -> None:
         self.fired = True
+        if self.kind == "die":
+            # The controller process dies at once (as if killed): the OS closes every socket.
+            os._exit(137)
         if self.kind in ("protective_stop", "emergency_stop", "power_off"):
             getattr(simulator, self.kind)()
         else:

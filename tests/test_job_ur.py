@@ -80,7 +80,8 @@ def test_protective_stop_mid_job_is_a_fault(tmp_path):
         process.wait(timeout=10)
 
 
-@pytest.mark.parametrize(("host", "fault"), [("127.0.0.42", "close_stream@move=4"), ("127.0.0.43", "die@move=4"), ("127.0.0.49", "kill")])
+@pytest.mark.parametrize(("host", "fault"), [("127.0.0.42", "close_stream@move=4"), ("127.0.0.43", "die@move=4"),
+                                             pytest.param("127.0.0.49", "kill", marks=pytest.mark.slow)])
 def test_lost_connection_mid_job_is_a_fault(tmp_path, host, fault):
     """The controller closes the RTDE sockets, or its process dies mid-move (die@move=4), or is killed
     from outside: run-tree reports the lost connection and exits 3; it never crashes (ur-rtde's

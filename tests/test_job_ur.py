@@ -7,6 +7,7 @@ cameras render from the true pose it publishes. Address 127.0.0.24 is this modul
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import time
@@ -79,6 +80,82 @@ def test_protective_stop_mid_job_is_a_fault(tmp_path):
         process.wait(timeout=10)
 
 
+@pytest.mark.parametrize(("host", "fault"), [("127.0.0.42", "close_stream@move=4"), ("127.0.0.43", "die@move=4"),
+                                             pytest.param("127.0.0.49", "kill", marks=pytest.mark.slow)])
+def test_lost_connection_mid_job_is_a_fault(tmp_path, host, fault):
+    """The controller closes the RTDE sockets, or its process dies mid-move (die@move=4), or is killed
+    from outside: run-tree reports the lost connection and exits 3; it never crashes (ur-rtde's
+    disconnect of a dead client used to abort it)."""
+    process = start_controller(host, *(["--fault", fault] if fault != "kill" else []))
+    try:
+        with hang_guard(150.0):
+            job = subprocess.Popen([sys.executable, "-m", "executive.cli", str(ROOT / "tasks/line3.yaml"), "--robot", f"ur://{host}",
+                                    "--only", "010812"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path,
+                                   env={**os.environ, "PYTHONPATH": str(ROOT)})
+            if fault == "kill":
+                time.sleep(3.0)  # connecting or under way (the job may even be done on a fast machine)
+                process.kill()
+            stdout, stderr = job.communicate(timeout=120)
+        if fault == "kill" and job.returncode == 0:
+            pytest.skip("the job finished before the controller was killed (die@move=4 covers mid-job)")
+        assert job.returncode == 3, f"exit {job.returncode}: {stdout[-1500:]} {stderr[-1500:]}"
+        # Killed while connecting (a loaded machine) or mid-job: either way a lost connection, exit 3.
+        assert "run-tree: robot" in stderr and "connection" in stderr.split("run-tree: robot", 1)[1].lower(), stderr[-1500:]
+        assert "Traceback" not in stderr
+    finally:
+        process.kill()
+        process.wait(timeout=10)
+
+
+MATRIX = [
+    # (controller options, expected exit code, text the message must contain)
+    (("--fault", "emergency_stop@move=4"), 3, "emergency stop engaged"),
+    (("--fault", "power_off@move=4"), 3, "not running"),
+    (("--fault", "drop_stream@move=4"), 3, "the data stream dropped"),
+    (("--fault", "stall_motion@move=4"), 3, "did not finish within"),
+    (("--local-control",), 3, "in local control: switch the pendant to remote control"),
+    (("--fieldbus",), 3, "?registers=upper"),
+    (("--speed-slider", "30"), 0, ""),
+    (("--polyscope", "5.9"), 0, ""),
+    (("--polyscope", "5.12"), 0, ""),
+]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("options", "code", "text"), MATRIX, ids=[" ".join(m[0]) for m in MATRIX])
+def test_run_tree_under_each_controller_behaviour(tmp_path, options, code, text):
+    """One station through run-tree under each case of bench/ur.py's fault matrix: exit 3 with a clear
+    message (no traceback, no crash), or success where the arm can go on (slider, PolyScope versions)."""
+    host = "127.0.0.48"
+    process = start_controller(host, *options)
+    try:
+        with hang_guard(200.0):
+            result = subprocess.run([sys.executable, "-m", "executive.cli", str(ROOT / "tasks/line3.yaml"), "--robot", f"ur://{host}",
+                                     "--only", "010812"], capture_output=True, text=True, timeout=180, cwd=tmp_path,
+                                    env={**os.environ, "PYTHONPATH": str(ROOT)})
+        assert result.returncode == code, f"exit {result.returncode}: {result.stdout[-1500:]} {result.stderr[-2000:]}"
+        assert text in result.stderr and "Traceback" not in result.stderr, result.stderr[-2000:]
+    finally:
+        process.kill()
+        process.wait(timeout=10)
+
+
+def test_simulated_cameras_need_the_simulator_truth(tmp_path):
+    """A simulated cell with a controller that does not publish the true pose (any real robot): refused
+    before any motion, exit 2, with why and what to do."""
+    host = "127.0.0.44"
+    process = start_controller(host, "--no-truth")
+    try:
+        result = subprocess.run([sys.executable, "-m", "executive.cli", str(ROOT / "tasks/line3.yaml"), "--robot", f"ur://{host}"],
+                                capture_output=True, text=True, timeout=60, cwd=tmp_path, env={**os.environ, "PYTHONPATH": str(ROOT)})
+        assert result.returncode == 2, result.stderr[-2000:]
+        assert "only ur-sim-controller publishes" in result.stderr and "cell: {kind: robot" in result.stderr
+        assert "Traceback" not in result.stderr and "search" not in result.stdout
+    finally:
+        process.kill()
+        process.wait(timeout=10)
+
+
 @pytest.mark.slow
 def test_line3_through_ur_rtde(controller, tmp_path):
     """All three stations align through the real ur-rtde client."""
@@ -86,6 +163,25 @@ def test_line3_through_ur_rtde(controller, tmp_path):
     result = run_tree("--robot", f"ur://{HOST}", "--summary-json", str(summary), timeout=300)
     assert result.returncode == 0, result.stderr[-3000:]
     assert json.loads(summary.read_text())["ok"]
+
+
+@pytest.mark.slow
+def test_line3_at_real_speed(tmp_path):
+    """All three stations through ur-rtde with the controller simulator at 1x: wall-clock deadlines meet
+    real durations (the default suite runs the job 10x faster)."""
+    host = "127.0.0.47"
+    process = start_controller(host, "--speedup", "1")
+    try:
+        summary = tmp_path / "summary.json"
+        result = subprocess.run([sys.executable, "-m", "executive.cli", str(ROOT / "tasks/line3.yaml"), "--robot", f"ur://{host}",
+                                 "--summary-json", str(summary)], capture_output=True, text=True, timeout=1500, cwd=tmp_path,
+                                env={**os.environ, "PYTHONPATH": str(ROOT)})
+        assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-3000:]
+        stations = json.loads(summary.read_text())["stations"]
+        assert len(stations) == 3 and all(s["aligned"] for s in stations)
+    finally:
+        process.kill()
+        process.wait(timeout=10)
 
 
 class TestRealCellTask:
@@ -108,6 +204,30 @@ class TestRealCellTask:
         task = self.write(tmp_path, "{global: {device: 0}}")
         result = subprocess.run([sys.executable, "-m", "executive.cli", str(task)], capture_output=True, text=True, timeout=60)
         assert result.returncode == 2 and "needs cameras ['local']" in result.stderr
+
+    def test_genicam_cameras_feed_the_job(self, tmp_path):
+        """GenICam cameras (the genicam wheel's demo producer, two devices of one producer) on a robot
+        cell: the job runs its search on their frames (a bouncing ball: no target, so exit 1), without
+        a traceback. (Timeouts are CameraFaults: tests/test_genicam_camera.py; the demo producer cannot
+        be slowed below 1 frame/s, faster than the job captures.)"""
+        genicam = pytest.importorskip("genicam", reason="GenICam extra not installed: pip install -e '.[genicam]'")
+        pytest.importorskip("harvesters.core", reason="GenICam extra not installed: pip install -e '.[genicam]'")
+        cti = Path(genicam.__file__).parent / "viky.cti"
+        if not cti.is_file():
+            pytest.skip(f"the genicam wheel ships no viky.cti here ({cti})")
+        host = "127.0.0.28"
+        process = start_controller(host)
+        try:
+            camera = "{{genicam: {{cti: '{cti}', device: {device}, features: {{PixelFormat: Mono8}}}}}}"
+            task = self.write(tmp_path, f"{{global: {camera.format(cti=cti, device=0)}, local: {camera.format(cti=cti, device=1)}}}")
+            with hang_guard(120.0):
+                result = subprocess.run([sys.executable, "-m", "executive.cli", str(task), "--only", "010812"], capture_output=True,
+                                        text=True, timeout=90, cwd=tmp_path, env={**os.environ, "PYTHONPATH": str(ROOT)})
+            assert result.returncode == 1, result.stdout[-1500:] + result.stderr[-2000:]
+            assert "camera poses, saw nothing" in result.stdout and "Traceback" not in result.stderr
+        finally:
+            process.kill()
+            process.wait(timeout=10)
 
     def test_recorded_cameras_and_no_controller_is_a_fault(self, tmp_path):
         """Cameras from recorded files are set up; the unreachable controller then exits 3 with a message."""

@@ -8,6 +8,7 @@ block run through ``run_bounded``, so a bug fails a test instead of hanging CI.
 from __future__ import annotations
 
 import functools
+import os
 import time
 
 import numpy as np
@@ -70,7 +71,20 @@ def healthy(arm, sim):
     sim.release_emergency_stop()
     if arm.fault is not None:
         settle(sim, arm)
-        run_bounded(arm.reset, 15.0, "reset()")
+        reset_when_allowed(arm)
+
+
+def reset_when_allowed(arm, timeout_s: float = 15.0) -> None:
+    """reset(), again while the controller still refuses to unlock a recent protective stop (5 s)."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            run_bounded(arm.reset, 15.0, "reset()")
+            return
+        except ProtectiveStop as error:
+            if "cannot be unlocked yet" not in str(error) or time.monotonic() > deadline:
+                raise
+            time.sleep(0.1)
 
 
 def settle(sim, arm) -> None:
@@ -131,6 +145,7 @@ class TestConnection:
     def test_true_pose_is_read_from_the_simulator_registers(self, healthy, sim):
         """simulated_true_F2B() is the simulated arm's true flange pose, published in registers 12-17."""
         np.testing.assert_allclose(healthy.simulated_true_F2B(), sim.call_arm("true_F2B"), atol=1e-6)
+        assert healthy.publishes_simulated_truth()
 
 
 class TestMotion:
@@ -217,7 +232,11 @@ class TestFaults:
         with pytest.raises(ProtectiveStop, match=r"protective stop on 127\.0\.0\.22 \(safety status bits 0x404\)"):
             healthy.move_linear(healthy.F2B(), SPEED, ACC)
         assert sim.call("moves_started") == moves
-        run_bounded(healthy.reset, 15.0, "reset()")
+        with pytest.raises(ProtectiveStop, match=r"cannot be unlocked yet \(.*5s after occurrence.*\); a UR controller refuses for 5 s"):
+            run_bounded(healthy.reset, 15.0, "reset() at once")
+        stopped_at = sim.call("_protective_stop_time")
+        sim.wait_for_time(stopped_at + 5.0)
+        run_bounded(healthy.reset, 15.0, "reset() after 5 s")
         assert finish(healthy.move_linear(offset(healthy.F2B(), dz=-10.0), SPEED, ACC)).status is MotionStatus.REACHED
 
     def test_emergency_stop_needs_release_before_reset(self, healthy, sim):
@@ -275,6 +294,218 @@ class TestFaults:
             poll_until_fault(healthy)
 
 
+class TestJointMoves:
+    @pytest.fixture
+    def modelled(self, healthy):
+        from skills.robot.ur_kinematics import DHParameters
+
+        healthy.path_model = DHParameters.ur10()
+        yield healthy
+        healthy.path_model = None
+
+    def test_move_joint_reaches_the_pose_along_a_joint_path(self, modelled, sim):
+        """moveJ_IK on the controller: the move ends REACHED at the target, and half-way the joints are
+        half-way (a joint path, not a straight flange line)."""
+        start_q = modelled.joints()
+        target = offset(modelled.F2B(), dx=-150.0, dy=120.0, dz=-80.0) @ from_rotvec([0.0, 0.0, 0.3], [0.0, 0.0, 0.0])
+        poses = modelled.plan_joint_move(target)
+        np.testing.assert_allclose(poses[-1], target, atol=1e-6)
+        handle = modelled.move_joint(target, SPEED, ACC)
+        assert handle.joint
+        result = finish(handle)
+        assert result.status is MotionStatus.REACHED, result.message
+        end_q = modelled.joints()
+        assert np.max(np.abs(end_q - start_q)) > 0.1
+
+    def test_cancelled_joint_move_stops_with_stopj(self, modelled, sim):
+        """cancel() mid joint move: CANCELLED part-way, the arm still."""
+        handle = modelled.move_joint(offset(modelled.F2B(), dx=200.0, dz=100.0), SPEED, ACC)
+        time.sleep(0.15)
+        handle.cancel()
+        result = finish(handle)
+        assert result.status is MotionStatus.CANCELLED
+        assert not sim.call_arm("is_moving")
+
+    def test_joint_move_without_a_model_is_refused(self, healthy):
+        """Without the arm's model a joint path cannot be checked: UnreachablePose, nothing moves."""
+        with pytest.raises(UnreachablePose, match="no arm model"):
+            healthy.move_joint(offset(healthy.F2B(), dz=10.0), SPEED, ACC)
+
+
+class TestSpeedScaling:
+    """Deadlines follow the controller's speed scaling and pause; tight timeouts (1.5 x expected + 0.3 s)
+    so that a wall-clock deadline would fail even at this module's 4x speed-up."""
+
+    @pytest.fixture
+    def tight(self, healthy, sim):
+        healthy.motion_timeout_factor, healthy.motion_timeout_margin_s = 1.5, 0.3
+        yield healthy
+        healthy.motion_timeout_factor, healthy.motion_timeout_margin_s = 2.0, 2.0
+        sim.call("set_speed_slider", 1.0)
+        if sim.snapshot()["runtime_state"] == 4:  # PAUSED
+            sim.call("dashboard_command", "play")
+
+    def test_slow_slider_move_is_not_a_timeout(self, tight, sim):
+        """At 10 % slider a 60 mm move takes 10x its time: it ends REACHED, and speed_scaling says 0.1."""
+        sim.call("set_speed_slider", 0.1)
+        settle(sim, tight)
+        assert sim.snapshot()["speed_scaling"] == pytest.approx(0.1)
+        started = time.monotonic()
+        result = finish(tight.move_linear(offset(tight.F2B(), dz=60.0), SPEED, ACC), timeout_s=20.0)
+        wall = time.monotonic() - started
+        assert result.status is MotionStatus.REACHED, result.message
+        expected = trapezoid_time(60.0, SPEED, ACC)
+        assert wall > (1.5 * expected + 0.3)  # past the full-speed deadline: the scaling was followed
+
+    def test_stalled_move_at_slow_slider_still_times_out(self, tight, sim):
+        """At 30 % a move that never finishes still faults, with the scaling in the message."""
+        sim.call("set_speed_slider", 0.3)
+        sim.stall_motion(True)
+        result = finish(tight.move_linear(offset(tight.F2B(), dz=-20.0), SPEED, ACC), timeout_s=20.0)
+        assert result.status is MotionStatus.FAULT
+        assert "at 30% speed scaling" in result.message and isinstance(tight.fault, MotionTimeout)
+
+    def test_paused_program_holds_the_deadline_and_resumes(self, tight, sim):
+        """Paused from the dashboard mid-move for longer than the deadline, then played: the move goes
+        on to its target and ends REACHED."""
+        target = offset(tight.F2B(), dz=40.0)
+        handle = tight.move_linear(target, SPEED, ACC)
+        time.sleep(0.03)
+        assert sim.call("dashboard_command", "pause") == "Pausing program"
+        paused_until = time.monotonic() + 1.5 * handle.expected_s + 0.5
+        while time.monotonic() < paused_until:
+            assert not handle.done()
+            time.sleep(0.01)
+        assert sim.call("dashboard_command", "play") == "Starting program"
+        result = finish(handle)
+        assert result.status is MotionStatus.REACHED, result.message
+        assert np.linalg.norm(result.F2B_reported[:3, 3] - target[:3, 3]) < 0.5
+
+
+class TestOperatorStates:
+    def test_power_off_then_reset_waits_for_power_on_and_brakes(self, healthy, sim):
+        """Powered off mid-move: FAULT (not running); reset() powers on, waits for IDLE, releases the brakes
+        and waits for RUNNING (seconds on a real arm; the simulator takes 3 s + 2 s) before moving again."""
+        handle = healthy.move_linear(offset(healthy.F2B(), dz=60.0), SPEED, ACC)
+        time.sleep(0.05)
+        sim.call("power_off")
+        result = finish(handle)
+        assert result.status is MotionStatus.FAULT and ("not running" in result.message or "script" in result.message), result.message
+        started = sim.snapshot()["timestamp"]
+        run_bounded(healthy.reset, 20.0, "reset()")
+        assert sim.snapshot()["timestamp"] - started >= 5.0  # power on and brake release took their time
+        assert finish(healthy.move_linear(offset(healthy.F2B(), dz=-10.0), SPEED, ACC)).status is MotionStatus.REACHED
+
+    def test_local_control_is_refused_with_what_to_do(self, healthy, sim):
+        """Remote control off on the pendant: connecting is refused with RemoteControlOff and the fix."""
+        from skills.robot.ur_rtde_arm import RemoteControlOff
+
+        sim.call("set_remote_control", False)
+        try:
+            with pytest.raises(RemoteControlOff, match="in local control: switch the pendant to remote control"):
+                run_bounded(lambda: URRTDEArm(HOST), 15.0, "URRTDEArm() in local control")
+        finally:
+            sim.call("set_remote_control", True)
+
+    def test_fieldbus_needs_the_upper_register_range(self):
+        """A fieldbus owning input registers 0-23: ControllerBusy naming the option; with
+        ur://HOST?registers=upper the backend uses 24-47 and moves."""
+        host = "127.0.0.46"
+        with SimulatorProcess(host, functools.partial(ur10_sim_arm, seed=5), speedup=SPEEDUP, fieldbus=True):
+            with pytest.raises(ControllerBusy, match=r"registers 0-23; if a fieldbus .* ur://127\.0\.0\.46\?registers=upper"):
+                run_bounded(lambda: URRTDEArm(host), 15.0, "URRTDEArm() with a fieldbus")
+            arm = run_bounded(lambda: URRTDEArm.from_uri(f"ur://{host}?registers=upper"), 15.0, "URRTDEArm(upper range)")
+            try:
+                assert arm.upper_range_registers
+                assert finish(arm.move_linear(offset(arm.F2B(), dz=-20.0), SPEED, ACC)).status is MotionStatus.REACHED
+            finally:
+                run_bounded(arm.close, 10.0, "close()")
+
+    def test_robot_uri_options(self):
+        """ur://HOST?registers=upper|lower; anything else is refused with the options."""
+        from skills.robot.ur_rtde_arm import robot_uri_options
+
+        assert robot_uri_options("ur://10.0.0.5?registers=upper") == {"upper_range_registers": True}
+        assert robot_uri_options("ur://10.0.0.5") == {}
+        with pytest.raises(ValueError, match=r"unknown option 'speed=2' \(expected registers=lower\|upper\)"):
+            robot_uri_options("ur://10.0.0.5?speed=2")
+
+
+class TestPolyScopeVersions:
+    @pytest.mark.parametrize(("version", "controller_reach"), [((5, 9, 4, 0), False), ((3, 14, 3, 0), False), ((5, 12, 2, 0), True)])
+    def test_reach_check_follows_the_version(self, version, controller_reach):
+        """The version comes from the dashboard; below 5.10 / 3.15 ur-rtde has no inverse kinematics (the
+        simulator answers "no solution" like such a controller), so the arm model checks reach: moves
+        go on, and an unreachable target is still refused before moving."""
+        from skills.robot.ur_kinematics import DHParameters
+
+        host = "127.0.0.45"
+        with SimulatorProcess(host, functools.partial(ur10_sim_arm, seed=5), speedup=SPEEDUP, controller_version=version) as sim:
+            arm = run_bounded(lambda: URRTDEArm(host, path_model=DHParameters.ur10()), 15.0, "URRTDEArm()")
+            try:
+                assert arm.polyscope_version[:2] == version[:2] and arm.controller_reach is controller_reach
+                result = finish(arm.move_linear(offset(arm.F2B(), dz=-20.0), SPEED, ACC))
+                assert result.status is MotionStatus.REACHED, result.message
+                moves = sim.call("moves_started")
+                match = "no inverse kinematics solution" if controller_reach else "arm model's check: PolyScope"
+                with pytest.raises(UnreachablePose, match=match):
+                    arm.move_linear(offset(arm.F2B(), dx=2000.0), SPEED, ACC)
+                assert sim.call("moves_started") == moves
+            finally:
+                run_bounded(arm.close, 10.0, "close()")
+
+
+def drop_cycles(host: str, cycles: int) -> None:
+    """Child process body: ``cycles`` times, the controller closes the RTDE sockets mid-move; the
+    move faults, the backend resets (reconnects) and moves again. A crash shows as the exit code."""
+    with hang_guard(20.0 + 6.0 * cycles), SimulatorProcess(host, functools.partial(ur10_sim_arm, seed=5), speedup=SPEEDUP) as sim:
+        arm = URRTDEArm(host)
+        for k in range(cycles):
+            handle = arm.move_linear(offset(arm.F2B(), dz=50.0 if k % 2 == 0 else -50.0), SPEED, ACC)
+            time.sleep(0.05)
+            sim.close_stream(True)
+            result = finish(handle)
+            assert result.status is MotionStatus.FAULT and "connection" in result.message, result.message
+            if k % 2 == 0:
+                time.sleep(0.3)  # refused a while (a controller restarting): ur-rtde's own reconnect fails
+            sim.close_stream(False)  # else accepted again at once: ur-rtde's own reconnect may succeed
+            arm.reset()
+            print(f"cycle {k}: {result.message}", flush=True)
+        sim.close_stream(True)
+        with pytest.raises(StreamLost):
+            poll_until_fault(arm)
+        arm.close()  # ur-rtde's disconnect of a client whose socket is gone used to abort the process here
+        print("closed", flush=True)
+
+
+class TestDroppedConnection:
+    def test_closed_sockets_never_crash_the_process(self):
+        """The controller closes the RTDE sockets mid-move, 6 times in one process: each time the move
+        ends FAULT, reset() reconnects, and the process exits 0 after close(). Before the clients had a
+        process of their own, ur-rtde aborted it (exit 134 or 139) within the first cycles."""
+        import subprocess
+        import sys
+        from pathlib import Path
+
+        root = Path(__file__).resolve().parents[1]
+        child = subprocess.run(
+            [sys.executable, __file__, "drop-cycles", "127.0.0.40", "6"],
+            capture_output=True, text=True, timeout=150, cwd=root, env={**os.environ, "PYTHONPATH": str(root)},
+        )
+        assert child.returncode == 0, f"exit {child.returncode}: {child.stdout[-1500:]} {child.stderr[-1500:]}"
+        assert child.stdout.count("cycle ") == 6 and "closed" in child.stdout
+
+    def test_dropped_stream_with_sockets_kept_reconnects(self, healthy, sim):
+        """A silent stream with open sockets: StreamLost; once data flows again reset() reconnects (the
+        old client's sockets close with its process, so the controller frees the input registers)."""
+        sim.drop_stream(True)
+        with pytest.raises(StreamLost, match="the data stream dropped"):
+            poll_until_fault(healthy)
+        sim.drop_stream(False)
+        run_bounded(healthy.reset, 15.0, "reset() (reconnects)")
+        assert finish(healthy.move_linear(offset(healthy.F2B(), dz=5.0), SPEED, ACC)).status is MotionStatus.REACHED
+
+
 @pytest.mark.slow
 def test_console_script_with_a_scheduled_fault():
     """ur-sim-controller TASK.yaml --fault protective_stop@move=2: the second move ends in a protective stop."""
@@ -300,3 +531,7 @@ def test_console_script_with_a_scheduled_fault():
     finally:
         process.terminate()
         process.wait(timeout=10)
+
+
+if __name__ == "__main__" and len(os.sys.argv) == 4 and os.sys.argv[1] == "drop-cycles":
+    drop_cycles(os.sys.argv[2], int(os.sys.argv[3]))

@@ -5,8 +5,10 @@ controller TCP poses in metres and rotation vectors. The TCP offset and payload 
 controller on connect (and again after a reset, since a fresh control script forgets them).
 
 Motion is ``moveL(..., asynchronous=True)``; a handle polls the async-operation register and the
-streamed state, never sleeping. Every ur-rtde control call runs on one worker thread and is waited for
-with a timeout, so a controller that stops answering becomes an :class:`ArmFault`, not a hang.
+streamed state, never sleeping. The ur-rtde clients live in a child process
+(:mod:`skills.robot.ur_rtde_client`, which says why); every call is waited for with a timeout, so a
+controller that stops answering becomes an :class:`ArmFault`, not a hang, and a lost connection ends
+with the child, never with a crash of this process.
 Faults (unreachable controller, control script not running, protective or emergency stop from the
 safety status bits, a data stream that stopped, a move that outlasts its expected time) are raised as
 the subclasses below, with messages; once faulted, no motion is commanded until :meth:`reset`.
@@ -18,12 +20,10 @@ on it.
 from __future__ import annotations
 
 import math
-import queue
+import re
 import socket
 import struct
-import threading
 from collections.abc import Callable
-from concurrent.futures import Future
 from typing import Any, TypeVar
 
 import numpy as np
@@ -33,7 +33,9 @@ from scipy.spatial.transform import Rotation
 from skills.clock import Clock, WallClock
 from skills.geometry import check_transform, from_rotvec, invert, to_rotvec
 from skills.robot.arm import ArmFault, MotionResult, MotionStatus, UnreachablePose
+from skills.robot.joint_path import JointPath, plan_joint_path
 from skills.robot.straight_path import StraightPath, plan_straight_path
+from skills.robot.ur_rtde_client import ClientError, ClientGone, RTDEClients
 from skills.robot.ur_codes import (
     ROBOT_PROGRAM_RUNNING,
     SAFETY_EMERGENCY_STOP,
@@ -46,12 +48,18 @@ from skills.robot.ur_codes import (
     RobotMode,
     RuntimeState,
 )
-from skills.robot.ur_kinematics import DEFAULT_JOINT_LIMITS, DHParameters
+from skills.robot.ur_kinematics import DEFAULT_JOINT_LIMITS, DHParameters, inverse
 
 T = TypeVar("T")
 
 RTDE_PORT = 30004
 M_TO_MM = 1000.0
+FLAG_UPLOAD_SCRIPT = 1  # ur-rtde's RTDEControlInterface flags
+FLAG_UPPER_RANGE_REGISTERS = 8
+# The controller simulator's mark that output double registers 12-17 hold the true flange pose
+# (skills/robot/ursim/controller.py writes it; no real controller program does).
+TRUTH_MARKER_REGISTER = 12
+TRUTH_MARKER = 0x55525349
 
 # The mode names as the controller reports them (codes in skills/robot/ur_codes.py).
 ROBOT_MODE_RUNNING = int(RobotMode.RUNNING)
@@ -65,6 +73,10 @@ class ControllerUnreachable(ArmFault):
 
 class ControllerBusy(ArmFault):
     """Another client holds the controller's RTDE input registers."""
+
+
+class RemoteControlOff(ArmFault):
+    """The controller is in local control: it takes no program or dashboard command from the network."""
 
 
 class ControlScriptNotRunning(ArmFault):
@@ -108,22 +120,57 @@ def trapezoid_time(distance: float, speed: float, acc: float) -> float:
     return distance / speed + speed / acc
 
 
+def parse_polyscope_version(text: str) -> tuple[int, ...] | None:
+    """``(major, minor, bugfix, build)`` from a dashboard answer such as ``5.9.4.1031232`` or
+    ``URSoftware 5.12.2.1101534 (Feb 02 2023)``; None when there is no version in it."""
+    match = re.search(r"(\d+)\.(\d+)(?:\.(\d+))?(?:\.(\d+))?", text)
+    if match is None:
+        return None
+    return tuple(int(v or 0) for v in match.groups())
+
+
+def controller_has_inverse_kinematics(version: tuple[int, ...]) -> bool:
+    """ur-rtde injects its inverse-kinematics functions (getInverseKinematics, ...HasSolution) only on
+    PolyScope >= 5.10 (e-Series) / >= 3.15 (CB3); older controllers answer "no solution" to every pose."""
+    major, minor = version[0], version[1]
+    return (major, minor) >= (5, 10) if major >= 5 else (major, minor) >= (3, 15)
+
+
+URI_OPTIONS = {"registers": ("lower", "upper")}
+
+
+def robot_uri_options(uri: str) -> dict[str, Any]:
+    """URRTDEArm options from the query of ``ur://HOST?registers=upper``: ``registers=upper`` uses RTDE
+    input registers 24-47 (when a fieldbus adapter, EtherNet/IP, PROFINET or MODBUS, owns 0-23)."""
+    parse_robot_uri(uri)
+    options: dict[str, Any] = {}
+    query = uri.partition("?")[2]
+    for item in filter(None, query.split("&")):
+        key, _, value = item.partition("=")
+        if key not in URI_OPTIONS or value not in URI_OPTIONS[key]:
+            allowed = ", ".join(f"{k}={'|'.join(v)}" for k, v in URI_OPTIONS.items())
+            msg = f"robot address {uri!r}: unknown option {item!r} (expected {allowed})"
+            raise ValueError(msg)
+        options["upper_range_registers"] = value == "upper"
+    return options
+
+
 def parse_robot_uri(uri: str) -> str:
-    """The host of ``ur://HOST`` (UR ports are fixed; a port in the URI is refused)."""
-    if not uri.startswith("ur://") or len(uri) <= len("ur://"):
+    """The host of ``ur://HOST[?options]`` (UR ports are fixed; a port in the URI is refused)."""
+    if not uri.startswith("ur://") or len(uri.partition("?")[0]) <= len("ur://"):
         msg = f"robot address: expected ur://HOST, got {uri!r}"
         raise ValueError(msg)
-    host = uri[len("ur://") :].rstrip("/")
+    host = uri[len("ur://") :].partition("?")[0].rstrip("/")
     if ":" in host:
         msg = f"robot address: expected ur://HOST without a port (UR controllers use fixed ports), got {uri!r}"
         raise ValueError(msg)
     return host
 
 
-def probe_controller(host: str, timeout_s: float) -> dict[str, int]:
+def probe_controller(host: str, timeout_s: float) -> dict[str, Any]:
     """Open a bare RTDE connection, read one data package and close it.
 
-    Returns robot_mode, safety_status_bits and runtime_state. Raises ControllerUnreachable when nothing
+    Returns robot_mode, safety_status_bits, runtime_state and version (the RTDE controller version). Raises ControllerUnreachable when nothing
     answers within ``timeout_s`` or no data package arrives.
     """
     names = ("robot_mode", "safety_status_bits", "runtime_state")
@@ -138,6 +185,7 @@ def probe_controller(host: str, timeout_s: float) -> dict[str, int]:
             if request("V", struct.pack(">H", 2))[:1] != b"\x01":
                 msg = f"UR controller at {host}: RTDE protocol version 2 refused"
                 raise ControllerUnreachable(msg)
+            version = struct.unpack(">IIII", request("v")[:16])
             reply = request("O", struct.pack(">d", 125.0) + ",".join(names).encode())
             if b"NOT_FOUND" in reply:
                 msg = f"UR controller at {host}: RTDE outputs {names} not available ({reply[1:].decode(errors='replace')})"
@@ -155,7 +203,7 @@ def probe_controller(host: str, timeout_s: float) -> dict[str, int]:
     except OSError as error:
         msg = f"cannot reach a UR controller at {host}:{RTDE_PORT}: {error}"
         raise ControllerUnreachable(msg) from None
-    return {"robot_mode": robot_mode, "safety_status_bits": safety_bits, "runtime_state": runtime_state}
+    return {"robot_mode": robot_mode, "safety_status_bits": safety_bits, "runtime_state": runtime_state, "version": version}
 
 
 def _read_reply(sock: socket.socket, kind: str) -> bytes:
@@ -179,36 +227,6 @@ def _read_exact(sock: socket.socket, count: int) -> bytes:
     return data
 
 
-class _Worker:
-    """One thread that runs ur-rtde control calls in order; callers wait with a timeout."""
-
-    def __init__(self, name: str) -> None:
-        self._queue: queue.Queue[tuple[Callable[[], Any], Future[Any]] | None] = queue.Queue()
-        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        while True:
-            item = self._queue.get()
-            if item is None:
-                return
-            function, future = item
-            if not future.set_running_or_notify_cancel():
-                continue
-            try:
-                future.set_result(function())
-            except BaseException as error:  # handed to the waiting caller
-                future.set_exception(error)
-
-    def submit(self, function: Callable[[], T]) -> Future[T]:
-        future: Future[T] = Future()
-        self._queue.put((function, future))
-        return future
-
-    def close(self) -> None:
-        self._queue.put(None)
-
-
 class URMotionHandle:
     """The handle of one ``moveL`` (see :class:`skills.robot.arm.MotionHandle`)."""
 
@@ -220,6 +238,7 @@ class URMotionHandle:
         deadline_s: float,
         expected_s: float,
         deceleration_m_s2: float,
+        joint: bool = False,
     ) -> None:
         self._arm = arm
         self.F2B_target = F2B_target
@@ -227,6 +246,11 @@ class URMotionHandle:
         self._started = started_s
         self._deadline = deadline_s
         self._deceleration = deceleration_m_s2
+        self.joint = joint  # a moveJ: cancelled with stopJ (joint space), else stopL
+        self._allowed_s = deadline_s - started_s
+        self._progress_s = 0.0  # trajectory time elapsed: wall time x speed scaling, none while paused
+        self._last_poll_s = started_s
+        self._slowest_scaling = 1.0
         self._cancelled = False
         self._finished_at_timestamp: float | None = None
         self._result: MotionResult | None = None
@@ -238,11 +262,18 @@ class URMotionHandle:
         arm = self._arm
         try:
             arm._poll_faults()
-            if arm._clock.now() > self._deadline:
+            now = arm._clock.now()
+            scaling = arm._trajectory_rate()
+            self._slowest_scaling = min(self._slowest_scaling, scaling) if scaling > 0 else self._slowest_scaling
+            self._progress_s += max(0.0, now - self._last_poll_s) * scaling
+            self._last_poll_s = now
+            if self._progress_s > self._allowed_s:
+                slower = f" at {self._slowest_scaling:.0%} speed scaling" if self._slowest_scaling < 0.995 else ""
                 arm._fault_now(
                     MotionTimeout(
-                        f"the move to {_describe(self.F2B_target)} did not finish within {self._deadline - self._started:.1f} s "
-                        f"(expected {self.expected_s:.2f} s); the arm is being stopped"
+                        f"the move to {_describe(self.F2B_target)} did not finish within {self._allowed_s:.1f} s of trajectory "
+                        f"time{slower} ({now - self._started:.1f} s wall; expected {self.expected_s:.2f} s at full speed); "
+                        "the arm is being stopped"
                     )
                 )
             if self._finished_at_timestamp is None:
@@ -252,6 +283,7 @@ class URMotionHandle:
             # The receive stream is a separate connection: wait for one package newer than the end.
             if arm._receive.getTimestamp() <= self._finished_at_timestamp:
                 return False
+            arm._poll_faults(confirm=True)  # that newer package's safety state: a stop that ended the move shows
             self._result = self._classify(arm.F2B())
         except ArmFault as fault:
             self._end_with_fault(fault)
@@ -280,7 +312,7 @@ class URMotionHandle:
         if self._result is not None or self._cancelled:
             return
         self._cancelled = True
-        self._arm._send_stop(self._deceleration)
+        self._arm._send_stop(self._deceleration, joint=self.joint)
 
     def result(self) -> MotionResult:
         """How the move ended. Raises RuntimeError if called before ``done()``."""
@@ -309,6 +341,8 @@ class URRTDEArm:
         path_model: the arm's nominal kinematics (e.g. ``DHParameters.ur10()``): when given, the straight
             path of every move is checked from the actual joints before it is commanded, so a path
             through a singularity is refused (UnreachablePose, nothing moves) instead of faulting mid-way.
+        upper_range_registers: use RTDE input registers 24-47 instead of 0-23 (an enabled fieldbus
+            adapter owns 0-23; ``ur://HOST?registers=upper``).
         connect: connect in the constructor (else call :meth:`connect`).
     """
 
@@ -333,6 +367,7 @@ class URRTDEArm:
         angular_acc_rad_s2: float = 2.0,
         check_reach: bool = True,
         path_model: DHParameters | None = None,
+        upper_range_registers: bool = False,
         connect: bool = True,
     ) -> None:
         self.host = host
@@ -357,9 +392,14 @@ class URRTDEArm:
         self.angular_acc_rad_s2 = angular_acc_rad_s2
         self.check_reach = check_reach
         self.path_model = path_model
+        self.upper_range_registers = upper_range_registers
+        self.power_on_timeout_s = 30.0  # each of power on and brake release (a few seconds on a real arm)
+        self._clients: RTDEClients | None = None
+        self.polyscope_version: tuple[int, ...] = (0, 0, 0, 0)
+        self.reference_joints: np.ndarray | None = None  # joint-move targets are solved near these
+        self.controller_reach = True
         self._control: Any = None
         self._receive: Any = None
-        self._worker: _Worker | None = None
         self._fault: ArmFault | None = None
         self._active: URMotionHandle | None = None
         self._last_timestamp = -math.inf
@@ -372,7 +412,7 @@ class URRTDEArm:
     @classmethod
     def from_uri(cls, uri: str, **options: Any) -> URRTDEArm:
         """``URRTDEArm.from_uri("ur://127.0.0.2", TCP2F=...)``."""
-        return cls(parse_robot_uri(uri), **options)
+        return cls(parse_robot_uri(uri), **{**robot_uri_options(uri), **options})
 
     # --- connection ------------------------------------------------------------------------------
     def connect(self) -> None:
@@ -381,34 +421,61 @@ class URRTDEArm:
         Raises:
             ControllerUnreachable, EmergencyStop, ProtectiveStop, ControllerBusy, ControlScriptNotRunning.
         """
-        import rtde_control
-        import rtde_receive
-
         state = probe_controller(self.host, self.connect_timeout_s)
         self._raise_for_state(state["safety_status_bits"], state["robot_mode"], prefix="cannot connect: ")
         try:
-            self._receive = rtde_receive.RTDEReceiveInterface(self.host)
-        except RuntimeError as error:
-            msg = f"RTDE receive interface to {self.host} failed: {error}"
+            clients = RTDEClients(self.host)
+        except ClientGone as error:
+            msg = f"the ur-rtde client process for {self.host} did not start: {error}"
             raise ControllerUnreachable(msg) from None
         try:
-            self._control = rtde_control.RTDEControlInterface(self.host)
-        except RuntimeError as error:
-            self._disconnect_receive()
-            text = str(error)
+            clients.call("host", "connect_receive", self.host, timeout_s=self.connect_timeout_s + 5.0)
+        except (ClientError, ClientGone) as error:
+            clients.kill()
+            msg = f"RTDE receive interface to {self.host} failed: {_reason(error)}"
+            raise ControllerUnreachable(msg) from None
+        try:
+            flags = FLAG_UPLOAD_SCRIPT | (FLAG_UPPER_RANGE_REGISTERS if self.upper_range_registers else 0)
+            clients.call("host", "connect_control", self.host, flags, timeout_s=self.connect_timeout_s + 10.0)  # + the script's start
+        except (ClientError, ClientGone) as error:
+            clients.kill()
+            text = _reason(error)
             if "already in use" in text:
-                msg = f"UR controller at {self.host} is busy: another RTDE client holds its input registers ({text})"
+                upper = "24-47" if self.upper_range_registers else "0-23"
+                hint = "" if self.upper_range_registers else (
+                    "; if a fieldbus (EtherNet/IP, PROFINET, MODBUS) is enabled it owns registers 0-23: "
+                    f"connect with ur://{self.host}?registers=upper")
+                msg = f"UR controller at {self.host} is busy: another RTDE client holds its input registers {upper}{hint} ({text})"
                 raise ControllerBusy(msg) from None
+            if "remote control" in text:
+                msg = f"the UR controller at {self.host} is in local control: switch the pendant to remote control, then connect again ({text})"
+                raise RemoteControlOff(msg) from None
             if "control script" in text:
                 msg = f"the ur-rtde control script did not start on {self.host}: {text}"
                 raise ControlScriptNotRunning(msg) from None
             msg = f"RTDE control interface to {self.host} failed: {text}"
             raise ControllerUnreachable(msg) from None
-        self._worker = _Worker(f"ur-rtde-{self.host}")
+        self._clients = clients
+        self._control = _Remote(self, "control")
+        self._receive = _Remote(self, "receive")
+        self.polyscope_version = self._read_polyscope_version(tuple(state["version"]))
+        self.controller_reach = controller_has_inverse_kinematics(self.polyscope_version)
         self._fault = None
         self._script_down_since = None
         self._note_timestamp(force=True)
         self._apply_tool()
+
+    def _read_polyscope_version(self, rtde_version: tuple[int, ...]) -> tuple[int, ...]:
+        """The controller's PolyScope version (dashboard ``PolyscopeVersion``); the RTDE controller
+        version when the dashboard does not say."""
+        assert self._clients is not None
+        try:
+            self._clients.call("host", "connect_dashboard", self.host, timeout_s=self.connect_timeout_s + 2.0)
+            text = str(self._clients.call("dashboard", "polyscopeVersion", timeout_s=self.command_timeout_s))
+            self._clients.call("host", "disconnect_dashboard", timeout_s=self.command_timeout_s)
+        except (ClientError, ClientGone):
+            text = ""
+        return parse_polyscope_version(text) or rtde_version
 
     def _apply_tool(self) -> None:
         TCP_pose = transform_to_tcp_pose(self.TCP2F)
@@ -418,26 +485,17 @@ class URRTDEArm:
             self._call(lambda: self._control.setPayload(self.payload_kg, cog_m), "setPayload")
 
     def close(self) -> None:
-        """Stop the script and disconnect (bounded: a stuck client is abandoned)."""
-        control, worker = self._control, self._worker
+        """Stop the script and disconnect (bounded). After a lost connection the client process is
+        ended instead (see :mod:`skills.robot.ur_rtde_client`)."""
+        clients, self._clients = self._clients, None
         self._control = None
-        self._worker = None
-        if control is not None and worker is not None:
-            future = worker.submit(control.disconnect)  # ur-rtde stops its script on disconnect
-            try:
-                future.result(timeout=self.command_timeout_s + 1.0)
-            except Exception:  # closing: nothing more to do with a controller that does not answer
-                pass
-            worker.close()
-        self._disconnect_receive()
-
-    def _disconnect_receive(self) -> None:
-        receive, self._receive = self._receive, None
-        if receive is not None:
-            try:
-                receive.disconnect()
-            except RuntimeError:
-                pass
+        self._receive = None
+        if clients is None:
+            return
+        if isinstance(self._fault, StreamLost) or not clients.alive:
+            clients.kill()
+        else:
+            clients.close(timeout_s=self.command_timeout_s + 1.0)
 
     def __enter__(self) -> URRTDEArm:
         return self
@@ -465,11 +523,7 @@ class URRTDEArm:
             msg = f"move_linear: a move to {_describe(self._active.F2B_target)} is still under way; wait for done() or cancel() it"
             raise RuntimeError(msg)
         pose = transform_to_tcp_pose(target @ self.TCP2F)
-        has_solution = self._control.getInverseKinematicsHasSolution if self.check_reach else None
-        if has_solution is not None and not self._call(lambda: has_solution(pose), "getInverseKinematicsHasSolution"):
-            self._poll_faults(confirm=True)  # a stopped script also answers "no"
-            msg = f"move_linear target {_describe(target)}: the controller finds no inverse kinematics solution"
-            raise UnreachablePose(msg)
+        self._check_reach(target, pose, "move_linear")
         start = self.F2B()
         if self.path_model is not None:
             plan_straight_path(self.path_model, StraightPath(start, target), self.joints(), DEFAULT_JOINT_LIMITS, target)
@@ -487,9 +541,88 @@ class URRTDEArm:
         self._active = URMotionHandle(self, target, started, deadline, expected, acc)
         return self._active
 
+    def _check_reach(self, target: np.ndarray, pose: list[float], what: str) -> None:
+        """With ``check_reach``: the controller's inverse kinematics (PolyScope >= 5.10 / 3.15), else
+        the arm model's own (``path_model``; without one, the move is checked as it starts)."""
+        if not self.check_reach:
+            return
+        if self.controller_reach:
+            has_solution = self._control.getInverseKinematicsHasSolution
+            if not self._call(lambda: has_solution(pose), "getInverseKinematicsHasSolution"):
+                self._poll_faults(confirm=True)  # a stopped script also answers "no"
+                msg = f"{what} target {_describe(target)}: the controller finds no inverse kinematics solution"
+                raise UnreachablePose(msg)
+        elif self.path_model is not None:
+            version = ".".join(str(v) for v in self.polyscope_version[:2])
+            try:
+                inverse(self.path_model, target, q_near=self.joints(), joint_limits=DEFAULT_JOINT_LIMITS, name=f"{what} target")
+            except UnreachablePose as error:
+                msg = f"{error} (the arm model's check: PolyScope {version} has no inverse kinematics for ur-rtde)"
+                raise UnreachablePose(msg) from None
+
+    def plan_joint_move(self, F2B_target: ArrayLike) -> np.ndarray:
+        """Flange poses along the joint move to ``F2B_target`` on the arm's model (see :meth:`move_joint`).
+
+        Raises:
+            UnreachablePose: no ``path_model`` (a joint path cannot be checked without one), the target is
+                out of reach or past a limit, or the arm would come too close to itself on the way.
+        """
+        return self._plan_joint(check_transform(F2B_target, "plan_joint_move F2B_target")).flange_poses
+
+    def _plan_joint(self, target: np.ndarray) -> JointPath:
+        if self.path_model is None:
+            msg = f"move_joint target {_describe(target)}: no arm model (path_model) to check a joint path with"
+            raise UnreachablePose(msg)
+        self._poll_faults(confirm=True)
+        q = self.joints()
+        if self.reference_joints is None:
+            self.reference_joints = q
+        return plan_joint_path(self.path_model, q, target, DEFAULT_JOINT_LIMITS, q_near=self.reference_joints)
+
+    def move_joint(self, F2B_target: ArrayLike, speed_mm_s: float, acc_mm_s2: float) -> URMotionHandle:
+        """Start a joint-space move (``moveJ``, asynchronous) to the joints planned on the arm model near
+        :attr:`reference_joints` (the configuration at the first joint move), refined by the controller's
+        own inverse kinematics on PolyScope >= 5.10 / 3.15, the leading joint's speed chosen so that the
+        flange stays within
+        ``speed_mm_s`` / ``acc_mm_s2``; returns at once with a handle. Raises like :meth:`move_linear`."""
+        target = check_transform(F2B_target, "move_joint F2B_target")
+        for name, value, limit in (("speed_mm_s", speed_mm_s, self.max_speed_mm_s), ("acc_mm_s2", acc_mm_s2, self.max_acc_mm_s2)):
+            if not (math.isfinite(value) and 0 < value <= limit):
+                msg = f"move_joint: expected {name} in (0, {limit:g}], got {value!r}"
+                raise ValueError(msg)
+        self._poll_faults(confirm=True)
+        if self._active is not None and not self._active.done():
+            msg = f"move_joint: a move to {_describe(self._active.F2B_target)} is still under way; wait for done() or cancel() it"
+            raise RuntimeError(msg)
+        path = self._plan_joint(target)
+        rate, rate_acc = path.rates(speed_mm_s, acc_mm_s2)
+        span = path.span_rad
+        if span <= 0 or not math.isfinite(rate):
+            rate, rate_acc, span = 1.0, 1.0, 0.0
+        joint_speed, joint_acc = rate * span, rate_acc * span
+        speed, acc = max(joint_speed, 1e-3), max(joint_acc, 1e-3)
+        q_end = [float(v) for v in path.q_end]
+        if self.controller_reach:
+            # The controller's own inverse kinematics (its calibrated model) near the planned joints: it
+            # lands where it reports the target; the path checked above is the nominal model's.
+            pose = transform_to_tcp_pose(target @ self.TCP2F)
+            q_end = [float(v) for v in self._call(lambda: self._control.getInverseKinematics(pose, q_end), "getInverseKinematics")]
+            if np.max(np.abs(np.asarray(q_end) - path.q_end)) > 0.1:
+                msg = f"move_joint target {_describe(target)}: the controller's inverse kinematics is not the planned configuration"
+                raise UnreachablePose(msg)
+        accepted = self._call(lambda: self._control.moveJ(q_end, speed, acc, True), "moveJ")
+        if not accepted:
+            self._poll_faults(confirm=True)
+            self._fault_now(ArmFault(f"the controller at {self.host} refused moveJ to {_describe(target)}"))
+        expected = trapezoid_time(1.0, rate, rate_acc) if span > 0 else 0.0
+        started = self._clock.now()
+        deadline = started + expected * self.motion_timeout_factor + self.motion_timeout_margin_s
+        self._active = URMotionHandle(self, target, started, deadline, expected, max(joint_acc, 0.1), joint=True)
+        return self._active
+
     def stop(self) -> None:
         """Stop any motion (``stopL`` at the last move's deceleration, asynchronous)."""
-        if self._control is None:
+        if self._clients is None:
             return
         handle = self._active
         if handle is not None and not handle.done():
@@ -528,6 +661,14 @@ class URRTDEArm:
         self._poll_faults(stream_only=True)
         return np.asarray(self._receive.getActualQ(), dtype=np.float64)
 
+    def publishes_simulated_truth(self) -> bool:
+        """Whether the controller is the controller simulator publishing the true flange pose: its
+        marker in output_int_register_12 and a pose in registers 12-17 within 50 mm of the reported one."""
+        self._poll_faults(stream_only=True)
+        if int(self._receive.getOutputIntRegister(TRUTH_MARKER_REGISTER)) != TRUTH_MARKER:
+            return False
+        return bool(np.linalg.norm(self.simulated_true_F2B()[:3, 3] - self.F2B()[:3, 3]) < 50.0)
+
     def simulated_true_F2B(self) -> np.ndarray:
         """Evaluation only, on the controller simulator: the true flange pose it publishes in
         output double registers 12-17 (m, rotation vector)."""
@@ -547,8 +688,6 @@ class URRTDEArm:
             self._fault = None
             self.connect()
             return
-        import dashboard_client
-
         # Read a package newer than this call, so the operator's last action is seen.
         timestamp = float(self._receive.getTimestamp())
         self._wait(lambda: float(self._receive.getTimestamp()) != timestamp, max(self.stream_timeout_s, 0.1), "fresh RTDE data", StreamLost)
@@ -556,23 +695,35 @@ class URRTDEArm:
         if bits & (SAFETY_EMERGENCY_STOP | SAFETY_SYSTEM_EMERGENCY_STOP | SAFETY_ROBOT_EMERGENCY_STOP):
             msg = f"reset: the emergency stop on {self.host} is still engaged; release it, then reset again"
             raise EmergencyStop(msg)
-        dashboard = dashboard_client.DashboardClient(self.host)
+        dashboard = _Remote(self, "dashboard")
         try:
-            dashboard.connect()
+            self._clients.call("host", "connect_dashboard", self.host, timeout_s=self.connect_timeout_s + 2.0)
             if bits & SAFETY_PROTECTIVE_STOP:
-                dashboard.unlockProtectiveStop()
+                try:
+                    dashboard.unlockProtectiveStop()
+                except ArmFault:
+                    raise
+                except RuntimeError as error:
+                    msg = (f"reset on {self.host}: the protective stop cannot be unlocked yet ({_reason(error)}); "
+                           "a UR controller refuses for 5 s after it occurred: inspect the cause, then reset again")
+                    raise ProtectiveStop(msg) from None
             dashboard.closeSafetyPopup()
-            if int(self._receive.getRobotMode()) != ROBOT_MODE_RUNNING:
-                dashboard.powerOn()
+            mode = lambda: int(self._receive.getRobotMode())  # noqa: E731
+            if mode() != ROBOT_MODE_RUNNING:
+                if mode() in (int(RobotMode.POWER_OFF), int(RobotMode.BOOTING), int(RobotMode.POWER_ON)):
+                    dashboard.powerOn()
+                    self._wait(lambda: mode() == int(RobotMode.IDLE), self.power_on_timeout_s, "the arm to power on (robot mode IDLE)")
                 dashboard.brakeRelease()
-                self._wait(lambda: int(self._receive.getRobotMode()) == ROBOT_MODE_RUNNING, 10.0, "the robot to run after power on")
+                self._wait(lambda: mode() == ROBOT_MODE_RUNNING, self.power_on_timeout_s, "the brakes to release (robot mode RUNNING)")
+        except ArmFault:
+            raise
         except RuntimeError as error:
-            msg = f"reset on {self.host}: the dashboard refused: {error}"
+            msg = f"reset on {self.host}: the dashboard refused: {_reason(error)}"
             raise ArmFault(msg) from None
         finally:
             try:
-                dashboard.disconnect()
-            except RuntimeError:
+                self._clients.call("host", "disconnect_dashboard", timeout_s=self.command_timeout_s)
+            except (ClientError, ClientGone):
                 pass
         stopped = SAFETY_PROTECTIVE_STOP | SAFETY_SAFEGUARD_STOP
         self._wait(lambda: not int(self._receive.getSafetyStatusBits()) & stopped, 2.0, "the protective stop to clear")
@@ -587,31 +738,50 @@ class URRTDEArm:
 
     # --- internals -------------------------------------------------------------------------------
     def _call(self, function: Callable[[], T], name: str) -> T:
-        """Run a control call on the worker thread; a timeout faults the arm (StreamLost)."""
-        if self._worker is None or self._control is None:
+        """Run a control call (in the client process, with its timeout); a failure explains itself."""
+        if self._clients is None:
             msg = f"{name}: not connected to {self.host}; call connect() or reset()"
             raise StreamLost(msg)
-        future = self._worker.submit(function)
         try:
-            return future.result(timeout=self.command_timeout_s)
-        except TimeoutError:
-            future.cancel()
-            fault = StreamLost(f"the controller at {self.host} did not complete {name} within {self.command_timeout_s:.1f} s")
-            self._fault = self._fault or fault
-            raise self._fault from None
+            return function()
+        except ArmFault:
+            raise
         except RuntimeError as error:
             self._poll_faults(confirm=True)  # a stopped script or a safety stop explains it better
-            msg = f"{name} on {self.host} failed: {error}"
+            msg = f"{name} on {self.host} failed: {_reason(error)}"
             raise ArmFault(msg) from None
 
-    def _send_stop(self, deceleration_m_s2: float) -> None:
-        """Submit ``stopL`` without waiting for it (its completion shows in the async status)."""
-        if self._worker is not None and self._control is not None:
-            control = self._control
-            self._worker.submit(lambda: control.stopL(deceleration_m_s2, True))
+    def _remote(self, target: str, method: str, args: tuple[Any, ...]) -> Any:
+        """One call into the client process; a process that does not answer is a lost connection."""
+        if self._clients is None:
+            msg = f"not connected to {self.host}; call connect() or reset()"
+            raise StreamLost(msg)
+        try:
+            return self._clients.call(target, method, *args, timeout_s=self.command_timeout_s)
+        except ClientGone as error:
+            fault = StreamLost(f"the controller at {self.host} did not complete {method}: {error}")
+            self._fault = self._fault or fault
+            raise self._fault from None
+
+    def _send_stop(self, deceleration_m_s2: float, joint: bool = False) -> None:
+        """Post ``stopL`` (``stopJ`` for a joint move, deceleration in rad/s^2) without waiting for it
+        (its completion shows in the async status)."""
+        if self._clients is not None:
+            try:
+                self._clients.post("control", "stopJ" if joint else "stopL", deceleration_m_s2, True)
+            except ClientGone:
+                pass
+
+    def _trajectory_rate(self) -> float:
+        """How fast trajectory time passes per wall second: the controller's speed scaling (the
+        slider, and any reduction it applies), none while the program is paused. Never below 1 %
+        while playing (UR's lowest slider setting), so a stalled move still times out."""
+        if int(self._receive.getRuntimeState()) == int(RuntimeState.PAUSED):
+            return 0.0
+        return min(1.0, max(0.01, float(self._receive.getSpeedScaling())))
 
     def _async_running(self) -> bool:
-        return bool(self._control.getAsyncOperationProgressEx().isAsyncOperationRunning())
+        return bool(self._remote("host", "async_running", ()))
 
     def _program_running(self) -> bool:
         return bool(int(self._control.getRobotStatus()) & ROBOT_PROGRAM_RUNNING)
@@ -663,6 +833,8 @@ class URRTDEArm:
         # The control and receive interfaces are separate streams: before blaming the script, look at the
         # safety bits of a receive package at least as new as the one that showed it stopped (a protective
         # stop pauses the script, and that package may not have arrived yet).
+        if int(self._receive.getRuntimeState()) == int(RuntimeState.PAUSED) and not confirm:
+            return  # paused on the pendant or dashboard: a move waits (its deadline holds) until play
         timestamp = float(self._receive.getTimestamp())
         if self._script_down_since is None:
             self._script_down_since = timestamp
@@ -674,6 +846,9 @@ class URRTDEArm:
             self._poll_faults(stream_only=True)
             self._raise_for_state(int(self._receive.getSafetyStatusBits()), int(self._receive.getRobotMode()))
         runtime = RUNTIME_STATES.get(int(self._receive.getRuntimeState()), "unknown")
+        if runtime == "PAUSED":
+            msg = f"the program on {self.host} is paused (pendant or dashboard): press play, then command motion again"
+            raise ControlScriptNotRunning(msg)
         self._fault_now(
             ControlScriptNotRunning(
                 f"the ur-rtde control script is not running on {self.host} (runtime state {runtime}): it was stopped "
@@ -705,7 +880,7 @@ class URRTDEArm:
         """Record the first fault, stop motion best-effort, and raise it."""
         if self._fault is None:
             self._fault = fault
-            if not isinstance(fault, (StreamLost, EmergencyStop)) and self._control is not None:
+            if not isinstance(fault, (StreamLost, EmergencyStop)) and self._clients is not None:
                 self._send_stop(self.max_acc_mm_s2 / M_TO_MM)
         raise self._fault
 
@@ -720,6 +895,23 @@ class URRTDEArm:
                 msg = f"{self.host}: timed out after {timeout_s:.2f} s waiting for {what}"
                 raise error(msg)
             time.sleep(0.001)
+
+
+class _Remote:
+    """``remote.getX(...)``: a ur-rtde client's method called in the arm's client process."""
+
+    def __init__(self, arm: URRTDEArm, target: str) -> None:
+        self._arm = arm
+        self._target = target
+
+    def __getattr__(self, method: str) -> Callable[..., Any]:
+        return lambda *args: self._arm._remote(self._target, method, args)
+
+
+def _reason(error: BaseException) -> str:
+    """The ur-rtde message of an error raised in the client process (without the type name)."""
+    text = str(error)
+    return text.split(": ", 1)[1] if text.startswith("RuntimeError: ") else text
 
 
 def _angle(A2B: np.ndarray) -> float:

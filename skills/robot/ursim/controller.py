@@ -35,10 +35,22 @@ RTDE_PORT = 30004
 SCRIPT_PORT = 30003
 DASHBOARD_PORT = 29999
 TRUE_FLANGE_REGISTER = 12  # output_double_register_12..17: the true flange pose (m, rotation vector)
+TRUTH_MARKER_REGISTER = 12  # output_int_register_12: TRUTH_MARKER while registers 12-17 hold that pose
+TRUTH_MARKER = 0x55525349  # "URSI"; no real controller program writes it
 JOINT_MODE_RUNNING = 253
 JOINT_MODE_IDLE = 250
 JOINT_MODE_POWER_OFF = 239
 PHANTOM_CLIENT = "another RTDE client"
+FIELDBUS = "a fieldbus (EtherNet/IP, PROFINET or MODBUS)"
+FIELDBUS_REGISTERS = 24  # input int and double registers 0-23 belong to an enabled fieldbus adapter
+#: A protective stop cannot be unlocked for 5 s: the dashboard's own refusal says so ("Cannot unlock
+#: protective stop until 5s after occurrence", UR Dashboard Server manual, e-Series and CB3).
+PROTECTIVE_STOP_UNLOCK_DELAY_S = 5.0
+#: Power on (POWER_OFF -> BOOTING -> IDLE) and brake release (IDLE -> RUNNING) take seconds on a real
+#: arm; UR publishes no figure, these are an assumption of the order seen on e-Series arms.
+POWER_ON_S = 3.0
+BRAKE_RELEASE_S = 2.0
+NOT_IN_REMOTE = "Command is not allowed due to safety reasons. Please switch to remote control mode"
 
 
 class ControllerSimulator:
@@ -50,7 +62,17 @@ class ControllerSimulator:
         host: the address to bind, e.g. ``"127.0.0.2"`` (one address per simulator).
         speedup: simulated seconds per wall second.
         controller_version: (major, minor, bugfix, build); major > 3 means e-Series (500 Hz).
-        unlock_delay_s: simulated seconds after a protective stop before it may be unlocked.
+        unlock_delay_s: simulated seconds after a protective stop before it may be unlocked (UR: 5 s).
+        power_on_s, brake_release_s: simulated seconds a power on (to IDLE) and a brake release (to
+            RUNNING) take.
+        remote_control: the pendant's remote control mode; off (local control), the dashboard refuses
+            power, brake and program commands and the script port ignores programs.
+        fieldbus: an enabled fieldbus adapter owns input int and double registers 0-23 (a client must
+            use the upper range, 24-47).
+        speed_slider: the pendant's speed slider (fraction, see :meth:`set_speed_slider`).
+        publish_truth: publish the true flange pose (output double registers 12-17, marked by
+            output_int_register_12 = TRUTH_MARKER) for simulated cameras; False behaves like any
+            other controller.
         wall: the wall clock that paces the cycle.
     """
 
@@ -64,7 +86,13 @@ class ControllerSimulator:
         controller_version: tuple[int, int, int, int] = (5, 11, 1, 108318),
         serial_number: str = "20185500042",
         robot_model: str = "UR10",
-        unlock_delay_s: float = 0.0,
+        unlock_delay_s: float = PROTECTIVE_STOP_UNLOCK_DELAY_S,
+        power_on_s: float = POWER_ON_S,
+        brake_release_s: float = BRAKE_RELEASE_S,
+        remote_control: bool = True,
+        fieldbus: bool = False,
+        speed_slider: float = 1.0,
+        publish_truth: bool = True,
         wall: Clock | None = None,
         ports: tuple[int, int, int] = (RTDE_PORT, SCRIPT_PORT, DASHBOARD_PORT),
     ) -> None:
@@ -79,6 +107,11 @@ class ControllerSimulator:
         self.serial_number = serial_number
         self.robot_model = robot_model
         self.unlock_delay_s = unlock_delay_s
+        self.power_on_s = power_on_s
+        self.brake_release_s = brake_release_s
+        self.remote_control = remote_control
+        self.fieldbus = fieldbus
+        self._mode_change: tuple[RobotMode, float] | None = None
         self.wall = wall or WallClock()
         self.ports = ports
         self.rate_hz = 500.0 if self.controller_version[0] > 3 else 125.0
@@ -88,7 +121,10 @@ class ControllerSimulator:
         self.script: ControlScript | None = None
         self.program_name = ""
         self.paused = False
+        self.speed_slider = 1.0
+        self.publish_truth = publish_truth
         self.stream_dropped = False
+        self.stream_closed = False
         self.stall_moves = False
         self.events: list[tuple[float, str]] = []
         self.cycles = 0
@@ -96,6 +132,10 @@ class ControllerSimulator:
         self.last_move_time = -np.inf
         self._protective_stop_time = -np.inf
         self._input_owner: dict[str, object] = {}
+        if fieldbus:
+            for name in INPUT_FIELDS:
+                if name.startswith(("input_int_register_", "input_double_register_")) and int(name.rsplit("_", 1)[1]) < FIELDBUS_REGISTERS:
+                    self._input_owner[name] = FIELDBUS
         self._lock = threading.RLock()
         self._sessions: list[RTDESession] = []
         self._other_sessions: list[DashboardSession | ScriptSession] = []
@@ -105,6 +145,8 @@ class ControllerSimulator:
         self._snapshot: dict[str, object] = {}
         self._last_tcp: tuple[float, list[float]] | None = None
         self._hooks: list[Callable[[ControllerSimulator], None]] = []
+        if speed_slider != 1.0:
+            self.set_speed_slider(speed_slider)
 
     # --- lifecycle -------------------------------------------------------------------------------
     def start(self) -> ControllerSimulator:
@@ -170,6 +212,9 @@ class ControllerSimulator:
             sock.settimeout(None)
             count += 1
             name = f"{kind}{count}@{peer[0]}:{peer[1]}"
+            if kind == "rtde" and self.stream_closed:
+                sock.close()
+                continue
             if kind == "rtde":
                 session: Any = RTDESession(sock, self, name)
                 with self._lock:
@@ -218,6 +263,10 @@ class ControllerSimulator:
     def _step(self) -> None:
         for hook in list(self._hooks):
             hook(self)
+        if self._mode_change is not None and self.clock.now() >= self._mode_change[1]:
+            self.robot_mode = self._mode_change[0]
+            self._mode_change = None
+            self._event(f"robot mode {self.robot_mode.name}")
         step = getattr(self.arm.arm, "step", None)
         if step is not None:
             step()
@@ -236,8 +285,10 @@ class ControllerSimulator:
             dt = now - self._last_tcp[0]
             speed = [(a - b) / dt for a, b in zip(tcp[:3], self._last_tcp[1][:3], strict=True)] + [0.0, 0.0, 0.0]
         self._last_tcp = (now, tcp)
-        for k, value in enumerate(self.arm.true_flange_pose()):
-            self.registers.output_double[TRUE_FLANGE_REGISTER + k] = value
+        if self.publish_truth:
+            for k, value in enumerate(self.arm.true_flange_pose()):
+                self.registers.output_double[TRUE_FLANGE_REGISTER + k] = value
+            self.registers.output_int[TRUTH_MARKER_REGISTER] = TRUTH_MARKER
         running = self.program_running
         powered = self.robot_mode not in (RobotMode.POWER_OFF, RobotMode.DISCONNECTED, RobotMode.NO_CONTROLLER)
         joint_mode = {
@@ -259,8 +310,8 @@ class ControllerSimulator:
             "runtime_state": int(self.runtime_state),
             "robot_status_bits": (ROBOT_POWER_ON if powered else 0) | (ROBOT_PROGRAM_RUNNING if running else 0),
             "safety_status_bits": modes.safety_status_bits(self.safety_mode),
-            "speed_scaling": 1.0,
-            "target_speed_fraction": 1.0,
+            "speed_scaling": self.speed_slider if running else 0.0,
+            "target_speed_fraction": self.speed_slider,
             "actual_main_voltage": 48.0 if powered else 0.0,
             "actual_robot_voltage": 48.0 if powered else 0.0,
             "actual_robot_current": 0.8 if powered else 0.0,
@@ -336,6 +387,9 @@ class ControllerSimulator:
         if secondary:
             self._event(f"secondary program {name} ignored")
             return
+        if not self.remote_control:
+            self._event(f"program {name} ignored: the robot is in local control")
+            return
         with self._lock:
             if self.script is not None and self.script.running:
                 self.script.stop(f"replaced by program {name}")
@@ -355,6 +409,7 @@ class ControllerSimulator:
                 reg_offset_float=_offset(text, "reg_offset_float"),
                 on_protective_stop=self.protective_stop,
                 on_move_started=self._move_started,
+                has_inverse_kinematics=has_inverse_kinematics(self.controller_version),
             )
             self.program_name = name
             self.paused = False
@@ -378,7 +433,9 @@ class ControllerSimulator:
         if lower == "get robot model":
             return self.robot_model
         if lower == "is in remote control":
-            return "true"
+            return str(self.remote_control).lower()
+        if not self.remote_control and (lower in ("power on", "power off", "brake release", "play", "pause", "stop") or lower.startswith("load")):
+            return NOT_IN_REMOTE
         if lower == "robotmode":
             return f"Robotmode: {self.robot_mode.name}"
         if lower == "safetymode":
@@ -403,25 +460,29 @@ class ControllerSimulator:
         if lower == "pause":
             if self.program_running:
                 self.paused = True
+                self.script.pause()
+                self._event("program paused")
                 return "Pausing program"
             return "Failed to execute: pause"
         if lower == "play":
             if self.script is not None and self.script.running and self.paused and self.safety_mode == SafetyMode.NORMAL:
                 self.paused = False
+                self.script.resume()
+                self._event("program playing")
                 return "Starting program"
             return "Failed to execute: play"
         if lower == "power on":
             if self.safety_mode in (SafetyMode.ROBOT_EMERGENCY_STOP, SafetyMode.SYSTEM_EMERGENCY_STOP):
                 return "Powering on"  # the real controller answers, then stays powered off while the e-stop is engaged
             if self.robot_mode == RobotMode.POWER_OFF:
-                self.robot_mode = RobotMode.IDLE
+                self._change_mode(RobotMode.BOOTING, RobotMode.IDLE, self.power_on_s)
             return "Powering on"
         if lower == "power off":
             self._power_off("dashboard power off")
             return "Powering off"
         if lower == "brake release":
-            if self.robot_mode in (RobotMode.IDLE, RobotMode.POWER_ON):
-                self.robot_mode = RobotMode.RUNNING
+            if self.robot_mode in (RobotMode.IDLE, RobotMode.POWER_ON) and self._mode_change is None:
+                self._change_mode(self.robot_mode, RobotMode.RUNNING, self.brake_release_s)
             return "Brake releasing"
         if lower == "unlock protective stop":
             if self.safety_mode != SafetyMode.PROTECTIVE_STOP:
@@ -455,7 +516,16 @@ class ControllerSimulator:
             return "Setting user role"
         return f"could not understand: '{command}'"
 
+    def _change_mode(self, meanwhile: RobotMode, final: RobotMode, duration_s: float) -> None:
+        """Robot mode ``meanwhile`` for ``duration_s`` simulated seconds, then ``final`` (at once if 0)."""
+        if duration_s <= 0:
+            self.robot_mode = final
+            return
+        self.robot_mode = meanwhile
+        self._mode_change = (final, self.clock.now() + duration_s)
+
     def _power_off(self, reason: str) -> None:
+        self._mode_change = None
         if self.script is not None and self.script.running:
             self.script.stop(reason)
         self.arm.stop()
@@ -502,6 +572,39 @@ class ControllerSimulator:
             self.stream_dropped = dropped
             self._event("RTDE stream dropped" if dropped else "RTDE stream resumed")
 
+    def close_stream(self, closed: bool = True) -> None:
+        """Close every RTDE connection for real (the controller ends the sessions); with ``closed`` the
+        RTDE port keeps refusing new clients (accepts and closes at once) until called with False."""
+        with self._lock:
+            self.stream_closed = closed
+            sessions = list(self._sessions) if closed else []
+            self._event("RTDE connections closed" if closed else "RTDE connections accepted again")
+        for session in sessions:
+            session.close()
+
+    def set_speed_slider(self, fraction: float) -> None:
+        """The pendant's speed slider (0.01-1): moves that start from now run that fraction of their speed
+        (trajectory time stretched by 1/fraction), and speed_scaling reports it."""
+        if not 0.01 <= fraction <= 1.0:
+            msg = f"speed slider: expected a fraction in [0.01, 1], got {fraction}"
+            raise ValueError(msg)
+        with self._lock:
+            self.speed_slider = float(fraction)
+            self.arm.speed_scale = float(fraction)
+            self._event(f"speed slider at {fraction:.0%}")
+
+    def set_remote_control(self, remote: bool) -> None:
+        """The pendant's remote/local control switch."""
+        with self._lock:
+            self.remote_control = bool(remote)
+            self._event("remote control" if remote else "local control")
+
+    def power_off(self) -> None:
+        """Power the arm off (as from the pendant): the program stops; power on and brake release needed."""
+        with self._lock:
+            self._power_off("powered off")
+            self._event("powered off")
+
     def stall_motion(self, stalled: bool = True) -> None:
         """New moves stop half-way and are never reported finished (or behave again)."""
         with self._lock:
@@ -524,8 +627,9 @@ class ControllerSimulator:
                 self._event("the second client left")
 
     def clear_faults(self) -> None:
-        """Undo every switched fault (stream, stall, second client) without touching safety state."""
+        """Undo every switched fault (stream dropped or closed, stall, second client) without touching safety state."""
         self.drop_stream(False)
+        self.close_stream(False)
         self.stall_motion(False)
         self.second_client(False)
 
@@ -557,6 +661,14 @@ class ControllerSimulator:
             return len(self._sessions)
 
 
+def has_inverse_kinematics(version: tuple[int, ...]) -> bool:
+    """Whether ur-rtde's script has its inverse-kinematics functions on this PolyScope version
+    (>= 5.10 on e-Series, >= 3.15 on CB3; ur-rtde's README)."""
+    major, minor = version[0], version[1]
+    return (major, minor) >= (5, 10) if major >= 5 else (major, minor) >= (3, 15)
+
+
 def _offset(text: str, name: str) -> int:
-    match = re.search(rf"{name}\s*=\s*(\d+)", text)
+    # ur-rtde injects the value after the placeholder comment: "reg_offset_int = # int register offset\n24"
+    match = re.search(rf"{name}\s*=\s*(?:#[^\n]*\n)?\s*(\d+)", text)
     return int(match.group(1)) if match else 0

@@ -38,11 +38,13 @@ import gzip
 import hashlib
 import importlib
 import importlib.metadata
+import io
 import json
 import math
 import os
 import platform
 import sys
+import zlib
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
@@ -51,7 +53,11 @@ from typing import Any
 
 import numpy as np
 
+from skills.yamlsource import SourceError, read_bytes
+
 FORMAT = "journal/1"
+#: The largest journal read (line3 writes about 5 MB).
+MAX_JOURNAL_BYTES = 2**30
 TIME_FIELDS = ("started",)
 # Modules a journal may name types from (anything already imported is also accepted).
 _IMPORTABLE = ("skills", "executive", "numpy", "py_trees", "builtins")
@@ -481,10 +487,19 @@ def read_journal(path: str | Path, *, repair: bool = False) -> Journal:
         OSError: the file cannot be read.
     """
     path = Path(path)
-    data = path.read_bytes()
-    if path.suffix == ".gz":  # a journal kept compressed (golden replays); never repaired in place
-        data = gzip.decompress(data)
-        repair = False
+    try:
+        data = read_bytes(path, MAX_JOURNAL_BYTES)
+        if path.suffix == ".gz":  # a journal kept compressed (golden replays); never repaired in place
+            with gzip.GzipFile(fileobj=io.BytesIO(data)) as unpacked:
+                data = unpacked.read(MAX_JOURNAL_BYTES + 1)
+            if len(data) > MAX_JOURNAL_BYTES:
+                raise JournalError(f"{path}: expected a journal of at most {MAX_JOURNAL_BYTES / 2**30:g} GB, "
+                                   "found a larger one once decompressed")
+            repair = False
+    except SourceError as error:
+        raise JournalError(str(error)) from None
+    except (OSError, EOFError, zlib.error) as error:  # gzip: not a gzip file, truncated
+        raise JournalError(f"{path}: cannot read a compressed journal: {error}") from None
     lines = data.split(b"\n")
     # A file ending with "\n" splits into [..., b""]; anything else after the last "\n" is partial.
     tail = lines.pop()
@@ -506,7 +521,7 @@ def read_journal(path: str | Path, *, repair: bool = False) -> Journal:
             record = json.loads(line)
             if not isinstance(record, dict):
                 raise ValueError(f"a JSON {type(record).__name__}, not an object")
-        except ValueError as error:
+        except (ValueError, RecursionError) as error:
             if number == len(lines) and not repaired:
                 # The last newline-terminated line is broken (a torn write): drop it too.
                 repaired = f"dropped a broken last line ({len(line)} bytes)"
@@ -523,13 +538,29 @@ def read_journal(path: str | Path, *, repair: bool = False) -> Journal:
         msg = f"{path}:1: expected a journal header with format {FORMAT!r}, found {header.get('format')!r}"
         raise JournalError(msg)
     journal = Journal(path, header, repaired=repaired)
+    previous = None
     for number, record in enumerate(records[1:], start=2):
         if "tick" in record:
             if journal.end is not None:
                 msg = f"{path}:{number}: a tick after the end record"
                 raise JournalError(msg)
+            tick = record["tick"]
+            if isinstance(tick, bool) or not isinstance(tick, int) or tick < 0:
+                msg = f"{path}:{number}: expected a tick number >= 0, found {tick!r}"
+                raise JournalError(msg)
+            # Every tick is written, in order: a gap is a lost line, a step back a spliced file.
+            expected = 0 if previous is None and tick == 0 else 1 if previous is None else previous + 1
+            if tick != expected:
+                after = "at the start" if previous is None else f"after tick {previous}"
+                msg = f"{path}:{number}: expected tick {expected} {after}, found tick {tick}" + (
+                    " (lines missing)" if tick > expected else " (ticks out of order)")
+                raise JournalError(msg)
+            previous = tick
             journal.ticks.append(record)
         elif "end" in record:
+            if not isinstance(record["end"], dict):
+                msg = f"{path}:{number}: expected the end record to be an object, found {record['end']!r}"
+                raise JournalError(msg)
             journal.end = record["end"]
         else:
             msg = f"{path}:{number}: expected a tick or end record, found keys {sorted(record)}"

@@ -3,15 +3,32 @@
 ``load(path)`` returns plain-looking data in which every mapping is a :class:`MarkedDict` and every
 list a :class:`MarkedList`; both carry ``.where`` (the node's own position) and ``where_of(key)`` (the
 position of one key's value or one item). Scalars are ordinary Python values.
+
+Every input file is read through :func:`read_bytes` / :func:`read_text`: regular files only (a symlink
+to ``/dev/zero`` or a directory is refused, not read), at most :data:`MAX_FILE_BYTES`, UTF-8 checked
+with the position of the first bad byte. A document may hold at most :data:`MAX_NODES` values once its
+aliases are expanded and nest at most :data:`MAX_DEPTH` deep, so a few lines of aliases (a "billion
+laughs") fail at once instead of expanding for minutes. Numbers YAML 1.1 reads as strings (``2e-2``,
+``1E5``: no dot) read as numbers, as in YAML 1.2.
 """
 
 from __future__ import annotations
 
+import os
+import re
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import yaml
+
+#: The largest input file read (task, tree, scene, task table, calibration, faults files).
+MAX_FILE_BYTES = 16 * 1024 * 1024
+#: Values in one YAML document once aliases are expanded (line3's task table holds about 300).
+MAX_NODES = 200_000
+#: How deep mappings and lists may nest in one YAML document.
+MAX_DEPTH = 64
 
 
 @dataclass(frozen=True)
@@ -23,13 +40,22 @@ class Where:
     column: int
 
     def __str__(self) -> str:
+        if self.line <= 0:  # the file as a whole (unreadable, too large) or the command line
+            return self.file
         return f"{self.file}:{self.line}:{self.column}"
 
 
 UNKNOWN = Where("<unknown>", 0, 0)
 
-# libyaml's parser when PyYAML has it (several times faster; it keeps line and column marks).
-_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):  # type: ignore[misc]
+    """libyaml's parser when PyYAML has it (several times faster; it keeps line and column marks)."""
+
+
+# YAML 1.2 floats without a dot (2e-2, 1E5), which YAML 1.1 resolves as strings.
+_FLOAT_WITHOUT_DOT = re.compile(r"^[-+]?[0-9]+[eE][-+]?[0-9]+$")
+_Loader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_WITHOUT_DOT, list("-+0123456789"))
+_LOADER = _Loader
 
 
 class SourceError(ValueError):
@@ -69,13 +95,61 @@ def _mark(file: str, node: yaml.Node) -> Where:
     return Where(file, node.start_mark.line + 1, node.start_mark.column + 1)
 
 
+def _check_size(file: str, root: yaml.Node) -> None:
+    """Refuse a document that expands to more than MAX_NODES values, nests deeper than MAX_DEPTH, or
+    refers to itself through an alias (counted once per node: linear in the document's size)."""
+    expanded: dict[int, int] = {}
+    depth: dict[int, int] = {}
+    active: set[int] = set()
+    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
+    while stack:
+        node, children_done = stack.pop()
+        key = id(node)
+        items = ([n for pair in node.value for n in pair] if isinstance(node, yaml.MappingNode)
+                 else list(node.value) if isinstance(node, yaml.SequenceNode) else [])
+        if children_done:
+            active.discard(key)
+            expanded[key] = 1 + sum(expanded[id(n)] for n in items)
+            depth[key] = 1 + max((depth[id(n)] for n in items), default=0)
+            if expanded[key] > MAX_NODES:
+                raise SourceError(_mark(file, node), f"expected at most {MAX_NODES} values once aliases are "
+                                  f"expanded, found more (an alias bomb?)")
+            if depth[key] > MAX_DEPTH:
+                raise SourceError(_mark(file, node), f"expected mappings and lists nested at most {MAX_DEPTH} deep, "
+                                  "found deeper")
+            continue
+        if key in expanded:
+            continue
+        if key in active:
+            raise SourceError(_mark(file, node), "expected a document without recursive aliases, found an "
+                              "alias inside the node it names")
+        active.add(key)
+        stack.append((node, True))
+        stack.extend((n, False) for n in items if id(n) not in expanded)
+
+
+def _scalar(file: str, node: yaml.Node, constructor: yaml.constructor.SafeConstructor) -> Any:
+    """A scalar's value; a tag or value YAML cannot construct (a 5000-digit integer, a bad date, an
+    unknown tag) is a SourceError at its position."""
+    try:
+        return constructor.construct_object(node, deep=True)
+    except (yaml.YAMLError, ValueError, TypeError, OverflowError) as error:
+        problem = getattr(error, "problem", None) or str(error)
+        raise SourceError(_mark(file, node), f"cannot read this value: {problem}") from None
+
+
 def _convert(file: str, node: yaml.Node, constructor: yaml.constructor.SafeConstructor) -> Any:
     if isinstance(node, yaml.MappingNode):
         out = MarkedDict()
         out.where = _mark(file, node)
         marks = {}
         for key_node, value_node in node.value:
-            key = constructor.construct_object(key_node, deep=True)
+            if not isinstance(key_node, yaml.ScalarNode):
+                raise SourceError(_mark(file, key_node), "expected a plain key (a name or a number), "
+                                  "found a mapping or a list")
+            key = _scalar(file, key_node, constructor)
+            if isinstance(key, (list, dict, set)):
+                raise SourceError(_mark(file, key_node), f"expected a plain key, found {_describe(key)}")
             if key in out:
                 raise SourceError(_mark(file, key_node), f"duplicate key {key!r}")
             out[key] = _convert(file, value_node, constructor)
@@ -87,31 +161,86 @@ def _convert(file: str, node: yaml.Node, constructor: yaml.constructor.SafeConst
         out_list.where = _mark(file, node)
         out_list._marks = [_mark(file, item) for item in node.value]
         return out_list
-    return constructor.construct_object(node, deep=True)
+    return _scalar(file, node, constructor)
 
 
 def loads(text: str, file: str = "<string>") -> Any:
-    """Parse YAML text, keeping positions; a syntax error becomes a :class:`SourceError`."""
+    """Parse YAML text, keeping positions; a syntax error, an oversized document or a value YAML
+    cannot construct becomes a :class:`SourceError`."""
+    if len(text) > MAX_FILE_BYTES:
+        raise SourceError(Where(file, 0, 0), f"expected at most {MAX_FILE_BYTES // 2**20} MB of YAML, "
+                          f"found {len(text) / 2**20:.0f} MB")
     try:
         node = yaml.compose(text, Loader=_LOADER)
     except yaml.MarkedYAMLError as error:
         mark = error.problem_mark or error.context_mark
         where = Where(file, mark.line + 1, mark.column + 1) if mark else Where(file, 0, 0)
         raise SourceError(where, f"invalid YAML: {error.problem or error}") from None
+    except (yaml.YAMLError, ValueError, RecursionError) as error:  # e.g. a control character libyaml refuses
+        raise SourceError(Where(file, 0, 0), f"invalid YAML: {error}") from None
     if node is None:
         return None
+    _check_size(file, node)
     constructor = yaml.SafeLoader("")
     return _convert(file, node, constructor)
 
 
-def load(path: str | Path) -> Any:
-    """Read and parse a YAML file, keeping positions."""
+def read_bytes(path: str | Path, limit: int = MAX_FILE_BYTES) -> bytes:
+    """A regular file's bytes, at most ``limit`` of them.
+
+    Raises:
+        SourceError: the file is missing, unreadable, a directory, a device (``/dev/zero``), a pipe,
+            or larger than ``limit``; the message names the file.
+    """
     path = Path(path)
+    where = Where(str(path), 0, 0)
     try:
-        text = path.read_text(encoding="utf-8")
+        with open(path, "rb") as handle:
+            info = os.fstat(handle.fileno())
+            if not stat.S_ISREG(info.st_mode):
+                kind = "a directory" if stat.S_ISDIR(info.st_mode) else "a device or a pipe (not a regular file)"
+                raise SourceError(where, f"expected a file, found {kind}")
+            data = handle.read(limit + 1)
+    except IsADirectoryError:
+        raise SourceError(where, "expected a file, found a directory") from None
     except OSError as error:
-        raise SourceError(Where(str(path), 0, 0), f"cannot read file: {error.strerror}") from None
-    return loads(text, str(path))
+        raise SourceError(where, f"cannot read file: {error.strerror or error}") from None
+    if len(data) > limit:
+        raise SourceError(where, f"expected a file of at most {limit / 2**20:g} MB, found a larger one")
+    return data
+
+
+def decode_utf8(data: bytes, file: str) -> str:
+    """``data`` as text; bytes that are not UTF-8 are a SourceError at their line and column."""
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as error:
+        line = data.count(b"\n", 0, error.start) + 1
+        column = error.start - (data.rfind(b"\n", 0, error.start) + 1) + 1
+        raise SourceError(Where(file, line, column), f"expected UTF-8 text, found byte 0x{data[error.start]:02x}") from None
+
+
+def read_text(path: str | Path, limit: int = MAX_FILE_BYTES) -> str:
+    """A regular file's text (UTF-8, at most ``limit`` bytes); see :func:`read_bytes`."""
+    return decode_utf8(read_bytes(path, limit), str(path))
+
+
+def load(path: str | Path) -> Any:
+    """Read (bounded, UTF-8 checked) and parse a YAML file, keeping positions."""
+    return loads(read_text(path), str(Path(path)))
+
+
+def finite_float(value: Any) -> float | None:
+    """``value`` as a finite float, or None (NaN, infinity, an integer too large for a float)."""
+    try:
+        number = float(value)
+    except (OverflowError, TypeError, ValueError):
+        return None
+    return number if number == number and abs(number) != float("inf") else None
+
+
+def _finite(value: Any) -> bool:
+    return isinstance(value, int) and abs(value) < 2**1023 or finite_float(value) is not None
 
 
 _REQUIRED = object()
@@ -122,7 +251,8 @@ def _describe(value: Any) -> str:
     if isinstance(value, bool):
         return f"boolean {value}"
     if isinstance(value, (int, float)):
-        return f"number {value}"
+        text = str(value)
+        return f"number {text if len(text) <= 40 else text[:20] + '...(' + str(len(text)) + ' digits)'}"
     if isinstance(value, str):
         return f"string {value!r}"
     if isinstance(value, dict):
@@ -149,7 +279,9 @@ def field(mapping: Any, key: str, kind: type, default: Any = _REQUIRED, context:
     where = mapping.where_of(key) if isinstance(mapping, MarkedDict) else UNKNOWN
     ok = isinstance(value, kind) and not (kind in (int, float) and isinstance(value, bool))
     if kind is float and isinstance(value, int) and not isinstance(value, bool):
-        value, ok = float(value), True
+        value, ok = finite_float(value), True
+    if ok and kind in (int, float) and (value is None or not _finite(value)):
+        raise SourceError(where, f"{prefix}key {key!r}: expected a finite number, found {_describe(mapping[key])}")
     if not ok:
         raise SourceError(where, f"{prefix}key {key!r}: expected {_TYPE_NAMES.get(kind, kind.__name__)}, found {_describe(value)}")
     return value
@@ -162,7 +294,7 @@ def vector(mapping: Any, key: str, length: int, default: Any = _REQUIRED, contex
         return default
     prefix = f"{context}: " if context else ""
     where = mapping.where_of(key) if isinstance(mapping, MarkedDict) else UNKNOWN
-    numbers = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+    numbers = all(isinstance(v, (int, float)) and not isinstance(v, bool) and _finite(v) for v in value)
     if len(value) != length or not numbers:
         found = ", ".join(_describe(v) for v in value)
         raise SourceError(where, f"{prefix}key {key!r}: expected a list of {length} numbers, found [{found}]")

@@ -146,7 +146,7 @@ class TestCheck:
         (task.parent / "demo.tasktable.yaml").write_text("stations: [unclosed\n")
         assert cli.main(["--check", str(task)]) == 2
         err = capsys.readouterr().err
-        assert "rig.calibration.yaml:0:0: bad calibration file: rig.calibration.yaml: expected G2P as a 4x4 matrix" in err
+        assert "rig.calibration.yaml: bad calibration file: rig.calibration.yaml: expected G2P as a 4x4 matrix" in err
         assert "demo.tasktable.yaml:2:1: bad task table file" in err
 
     def test_check_bad_task_file_exits_2(self, tmp_path, hooks, capsys):

@@ -262,19 +262,19 @@ class TestResume:
         path = tmp_path / "j.jsonl"
         with JournalWriter(path, HEADER) as writer:
             writer.write({"tick": 0, "t": 0.0, "writes": [["", "/station/C/aligned", True]]})
-            writer.write({"tick": 5, "t": 0.5, "writes": [["job/a", "/station/A/aligned", True],
+            writer.write({"tick": 1, "t": 0.5, "writes": [["job/a", "/station/A/aligned", True],
                                                           ["job/b", "/station/B/aligned", True],
                                                           ["job/b", "/station/B/waypoints", []]]})
-            writer.write({"tick": 9, "t": 0.9, "writes": [["job/b", "/station/B/aligned", False]]})
+            writer.write({"tick": 2, "t": 0.9, "writes": [["job/b", "/station/B/aligned", False]]})
         assert resume_state(path) == {"/station/C/aligned": True, "/station/A/aligned": True}
 
     def test_resume_state_of_a_journal_cut_by_a_kill(self, tmp_path):
         """A journal without an end (and with a torn last line) still gives its completed stations."""
         path = tmp_path / "j.jsonl"
         with JournalWriter(path, HEADER) as writer:
-            writer.write({"tick": 3, "t": 0.3, "writes": [["job/a", "/station/A/aligned", True]]})
+            writer.write({"tick": 1, "t": 0.3, "writes": [["job/a", "/station/A/aligned", True]]})
         with open(path, "a") as handle:
-            handle.write('{"tick": 4, "writes": [["job/b", "/station/B/ali')
+            handle.write('{"tick": 2, "writes": [["job/b", "/station/B/ali')
         assert resume_state(path) == {"/station/A/aligned": True}
 
     def test_journal_from_records_matches_the_file(self, tmp_path):

@@ -18,12 +18,8 @@ from executive.declarations import REQUIRED, Param, Read
 from executive.leaf import Leaf
 
 
-def _positive(value: float) -> str | None:
-    return None if value > 0 else "a number of seconds > 0"
-
-
 def _repeat_count(value: int) -> str | None:
-    return None if value >= 1 or value == -1 else "an integer >= 1, or -1 for forever"
+    return None if 1 <= value <= 10**6 or value == -1 else "an integer in [1, 1000000], or -1 for forever"
 
 
 @dataclass(frozen=True)
@@ -65,11 +61,11 @@ KINDS: dict[str, Kind] = {
                     choices=("success_on_all", "success_on_one")),
               Param("synchronise", bool, True, "", "success_on_all: do not re-tick children that succeeded")),
              _parallel, "tick every child every tick; any failure fails"),
-        Kind("retry", "decorator", (Param("n", int, REQUIRED, "", "attempts: fails on the n-th failure", minimum=1),),
+        Kind("retry", "decorator", (Param("n", int, REQUIRED, "", "attempts: fails on the n-th failure", minimum=1, maximum=10**6),),
              lambda n, c, o: py_trees.decorators.Retry(n, c, num_failures=o["n"]),
              "re-run a failed child, up to n attempts"),
         Kind("timeout", "decorator",
-             (Param("seconds", float, REQUIRED, "s", "time allowed on the injected clock", validate=_positive),),
+             (Param("seconds", float, REQUIRED, "s", "time allowed on the injected clock", above=0.0, maximum=86400.0),),
              lambda n, c, o: ClockTimeout(n, c, seconds=o["seconds"]),
              "fail and cancel the child when it runs longer than seconds (injected clock)"),
         Kind("inverter", "decorator", (), lambda n, c, o: py_trees.decorators.Inverter(n, c),
@@ -126,7 +122,7 @@ class Wait(Leaf):
     """Run for ``seconds`` on the injected clock, then succeed."""
 
     builtin = True
-    PARAMS = (Param("seconds", float, REQUIRED, "s", "how long to wait", minimum=0.0),)
+    PARAMS = (Param("seconds", float, REQUIRED, "s", "how long to wait", minimum=0.0, maximum=86400.0),)
     BACKENDS = ("clock",)
 
     def initialise(self) -> None:

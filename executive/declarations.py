@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -28,8 +29,22 @@ def type_name(kind: type | tuple[type, ...]) -> str:
     return _TYPE_NAMES.get(kind, kind.__name__)
 
 
+def _bound(value: float) -> str:
+    """A bound as written in a file: ``1000000`` rather than ``1e+06``, ``0.1`` rather than ``0.100``."""
+    return str(int(value)) if float(value).is_integer() and abs(value) < 1e16 else f"{value:g}"
+
+
+def _finite_number(value: Any) -> bool:
+    """A number a float can hold exactly enough: not NaN, not infinite, not a 400-digit integer."""
+    try:
+        return math.isfinite(float(value))
+    except OverflowError:
+        return False
+
+
 def coerce(kind: type | tuple[type, ...], value: Any) -> tuple[bool, Any]:
-    """Check ``value`` against ``kind``; ints pass as floats, booleans never pass as numbers.
+    """Check ``value`` against ``kind``; ints pass as floats, booleans never pass as numbers, and a
+    number must be finite (NaN, infinity and integers beyond a float's range never pass).
 
     Returns:
         ``(ok, value)`` with the value converted (float for ``float``, plain list/dict for containers).
@@ -40,9 +55,9 @@ def coerce(kind: type | tuple[type, ...], value: Any) -> tuple[bool, Any]:
             return True, value
         if one is bool and isinstance(value, bool):
             return True, value
-        if one is int and isinstance(value, int) and not isinstance(value, bool):
+        if one is int and isinstance(value, int) and not isinstance(value, bool) and _finite_number(value):
             return True, value
-        if one is float and isinstance(value, (int, float)) and not isinstance(value, bool):
+        if one is float and isinstance(value, (int, float)) and not isinstance(value, bool) and _finite_number(value):
             return True, float(value)
         if one is str and isinstance(value, str):
             return True, value
@@ -57,10 +72,12 @@ def coerce(kind: type | tuple[type, ...], value: Any) -> tuple[bool, Any]:
 
 @dataclass(frozen=True)
 class Param:
-    """A leaf (or option) parameter: name, type, default (or :data:`REQUIRED`), unit, description.
+    """A leaf (or option, or task) parameter: name, type, default (or :data:`REQUIRED`), unit, description.
 
-    ``choices`` restricts the value to a set; ``minimum`` is an inclusive lower bound for numbers;
-    ``validate`` returns an 'expected ...' text when a value is wrong in a way types cannot say.
+    ``choices`` restricts the value to a set; ``minimum`` and ``maximum`` are inclusive bounds for
+    numbers and ``above`` an exclusive lower bound (a threshold that must be > 0): every number a
+    leaf takes has a physically sensible range, shown by ``run-tree --skills``. ``validate`` returns
+    an 'expected ...' text when a value is wrong in a way types and bounds cannot say.
     """
 
     name: str
@@ -71,10 +88,22 @@ class Param:
     choices: tuple | None = None
     minimum: float | None = None
     validate: Callable[[Any], str | None] | None = None
+    maximum: float | None = None
+    above: float | None = None
 
     @property
     def required(self) -> bool:
         return self.default is REQUIRED
+
+    def range_text(self) -> str:
+        """The bounds as a reader writes them: ``> 0``, ``>= 1``, ``in [0, 60]``, ``in (0, 10]``."""
+        low = (f"({_bound(self.above)}" if self.above is not None else
+               f"[{_bound(self.minimum)}" if self.minimum is not None else None)
+        if low is not None and self.maximum is not None:
+            return f"in {low}, {_bound(self.maximum)}]"
+        if low is not None:
+            return f"> {_bound(self.above)}" if self.above is not None else f">= {_bound(self.minimum)}"
+        return f"<= {_bound(self.maximum)}" if self.maximum is not None else ""
 
     def expected(self) -> str:
         """What a good value looks like, for error messages."""
@@ -83,9 +112,18 @@ class Param:
         text = type_name(self.type)
         if self.unit:
             text += f" ({self.unit})"
-        if self.minimum is not None:
-            text += f" >= {self.minimum:g}"
-        return text
+        bounds = self.range_text()
+        return f"{text} {bounds}" if bounds else text
+
+    def in_range(self, value: Any) -> bool:
+        """True when a number lies within the declared bounds (anything else passes)."""
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return True
+        if self.minimum is not None and value < self.minimum:
+            return False
+        if self.above is not None and not value > self.above:
+            return False
+        return not (self.maximum is not None and value > self.maximum)
 
     def check(self, value: Any) -> tuple[str | None, Any]:
         """Validate and convert a value.
@@ -98,7 +136,7 @@ class Param:
             return self.expected(), value
         if self.choices is not None and converted not in self.choices:
             return self.expected(), value
-        if self.minimum is not None and converted < self.minimum:
+        if not self.in_range(converted):
             return self.expected(), value
         if self.validate is not None:
             problem = self.validate(converted)

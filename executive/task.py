@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from executive.declarations import normalise_key
+from executive.declarations import REQUIRED, Param, normalise_key
 from executive.problems import Problem, TreeError, describe, in_file_order, suggest
 from skills import yamlsource
 from skills.yamlsource import SourceError, Where
@@ -34,6 +34,19 @@ _TOP = ("format", "name", "tree", "calibration", "task_table", "cell", "tick_hz"
         "blackboard")
 _SAFETY = ("workspace_mm", "max_step_mm", "max_step_deg", "max_speed_mm_s", "max_acc_mm_s2")
 _CELL = {"sim": ("kind", "scene", "seed"), "robot": ("kind", "robot", "cameras")}
+
+#: The task's numbers and their physically sensible ranges. A tick rate beyond 1 kHz is faster
+#: than a UR controller's 500 Hz RTDE loop; a UR safety configuration caps the TCP speed at 5 m/s.
+NUMBERS = {p.name: p for p in (
+    Param("tick_hz", float, 50.0, "Hz", "how often the tree is ticked", above=0.0, maximum=1000.0),
+    Param("max_step_mm", float, REQUIRED, "mm", "longest single move", above=0.0, maximum=5000.0),
+    Param("max_step_deg", float, REQUIRED, "deg", "largest single turn", above=0.0, maximum=360.0),
+    Param("max_speed_mm_s", float, REQUIRED, "mm/s", "speed cap of every move", above=0.0, maximum=5000.0),
+    Param("max_acc_mm_s2", float, REQUIRED, "mm/s^2", "acceleration cap of every move", above=0.0, maximum=100000.0),
+)}
+#: A workspace corner (mm, base frame): a UR arm reaches at most 1.3 m (UR10).
+WORKSPACE_COORDINATE = Param("workspace", float, REQUIRED, "mm", "", minimum=-10000.0, maximum=10000.0)
+SEED = Param("seed", int, 0, "", "the simulated cell's seed", minimum=0, maximum=2**63 - 1)
 
 
 @dataclass(frozen=True)
@@ -104,16 +117,18 @@ class _Checker:
             return False
         return True
 
-    def number(self, mapping: Any, key: str, what: str, positive: bool = True) -> float | None:
+    def number(self, mapping: Any, key: str, what: str) -> float | None:
+        """A number checked finite and within its declared range (:data:`NUMBERS`)."""
         if not self.required(mapping, key, what):
             return None
         value = mapping[key]
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or (positive and not value > 0):
+        declared = NUMBERS[key]
+        expected, converted = declared.check(value)
+        if expected:
             label = key if what == "the task" else f"{what}.{key}"
-            self.problem(mapping.where_of(key), f"bad {label}", "a number > 0" if positive else "a number",
-                         describe(value))
+            self.problem(mapping.where_of(key), f"bad {label}", expected, describe(value))
             return None
-        return float(value)
+        return converted
 
     def file(self, mapping: Any, key: str, what: str, required: bool) -> Path | None:
         if key not in mapping:
@@ -125,8 +140,17 @@ class _Checker:
             self.problem(mapping.where_of(key), f"bad {key}", "a file path (relative to the task file)",
                          describe(value))
             return None
-        path = (self.base / value).resolve()
-        if not path.is_file():
+        try:
+            path = (self.base / value).resolve()
+            is_file, is_dir = path.is_file(), path.is_dir()
+        except (OSError, ValueError) as error:  # a NUL byte, a name too long
+            self.problem(mapping.where_of(key), f"bad {key}", "a file path (relative to the task file)",
+                         f"{value!r} ({error})")
+            return None
+        if is_dir:
+            self.problem(mapping.where_of(key), f"{key} is a directory", "a file", repr(value))
+            return None
+        if not is_file:
             siblings = [p.name for p in path.parent.glob("*")] if path.parent.is_dir() else []
             self.problem(mapping.where_of(key), f"{key} file does not exist", "an existing file",
                          repr(value), suggest(path.name, siblings))
@@ -145,9 +169,10 @@ class _Checker:
             return None
         value = mapping[key]
         good = isinstance(value, list) and len(value) == 3 and all(
-            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+            WORKSPACE_COORDINATE.check(v)[0] is None for v in value)
         if not good:
-            self.problem(mapping.where_of(key), f"bad {what}.{key}", "[x, y, z] in mm", describe(value))
+            self.problem(mapping.where_of(key), f"bad {what}.{key}",
+                         f"[x, y, z], each a {WORKSPACE_COORDINATE.expected()}", describe(value))
             return None
         return (float(value[0]), float(value[1]), float(value[2]))
 
@@ -166,8 +191,8 @@ class _Checker:
         self.keys(raw, _CELL[kind], f"a {kind} cell")
         if kind == "sim":
             seed = raw.get("seed", 0)
-            if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-                self.problem(raw.where_of("seed"), "bad cell seed", "an integer >= 0", describe(seed))
+            if SEED.check(seed)[0] is not None:
+                self.problem(raw.where_of("seed"), "bad cell seed", SEED.expected(), describe(seed))
                 seed = None
             return Cell("sim", scene=self.file(raw, "scene", "cell", required=False), seed=seed)
         robot = raw.get("robot")

@@ -105,7 +105,7 @@ class TestTaskFile:
         assert texts[0].startswith(f"{task}:4:14: calibration file does not exist: expected an existing file, "
                                    "found 'rigg.calibration.yaml' (did you mean 'rig.calibration.yaml'?)")
         assert "bad cell kind: expected kind: sim or kind: robot, found 'simm' (string) (did you mean 'sim'?)" in texts[1]
-        assert texts[2].startswith(f"{task}:7:10: bad tick_hz: expected a number > 0, found -5 (integer)")
+        assert texts[2].startswith(f"{task}:7:10: bad tick_hz: expected number (Hz) in (0, 1000], found -5 (integer)")
         assert texts[3].startswith(f"{task}:8:12: unknown key in the task")
         assert "found 'tick_rate' (did you mean 'tick_hz'?)" in texts[3]
         assert "empty workspace box: expected max > min on every axis" in texts[4]

@@ -109,12 +109,13 @@ class PlanCalibrationViews(Leaf):
     PARAMS = (
         Param("purpose", str, description="local_intrinsics, global_intrinsics or extrinsics (both boards in view)",
               choices=tuple(STAGES)),
-        Param("n", int, 20, "", "poses wanted", minimum=1),
-        Param("max_tilt_deg", float, 25.0, "deg", "largest tilt of the line of sight off the board normal", minimum=0.0),
-        Param("max_roll_deg", float, 30.0, "deg", "largest roll about the line of sight", minimum=0.0),
+        Param("n", int, 20, "", "poses wanted", minimum=1, maximum=1000),
+        Param("max_tilt_deg", float, 25.0, "deg", "largest tilt of the line of sight off the board normal", minimum=0.0, maximum=80.0),
+        Param("max_roll_deg", float, 30.0, "deg", "largest roll about the line of sight", minimum=0.0, maximum=180.0),
         Param("max_aim_deg", (float, type(None)), None, "deg", "how far the line of sight turns off the board "
-              "centre; null: the stage's own (local intrinsics 12, global intrinsics 30, extrinsics 6)"),
-        Param("margin_px", float, 100.0, "px", "room kept between every dot and the image border", minimum=0.0),
+              "centre; null: the stage's own (local intrinsics 12, global intrinsics 30, extrinsics 6)",
+              minimum=0.0, maximum=80.0),
+        Param("margin_px", float, 100.0, "px", "room kept between every dot and the image border", minimum=0.0, maximum=1000.0),
     )
     PORTS = (
         Read("setup", "calibration/setup", "the nominal rig and the boards' rough poses"),
@@ -168,7 +169,7 @@ class CaptureCalibrationViews(MotionLeaf):
 
     PARAMS = (
         SPEED, ACC, SETTLE,
-        Param("min_views", int, 5, "", "fail when fewer views than this are usable", minimum=1),
+        Param("min_views", int, 5, "", "fail when fewer views than this are usable", minimum=1, maximum=1000),
     )
     PORTS = (
         Read("plan", None, "the stage's poses (a ViewPlan)"),

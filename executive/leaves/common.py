@@ -17,9 +17,12 @@ from skills.robot.safety import EnvelopeViolation
 
 log = structlog.get_logger("executive.leaves")
 
-SPEED = Param("speed_mm_s", float, 150.0, "mm/s", "linear speed of the moves (capped by the task's safety block)", minimum=0.1)
-ACC = Param("acc_mm_s2", float, 600.0, "mm/s^2", "linear acceleration of the moves (capped likewise)", minimum=0.1)
-SETTLE = Param("settle_s", float, 0.1, "s", "wait after a move before a camera captures", minimum=0.0)
+SPEED = Param("speed_mm_s", float, 150.0, "mm/s", "linear speed of the moves (capped by the task's safety block)", minimum=0.1,
+              maximum=5000.0)  # a UR safety configuration limits the TCP speed to at most 5 m/s
+ACC = Param("acc_mm_s2", float, 600.0, "mm/s^2", "linear acceleration of the moves (capped likewise)", minimum=0.1,
+            maximum=50000.0)
+SETTLE = Param("settle_s", float, 0.1, "s", "wait after a move before a camera captures", minimum=0.0,
+               maximum=60.0)
 
 
 class MotionLeaf(Leaf):

@@ -20,12 +20,12 @@ class SearchStartPoses(MotionLeaf):
     PARAMS = (
         Param("strategy", str, "pan", "", "pan: turn the camera about its centre, ring by ring (ours); "
               "grid: translate on the paper's fixed grid", choices=("pan", "grid")),
-        Param("overlap", float, 0.15, "", "pan: fraction of the field of view neighbouring views share", minimum=0.0),
-        Param("max_pan_deg", float, 100.0, "deg", "pan: how far to turn left and right", minimum=0.0),
-        Param("max_tilt_deg", float, 60.0, "deg", "pan: how far to turn up and down", minimum=0.0),
-        Param("grid_step_mm", float, 500.0, "mm", "grid: step between views (paper: 0.5 m)", minimum=1.0),
-        Param("grid_columns", int, 3, "", "grid: views across", minimum=1),
-        Param("grid_rows", int, 3, "", "grid: views down", minimum=1),
+        Param("overlap", float, 0.15, "", "pan: fraction of the field of view neighbouring views share", minimum=0.0, maximum=0.9),
+        Param("max_pan_deg", float, 100.0, "deg", "pan: how far to turn left and right", minimum=0.0, maximum=180.0),
+        Param("max_tilt_deg", float, 60.0, "deg", "pan: how far to turn up and down", minimum=0.0, maximum=90.0),
+        Param("grid_step_mm", float, 500.0, "mm", "grid: step between views (paper: 0.5 m)", minimum=1.0, maximum=5000.0),
+        Param("grid_columns", int, 3, "", "grid: views across", minimum=1, maximum=100),
+        Param("grid_rows", int, 3, "", "grid: views down", minimum=1, maximum=100),
         Param("stop_when_all_found", bool, True, "", "stop as soon as every task code has been seen"),
         SPEED, ACC, SETTLE,
     )

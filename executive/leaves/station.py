@@ -24,7 +24,7 @@ WAYPOINTS_R = Read("waypoints", "station/{code}/waypoints", "poses where a camer
 WAYPOINTS_W = Write("waypoints", "station/{code}/waypoints", "poses where a camera saw the target")
 STEPS_W = Write("steps", "station/{code}/steps", "Table 2 rows: step, stage, measured dT")
 FAILURE_W = Write("failure", "station/{code}/failure", "why the station failed, for the report")
-CAPTURE_RETRIES = Param("capture_retries", int, 2, "", "camera timeouts tolerated per capture before failing", minimum=0)
+CAPTURE_RETRIES = Param("capture_retries", int, 2, "", "camera timeouts tolerated per capture before failing", minimum=0, maximum=100)
 
 
 def _rig(leaf) -> tuple[np.ndarray, np.ndarray]:
@@ -94,7 +94,7 @@ class GlobalCoarseMove(_CapturingLeaf):
 
     PARAMS = (
         CODE,
-        Param("standoff_mm", float, 15.0, "mm", "stop this far short of the expected pose along the pin axis", minimum=0.0),
+        Param("standoff_mm", float, 15.0, "mm", "stop this far short of the expected pose along the pin axis", minimum=0.0, maximum=500.0),
         Param("skip_if_local_waypoint", bool, False, "", "succeed at once when a local-camera waypoint exists "
               "(a retry re-localises locally instead)"),
         CAPTURE_RETRIES, SPEED, ACC, SETTLE,
@@ -156,20 +156,21 @@ class LocalFineServo(_CapturingLeaf):
 
     PARAMS = (
         CODE,
-        Param("theta_deg", float, 0.1, "deg", "eq. 5 rotation threshold (paper: 0.1 deg)", minimum=0.0),
-        Param("L_mm", float, 0.2, "mm", "eq. 5 translation threshold (paper: 0.2 mm)", minimum=0.0),
+        Param("theta_deg", float, 0.1, "deg", "eq. 5 rotation threshold (paper: 0.1 deg)", above=0.0, maximum=10.0),
+        Param("L_mm", float, 0.2, "mm", "eq. 5 translation threshold (paper: 0.2 mm)", above=0.0, maximum=100.0),
         Param("criterion", str, "tool", "", "where L applies: tool = the pin tip's residual (ours), camera = "
               "dT's own translation (the paper's eq. 5, blind to rotation x lever arm)", choices=("tool", "camera")),
         Param("tool_tip_mm", list, [0.0, 0.0, 350.0], "mm", "the pin tip in the flange frame (the TCP)",
-              validate=lambda v: None if len(v) == 3 and all(isinstance(x, (int, float)) for x in v) else "a list of 3 numbers"),
-        Param("max_steps", int, 12, "", "fine moves allowed before the servo gives up", minimum=1),
-        Param("max_step_deg", float, 5.0, "deg", "largest rotation per fine step (slerp-limited)", minimum=0.01),
-        Param("max_step_mm", float, 40.0, "mm", "largest translation per fine step", minimum=0.01),
-        Param("approach_lateral_mm", float, 3.0, "mm", "close the stand-off only once the target is this close sideways", minimum=0.0),
-        Param("standoff_mm", float, 15.0, "mm", "stand-off held while the sideways error is larger", minimum=0.0),
-        Param("lost_frames", int, 2, "", "consecutive frames without the target before it counts as lost", minimum=1),
+              validate=lambda v: None if len(v) == 3 and all(isinstance(x, (int, float)) and not isinstance(x, bool) and abs(x) <= 2000 for x in v)
+              else "a list of 3 numbers within 2000 mm of the flange"),
+        Param("max_steps", int, 12, "", "fine moves allowed before the servo gives up", minimum=1, maximum=1000),
+        Param("max_step_deg", float, 5.0, "deg", "largest rotation per fine step (slerp-limited)", minimum=0.01, maximum=90.0),
+        Param("max_step_mm", float, 40.0, "mm", "largest translation per fine step", minimum=0.01, maximum=1000.0),
+        Param("approach_lateral_mm", float, 3.0, "mm", "close the stand-off only once the target is this close sideways", minimum=0.0, maximum=500.0),
+        Param("standoff_mm", float, 15.0, "mm", "stand-off held while the sideways error is larger", minimum=0.0, maximum=500.0),
+        Param("lost_frames", int, 2, "", "consecutive frames without the target before it counts as lost", minimum=1, maximum=1000),
         CAPTURE_RETRIES, SPEED, ACC,
-        Param("settle_s", float, 0.2, "s", "wait after a move before the local camera captures", minimum=0.0),
+        Param("settle_s", float, 0.2, "s", "wait after a move before the local camera captures", minimum=0.0, maximum=60.0),
     )
     PORTS = (
         WAYPOINTS_W, STEPS_W, FAILURE_W,
@@ -262,7 +263,8 @@ class RetreatToWaypoint(SingleMoveLeaf):
     """On target loss: go back to the nearest waypoint (local-camera ones first) to re-localise."""
 
     PARAMS = (CODE, SPEED, ACC, Param("rotation_weight_mm_per_rad", float, 300.0, "mm/rad",
-                                      "how a rotation counts against a translation when finding the nearest waypoint", minimum=0.0))
+                                      "how a rotation counts against a translation when finding the nearest waypoint", minimum=0.0,
+                                      maximum=10000.0))
     PORTS = (WAYPOINTS_R, FAILURE_W, Write("retreats", "station/{code}/retreats", "how many retreats this station made"))
 
     WHAT = "retreat"
@@ -293,7 +295,7 @@ class NextStation(SingleMoveLeaf):
     The next station's start pose is then reached by that station's own move_to_start_pose.
     """
 
-    PARAMS = (CODE, Param("retract_mm", float, 60.0, "mm", "how far to back off along the pin axis", minimum=0.0), SPEED, ACC)
+    PARAMS = (CODE, Param("retract_mm", float, 60.0, "mm", "how far to back off along the pin axis", minimum=0.0, maximum=1000.0), SPEED, ACC)
     PORTS = (
         Read("aligned", "station/{code}/aligned", "set by the fine servo", optional=True),
         Read("failure", "station/{code}/failure", "why the station failed", optional=True),

@@ -22,8 +22,8 @@ class TeachTarget(Leaf):
 
     PARAMS = (
         Param("code", str, description="the target's code"),
-        Param("frames", int, 5, "", "frames averaged (pixel noise shrinks with their square root)", minimum=1),
-        Param("settle_s", float, 0.2, "s", "wait after the target is mounted", minimum=0.0),
+        Param("frames", int, 5, "", "frames averaged (pixel noise shrinks with their square root)", minimum=1, maximum=1000),
+        Param("settle_s", float, 0.2, "s", "wait after the target is mounted", minimum=0.0, maximum=60.0),
     )
     PORTS = (Write("taught", "taught", "code -> task entry, for write_task_table"),)
     BACKENDS = ("vision", "fixture", "clock")

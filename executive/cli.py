@@ -25,14 +25,14 @@ import sys
 from collections.abc import Sequence
 
 import structlog
-import yaml
 
 from executive.display import render_tree, show_tree
 from executive.prepare import prepare
-from executive.problems import Problem, TreeError
-from skills.yamlsource import Where
+from executive.problems import Problem, TreeError, print_problems
+from skills import yamlsource
+from skills.yamlsource import SourceError, Where
 from executive.registry import load_plugins
-from executive.task import load_task
+from executive.task import load_task, plain_data
 
 EXIT_OK = 0
 EXIT_STATION_FAILED = 1
@@ -92,32 +92,41 @@ def configure_logging(log_format: str, stream=None) -> None:
     )
 
 
-def _print_problems(error: TreeError, task: str) -> None:
-    count = len(error.problems)
-    print(f"run-tree: {task}: {count} problem{'s' if count != 1 else ''}", file=sys.stderr)
-    for problem in error.problems:
-        print(f"  {problem}", file=sys.stderr)
-
-
 def with_overrides(task, overrides: Sequence[str]):
-    """The task with ``NAME=VALUE`` parameter overrides applied (values parsed as YAML scalars)."""
+    """The task with ``NAME=VALUE`` parameter overrides applied.
+
+    A value is read as YAML (``0.02``, ``2e-2``, ``[0, 0, 70]``, ``pan``); loading the task's trees
+    then checks it against the declaration of every parameter it feeds, and a problem names the
+    ``--set`` that gave it.
+    """
     parameters = dict(task.parameters)
+    sources = dict(task.parameter_sources)
     problems = []
     for item in overrides:
         name, sep, text = item.partition("=")
+        origin = Where(f"--set {item}", 0, 0)
         if not sep or not name:
-            problems.append(Problem(Where("--set", 0, 0), "", "bad --set", expected="NAME=VALUE", found=repr(item)))
+            problems.append(Problem(origin, "", "bad --set", expected="NAME=VALUE", found=repr(item)))
             continue
         if name not in parameters:
             close = difflib.get_close_matches(name, list(parameters), n=1)
-            problems.append(Problem(Where("--set", 0, 0), "", f"unknown task parameter {name!r}",
+            problems.append(Problem(origin, "", f"unknown task parameter {name!r}",
                                     expected="one of " + ", ".join(sorted(parameters)), found=name,
                                     suggestion=close[0] if close else None))
             continue
-        parameters[name] = yaml.safe_load(text)
+        try:
+            parameters[name] = plain_data(yamlsource.loads(text, "--set")) if text.strip() else None
+        except SourceError as error:
+            problems.append(Problem(origin, "", "unreadable --set value", "a YAML value such as 0.02, pan or [0, 0, 70]",
+                                    error.detail))
+            continue
+        if parameters[name] is None:
+            problems.append(Problem(origin, "", "empty --set value", f"{name}=VALUE", repr(item)))
+            continue
+        sources[name] = origin
     if problems:
         raise TreeError(problems)
-    return dataclasses.replace(task, parameters=parameters)
+    return dataclasses.replace(task, parameters=parameters, parameter_sources=sources)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -160,7 +169,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             return EXIT_OK
         task = with_overrides(load_task(args.task), args.overrides)
     except TreeError as error:
-        _print_problems(error, args.task)
+        print_problems(error, args.task)
         return EXIT_BAD_INPUT
     job = importlib.import_module(JOB_MODULE)  # late: --check and --show-tree need no cell
     return int(job.run_job(task, args))

@@ -21,7 +21,7 @@ import structlog
 from py_trees.common import Status
 
 from executive.prepare import Prepared, TaskHooks, get_task_hooks, prepare
-from executive.problems import TreeError
+from executive.problems import TreeError, print_problems
 from executive.report import station_summary, station_table, summary
 from executive.runner import Runner, setup_tree, shutdown_tree
 from executive.task import Task
@@ -290,9 +290,7 @@ def execute(task: Task, args: Any, *, tick_hooks: tuple = (), journal: bool = Tr
     try:
         prepared = prepare(task, hooks=only_stations(getattr(args, "only", None) or []))
     except TreeError as error:
-        print(f"run-tree: {task.path}: {len(error.problems)} problems", file=sys.stderr)
-        for problem in error.problems:
-            print(f"  {problem}", file=sys.stderr)
+        print_problems(error, str(task.path))
         return EXIT_BAD_INPUT
     seed = args.seed if getattr(args, "seed", None) is not None else (task.cell.seed or 0)
     py_trees.blackboard.Blackboard.storage.clear()

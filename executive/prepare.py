@@ -20,7 +20,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from executive.problems import Problem, TreeError
+from executive.declarations import Param
+from executive.problems import Problem, TreeError, describe
 from executive.registry import Registry
 from executive.task import Task, load_task
 from executive.tree_loader import StandInFactory, Tree, load_tree
@@ -49,6 +50,8 @@ class TaskHooks:
         seeded_keys: blackboard keys the job writes before the first tick (count as written).
         placeholder_context: task -> for_each lists to check the trees with when the task table is
             unreadable, so that ``--check`` still reports the problems inside the subtrees.
+        parameters: task parameters the job itself reads (not through a tree), e.g. the payload sent
+            to a real arm: each checked against its declaration when the task gives it.
     """
 
     load_calibration: Callable[[Path], Any] = _yaml
@@ -56,6 +59,7 @@ class TaskHooks:
     context: Callable[[Task, Any], Mapping[str, Any]] = _default_context
     seeded_keys: tuple[str, ...] = ()
     placeholder_context: Callable[[Task], Mapping[str, Any]] | None = None
+    parameters: tuple[Param, ...] = ()
 
 
 _hooks = TaskHooks()
@@ -94,6 +98,19 @@ def _read(hook: Callable[[Path], Any], path: Path, what: str, problems: list[Pro
     return False, None
 
 
+def check_task_parameters(task: Task, declared: Iterable[Param]) -> list[Problem]:
+    """The task's parameters that break their declarations, each where it was written."""
+    problems = []
+    for param in declared:
+        if param.name in task.parameters:
+            expected, _ = param.check(task.parameters[param.name])
+            if expected:
+                where = task.parameter_sources.get(param.name, Where(str(task.path), 0, 0))
+                problems.append(Problem(where, "", f"bad task parameter {param.name!r}", expected,
+                                        describe(task.parameters[param.name])))
+    return problems
+
+
 def prepare(task: Task | str | Path, hooks: TaskHooks | None = None, *, registry: Registry | None = None,
             stand_ins: bool | StandInFactory = False, extra_seeded_keys: Iterable[str] = ()) -> Prepared:
     """Validate everything a task refers to and load its tree.
@@ -104,7 +121,7 @@ def prepare(task: Task | str | Path, hooks: TaskHooks | None = None, *, registry
     if not isinstance(task, Task):
         task = load_task(task)
     hooks = hooks or _hooks
-    problems: list[Problem] = []
+    problems: list[Problem] = check_task_parameters(task, hooks.parameters)
     calibration = task_table = None
     if task.calibration is not None:
         _, calibration = _read(hooks.load_calibration, task.calibration, "calibration", problems)
@@ -130,7 +147,7 @@ def prepare(task: Task | str | Path, hooks: TaskHooks | None = None, *, registry
         # With a broken task table the context is the hooks' placeholder (or, without one, unknown:
         # for_each then expands to nothing), and everything else in the trees is still checked.
         tree = load_tree(task.tree, registry=registry, parameters=task.parameters, context=context,
-                         seeded_keys=seeded, stand_ins=stand_ins)
+                         seeded_keys=seeded, stand_ins=stand_ins, parameter_sources=task.parameter_sources)
     except TreeError as error:
         problems.extend(error.problems)
     if problems:

@@ -6,9 +6,12 @@ holding them all, so a user fixes a file in one pass instead of one error per ru
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
+import sys
 from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import Any
 
 from skills.yamlsource import Where
 
@@ -26,6 +29,11 @@ class Problem:
     expected: str = ""
     found: str = ""
     suggestion: str | None = None
+    #: a problem that may only follow from another one (a key nothing writes, when the leaf that
+    #: would write it is itself broken): listed after the root causes
+    follow_on: bool = False
+    #: how many other instances of one template (a subtree expanded per station) had the same problem
+    repeats: int = 0
 
     def __str__(self) -> str:
         text = f"{self.where}: {self.message}"
@@ -37,14 +45,18 @@ class Problem:
             text += f": expected {self.expected}" if self.expected else f": {self.found}"
         if self.suggestion:
             text += f" (did you mean {self.suggestion!r}?)"
+        if self.repeats:
+            text += f"; the same in {self.repeats} other instance{'s' if self.repeats != 1 else ''}"
+        if self.follow_on:
+            text += " (perhaps because of the problems above)"
         return text
 
 
 class TreeError(ValueError):
-    """Loading failed; ``problems`` lists every problem found, in file order."""
+    """Loading failed; ``problems`` lists every problem found, root causes first, in file order."""
 
     def __init__(self, problems: Iterable[Problem]) -> None:
-        self.problems = list(problems)
+        self.problems = root_causes_first(problems)
         count = len(self.problems)
         lines = "\n".join(f"  {problem}" for problem in self.problems)
         super().__init__(f"{count} problem{'s' if count != 1 else ''}:\n{lines}")
@@ -59,15 +71,27 @@ def suggest(word: object, candidates: Iterable[str]) -> str | None:
 
 
 def dedupe(problems: Iterable[Problem]) -> list[Problem]:
-    """Drop repeats of one template error seen in several subtree instances (first path kept)."""
-    seen: set[tuple] = set()
-    out = []
+    """One problem per template error seen in several subtree instances (the first kept, counting the
+    others): the same message at the same file position is the same mistake, whatever instance-specific
+    value (a station's code) it found."""
+    first: dict[tuple, int] = {}
+    out: list[Problem] = []
     for problem in problems:
-        signature = (problem.where, problem.message, problem.expected, problem.found)
-        if signature not in seen:
-            seen.add(signature)
-            out.append(problem)
+        signature = (problem.where, problem.message, problem.expected) if problem.where.line > 0 else (
+            problem.where, problem.message, problem.expected, problem.found)
+        if signature in first:
+            index = first[signature]
+            out[index] = dataclasses.replace(out[index], repeats=out[index].repeats + 1)
+            continue
+        first[signature] = len(out)
+        out.append(problem)
     return out
+
+
+def root_causes_first(problems: Iterable[Problem]) -> list[Problem]:
+    """The problems with the follow-on ones after the others (each group keeps its order)."""
+    problems = list(problems)
+    return [p for p in problems if not p.follow_on] + [p for p in problems if p.follow_on]
 
 
 def in_file_order(problems: Iterable[Problem]) -> list[Problem]:
@@ -88,3 +112,12 @@ def describe(value: object) -> str:
     if len(text) > 60:
         text = text[:57] + "..."
     return f"{text} ({kind})"
+
+
+def print_problems(error: TreeError, source: str, stream: Any = None) -> None:
+    """``run-tree: SOURCE: N problem(s)`` then one problem per line, root causes first (stderr)."""
+    stream = stream or sys.stderr
+    count = len(error.problems)
+    print(f"run-tree: {source}: {count} problem{'s' if count != 1 else ''}", file=stream)
+    for problem in error.problems:
+        print(f"  {problem}", file=stream)

@@ -51,6 +51,12 @@ def lookup(name: str, scope: Mapping[str, Any]) -> Any:
     return value
 
 
+def placeholder_name(value: Any) -> str | None:
+    """The name of a value that is exactly one placeholder (``"{theta_deg}"`` -> ``theta_deg``), else None."""
+    match = _WHOLE.fullmatch(value) if isinstance(value, str) else None
+    return match.group(1) if match else None
+
+
 def substitute(value: Any, scope: Mapping[str, Any]) -> Any:
     """``value`` with every placeholder replaced; containers come back as plain lists and dicts.
 

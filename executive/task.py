@@ -90,6 +90,9 @@ class Task:
     task_table: Path | None = None
     parameters: dict[str, Any] = field(default_factory=dict)
     blackboard: dict[str, Any] = field(default_factory=dict)
+    #: where each parameter's value was written (the task file, or ``--set NAME=VALUE``), so a bad
+    #: value is reported there rather than at the tree file that uses it
+    parameter_sources: dict[str, Where] = field(default_factory=dict, compare=False)
 
     @property
     def tick_period_s(self) -> float:
@@ -233,7 +236,7 @@ class _Checker:
             return None
         return Safety(low, high, *values)  # type: ignore[arg-type]
 
-    def values(self, key: str, identifiers: bool) -> dict[str, Any]:
+    def values(self, key: str, identifiers: bool, sources: dict[str, Where] | None = None) -> dict[str, Any]:
         raw = self.mapping(key)
         if raw is None:
             return {}
@@ -250,15 +253,18 @@ class _Checker:
                     self.problem(raw.where_of(name), "bad blackboard key", "a key such as 'station/mode'",
                                  describe(name))
                     continue
-            out[name] = _plain(value)
+            out[name] = plain_data(value)
+            if sources is not None:
+                sources[name] = raw.where_of(name)
         return out
 
 
-def _plain(value: Any) -> Any:
+def plain_data(value: Any) -> Any:
+    """Loaded YAML as plain dicts and lists (no positions)."""
     if isinstance(value, dict):
-        return {k: _plain(v) for k, v in value.items()}
+        return {k: plain_data(v) for k, v in value.items()}
     if isinstance(value, list):
-        return [_plain(v) for v in value]
+        return [plain_data(v) for v in value]
     return value
 
 
@@ -291,10 +297,12 @@ def load_task(path: str | Path) -> Task:
     cell = check.cell()
     safety = check.safety()
     tick_hz = check.number(doc, "tick_hz", "the task") if "tick_hz" in doc else 50.0
-    parameters = check.values("parameters", identifiers=True)
+    sources: dict[str, Where] = {}
+    parameters = check.values("parameters", identifiers=True, sources=sources)
     blackboard = check.values("blackboard", identifiers=False)
     if check.problems:
         raise TreeError(in_file_order(check.problems))
     assert tree is not None and cell is not None and safety is not None and tick_hz is not None
     return Task(path=path.resolve(), name=name, tree=tree, cell=cell, safety=safety, tick_hz=tick_hz,
-                calibration=calibration, task_table=task_table, parameters=parameters, blackboard=blackboard)
+                calibration=calibration, task_table=task_table, parameters=parameters, blackboard=blackboard,
+                parameter_sources=sources)

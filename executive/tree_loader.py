@@ -50,7 +50,7 @@ from executive.declarations import REQUIRED, Param, Read, Write, normalise_key
 from executive.leaf import Leaf
 from executive.problems import Problem, TreeError, dedupe, describe, in_file_order, suggest
 from executive.registry import REGISTRY, RESERVED, Registry
-from executive.substitute import SubstitutionError, substitute
+from executive.substitute import SubstitutionError, placeholder_name, substitute
 from skills import yamlsource
 from skills.yamlsource import SourceError, Where
 
@@ -183,9 +183,11 @@ def _join(parent: str, name: str) -> str:
 class _Loader:
     def __init__(self, registry: Registry, parameters: Mapping[str, Any],
                  context: Mapping[str, Any] | None, seeded_keys: Iterable[str],
-                 preloaded: Mapping[Path, Any] | None = None) -> None:
+                 preloaded: Mapping[Path, Any] | None = None,
+                 parameter_sources: Mapping[str, Where] | None = None) -> None:
         self.registry = registry
         self.parameters = dict(parameters)
+        self.parameter_sources = dict(parameter_sources or {})
         self.context = context
         self.seeded_keys = list(seeded_keys)
         self.preloaded = dict(preloaded or {})
@@ -205,6 +207,14 @@ class _Loader:
         except SubstitutionError as error:
             self.problem(where, path, f"bad substitution in {what}", error.expected, error.found, error.suggestion)
             return False, value
+
+    def source_of(self, raw_value: Any, at: Where, scope: Mapping[str, Any], what: str) -> tuple[Where, str]:
+        """Where a bad value was written: a whole ``{name}`` naming a task parameter points at the task
+        file line (or the ``--set``) that gave it, with the tree line that uses it in the message."""
+        name = placeholder_name(raw_value)
+        if name in self.parameter_sources and scope.get(name) is self.parameters.get(name):
+            return self.parameter_sources[name], f"bad task parameter {name!r} ({what}, {at})"
+        return at, what
 
     def kinds(self) -> list[str]:
         return [*KINDS, *RESERVED, *self.registry.names()]
@@ -424,8 +434,8 @@ class _Loader:
                 continue
             expected, value = param.check(value)
             if expected:
-                self.problem(at, path, f"bad option {param.name!r} of {kind}", expected, describe(value),
-                             suggest(value, param.choices or ()))
+                source, message = self.source_of(raw[param.name], at, scope, f"bad option {param.name!r} of {kind}")
+                self.problem(source, path, message, expected, describe(value), suggest(value, param.choices or ()))
                 ok = False
             values[param.name] = value
         return values if ok else None
@@ -492,7 +502,8 @@ class _Loader:
                 continue
             expected, converted = declared[pname].check(value)
             if expected:
-                self.problem(at, path, f"mistyped parameter {pname!r} of {kind!r}", expected, describe(value),
+                source, message = self.source_of(given[pname], at, scope, f"mistyped parameter {pname!r} of {kind!r}")
+                self.problem(source, path, message, expected, describe(value),
                              suggest(value, declared[pname].choices or ()))
             spec.params[pname] = converted
         for param in cls.PARAMS:
@@ -648,14 +659,16 @@ class _Loader:
         written = set(writes)
         for key in self.seeded_keys:
             written.add(normalise_key(key))
+        follow_on = bool(self.problems)  # a broken leaf writes nothing: its readers' problems follow from it
         for spec in leaves:
             for decl in spec.leaf_cls.PORTS:
                 key = spec.ports.get(decl.port)
                 if key is not None and isinstance(decl, Read) and not decl.optional and key not in written:
-                    self.problem(spec.port_where.get(decl.port, spec.where), spec.path,
-                                 f"blackboard key read that nothing writes (port {decl.port!r})",
-                                 "a key written by a leaf or seeded by the task", repr(key.lstrip("/")),
-                                 (suggest(key, written) or "").lstrip("/") or None)
+                    self.problems.append(Problem(
+                        spec.port_where.get(decl.port, spec.where), spec.path,
+                        f"blackboard key read that nothing writes (port {decl.port!r})",
+                        "a key written by a leaf or seeded by the task", repr(key.lstrip("/")),
+                        (suggest(key, written) or "").lstrip("/") or None, follow_on=follow_on))
         return reads, writes
 
 
@@ -688,8 +701,8 @@ def _build(spec: _Spec, stand_ins: bool | StandInFactory) -> py_trees.behaviour.
 
 def _load(entry: Path, registry: Registry | None, parameters: Mapping[str, Any] | None,
           context: Mapping[str, Any] | None, seeded_keys: Iterable[str], stand_ins: bool | StandInFactory,
-          preloaded: Mapping[Path, Any] | None = None) -> Tree:
-    loader = _Loader(registry or REGISTRY, parameters or {}, context, seeded_keys, preloaded)
+          preloaded: Mapping[Path, Any] | None = None, parameter_sources: Mapping[str, Where] | None = None) -> Tree:
+    loader = _Loader(registry or REGISTRY, parameters or {}, context, seeded_keys, preloaded, parameter_sources)
     if not entry.is_file() and entry not in loader.preloaded:
         loader.problem(Where(_display(entry), 0, 0), "", "tree file does not exist", "an existing tree file",
                        repr(_display(entry)))
@@ -717,7 +730,7 @@ def _depth_first(node: py_trees.behaviour.Behaviour) -> Iterable[py_trees.behavi
 
 def load_tree(path: str | Path, *, registry: Registry | None = None, parameters: Mapping[str, Any] | None = None,
               context: Mapping[str, Any] | None = None, seeded_keys: Iterable[str] = (),
-              stand_ins: bool | StandInFactory = False) -> Tree:
+              stand_ins: bool | StandInFactory = False, parameter_sources: Mapping[str, Where] | None = None) -> Tree:
     """Load, expand and check a tree file, then build it.
 
     Args:
@@ -729,11 +742,13 @@ def load_tree(path: str | Path, *, registry: Registry | None = None, parameters:
         seeded_keys: blackboard keys the task writes before the first tick.
         stand_ins: True replaces every registered (non built-in) leaf by a RUNNING :class:`StandIn`
             with the same ports; a callable ``(path, cls, params, ports) -> Behaviour`` picks its own.
+        parameter_sources: where each task parameter was written; a bad one is reported there.
 
     Raises:
         TreeError: listing every problem found.
     """
-    return _load(Path(path).resolve(), registry, parameters, context, seeded_keys, stand_ins)
+    return _load(Path(path).resolve(), registry, parameters, context, seeded_keys, stand_ins,
+                 parameter_sources=parameter_sources)
 
 
 def loads_tree(text: str, *, base_dir: str | Path = ".", file: str = "<tree>.yaml",

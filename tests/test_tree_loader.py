@@ -375,7 +375,7 @@ class TestErrors:
         assert "duplicate sibling name" in str(problems[0])
 
     def test_every_problem_is_reported_at_once(self, tmp_path, registry):
-        """Several mistakes in one file give one TreeError listing them all in file order."""
+        """Several mistakes in one file give one TreeError listing them all, root causes first, in file order."""
         path = write(tmp_path, "t.yaml", """
             format: tree/2
             root:
@@ -387,10 +387,12 @@ class TestErrors:
                 - bogus: thing
             """)
         problems = problems_of(path, registry)
-        assert [p.where.line for p in problems] == [1, 5, 6, 7, 8]
+        assert [p.where.line for p in problems] == [1, 5, 7, 8, 6]
         assert problems[0].message == "unknown tree format"
         assert problems[1].suggestion == "search_start_poses"
-        assert "nothing writes" in problems[2].message  # the misspelt search would have written nothing
+        # the misspelt search would have written the key: a follow-on problem, listed after the causes
+        assert "nothing writes" in problems[4].message and problems[4].follow_on
+        assert not any(p.follow_on for p in problems[:4])
 
     def test_yaml_syntax_error(self, tmp_path, registry):
         """Broken YAML is a problem with its position, not a traceback."""

@@ -7,8 +7,10 @@ to the loader and ``--check`` validates the calibration and task-table files too
 from __future__ import annotations
 
 from executive.leaves import calibrate, search, station, teach  # noqa: F401  (registers the leaves)
+from executive.declarations import Param
 from executive.prepare import TaskHooks, set_task_hooks
 from skills.vision.calibration_file import load_calibration
+from skills.vision.targets import parse_code
 from skills.vision.task_table import load_task_table
 
 
@@ -25,5 +27,25 @@ def _placeholder(task):
     return {"stations": [{"code": "CODE"}]} if task.task_table is not None else _context(task, None)
 
 
+def _codes(value) -> str | None:
+    for code in value:
+        try:
+            parse_code(code if isinstance(code, str) else "")
+        except ValueError:
+            return f"a list of target codes, each six digits in quotes such as '020812' (not {code!r})"
+    return None if value else "a list of at least one target code"
+
+
+#: Task parameters the job reads itself (not through a tree). UR10 payload: 10 kg (datasheet); the
+#: range leaves room for the larger UR models; the centre of gravity lies within a metre of the flange.
+TASK_PARAMETERS = (
+    Param("payload_kg", float, 0.0, "kg", "the tool's mass, sent to a real UR controller", minimum=0.0, maximum=35.0),
+    Param("payload_cog_mm", list, [0.0, 0.0, 0.0], "mm", "the tool's centre of gravity in the flange frame",
+          validate=lambda v: None if len(v) == 3 and all(Param("c", float, minimum=-1000.0, maximum=1000.0).check(x)[0] is None
+                                                          for x in v) else "[x, y, z] in mm, each within 1000 mm"),
+    Param("robot_model", str, "ur10", "", "the arm's kinematic model, for path checks on a real arm", choices=("ur10", "UR10")),
+    Param("targets", list, [], "", "teaching: the codes to teach, in order", validate=_codes),
+)
+
 set_task_hooks(TaskHooks(load_calibration=load_calibration, load_task_table=load_task_table, context=_context,
-                         placeholder_context=_placeholder))
+                         placeholder_context=_placeholder, parameters=TASK_PARAMETERS))

@@ -84,7 +84,7 @@ def parse_code(code: str) -> tuple[int, int, int]:
         ValueError: if the code is not six digits naming three distinct, sorted candidate ids.
     """
     text = str(code)
-    if len(text) != 6 or not text.isdigit():
+    if len(text) != 6 or not (text.isascii() and text.isdigit()):  # not fullwidth or other digits
         msg = f"target code: expected six digits such as '061015', got {code!r}"
         raise ValueError(msg)
     ids = (int(text[0:2]), int(text[2:4]), int(text[4:6]))

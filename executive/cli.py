@@ -27,6 +27,7 @@ from collections.abc import Sequence
 import structlog
 
 from executive.display import render_tree, show_tree
+from executive.preflight import check_run
 from executive.prepare import prepare
 from executive.problems import Problem, TreeError, print_problems
 from skills import yamlsource
@@ -158,6 +159,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.check or args.show_tree or args.render_tree:
             prepared = prepare(with_overrides(load_task(args.task), args.overrides))
+            problems, _ = check_run(prepared, args, running=False)
+            if problems:
+                raise TreeError(problems)
             if args.check:
                 nodes = len(prepared.tree.nodes)
                 print(f"run-tree: {args.task}: ok ({nodes} nodes from {len(prepared.tree.files)} tree files)")

@@ -69,11 +69,13 @@ class When:
         tick: fire just before this tick (1 = the first tick); None with ``running``.
         running: a glob on node paths (``*/station[020812]/*/fine_servo``; only ``*`` is special).
         occurrence: fire the n-th time a matching node starts.
+        where: where a faults file wrote the glob (for a glob that matches no node).
     """
 
     tick: int | None = 1
     running: str | None = None
     occurrence: int = 1
+    where: Where | None = dataclasses.field(default=None, compare=False, repr=False)
 
     def describe(self) -> str:
         if self.running is not None:
@@ -266,6 +268,20 @@ class FaultPlan:
 
     def describe(self) -> list[str]:
         return [fault.describe() for fault in self.faults]
+
+    def unmatched(self, paths: Iterable[str]) -> list[Problem]:
+        """A problem for each ``running`` glob that matches none of the tree's node ``paths`` (checked
+        before a run starts; :meth:`attach` would refuse it)."""
+        paths = list(paths)
+        problems = []
+        for fault in self.faults:
+            glob = fault.when.running
+            if glob is not None and not any(path_pattern(glob).fullmatch(p) for p in paths):
+                where = fault.when.where or Where(str(self.source or "<faults>"), 0, 0)
+                problems.append(Problem(where, "", f"fault '{fault.describe()}' matches no node of the tree",
+                                        "a glob on node paths such as '*/station[020812]/*/fine_servo'",
+                                        repr(glob), suggest(glob, paths)))
+        return problems
 
     def wrap(self, backends: Mapping[str, Any]) -> dict[str, Any]:
         """``backends`` with ``vision`` and ``arm`` wrapped so faults can bend their answers (any backend)."""
@@ -566,7 +582,7 @@ def _parse_when(raw: Any, at: Where, problems: list[Problem]) -> When | None:
         problems.append(Problem(_where(raw, "occurrence", at), "", "bad occurrence", "an integer >= 1",
                                 describe(raw["occurrence"])))
         return None
-    return When(tick=None, running=running, occurrence=occurrence)
+    return When(tick=None, running=running, occurrence=occurrence, where=_where(raw, "running", at))
 
 
 def _parse_fault(raw: Any, at: Where, problems: list[Problem]) -> Fault | None:

@@ -20,6 +20,7 @@ import py_trees
 import structlog
 from py_trees.common import Status
 
+from executive.preflight import check_run
 from executive.prepare import Prepared, TaskHooks, get_task_hooks, prepare
 from executive.problems import TreeError, print_problems
 from executive.report import station_summary, station_table, summary
@@ -291,6 +292,10 @@ def execute(task: Task, args: Any, *, tick_hooks: tuple = (), journal: bool = Tr
         prepared = prepare(task, hooks=only_stations(getattr(args, "only", None) or []))
     except TreeError as error:
         print_problems(error, str(task.path))
+        return EXIT_BAD_INPUT
+    problems, args = check_run(prepared, args)  # outputs, robot address, faults, resume, scene
+    if problems:
+        print_problems(TreeError(problems), str(task.path))
         return EXIT_BAD_INPUT
     seed = args.seed if getattr(args, "seed", None) is not None else (task.cell.seed or 0)
     py_trees.blackboard.Blackboard.storage.clear()

@@ -20,6 +20,7 @@
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -97,6 +98,23 @@ class Task:
     @property
     def tick_period_s(self) -> float:
         return 1.0 / self.tick_hz
+
+
+# A host name (RFC 1123 labels) or an IPv4 address; an IPv6 address in brackets.
+_HOST = re.compile(r"(?=.{1,253}$)([A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?)(\.[A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?)*\.?")
+_IPV6 = re.compile(r"\[[0-9A-Fa-f:.]+\]")
+
+
+def robot_address_problem(uri: Any) -> str | None:
+    """Why ``uri`` is not a ``ur://HOST`` address (None when it is one)."""
+    if not isinstance(uri, str) or not uri.startswith("ur://"):
+        return "ur://HOST (a host name or IP address)"
+    host = uri[len("ur://"):].rstrip("/")
+    if ":" in host and not _IPV6.fullmatch(host):
+        return "ur://HOST without a port (UR controllers use fixed ports)"
+    if not (_HOST.fullmatch(host) or _IPV6.fullmatch(host)):
+        return "ur://HOST, HOST a host name or IP address (letters, digits, '-' and '.')"
+    return None
 
 
 class _Checker:
@@ -199,9 +217,10 @@ class _Checker:
                 seed = None
             return Cell("sim", scene=self.file(raw, "scene", "cell", required=False), seed=seed)
         robot = raw.get("robot")
-        if not isinstance(robot, str) or not robot.startswith("ur://") or len(robot) <= len("ur://"):
+        expected = robot_address_problem(robot)
+        if expected:
             self.problem(raw.where_of("robot") if "robot" in raw else raw.where, "bad robot address",
-                         "robot: ur://HOST[:PORT]", describe(robot) if "robot" in raw else "no robot key")
+                         f"robot: {expected}", describe(robot) if "robot" in raw else "no robot key")
             return None
         cameras = raw.get("cameras")
         if cameras is not None and not isinstance(cameras, dict):

@@ -308,6 +308,8 @@ def reject_unknown_keys(mapping: Any, allowed: set[str] | tuple[str, ...], conte
     import difflib
 
     prefix = f"{context}: " if context else ""
+    if not isinstance(mapping, dict):
+        raise SourceError(where_of(mapping), f"{prefix}expected a mapping, found {_describe(mapping)}")
     for key in mapping:
         if key not in allowed:
             close = difflib.get_close_matches(str(key), list(allowed), n=1)

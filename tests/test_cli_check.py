@@ -115,7 +115,7 @@ class TestTaskFile:
         task.write_text(task.read_text().replace("{kind: sim, seed: 3}", "{kind: robot, robot: 'ur://10.0.0.2'}"))
         assert load_task(task).cell.robot == "ur://10.0.0.2"
         task.write_text(task.read_text().replace("ur://10.0.0.2", "10.0.0.2"))
-        with pytest.raises(TreeError, match=r"bad robot address: expected robot: ur://HOST\[:PORT\]"):
+        with pytest.raises(TreeError, match=r"bad robot address: expected robot: ur://HOST \(a host name or IP address\)"):
             load_task(task)
 
 

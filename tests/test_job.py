@@ -192,5 +192,5 @@ def test_skills_lists_every_leaf_with_its_parameters(capsys):
     for skill in ("search_start_poses", "global_coarse_move", "local_fine_servo", "retreat_to_waypoint", "next_station",
                   "teach_target", "solve_extrinsics", "wait", "check_blackboard"):
         assert f"\n{skill}: " in "\n" + out
-    assert "param theta_deg: number (deg) >= 0, default 0.1" in out
+    assert "param theta_deg: number (deg) in (0, 10], default 0.1" in out
     assert "write aligned -> station/{code}/aligned" in out

@@ -37,23 +37,31 @@ from skills.sim.boards import BoardPlacement
 from skills.sim.world import PlacedTarget, Station, StrayBlob, World, surface_frame, target_mount
 from skills.vision.calibration.board import board_named
 from skills.vision.targets import CodedTarget, parse_code
-from skills.yamlsource import SourceError, field, load, reject_unknown_keys, vector, where_of
+from skills.yamlsource import SourceError, Where, field, load, reject_unknown_keys, vector, where_of
 
 FORMAT = "scene/1"
+
+
+# Bounds of a scene's numbers: a cell fits in 10 m; a blob count beyond this is a typo, not clutter.
+MAX_POSITION_MM = 10_000.0
+MAX_BLOBS = 1000
 
 
 def load_scene(path: str | Path) -> World:
     """Read and validate a scene file; raises SourceError with file:line:column on bad input."""
     data = load(path)
-    return scene_from_data(data)
+    return scene_from_data(data, str(path))
 
 
-def scene_from_data(data) -> World:
+def scene_from_data(data, file: str = "<scene>") -> World:
+    if not isinstance(data, dict):
+        found = "an empty file" if data is None else f"a {type(data).__name__}"
+        raise SourceError(Where(file, 1, 1), f"scene: expected a mapping with format: {FORMAT}, found {found}")
     reject_unknown_keys(data, {"format", "seed", "start_pose", "stations", "calibration_boards"}, "scene")
     fmt = field(data, "format", str, context="scene")
     if fmt != FORMAT:
         raise SourceError(data.where_of("format"), f"scene: expected format {FORMAT!r}, found {fmt!r}")
-    rng = np.random.default_rng(field(data, "seed", int, 0, "scene"))
+    rng = np.random.default_rng(_number(data, "seed", 0, 2**63 - 1, 0, "scene", int))
     start = field(data, "start_pose", dict, context="scene")
     reject_unknown_keys(start, {"position_mm", "look_at_mm"}, "start_pose")
     start_F2B = _flange_pose(start, "start_pose")
@@ -68,6 +76,8 @@ def scene_from_data(data) -> World:
         raise SourceError(data.where_of("stations"), "scene: expected at least one station, found an empty list")
     stations, decoys, blobs = [], [], []
     for index, item in enumerate(stations_data):
+        if not isinstance(item, dict):
+            raise SourceError(stations_data.where_of(index), f"scene: station {index}: expected a mapping, found {item!r}")
         station, station_decoys, station_blobs = _station(item, index, rng)
         if any(s.code == station.code for s in stations):
             raise SourceError(where_of(item), f"station {index}: code {station.code} is used by another station")
@@ -80,7 +90,34 @@ def scene_from_data(data) -> World:
 def _flange_pose(mapping, context: str) -> np.ndarray:
     """A flange pose looking along its +z from ``position_mm`` at ``look_at_mm``."""
     reject_unknown_keys(mapping, {"position_mm", "look_at_mm"}, context)
-    return geometry.look_at(vector(mapping, "position_mm", 3, context=context), vector(mapping, "look_at_mm", 3, context=context))
+    position = _position(mapping, "position_mm", context)
+    look_at = _position(mapping, "look_at_mm", context)
+    if np.linalg.norm(look_at - position) < 1.0:
+        raise SourceError(mapping.where_of("look_at_mm"), f"{context}: expected look_at_mm at least 1 mm from "
+                          f"position_mm, found {look_at.tolist()} at {position.tolist()}")
+    try:
+        return geometry.look_at(position, look_at)
+    except ValueError:
+        raise SourceError(mapping.where_of("look_at_mm"), f"{context}: expected a line of sight that is not "
+                          "vertical (the image's up is world +z), found one straight up or down") from None
+
+
+def _position(mapping, key: str, context: str, length: int = 3) -> np.ndarray:
+    """A point or offset in mm, each coordinate within MAX_POSITION_MM."""
+    value = vector(mapping, key, length, context=context)
+    if np.any(np.abs(value) > MAX_POSITION_MM):
+        raise SourceError(mapping.where_of(key), f"{context}: key {key!r}: expected coordinates within "
+                          f"{MAX_POSITION_MM:g} mm, found {value.tolist()}")
+    return value
+
+
+def _number(mapping, key: str, low: float, high: float, default, context: str, kind: type = float):
+    """A number within [low, high] (finite: field() refuses NaN and infinity)."""
+    value = field(mapping, key, kind, default, context)
+    if not low <= value <= high:
+        raise SourceError(mapping.where_of(key), f"{context}: key {key!r}: expected a number in [{low:g}, {high:g}], "
+                          f"found {value}")
+    return value
 
 
 def _calibration_boards(item, start_F2B: np.ndarray) -> BoardPlacement:
@@ -98,10 +135,10 @@ def _calibration_boards(item, start_F2B: np.ndarray) -> BoardPlacement:
             raise SourceError(item.where_of(key), f"{context}: {error}") from None
     distances = {}
     for key, default in (("local_distance_mm", defaults.local_distance_mm), ("global_distance_mm", defaults.global_distance_mm)):
-        distances[key] = field(item, key, float, default, context)
-        if not distances[key] > 0:
-            raise SourceError(item.where_of(key), f"{context}: expected {key} > 0, found {distances[key]}")
+        distances[key] = _number(item, key, 1.0, MAX_POSITION_MM, default, context)
     aim = vector(item, "global_aim_deg", 2, np.asarray(defaults.global_aim_deg), context)
+    if np.any(np.abs(aim) > 90.0):
+        raise SourceError(item.where_of("global_aim_deg"), f"{context}: expected global_aim_deg within 90 deg, found {aim.tolist()}")
     return BoardPlacement(F2B, boards["local_board"], boards["global_board"], distances["local_distance_mm"],
                           distances["global_distance_mm"], (float(aim[0]), float(aim[1])))
 
@@ -128,26 +165,31 @@ def _station(item, index: int, rng: np.random.Generator):
     diameter = field(hole, "diameter_mm", float, context=f"{context} hole")
     if not 1.0 <= diameter <= 200.0:
         raise SourceError(hole.where_of("diameter_mm"), f"{context} hole: expected diameter_mm between 1 and 200, found {diameter}")
-    H2B = surface_frame(vector(hole, "position_mm", 3, context=f"{context} hole"), facing, field(hole, "spin_deg", float, 0.0, context))
+    H2B = surface_frame(_position(hole, "position_mm", f"{context} hole"), facing,
+                        _number(hole, "spin_deg", -360.0, 360.0, 0.0, f"{context} hole"))
     target_data = field(item, "target", dict, context=context)
     reject_unknown_keys(target_data, {"offset_mm", "spin_deg", "tilt_deg", "manufacturing_sigma_mm", "dot_diameter_mm"}, f"{context} target")
-    sigma = field(target_data, "manufacturing_sigma_mm", float, 0.05, f"{context} target")
-    dot_diameter = field(target_data, "dot_diameter_mm", float, 5.0, f"{context} target")
+    sigma = _number(target_data, "manufacturing_sigma_mm", 0.0, 5.0, 0.05, f"{context} target")
+    dot_diameter = _number(target_data, "dot_diameter_mm", 0.5, 20.0, 5.0, f"{context} target")
     target = CodedTarget.manufactured(code, rng, sigma, dot_diameter)
     M2H = target_mount(
-        vector(target_data, "offset_mm", 2, context=f"{context} target"),
-        field(target_data, "spin_deg", float, 0.0, f"{context} target"),
-        field(target_data, "tilt_deg", float, 0.0, f"{context} target"),
+        _position(target_data, "offset_mm", f"{context} target", 2),
+        _number(target_data, "spin_deg", -360.0, 360.0, 0.0, f"{context} target"),
+        _number(target_data, "tilt_deg", -80.0, 80.0, 0.0, f"{context} target"),
     )
     station = Station(code, H2B, diameter, target, M2H)
     decoys = []
-    for j, decoy in enumerate(field(item, "decoys", list, [], context)):
+    decoy_list = field(item, "decoys", list, [], context)
+    for j, decoy in enumerate(decoy_list):
         decoy_context = f"{context} decoy {j}"
+        if not isinstance(decoy, dict):
+            raise SourceError(where_of(decoy, decoy_list.where_of(j)), f"{decoy_context}: expected a mapping, found {decoy!r}")
         reject_unknown_keys(decoy, {"code", "offset_mm", "spin_deg"}, decoy_context)
         decoy_code = _code(decoy, decoy_context)
-        mount = target_mount(vector(decoy, "offset_mm", 2, context=decoy_context), field(decoy, "spin_deg", float, 0.0, decoy_context), 0.0)
+        mount = target_mount(_position(decoy, "offset_mm", decoy_context, 2),
+                             _number(decoy, "spin_deg", -360.0, 360.0, 0.0, decoy_context), 0.0)
         decoys.append(PlacedTarget(CodedTarget.manufactured(decoy_code, rng, sigma, dot_diameter), H2B @ mount))
-    count = field(item, "blobs", int, 0, context)
+    count = _number(item, "blobs", 0, MAX_BLOBS, 0, context, int)
     normal = -H2B[:3, 2]
     blobs = []
     for _ in range(count):

@@ -44,9 +44,13 @@ import numpy as np
 from skills import geometry
 from skills.vision.calibration.refine import TransformStd
 from skills.vision.camera import CameraModel
-from skills.yamlsource import MarkedDict, SourceError, Where, load, where_of
+from skills.yamlsource import MarkedDict, SourceError, Where, finite_float, load, where_of
 
 FORMAT = "rig-calibration/1"
+#: No number in a calibration or task-table file is larger (pixels, millimetres, coefficients).
+MAX_MAGNITUDE = 1e7
+#: A transform between parts of one rig, or a target seen by its camera, lies within 10 m.
+MAX_TRANSLATION_MM = 10000.0
 CAMERA_NAMES = ("global", "local")
 
 
@@ -239,19 +243,26 @@ def read_array(node: MarkedDict, key: str, shape: tuple[int, ...], parent: str =
         else:
             found_text = " x ".join(str(s) for s in found)
         raise SourceError(where, f"key '{full}': expected {expected} numbers, found {found_text}: {_short(value)}")
-    array = np.asarray(value, dtype=np.float64)
+    try:
+        array = np.asarray(value, dtype=np.float64)
+    except OverflowError:  # an integer beyond a float's range
+        array = np.full(shape, np.inf)
     if not np.all(np.isfinite(array)):
-        raise SourceError(where, f"key '{full}': expected finite numbers, found {array.tolist()}")
+        raise SourceError(where, f"key '{full}': expected finite numbers, found {_short(value)}")
     if minimum is not None and np.any(array < minimum):
         raise SourceError(where, f"key '{full}': expected numbers >= {minimum}, found {array.tolist()}")
+    if np.any(np.abs(array) > MAX_MAGNITUDE):
+        raise SourceError(where, f"key '{full}': expected numbers within +-{MAX_MAGNITUDE:g}, found {_short(value)}")
     return array
 
 
 def read_number(node: MarkedDict, key: str, parent: str = "", minimum: float | None = None) -> float:
     full = f"{parent}.{key}" if parent else key
     value = field_of(node, key, parent)
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
-        raise SourceError(node.where_of(key), f"key '{full}': expected a number, found {_short(value)}")
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or finite_float(value) is None \
+            or abs(value) > MAX_MAGNITUDE:
+        raise SourceError(node.where_of(key), f"key '{full}': expected a finite number within +-{MAX_MAGNITUDE:g}, "
+                          f"found {_short(value)}")
     if minimum is not None and value < minimum:
         raise SourceError(node.where_of(key), f"key '{full}': expected a number >= {minimum}, found {value}")
     return float(value)
@@ -265,6 +276,9 @@ def read_transform(node: MarkedDict, key: str, parent: str = "") -> np.ndarray:
     if not np.allclose(matrix[3], (0.0, 0.0, 0.0, 1.0), atol=1e-12):
         raise SourceError(where, f"key '{full}': expected last row [0, 0, 0, 1], found {matrix[3].tolist()}")
     check_rotation(matrix[:3, :3], where, full)
+    if np.any(np.abs(matrix[:3, 3]) > MAX_TRANSLATION_MM):
+        raise SourceError(where, f"key '{full}': expected a translation within {MAX_TRANSLATION_MM:g} mm on each axis "
+                          f"(one rig, one cell), found {matrix[:3, 3].tolist()}")
     return matrix
 
 

@@ -49,6 +49,7 @@ FORMAT = "task-table/1"
 # Decimals written: far below what each quantity is known to (dots ~0.01 mm, image points ~0.01 px).
 DECIMALS = {"Q_mm": 4, "q_px": 4, "R": 12, "t_mm": 6, "rotvec_deg": 6}
 ROTVEC_TOLERANCE_DEG = 2e-6
+CAMERAS = ("local", "global")
 
 
 @dataclass(frozen=True)
@@ -158,6 +159,8 @@ def load_task_table(path: str | Path) -> TaskTable:
     targets = field_of(root, "targets")
     if not isinstance(targets, list):
         raise SourceError(root.where_of("targets"), f"key 'targets': expected a list of targets, found {type(targets).__name__}")
+    if not targets:  # a job over no stations would "succeed" having aligned nothing
+        raise SourceError(root.where_of("targets"), "key 'targets': expected at least one target, found an empty list")
     entries, seen = [], {}
     for index, node in enumerate(targets):
         key = f"targets[{index}]"
@@ -175,6 +178,9 @@ def load_task_table(path: str | Path) -> TaskTable:
     for name, value in (("camera", camera), ("date", date)):
         if not isinstance(value, str):
             raise SourceError(root.where_of(name), f"key '{name}': expected text, found {value!r}")
+    if camera not in CAMERAS:
+        raise SourceError(root.where_of("camera"), f"key 'camera': expected one of {', '.join(CAMERAS)} (the camera "
+                          f"the table was taught with), found {camera!r}")
     notes = root.get("notes", "")
     return TaskTable(tuple(entries), camera, date, seed, "" if notes is None else str(notes))
 

@@ -1,0 +1,171 @@
+"""What a run needs checked before anything moves, beyond the task and its trees: the files it will
+write, the robot address, the faults file, the journal it resumes, and the simulated scene (every
+station of the task table, every target to teach, must be in it).
+
+:func:`check_run` returns every problem at once (file:line:column where a file is at fault); the job
+refuses to start on any, with exit code 2, so nothing fails after a whole run (a summary written into
+a missing directory) or in the middle of one (a fault glob that matches no node).
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+from pathlib import Path
+from typing import Any
+
+from executive.faults import FaultPlan, load_faults
+from executive.journal import JournalError, read_journal
+from executive.prepare import Prepared
+from executive.problems import Problem, TreeError
+from executive.task import robot_address_problem
+from skills import yamlsource
+from skills.sim.scene import load_scene
+from skills.yamlsource import SourceError, Where
+
+#: Output options: the flag, its attribute on the parsed arguments, and whether it names a directory.
+OUTPUTS = (("--summary-json", "summary_json", False), ("--journal", "journal", False),
+           ("--save-frames", "save_frames", True), ("--render-tree", "render_tree", False))
+
+def _output_problem(flag: str, value: Any, directory: bool) -> Problem | None:
+    where = Where(f"{flag} {value}", 0, 0)
+    try:
+        path = Path(value)
+        exists, is_dir = path.exists(), path.is_dir()
+        parent = path.resolve().parent
+    except (OSError, ValueError) as error:
+        return Problem(where, "", f"bad {flag} path", "a path this run can write", str(error))
+    if directory and exists and not is_dir:
+        return Problem(where, "", f"{flag} names a file", "a directory (created if missing)", "an existing file")
+    if not directory and is_dir:
+        return Problem(where, "", f"{flag} names a directory", "a file name", "a directory")
+    if not directory and exists and not os.access(path, os.W_OK):
+        return Problem(where, "", f"{flag} file is not writable", "a file this run can write", "no write permission")
+    # The nearest existing ancestor must be a writable directory (the job creates what is missing).
+    ancestor = path.resolve() if directory and not exists else parent
+    while not ancestor.exists() and ancestor != ancestor.parent:
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        return Problem(where, "", f"{flag} goes through a file", "a path whose parents are directories", str(ancestor))
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        return Problem(where, "", f"{flag} directory is not writable", "a directory this run can write", str(ancestor))
+    if flag == "--summary-json" and not parent.is_dir():
+        return Problem(where, "", f"{flag} directory does not exist", "an existing directory", str(parent))
+    return None
+
+
+def check_outputs(args: Any) -> list[Problem]:
+    """Every output option given names a place this run can write."""
+    problems = []
+    for flag, attribute, directory in OUTPUTS:
+        value = getattr(args, attribute, None)
+        if value:
+            problem = _output_problem(flag, value, directory)
+            if problem is not None:
+                problems.append(problem)
+    journal, resume = getattr(args, "journal", None), getattr(args, "resume", None)
+    if journal and resume and Path(journal).resolve() == Path(resume).resolve():
+        problems.append(Problem(Where(f"--journal {journal}", 0, 0), "", "--journal is the journal to resume",
+                                "another file (writing it would erase what --resume reads)", str(journal)))
+    return problems
+
+
+def check_resume(prepared: Prepared, journal_path: Any) -> list[Problem]:
+    """The journal to resume is readable and comes from a run of this task."""
+    where = Where(f"--resume {journal_path}", 0, 0)
+    try:
+        journal = read_journal(journal_path)
+    except JournalError as error:
+        return [Problem(where, "", "cannot resume from this journal", found=str(error))]
+    task_name = journal.header.get("task_name")
+    if task_name != prepared.task.name:
+        return [Problem(where, "", "cannot resume from this journal",
+                        f"a journal of task {prepared.task.name!r}",
+                        f"{journal_path}:1: a journal of task {task_name!r} ({journal.header.get('task')})")]
+    return []
+
+
+def check_faults(prepared: Prepared, faults: Any) -> tuple[list[Problem], Any]:
+    """The faults file loads and every glob in it matches a node; returns the problems and the plan."""
+    if isinstance(faults, FaultPlan):
+        plan = faults
+    else:
+        try:
+            plan = load_faults(faults)
+        except TreeError as error:
+            return error.problems, None
+    return plan.unmatched(prepared.tree.nodes), plan
+
+
+def _code_where(table_path: Path | None, code: str, fallback: Where) -> Where:
+    """Where the task table writes ``code`` (re-read for its positions; the loaded table has none)."""
+    if table_path is None:
+        return fallback
+    try:
+        doc = yamlsource.load(table_path)
+        for index, entry in enumerate(doc["targets"]):
+            if isinstance(entry, dict) and str(entry.get("code")) == code:
+                return entry.where_of("code")
+    except (SourceError, KeyError, TypeError):
+        pass
+    return Where(str(table_path), 0, 0)
+
+
+def check_scene(prepared: Prepared) -> list[Problem]:
+    """A simulated cell's scene loads, and holds every station and target the job will visit."""
+    task = prepared.task
+    if task.cell.kind != "sim":
+        return []
+    if task.cell.scene is None:
+        where = Where(str(task.path), 0, 0)
+        return [Problem(where, "", "a simulated cell without a scene", "cell: {kind: sim, scene: FILE}", "no scene key")]
+    try:
+        world = load_scene(task.cell.scene)
+    except SourceError as error:
+        return [Problem(error.where, "", "bad scene file", found=error.detail)]
+    except (ValueError, TypeError, KeyError) as error:
+        return [Problem(Where(str(task.cell.scene), 0, 0), "", "bad scene file", found=str(error))]
+    in_scene = {station.code for station in world.stations}
+    problems = []
+    for name, what in (("stations", "station of the task table"), ("targets", "target to teach")):
+        for item in prepared.context.get(name, ()):
+            code = item.get("code") if isinstance(item, dict) else None
+            if code is not None and code not in in_scene:
+                if name == "stations":
+                    where = _code_where(task.task_table, code, Where(str(task.path), 0, 0))
+                else:
+                    where = task.parameter_sources.get("targets", Where(str(task.path), 0, 0))
+                problems.append(Problem(where, "", f"{what} {code} is not in the scene",
+                                        f"a code of {task.cell.scene.name} ({', '.join(sorted(in_scene))})",
+                                        repr(code)))
+    return problems
+
+
+def check_run(prepared: Prepared, args: Any, running: bool = True) -> tuple[list[Problem], Any]:
+    """Every check above for a run with options ``args``.
+
+    Args:
+        running: the job is about to run (False for ``--check``: a task whose trees need no cell,
+            a simulated one without a scene, still checks).
+
+    Returns:
+        the problems, and ``args`` with ``faults`` replaced by the loaded plan (read once).
+    """
+    problems = check_outputs(args)
+    robot = getattr(args, "robot", None)
+    if robot is not None:
+        expected = robot_address_problem(robot)
+        if expected:
+            problems.append(Problem(Where(f"--robot {robot}", 0, 0), "", "bad robot address", expected, repr(robot)))
+    if running or prepared.task.cell.scene is not None:
+        problems += check_scene(prepared)
+    if getattr(args, "resume", None) is not None:
+        problems += check_resume(prepared, args.resume)
+    faults = getattr(args, "faults", None)
+    if faults is not None:
+        fault_problems, plan = check_faults(prepared, faults)
+        problems += fault_problems
+        if plan is not None:
+            args = copy.copy(args)
+            args.faults = plan
+    return problems, args

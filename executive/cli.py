@@ -10,8 +10,9 @@
     run-tree TASK.yaml --resume JOURNAL     # continue a stopped job from its first station not completed
     run-tree --replay JOURNAL [--tree FILE] [--every-tick]   # re-execute a journal (exit 0 identical, 1 not)
 
-Exit codes: 0 ok, 1 a station failed, 2 bad input, 3 robot or camera fault. Input problems are
-printed one per line (file:line:column: ...), never as a traceback.
+Exit codes: 0 ok, 1 a station failed, 2 bad input, 3 robot or camera fault, 130 interrupted (Ctrl-C:
+the tree halted at the next tick, the arm braked to rest). Input problems are printed one per line
+(file:line:column: ...), never as a traceback.
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ EXIT_OK = 0
 EXIT_STATION_FAILED = 1
 EXIT_BAD_INPUT = 2
 EXIT_FAULT = 3
+EXIT_INTERRUPTED = 130
 
 JOB_MODULE = "executive.job"
 
@@ -47,7 +49,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="run-tree",
         description="Run, check or show a behaviour-tree task (default: the simulated cell).",
-        epilog="exit codes: 0 ok, 1 a station failed, 2 bad input, 3 robot or camera fault")
+        epilog="exit codes: 0 ok, 1 a station failed, 2 bad input, 3 robot or camera fault, 130 interrupted (Ctrl-C)")
     parser.add_argument("task", metavar="TASK.yaml", nargs="?", help="the task file (not with --replay)")
     mode = parser.add_mutually_exclusive_group()
     mode.add_argument("--check", action="store_true",

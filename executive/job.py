@@ -2,7 +2,7 @@
 
 Data flows one way: task file -> prepared tree and side files -> backends -> runner ticks the tree ->
 leaves call skills -> blackboard results -> report. ``run_job`` returns the exit code:
-0 every station aligned, 1 a station failed, 2 bad input, 3 robot or camera fault.
+0 every station aligned, 1 a station failed, 2 bad input, 3 robot or camera fault, 130 interrupted (Ctrl-C).
 """
 
 from __future__ import annotations
@@ -39,6 +39,7 @@ from skills.vision.service import VisionService
 log = structlog.get_logger("executive.job")
 
 EXIT_OK, EXIT_STATION_FAILED, EXIT_BAD_INPUT, EXIT_FAULT = 0, 1, 2, 3
+EXIT_INTERRUPTED = 130  # Ctrl-C: the shells' 128 + SIGINT
 FAULT_PREFIXES = ("arm:", "global camera:", "local camera:")
 MAX_SIM_TIME_S = 3600.0
 
@@ -166,10 +167,16 @@ def station_results(prepared: Prepared) -> list[dict]:
     return results
 
 
-def print_report(prepared: Prepared, results: list[dict], search: dict | None, out=None) -> None:
+def print_report(prepared: Prepared, results: list[dict], search: dict | None, out=None,
+                 search_from: str | None = None) -> None:
+    """The console report; ``search_from``: the journal the start poses were carried over from (a
+    resumed run that did not search)."""
     out = out or sys.stdout
     storage = py_trees.blackboard.Blackboard.storage
-    if search is not None:
+    if search is not None and search_from is not None:
+        print(f"search: not run; the start poses of {', '.join(search['codes_seen']) or 'no code'} come from {search_from}",
+              file=out)
+    elif search is not None:
         print(f"search ({search['strategy']}): {search['poses']} camera poses, saw {', '.join(search['codes_seen']) or 'nothing'}"
               + (f"; NOT FOUND: {', '.join(search['missing'])}" if search["missing"] else ""), file=out)
     for result in results:
@@ -213,6 +220,8 @@ def report_other_job(prepared: Prepared, runner: Runner, root, backends: Backend
           f"{backends.values['clock'].now():.1f} s simulated, {wall_s:.1f} s wall")
     if runner.halted:
         print(f"run-tree: halted ({runner.halt_reason}); the arm was stopped", file=sys.stderr)
+        if runner.halt_reason == "SIGINT":
+            return EXIT_INTERRUPTED
     return EXIT_OK if ok else EXIT_STATION_FAILED
 
 
@@ -360,7 +369,9 @@ def run_job(task: Task, args: Any, *, tick_hooks: tuple = ()) -> int:
         return report_other_job(prepared, runner, prepared.tree.root, backends, run.wall_s)
     results = station_results(prepared)
     search = py_trees.blackboard.Blackboard.storage.get("/search")
-    print_report(prepared, results, search)
+    seeded = getattr(run.recording, "seeded", {}) if run.recording else {}
+    search_from = str(args.resume) if "/search" in seeded and seeded["/search"] is search else None
+    print_report(prepared, results, search, search_from=search_from)
     print(f"{runner.tick_count} ticks, {backends.values['clock'].now():.1f} s simulated, {run.wall_s:.1f} s wall")
     if runner.halted:
         print(f"run-tree: halted ({runner.halt_reason}); the arm was stopped", file=sys.stderr)
@@ -368,10 +379,13 @@ def run_job(task: Task, args: Any, *, tick_hooks: tuple = ()) -> int:
         grid_poses = baseline_grid_poses(prepared, run.seed) if backends.cell is not None else None
         document = summary(results, search, grid_poses) | {"seed": run.seed, "ticks": runner.tick_count,
                                                            "sim_time_s": backends.values["clock"].now(), "wall_s": run.wall_s}
+        if getattr(args, "resume", None) is not None:
+            document["resumed_from"] = str(args.resume)
+            document["search_run"] = search_from is None
         Path(args.summary_json).write_text(json.dumps(document, indent=2, default=float) + "\n")
     if run.fault is not None:
         print(f"run-tree: robot or camera fault: {run.fault}; no further motion until the operator resets", file=sys.stderr)
         return EXIT_FAULT
     if runner.halted:
-        return EXIT_FAULT if runner.halt_reason != "SIGINT" else EXIT_STATION_FAILED
+        return EXIT_FAULT if runner.halt_reason != "SIGINT" else EXIT_INTERRUPTED
     return exit_code(results)

@@ -585,8 +585,8 @@ def resume_state(journal_path: str | Path, pattern: str = "/station/*/aligned") 
     """The blackboard keys a resumed job seeds: stations the journal's run completed.
 
     Every key matching ``pattern`` (``*`` one path segment) whose last write in the journal was
-    ``True``; the keys that run was itself resumed with are among its writes (the setup record), so
-    resuming a resumed run keeps both.
+    ``True``, with its siblings in :data:`RESULT_KEYS` as last written; the keys that run was itself
+    resumed with are among its writes (the setup record), so resuming a resumed run keeps both.
 
     Returns:
         absolute blackboard key -> value (``{"/station/020812/aligned": True}``).
@@ -599,14 +599,27 @@ def resume_state(journal_path: str | Path, pattern: str = "/station/*/aligned") 
         return len(segments) == len(parts) and all(p == "*" or p == s for p, s in zip(parts, segments))
 
     state: dict[str, Any] = {}
+    last: dict[str, Any] = {}
     for _, _, key, value in journal.writes():
+        last[key] = value
         if matches(key):
             value = decode(value)
             if value is True:
                 state[key] = True
             else:
                 state.pop(key, None)
+    # A completed station keeps what that run recorded of it, for the report and the summary.
+    for key in list(state):
+        parent = key.rsplit("/", 1)[0]
+        for name in RESULT_KEYS:
+            if f"{parent}/{name}" in last:
+                state[f"{parent}/{name}"] = decode(last[f"{parent}/{name}"])
     return state
+
+
+#: Keys beside a completed station's ``aligned`` that a resumed job carries over: its result
+#: (residuals, true errors, fine steps) and its Table 2 rows.
+RESULT_KEYS = ("result", "steps")
 
 
 #: Keys a resumed job carries over as last written: what the start-pose search found, so a

@@ -172,6 +172,7 @@ class Recording:
         self._halt_record: dict[str, Any] = {}
         self._nodes_map = dict(nodes)
         self.plan: Any = None  # an executive.faults.FaultPlan armed by attach()
+        self.seeded: dict[str, Any] = {}  # keys written before the first tick (a resumed run's carry-over)
         self.finished = False
         self.listeners: list[Callable[[int, str, Status, Status], None]] = []
 
@@ -194,6 +195,7 @@ class Recording:
 
     def seed_blackboard(self, key: str, value: Any) -> None:
         """Write a key before the first tick, as the job seeds it, and journal the write (node path ``""``)."""
+        self.seeded[key if key.startswith("/") else "/" + key] = value
         py_trees.blackboard.Blackboard.set(key, value)
         self.on_write("", key if key.startswith("/") else "/" + key, value)
 

@@ -169,7 +169,7 @@ class TestHalt:
                 os.kill(os.getpid(), signal.SIGINT)
 
         code = run_job(load_task(ROOT / "tasks/line3.yaml"), args(only=["010812"]), tick_hooks=(interrupt,))
-        assert "sent" in seen and code == 1
+        assert "sent" in seen and code == 130  # the documented exit code of an interrupted run
         arm = seen["backends"].values["arm"]
         assert not arm.is_moving()
         assert "halted (SIGINT)" in capsys.readouterr().err

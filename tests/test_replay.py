@@ -241,25 +241,38 @@ class TestJob:
             f"{first[differing][:300] if differing else ''}\nvs {second[differing][:300] if differing else ''}"
 
     def test_resume_continues_from_the_first_station_not_completed(self, tmp_path, capsys):
-        """A job halted during its second station resumes there: the first is skipped, the rest aligned."""
+        """A job halted during its second station resumes there: the first is skipped (no motion, its first
+        result kept), the rest aligned, and no search is reported that did not run."""
+        load_plugins()
         stopped = tmp_path / "stopped.jsonl"
         run = record_job(ROOT / "tasks" / "line3.yaml", journal=stopped, max_sim_time_s=18.0)
         end = read_journal(stopped).end
         assert run.runner.halted and end["halt"].startswith("no result")
         assert any(c["c"].endswith(".cancel") for c in end["halt_record"]["calls"])  # the move under way
         assert main(["--replay", str(stopped)]) == 0  # the halt is replayed too
-        resumed = tmp_path / "resumed.jsonl"
-        run = record_job(ROOT / "tasks" / "line3.yaml", journal=resumed, resume=stopped)
+        original = [v for _, _, k, v in read_journal(stopped).writes() if k == "/station/020812/result"][-1]
+        resumed, summary = tmp_path / "resumed.jsonl", tmp_path / "summary.json"
+        capsys.readouterr()
+        assert main([str(ROOT / "tasks" / "line3.yaml"), "--resume", str(stopped), "--journal", str(resumed),
+                     "--summary-json", str(summary)]) == 0
+        out = capsys.readouterr().out
         journal = read_journal(resumed)
         setup = journal.ticks[0]
         seeded = {key: value for _, key, value in setup["writes"]}
         assert seeded["/station/020812/aligned"] is True
-        assert set(seeded) == {"/station/020812/aligned", "/start_poses", "/start_trails", "/search"}
+        assert set(seeded) == {"/station/020812/aligned", "/station/020812/result", "/station/020812/steps",
+                               "/start_poses", "/start_trails", "/search"}
         statuses = {p: s for r in journal.ticks for p, s in r.get("status", {}).items()}
         assert "job/station[020812]/align_or_record_failure/align" not in statuses  # never started again
         assert "job/search_once/search" not in statuses  # the start poses it found are kept
-        results = run.runner.root.status, [c for c in run.prepared.task_table.codes]
-        assert results[0] == Status.SUCCESS
+        # The skipped station: no motion at all (no retract), and its result is the one first recorded.
+        moves = [c for r in journal.ticks for c in r.get("calls", ()) if c["c"] == "arm.move_linear"]
+        assert moves and not any("station[020812]" in c["n"] for c in moves)
+        stations = {s["code"]: s for s in json.loads(summary.read_text())["stations"]}
+        assert stations["020812"]["true_error_mm"] == pytest.approx(original["true_error_mm"], abs=1e-9)
+        assert stations["020812"]["fine_steps"] == original["fine_steps"] > 0
+        assert all(s["aligned"] for s in stations.values())
+        assert "search (pan)" not in out and f"search: not run; the start poses of" in out
         assert main(["--replay", str(resumed)]) == 0
 
 

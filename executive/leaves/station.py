@@ -309,6 +309,11 @@ class NextStation(SingleMoveLeaf):
 
     def initialise(self) -> None:
         self._status = None
+        if self.read("started_at", None) is None and self.read("aligned", False) and self.read("result", None):
+            # Resumed: an earlier run aligned this station and this one skipped it; keep that run's
+            # result (measured and true errors, fine steps) and do not move.
+            self._status = Status.SUCCESS
+            return
         self._record()
         if self.params["retract_mm"] <= 0:
             self._status = Status.SUCCESS

@@ -97,35 +97,41 @@ def _mark(file: str, node: yaml.Node) -> Where:
 
 def _check_size(file: str, root: yaml.Node) -> None:
     """Refuse a document that expands to more than MAX_NODES values, nests deeper than MAX_DEPTH, or
-    refers to itself through an alias (counted once per node: linear in the document's size)."""
-    expanded: dict[int, int] = {}
-    depth: dict[int, int] = {}
+    refers to itself through an alias (each node counted once: linear in the document's size)."""
+    measured: dict[int, tuple[int, int]] = {}  # node id -> (values below it once expanded, height)
     active: set[int] = set()
-    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
-    while stack:
-        node, children_done = stack.pop()
+
+    def measure(node: yaml.Node, depth: int) -> tuple[int, int]:
+        if isinstance(node, yaml.ScalarNode):
+            return 1, 0
         key = id(node)
-        items = ([n for pair in node.value for n in pair] if isinstance(node, yaml.MappingNode)
-                 else list(node.value) if isinstance(node, yaml.SequenceNode) else [])
-        if children_done:
-            active.discard(key)
-            expanded[key] = 1 + sum(expanded[id(n)] for n in items)
-            depth[key] = 1 + max((depth[id(n)] for n in items), default=0)
-            if expanded[key] > MAX_NODES:
-                raise SourceError(_mark(file, node), f"expected at most {MAX_NODES} values once aliases are "
-                                  f"expanded, found more (an alias bomb?)")
-            if depth[key] > MAX_DEPTH:
-                raise SourceError(_mark(file, node), f"expected mappings and lists nested at most {MAX_DEPTH} deep, "
-                                  "found deeper")
-            continue
-        if key in expanded:
-            continue
-        if key in active:
+        if key in measured:
+            size, height = measured[key]
+        elif key in active:
             raise SourceError(_mark(file, node), "expected a document without recursive aliases, found an "
                               "alias inside the node it names")
-        active.add(key)
-        stack.append((node, True))
-        stack.extend((n, False) for n in items if id(n) not in expanded)
+        else:
+            if depth >= MAX_DEPTH:
+                raise SourceError(_mark(file, node), f"expected mappings and lists nested at most {MAX_DEPTH} "
+                                  "deep, found deeper")
+            active.add(key)
+            size, height = 1, 0
+            children = (n for pair in node.value for n in pair) if isinstance(node, yaml.MappingNode) else node.value
+            for child in children:
+                child_size, child_height = measure(child, depth + 1)
+                size += child_size
+                height = max(height, child_height + 1)
+                if size > MAX_NODES:
+                    raise SourceError(_mark(file, node), f"expected at most {MAX_NODES} values once aliases are "
+                                      "expanded, found more (an alias bomb?)")
+            active.discard(key)
+            measured[key] = size, height
+        if depth + height > MAX_DEPTH:
+            raise SourceError(_mark(file, node), f"expected mappings and lists nested at most {MAX_DEPTH} deep, "
+                              "found deeper")
+        return size, height
+
+    measure(root, 0)
 
 
 def _scalar(file: str, node: yaml.Node, constructor: yaml.constructor.SafeConstructor) -> Any:

@@ -527,7 +527,8 @@ def read_journal(path: str | Path, *, repair: bool = False) -> Journal:
                 repaired = f"dropped a broken last line ({len(line)} bytes)"
                 good_end -= len(line) + 1
                 break
-            msg = f"{path}:{number}: not a journal line: {error}"
+            column = getattr(error, "colno", 1)  # json's own position in the line, when it has one
+            msg = f"{path}:{number}:{column}: not a journal line: {getattr(error, 'msg', error)}"
             raise JournalError(msg) from None
         records.append(record)
     if not records:
@@ -535,35 +536,35 @@ def read_journal(path: str | Path, *, repair: bool = False) -> Journal:
         raise JournalError(msg)
     header = records[0]
     if header.get("format") != FORMAT:
-        msg = f"{path}:1: expected a journal header with format {FORMAT!r}, found {header.get('format')!r}"
+        msg = f"{path}:1:1: expected a journal header with format {FORMAT!r}, found {header.get('format')!r}"
         raise JournalError(msg)
     journal = Journal(path, header, repaired=repaired)
     previous = None
     for number, record in enumerate(records[1:], start=2):
         if "tick" in record:
             if journal.end is not None:
-                msg = f"{path}:{number}: a tick after the end record"
+                msg = f"{path}:{number}:1: a tick after the end record"
                 raise JournalError(msg)
             tick = record["tick"]
             if isinstance(tick, bool) or not isinstance(tick, int) or tick < 0:
-                msg = f"{path}:{number}: expected a tick number >= 0, found {tick!r}"
+                msg = f"{path}:{number}:1: expected a tick number >= 0, found {tick!r}"
                 raise JournalError(msg)
             # Every tick is written, in order: a gap is a lost line, a step back a spliced file.
             expected = 0 if previous is None and tick == 0 else 1 if previous is None else previous + 1
             if tick != expected:
                 after = "at the start" if previous is None else f"after tick {previous}"
-                msg = f"{path}:{number}: expected tick {expected} {after}, found tick {tick}" + (
+                msg = f"{path}:{number}:1: expected tick {expected} {after}, found tick {tick}" + (
                     " (lines missing)" if tick > expected else " (ticks out of order)")
                 raise JournalError(msg)
             previous = tick
             journal.ticks.append(record)
         elif "end" in record:
             if not isinstance(record["end"], dict):
-                msg = f"{path}:{number}: expected the end record to be an object, found {record['end']!r}"
+                msg = f"{path}:{number}:1: expected the end record to be an object, found {record['end']!r}"
                 raise JournalError(msg)
             journal.end = record["end"]
         else:
-            msg = f"{path}:{number}: expected a tick or end record, found keys {sorted(record)}"
+            msg = f"{path}:{number}:1: expected a tick or end record, found keys {sorted(record)}"
             raise JournalError(msg)
     if repair and repaired:
         with open(path, "r+b") as handle:

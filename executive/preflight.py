@@ -18,7 +18,7 @@ from executive.faults import FaultPlan, load_faults
 from executive.journal import JournalError, read_journal
 from executive.prepare import Prepared
 from executive.problems import Problem, TreeError
-from executive.task import robot_address_problem
+from executive.task import SEED, robot_address_problem
 from skills import yamlsource
 from skills.sim.scene import load_scene
 from skills.yamlsource import SourceError, Where
@@ -152,6 +152,9 @@ def check_run(prepared: Prepared, args: Any, running: bool = True) -> tuple[list
         the problems, and ``args`` with ``faults`` replaced by the loaded plan (read once).
     """
     problems = check_outputs(args)
+    seed = getattr(args, "seed", None)
+    if seed is not None and SEED.check(seed)[0] is not None:
+        problems.append(Problem(Where(f"--seed {seed}", 0, 0), "", "bad --seed", SEED.expected(), str(seed)[:40]))
     robot = getattr(args, "robot", None)
     if robot is not None:
         expected = robot_address_problem(robot)

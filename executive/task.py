@@ -204,7 +204,7 @@ class _Checker:
                 self.required(self.doc, "cell", "the task")
             return None
         kind = raw.get("kind")
-        if kind not in _CELL:
+        if not isinstance(kind, str) or kind not in _CELL:
             self.problem(raw.where_of("kind") if "kind" in raw else raw.where, "bad cell kind",
                          "kind: sim or kind: robot", describe(kind) if "kind" in raw else "no kind",
                          suggest(kind, _CELL))

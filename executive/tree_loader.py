@@ -277,7 +277,7 @@ class _Loader:
                 continue
             self.unknown_options(decl, list(decl), _PARAM_KEYS, at, "", f"parameter {name!r}")
             type_text = decl.get("type", "any")
-            if type_text not in _TYPES:
+            if not isinstance(type_text, str) or type_text not in _TYPES:
                 self.problem(_where(decl, "type", at), "", f"unknown type of parameter {name!r}",
                              "one of " + ", ".join(_TYPES), describe(type_text), suggest(type_text, _TYPES))
                 continue

@@ -182,7 +182,12 @@ def loads(text: str, file: str = "<string>") -> Any:
         mark = error.problem_mark or error.context_mark
         where = Where(file, mark.line + 1, mark.column + 1) if mark else Where(file, 0, 0)
         raise SourceError(where, f"invalid YAML: {error.problem or error}") from None
-    except (yaml.YAMLError, ValueError, RecursionError) as error:  # e.g. a control character libyaml refuses
+    except yaml.reader.ReaderError as error:  # a control character: its position is a character index
+        line = text.count("\n", 0, error.position) + 1
+        column = error.position - (text.rfind("\n", 0, error.position) + 1) + 1
+        raise SourceError(Where(file, line, column), f"invalid YAML: character {error.character!r} is not allowed "
+                          "(a control character)") from None
+    except (yaml.YAMLError, ValueError, RecursionError) as error:
         raise SourceError(Where(file, 0, 0), f"invalid YAML: {error}") from None
     if node is None:
         return None

@@ -6,6 +6,7 @@ import numpy as np
 import py_trees
 import pytest
 import structlog
+from hypothesis import settings
 
 
 @pytest.fixture(autouse=True)
@@ -24,3 +25,9 @@ def _clean_globals():
 def rng() -> np.random.Generator:
     """A seeded generator: same seed, same test."""
     return np.random.default_rng(20221213)
+
+
+# Hypothesis keeps no example database (it would write .hypothesis/ into the project): every run
+# draws afresh, and a failure prints its example.
+settings.register_profile("project", database=None)
+settings.load_profile("project")

@@ -159,7 +159,7 @@ def _station(item, index: int, rng: np.random.Generator):
     context = f"station {code}"
     hole = field(item, "hole", dict, context=context)
     reject_unknown_keys(hole, {"position_mm", "facing", "diameter_mm", "spin_deg"}, f"{context} hole")
-    facing = vector(hole, "facing", 3, context=f"{context} hole")
+    facing = _position(hole, "facing", f"{context} hole")
     if np.linalg.norm(facing) < 1e-9:
         raise SourceError(hole.where_of("facing"), f"{context} hole: expected a non-zero 'facing' direction, found {facing.tolist()}")
     diameter = field(hole, "diameter_mm", float, context=f"{context} hole")

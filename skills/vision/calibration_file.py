@@ -185,8 +185,8 @@ def load_calibration(path: str | Path) -> RigCalibration:
         cameras[name] = CameraCalibration(name, int(size[0]), int(size[1]), K, dist, rms)
     transforms = {name: read_calibrated_transform(root, name) for name in ("G2P", "F2P")}
     seed = field_of(root, "seed")
-    if seed is not None and (not isinstance(seed, int) or isinstance(seed, bool)):
-        raise SourceError(root.where_of("seed"), f"key 'seed': expected an integer or null, found {seed!r}")
+    if seed is not None and (not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed < 2**63):
+        raise SourceError(root.where_of("seed"), f"key 'seed': expected an integer in [0, 2^63) or null, found {_short(seed)}")
     date = field_of(root, "date")
     if not isinstance(date, str):
         raise SourceError(root.where_of("date"), f"key 'date': expected ISO 8601 text in quotes, found {date!r}")

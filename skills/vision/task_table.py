@@ -40,7 +40,7 @@ from scipy.spatial.transform import Rotation
 
 from skills import geometry
 from skills.vision.calibration_file import (
-    check_format, check_rotation, field_of, number, quote, read_array, read_number, require_mapping, row,
+    _short, check_format, check_rotation, field_of, number, quote, read_array, read_number, require_mapping, row,
 )
 from skills.vision.targets import DOT_NAMES, CodedTarget, parse_code
 from skills.yamlsource import SourceError, Where, load
@@ -171,8 +171,8 @@ def load_task_table(path: str | Path) -> TaskTable:
         seen[entry.code] = index
         entries.append(entry)
     seed = field_of(root, "seed")
-    if seed is not None and (not isinstance(seed, int) or isinstance(seed, bool)):
-        raise SourceError(root.where_of("seed"), f"key 'seed': expected an integer or null, found {seed!r}")
+    if seed is not None and (not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed < 2**63):
+        raise SourceError(root.where_of("seed"), f"key 'seed': expected an integer in [0, 2^63) or null, found {_short(seed)}")
     camera = field_of(root, "camera")
     date = field_of(root, "date")
     for name, value in (("camera", camera), ("date", date)):

@@ -167,7 +167,7 @@ class TestFile:
         """Only the end of a journal may be torn; a bad line before it names its line number."""
         path = tmp_path / "j.jsonl"
         path.write_text(dumps(HEADER) + "\n" + '{"tick": 1,' + "\n" + dumps({"tick": 2, "t": 0}) + "\n")
-        with pytest.raises(JournalError, match=r"j.jsonl:2:1: not a journal line"):
+        with pytest.raises(JournalError, match=r"j.jsonl:2:12: not a journal line"):
             read_journal(path)
 
     def test_a_file_that_is_not_a_journal(self, tmp_path):

@@ -174,8 +174,7 @@ def print_report(prepared: Prepared, results: list[dict], search: dict | None, o
     out = out or sys.stdout
     storage = py_trees.blackboard.Blackboard.storage
     if search is not None and search_from is not None:
-        print(f"search: not run; the start poses of {', '.join(search['codes_seen']) or 'no code'} come from {search_from}",
-              file=out)
+        print(f"search: not run (resumed); the start poses come from {search_from}", file=out)
     elif search is not None:
         print(f"search ({search['strategy']}): {search['poses']} camera poses, saw {', '.join(search['codes_seen']) or 'nothing'}"
               + (f"; NOT FOUND: {', '.join(search['missing'])}" if search["missing"] else ""), file=out)

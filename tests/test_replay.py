@@ -272,7 +272,7 @@ class TestJob:
         assert stations["020812"]["true_error_mm"] == pytest.approx(original["true_error_mm"], abs=1e-9)
         assert stations["020812"]["fine_steps"] == original["fine_steps"] > 0
         assert all(s["aligned"] for s in stations.values())
-        assert "search (pan)" not in out and f"search: not run; the start poses of" in out
+        assert "search (pan)" not in out and f"search: not run (resumed); the start poses come from {stopped}" in out
         assert main(["--replay", str(resumed)]) == 0
 
 

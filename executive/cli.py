@@ -30,7 +30,7 @@ import structlog
 from executive.display import render_tree, show_tree
 from executive.preflight import check_run
 from executive.prepare import prepare
-from executive.problems import Problem, TreeError, print_problems
+from executive.problems import Problem, TreeError, flag, print_problems
 from skills import yamlsource
 from skills.yamlsource import SourceError, Where
 from executive.registry import load_plugins
@@ -107,7 +107,7 @@ def with_overrides(task, overrides: Sequence[str]):
     problems = []
     for item in overrides:
         name, sep, text = item.partition("=")
-        origin = Where(f"--set {item}", 0, 0)
+        origin = flag("--set", item)
         if not sep or not name:
             problems.append(Problem(origin, "", "bad --set", expected="NAME=VALUE", found=repr(item)))
             continue

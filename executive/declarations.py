@@ -31,7 +31,9 @@ def type_name(kind: type | tuple[type, ...]) -> str:
 
 def _bound(value: float) -> str:
     """A bound as written in a file: ``1000000`` rather than ``1e+06``, ``0.1`` rather than ``0.100``."""
-    return str(int(value)) if float(value).is_integer() and abs(value) < 1e16 else f"{value:g}"
+    if isinstance(value, int) or float(value).is_integer() and abs(value) < 1e16:
+        return str(int(value))
+    return f"{value:g}"
 
 
 def _finite_number(value: Any) -> bool:

@@ -22,7 +22,7 @@ from py_trees.common import Status
 
 from executive.preflight import check_run
 from executive.prepare import Prepared, TaskHooks, get_task_hooks, prepare
-from executive.problems import TreeError, print_problems
+from executive.problems import Problem, TreeError, flag, print_problems
 from executive.report import station_summary, station_table, summary
 from executive.runner import Runner, setup_tree, shutdown_tree
 from executive.task import Task
@@ -266,8 +266,8 @@ def only_stations(codes: list[str]) -> TaskHooks:
         known = [item["code"] for item in full.get("stations", [])]
         unknown = [code for code in codes if code not in known]
         if unknown:
-            msg = f"--only {', '.join(unknown)}: not in the task table (it has {', '.join(known)})"
-            raise ValueError(msg)
+            raise TreeError([Problem(flag("--only", code), "", "station not in the task table",
+                                     "one of " + ", ".join(known), repr(code)) for code in unknown])
         full["stations"] = [item for item in full["stations"] if item["code"] in codes]
         return full
 

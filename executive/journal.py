@@ -554,7 +554,7 @@ def read_journal(path: str | Path, *, repair: bool = False) -> Journal:
             if tick != expected:
                 after = "at the start" if previous is None else f"after tick {previous}"
                 msg = f"{path}:{number}:1: expected tick {expected} {after}, found tick {tick}" + (
-                    " (lines missing)" if tick > expected else " (ticks out of order)")
+                    " (a line missing or out of order)" if tick > expected else " (ticks out of order)")
                 raise JournalError(msg)
             previous = tick
             journal.ticks.append(record)

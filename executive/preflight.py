@@ -18,6 +18,7 @@ from executive.faults import FaultPlan, load_faults
 from executive.journal import JournalError, read_journal
 from executive.prepare import Prepared
 from executive.problems import Problem, TreeError
+from executive.problems import flag as flag_where
 from executive.task import SEED, robot_address_problem
 from skills import yamlsource
 from skills.sim.scene import load_scene
@@ -28,7 +29,7 @@ OUTPUTS = (("--summary-json", "summary_json", False), ("--journal", "journal", F
            ("--save-frames", "save_frames", True), ("--render-tree", "render_tree", False))
 
 def _output_problem(flag: str, value: Any, directory: bool) -> Problem | None:
-    where = Where(f"{flag} {value}", 0, 0)
+    where = flag_where(flag, value)
     try:
         path = Path(value)
         exists, is_dir = path.exists(), path.is_dir()
@@ -65,14 +66,14 @@ def check_outputs(args: Any) -> list[Problem]:
                 problems.append(problem)
     journal, resume = getattr(args, "journal", None), getattr(args, "resume", None)
     if journal and resume and Path(journal).resolve() == Path(resume).resolve():
-        problems.append(Problem(Where(f"--journal {journal}", 0, 0), "", "--journal is the journal to resume",
+        problems.append(Problem(flag_where("--journal", journal), "", "--journal is the journal to resume",
                                 "another file (writing it would erase what --resume reads)", str(journal)))
     return problems
 
 
 def check_resume(prepared: Prepared, journal_path: Any) -> list[Problem]:
     """The journal to resume is readable and comes from a run of this task."""
-    where = Where(f"--resume {journal_path}", 0, 0)
+    where = flag_where("--resume", journal_path)
     try:
         journal = read_journal(journal_path)
     except JournalError as error:
@@ -154,12 +155,12 @@ def check_run(prepared: Prepared, args: Any, running: bool = True) -> tuple[list
     problems = check_outputs(args)
     seed = getattr(args, "seed", None)
     if seed is not None and SEED.check(seed)[0] is not None:
-        problems.append(Problem(Where(f"--seed {seed}", 0, 0), "", "bad --seed", SEED.expected(), str(seed)[:40]))
+        problems.append(Problem(flag_where("--seed", seed), "", "bad --seed", SEED.expected(), "another integer"))
     robot = getattr(args, "robot", None)
     if robot is not None:
         expected = robot_address_problem(robot)
         if expected:
-            problems.append(Problem(Where(f"--robot {robot}", 0, 0), "", "bad robot address", expected, repr(robot)))
+            problems.append(Problem(flag_where("--robot", robot), "", "bad robot address", expected, repr(robot)[:80]))
     if running or prepared.task.cell.scene is not None:
         problems += check_scene(prepared)
     if getattr(args, "resume", None) is not None:

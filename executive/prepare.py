@@ -132,6 +132,8 @@ def prepare(task: Task | str | Path, hooks: TaskHooks | None = None, *, registry
     if table_ok:
         try:
             context = dict(hooks.context(task, task_table))
+        except TreeError as error:  # a context that knows where its problem is (--only)
+            problems.extend(error.problems)
         except (ValueError, KeyError, TypeError, AttributeError) as error:
             where = Where(str(task.task_table or task.path), 0, 0)
             problems.append(Problem(where, "", "cannot take the for_each lists from the task table",

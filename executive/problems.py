@@ -114,6 +114,12 @@ def describe(value: object) -> str:
     return f"{text} ({kind})"
 
 
+def flag(option: str, value: object) -> Where:
+    """The position of a problem on the command line: ``--set theta_deg=0`` (long values shortened)."""
+    text = str(value)
+    return Where(f"{option} {text if len(text) <= 60 else text[:40] + '...(' + str(len(text)) + ' characters)'}", 0, 0)
+
+
 def print_problems(error: TreeError, source: str, stream: Any = None) -> None:
     """``run-tree: SOURCE: N problem(s)`` then one problem per line, root causes first (stderr)."""
     stream = stream or sys.stderr

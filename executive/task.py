@@ -171,6 +171,10 @@ class _Checker:
         if is_dir:
             self.problem(mapping.where_of(key), f"{key} is a directory", "a file", repr(value))
             return None
+        if path.exists() and not is_file:
+            self.problem(mapping.where_of(key), f"{key} is not a regular file", "a file",
+                         f"{value!r} (a device or a pipe)")
+            return None
         if not is_file:
             siblings = [p.name for p in path.parent.glob("*")] if path.parent.is_dir() else []
             self.problem(mapping.where_of(key), f"{key} file does not exist", "an existing file",

@@ -218,7 +218,9 @@ def field_of(node: MarkedDict, key: str, parent: str = "") -> Any:
 def require_mapping(value: Any, key: str, where: Where) -> MarkedDict:
     if not isinstance(value, dict):
         name = f"key '{key}'" if key else "file"
-        raise SourceError(where_of(value, where), f"{name}: expected a mapping, found {type(value).__name__} {_short(value)}")
+        found = "nothing (an empty file)" if value is None and not key else (
+            f"a list {_short(value)}" if isinstance(value, list) else f"{type(value).__name__} {_short(value)}")
+        raise SourceError(where_of(value, where), f"{name}: expected a mapping, found {found}")
     return value
 
 

@@ -79,7 +79,8 @@ class Param:
     ``choices`` restricts the value to a set; ``minimum`` and ``maximum`` are inclusive bounds for
     numbers and ``above`` an exclusive lower bound (a threshold that must be > 0): every number a
     leaf takes has a physically sensible range, shown by ``run-tree --skills``. ``validate`` returns
-    an 'expected ...' text when a value is wrong in a way types and bounds cannot say.
+    an 'expected ...' text when a value is wrong in a way types and bounds cannot say. ``output``
+    marks a file the leaf writes, relative to the task file (checked before anything moves).
     """
 
     name: str
@@ -92,6 +93,8 @@ class Param:
     validate: Callable[[Any], str | None] | None = None
     maximum: float | None = None
     above: float | None = None
+    #: a file the leaf writes (relative to the task file): checked writable before the run starts
+    output: bool = False
 
     @property
     def required(self) -> bool:

@@ -50,7 +50,7 @@ def _output_problem(flag: str, value: Any, directory: bool) -> Problem | None:
         return Problem(where, "", f"{flag} goes through a file", "a path whose parents are directories", str(ancestor))
     if not os.access(ancestor, os.W_OK | os.X_OK):
         return Problem(where, "", f"{flag} directory is not writable", "a directory this run can write", str(ancestor))
-    if flag == "--summary-json" and not parent.is_dir():
+    if not directory and flag != "--journal" and flag != "--render-tree" and not parent.is_dir():
         return Problem(where, "", f"{flag} directory does not exist", "an existing directory", str(parent))
     return None
 
@@ -68,6 +68,25 @@ def check_outputs(args: Any) -> list[Problem]:
     if journal and resume and Path(journal).resolve() == Path(resume).resolve():
         problems.append(Problem(flag_where("--journal", journal), "", "--journal is the journal to resume",
                                 "another file (writing it would erase what --resume reads)", str(journal)))
+    return problems
+
+
+def check_leaf_outputs(prepared: Prepared) -> list[Problem]:
+    """Every file a leaf declares it writes (``Param(..., output=True)``) can be written."""
+    task = prepared.task
+    problems = []
+    for path, node in prepared.tree.nodes.items():
+        for param in getattr(type(node), "PARAMS", ()):
+            value = getattr(node, "params", {}).get(param.name)
+            if not param.output or not isinstance(value, str):
+                continue
+            problem = _output_problem(param.name, task.path.parent / value, directory=False)
+            if problem is not None:
+                # Report it where the task gave the value, when it did (parameters: {output: ...}).
+                where = next((task.parameter_sources[name] for name, given in task.parameters.items()
+                              if given == value and name in task.parameter_sources), Where(str(task.path), 0, 0))
+                problems.append(Problem(where, path, f"output file {value!r}: {problem.message}",
+                                        problem.expected, problem.found))
     return problems
 
 
@@ -163,6 +182,7 @@ def check_run(prepared: Prepared, args: Any, running: bool = True) -> tuple[list
             problems.append(Problem(flag_where("--robot", robot), "", "bad robot address", expected, repr(robot)[:80]))
     if running or prepared.task.cell.scene is not None:
         problems += check_scene(prepared)
+    problems += check_leaf_outputs(prepared)
     if getattr(args, "resume", None) is not None:
         problems += check_resume(prepared, args.resume)
     faults = getattr(args, "faults", None)

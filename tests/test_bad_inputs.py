@@ -286,6 +286,11 @@ def file_cases() -> list[Case]:
                       {FILES["subtree"]: subtree.replace("local_fine_servo:", "local_fine_servoo:").encode()},
                       FILES["subtree"], True))
     teach = (ROOT / "tasks" / "teach_line3.yaml").read_text()
+    for name, output in (("output in a missing directory", "nowhere/table.yaml"), ("output a directory", "."),
+                         ("output through a file", "line3.yaml/table.yaml")):
+        cases.append(Case(f"teach: {name}", ["--check", "tasks/teach_line3.yaml"],
+                          {"tasks/teach_line3.yaml": re.sub(r"output: .*", f"output: {output}", teach).encode()},
+                          "tasks/teach_line3.yaml", True))
     for name, targets in (("code not in the scene", '["020812", "041012"]'), ("five-digit code", "[20812]"),
                           ("fullwidth code", '["０２０８１２"]'), ("no targets", "[]")):
         cases.append(Case(f"teach: {name}", ["--check", "tasks/teach_line3.yaml"],

@@ -324,7 +324,7 @@ class WriteCalibration(Leaf):
     """Write intrinsics, ``G2P`` and ``F2P`` to a rig-calibration file, with the date and the seed."""
 
     PARAMS = (
-        Param("output", str, description="the rig-calibration file, relative to the task file"),
+        Param("output", str, description="the rig-calibration file, relative to the task file", output=True),
         Param("notes", str, "", "", "free text added to the file's notes"),
     )
     PORTS = (

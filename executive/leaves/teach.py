@@ -66,7 +66,7 @@ class TeachTarget(Leaf):
 class WriteTaskTable(Leaf):
     """Write every taught entry, in teaching order, to the task-table file."""
 
-    PARAMS = (Param("output", str, description="the task-table file, relative to the task file"),)
+    PARAMS = (Param("output", str, description="the task-table file, relative to the task file", output=True),)
     PORTS = (Read("taught", "taught", "code -> task entry"),)
     BACKENDS = ("task",)
 

@@ -9,7 +9,7 @@ to ``/dev/zero`` or a directory is refused, not read), at most :data:`MAX_FILE_B
 with the position of the first bad byte. A document may hold at most :data:`MAX_NODES` values once its
 aliases are expanded and nest at most :data:`MAX_DEPTH` deep, so a few lines of aliases (a "billion
 laughs") fail at once instead of expanding for minutes. Numbers YAML 1.1 reads as strings (``2e-2``,
-``1E5``: no dot) read as numbers, as in YAML 1.2.
+``1E5``, ``1.5e3``) read as numbers, as in YAML 1.2.
 """
 
 from __future__ import annotations
@@ -52,9 +52,10 @@ class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):  # type: ignore[mi
     """libyaml's parser when PyYAML has it (several times faster; it keeps line and column marks)."""
 
 
-# YAML 1.2 floats without a dot (2e-2, 1E5), which YAML 1.1 resolves as strings.
-_FLOAT_WITHOUT_DOT = re.compile(r"^[-+]?[0-9]+[eE][-+]?[0-9]+$")
-_Loader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_WITHOUT_DOT, list("-+0123456789"))
+# YAML 1.2 floats that YAML 1.1 resolves as strings: an exponent without a dot or without a sign
+# (2e-2, 1E5, 1.5e3).
+_FLOAT_1_2 = re.compile(r"^[-+]?([0-9]+(\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0-9]+$")
+_Loader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_1_2, list("-+0123456789."))
 _LOADER = _Loader
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -168,6 +169,19 @@ class TestFile:
         path = tmp_path / "j.jsonl"
         path.write_text(dumps(HEADER) + "\n" + '{"tick": 1,' + "\n" + dumps({"tick": 2, "t": 0}) + "\n")
         with pytest.raises(JournalError, match=r"j.jsonl:2:12: not a journal line"):
+            read_journal(path)
+
+    @pytest.mark.parametrize(("ticks", "line", "message"), [
+        ((0, 1, 3), 4, "expected tick 2 after tick 1, found tick 3"),
+        ((0, 1, 2, 1), 5, "expected tick 3 after tick 2, found tick 1 (ticks out of order)"),
+        ((0, 2), 3, "expected tick 1 after tick 0, found tick 2"),
+        ((0, "x"), 3, "expected a tick number >= 0, found 'x'"),
+    ])
+    def test_a_tick_missing_or_out_of_order_names_its_line(self, tmp_path, ticks, line, message):
+        """Every tick is written in order: a gap (a lost line) or a step back is an error at its line."""
+        path = tmp_path / "j.jsonl"
+        path.write_text("".join(dumps(r) + "\n" for r in [HEADER, *({"tick": t, "t": 0} for t in ticks)]))
+        with pytest.raises(JournalError, match=re.escape(f"j.jsonl:{line}:1: {message}")):
             read_journal(path)
 
     def test_a_file_that_is_not_a_journal(self, tmp_path):

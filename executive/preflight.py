@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from executive.faults import FaultPlan, load_faults
-from executive.journal import JournalError, read_journal
+from executive.journal import JournalError, read_journal, runs_directory
 from executive.prepare import Prepared
 from executive.problems import Problem, TreeError
 from executive.problems import flag as flag_where
@@ -183,6 +183,11 @@ def check_run(prepared: Prepared, args: Any, running: bool = True) -> tuple[list
     if running or prepared.task.cell.scene is not None:
         problems += check_scene(prepared)
     problems += check_leaf_outputs(prepared)
+    if running and not getattr(args, "journal", None):  # the journal goes to the runs folder
+        folder = getattr(args, "journal_directory", None) or runs_directory()
+        problem = _output_problem("journal folder", folder, directory=True)  # $RUN_TREE_RUNS, else ./runs
+        if problem is not None:
+            problems.append(problem)
     if getattr(args, "resume", None) is not None:
         problems += check_resume(prepared, args.resume)
     faults = getattr(args, "faults", None)

@@ -325,6 +325,7 @@ def command_line_cases() -> list[Case]:
         Case("--journal through a file", [*run, "--journal", f"{TASK}/j.jsonl"]),
         Case("--journal the resumed journal", [*run, "--resume", "journals/line3.jsonl", "--journal", "journals/line3.jsonl"]),
         Case("--render-tree through a file", ["--render-tree", f"{TASK}/tree", TASK]),
+        Case("runs folder is a file", run, {"runs": b"not a folder\n"}),
         Case("unknown option", [*run, "--bogus"]),
         Case("no task", []),
         Case("--replay with a task", ["--replay", "journals/line3.jsonl", TASK]),

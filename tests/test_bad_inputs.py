@@ -332,8 +332,6 @@ def command_line_cases() -> list[Case]:
         Case("task is a directory", ["--check", "tasks"], at_fault="tasks"),
         Case("task missing", ["--check", "tasks/nope.yaml"], at_fault="nope.yaml"),
     ]
-    journal = (ROOT / "tests").exists() and None  # the journals are made by the fixture; read at run time
-    del journal
     resume = "journals/bad.jsonl"
     for name, content in (("empty", b""), ("garbage", b"\x00\xff garbage\n" * 3), ("a YAML file", None),
                           ("a JSON list", b"[1, 2, 3]\n[4]\n"), ("another format", b'{"format": "journal/9"}\n{"tick": 1}\n'),
@@ -354,8 +352,10 @@ def command_line_cases() -> list[Case]:
         cases.append(Case(f"--faults {name}", [*run, "--faults", faults], {faults: content}, faults,
                           name in ("syntax error", "not UTF-8", "glob matching no node", "unknown effect", "bad tick",
                                    "alias bomb", "wrong format")))
-    for name, content in (("missing", "missing"), ("empty", b""), ("garbage", b"\xff\xfe\n")):
-        cases.append(Case(f"--replay {name}", ["--replay", resume], {resume: content}, resume))
+    for name, content in (("missing", "missing"), ("empty", b""), ("garbage", b"\xff\xfe\n"),
+                          ("a tick removed", "tick_removed"), ("ticks out of order", "tick_backwards")):
+        cases.append(Case(f"--replay {name}", ["--replay", resume], {resume: content}, resume,
+                          name in ("a tick removed", "ticks out of order")))
     return cases
 
 
@@ -435,7 +435,7 @@ def _fuzz_file(project, monkeypatch, relative: str, data, argv=None, positional=
     doc = yaml.safe_load((ROOT / relative).read_text()) if relative in FILES.values() else None
     if data.draw(st.booleans(), label="whole file") or doc is None:
         content = data.draw(st.one_of(st.binary(max_size=300), st.text(max_size=300).map(str.encode)), label="content")
-        case = Case("fuzz", argv or ["--check", TASK], {relative: content}, relative, positional=False)
+        case = Case("fuzz", argv or ["--check", TASK], {relative: content}, relative, positional)
     else:
         leaves = [p for p, _ in _leaves(doc)]
         path = data.draw(st.sampled_from(leaves), label="leaf")
@@ -468,7 +468,7 @@ def test_fuzz_faults_file(project, monkeypatch):
         value = data.draw(ANY_VALUE)
         text = f"format: faults/1\nfaults:\n  - {{{key}: {_yaml_value(value)}}}\n".encode()
         raw = data.draw(st.one_of(st.just(text), st.binary(max_size=200)))
-        case = Case("fuzz", [TASK, "--faults", "f.yaml"], {"f.yaml": raw}, "f.yaml", positional=False)
+        case = Case("fuzz", [TASK, "--faults", "f.yaml"], {"f.yaml": raw}, "f.yaml", positional=True)
         outcome = run_case(project, case, monkeypatch)
         assert not _clear(case, outcome), outcome.err[-2000:]
 

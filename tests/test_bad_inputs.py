@@ -83,6 +83,7 @@ class Case:
     files: dict[str, object] = field(default_factory=dict)
     at_fault: str | None = None   # the file the message must name
     positional: bool = False      # the message must give that file's line and column
+    elsewhere: bool = False       # the problem may show in another file (a key deleted here, used there)
 
 
 @dataclass
@@ -182,7 +183,10 @@ def problems_with(case: Case, outcome: Outcome) -> list[str]:
         wrong.append(f"exit {outcome.code}")
     if "Traceback" in outcome.err:
         wrong.append("traceback")
-    if case.at_fault is not None:
+    if case.elsewhere:
+        if not re.search(r"\.yaml:\d+:\d+", outcome.err):
+            wrong.append("message gives no file:line:column")
+    elif case.at_fault is not None:
         name = re.escape(Path(case.at_fault).name)
         pattern = name + (r":\d+:\d+" if case.positional else "")
         if not re.search(pattern, outcome.err):
@@ -202,6 +206,30 @@ def _leaves(value, path=()):
             yield from _leaves(item, (*path, index))
     else:
         yield path, value
+
+
+def _keys(value, path=()):
+    """The path of every mapping key (and list item) of a loaded document."""
+    if isinstance(value, dict):
+        for key, item in value.items():
+            yield (*path, key)
+            yield from _keys(item, (*path, key))
+    elif isinstance(value, list):
+        for index, item in enumerate(value):
+            yield (*path, index)
+            yield from _keys(item, (*path, index))
+
+
+def _deleted(doc, path) -> bytes:
+    """The document dumped without the key or item at ``path``."""
+    import copy
+
+    doc = copy.deepcopy(doc)
+    target = doc
+    for key in path[:-1]:
+        target = target[key]
+    del target[path[-1]]
+    return yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, width=10**6).encode()
 
 
 def _replaced(doc, path, text: str) -> bytes:
@@ -376,7 +404,7 @@ def _materialise(base: Path, case: Case) -> Case:
             files[rel] = b"".join(lines[:2] + [lines[3], lines[2]] + lines[4:])
         elif content == "teach":
             files[rel] = (base / "journals" / "teach.jsonl").read_bytes()
-    return Case(case.name, case.argv, files, case.at_fault, case.positional)
+    return Case(case.name, case.argv, files, case.at_fault, case.positional, case.elsewhere)
 
 
 def test_the_campaign_is_large_enough():
@@ -436,6 +464,11 @@ def _fuzz_file(project, monkeypatch, relative: str, data, argv=None, positional=
     if data.draw(st.booleans(), label="whole file") or doc is None:
         content = data.draw(st.one_of(st.binary(max_size=300), st.text(max_size=300).map(str.encode)), label="content")
         case = Case("fuzz", argv or ["--check", TASK], {relative: content}, relative, positional)
+    elif data.draw(st.booleans(), label="delete a key"):
+        keys = list(_keys(doc))
+        path = data.draw(st.sampled_from(keys), label="key")
+        case = Case("fuzz", argv or ["--check", TASK], {relative: _deleted(doc, path)}, relative, positional,
+                    elsewhere=True)
     else:
         leaves = [p for p, _ in _leaves(doc)]
         path = data.draw(st.sampled_from(leaves), label="leaf")
@@ -447,8 +480,9 @@ def _fuzz_file(project, monkeypatch, relative: str, data, argv=None, positional=
 
 @pytest.mark.parametrize("kind", list(FILES))
 def test_fuzz_file_kind(project, monkeypatch, kind):
-    """Random damage to one file (a leaf replaced by any value, or random bytes): no traceback, no hang;
-    a refusal exits 2 naming the file, with line and column when a value is at fault."""
+    """Random damage to one file (a leaf replaced by any value, a key deleted, or random bytes): no
+    traceback, no hang; a refusal exits 2 naming the file with line and column (a deleted key may
+    show where it is used, in another file)."""
 
     @FUZZ
     @given(data=st.data())

@@ -681,7 +681,8 @@ def main(journal_path: str | Path, *, tree: str | Path | None = None, every_tick
     try:
         result = replay(journal_path, tree=tree, fast_forward=not every_tick, tolerance=tolerance)
     except TreeError as error:
-        print(f"run-tree: {what}: the tree no longer loads ({len(error.problems)} problems)", file=err)
+        count = len(error.problems)
+        print(f"run-tree: {what}: the tree no longer loads ({count} problem{'s' if count != 1 else ''})", file=err)
         for problem in error.problems:
             print(f"  {problem}", file=err)
         return 2

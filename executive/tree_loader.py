@@ -299,8 +299,10 @@ class _Loader:
         err_path = _join(parent, name or target.stem)
         if not target.is_file() and target not in self.preloaded:
             siblings = [p.name for p in target.parent.glob("*.yaml")] if target.parent.is_dir() else []
-            self.problem(where, err_path, "subtree file does not exist", "an existing tree file",
-                         repr(reference), suggest(Path(reference).name, siblings))
+            what = ("is a directory" if target.is_dir() else "is not a regular file (a device or a pipe)"
+                    if target.exists() else "does not exist")
+            self.problem(where, err_path, f"subtree file {what}", "an existing tree file",
+                         repr(reference), suggest(Path(reference).name, siblings) if what == "does not exist" else None)
             return None
         if target in self.stack:
             loop = self.stack[self.stack.index(target):] + [target]
@@ -704,7 +706,9 @@ def _load(entry: Path, registry: Registry | None, parameters: Mapping[str, Any] 
           preloaded: Mapping[Path, Any] | None = None, parameter_sources: Mapping[str, Where] | None = None) -> Tree:
     loader = _Loader(registry or REGISTRY, parameters or {}, context, seeded_keys, preloaded, parameter_sources)
     if not entry.is_file() and entry not in loader.preloaded:
-        loader.problem(Where(_display(entry), 0, 0), "", "tree file does not exist", "an existing tree file",
+        what = ("is a directory" if entry.is_dir() else "is not a regular file (a device or a pipe)" if entry.exists()
+                else "does not exist")
+        loader.problem(Where(_display(entry), 0, 0), "", f"tree file {what}", "an existing tree file",
                        repr(_display(entry)))
         raise TreeError(loader.problems)
     spec = loader.instantiate(entry, {}, None, Where(_display(entry), 1, 1), "", None, _display(entry))

@@ -380,6 +380,11 @@ def command_line_cases() -> list[Case]:
         cases.append(Case(f"--faults {name}", [*run, "--faults", faults], {faults: content}, faults,
                           name in ("syntax error", "not UTF-8", "glob matching no node", "unknown effect", "bad tick",
                                    "alias bomb", "wrong format")))
+    cases += [Case(f"--replay --tree {name}", ["--replay", "journals/line3.jsonl", "--tree", "what_if.yaml"],
+                   {"what_if.yaml": content}, "what_if.yaml", positional)
+              for name, content, positional in (("missing", "missing", False), ("a directory", "directory", False),
+                                                ("dev_zero", "dev_zero", False), ("alias bomb", ALIAS_BOMB.encode(), True),
+                                                ("not UTF-8", b"format: tree/1\nroot: \xff\n", True))]
     for name, content in (("missing", "missing"), ("empty", b""), ("garbage", b"\xff\xfe\n"),
                           ("a tick removed", "tick_removed"), ("ticks out of order", "tick_backwards")):
         cases.append(Case(f"--replay {name}", ["--replay", resume], {resume: content}, resume,

@@ -144,7 +144,10 @@ class Param:
         if not self.in_range(converted):
             return self.expected(), value
         if self.validate is not None:
-            problem = self.validate(converted)
+            try:
+                problem = self.validate(converted)
+            except (TypeError, ValueError, ArithmeticError, KeyError, IndexError):  # a validator's own blind spot
+                problem = self.expected()
             if problem:
                 return problem, value
         return None, converted

@@ -252,7 +252,7 @@ def _spread(items: list, count: int) -> list:
     return [items[round(i * (len(items) - 1) / (count - 1))] for i in range(count)]
 
 
-def value_cases(kind: str, relative: str, leaves_per_file: int = 9) -> list[Case]:
+def value_cases(kind: str, relative: str, leaves_per_file: int = 9, task: str = TASK) -> list[Case]:
     """Bad numbers at numeric leaves, wrong types at text leaves, bad codes at code leaves."""
     doc = yaml.safe_load((ROOT / relative).read_text())
     cases = []
@@ -263,11 +263,11 @@ def value_cases(kind: str, relative: str, leaves_per_file: int = 9) -> list[Case
         for bad in BAD_NUMBERS:
             if bad == "1.0e+308" and path[-1] in ("seed",):
                 continue  # a float seed is refused as a type already
-            cases.append(Case(f"{kind} {'.'.join(map(str, path))} = {bad[:12]}", ["--check", TASK],
+            cases.append(Case(f"{kind} {'.'.join(map(str, path))} = {bad[:12]}", ["--check", task],
                               {relative: _replaced(doc, path, bad)}, relative, True))
     for path, _ in _spread(codes, 3):
         for bad in ("'12345'", "'０２０８１２'", "'999999'", "20812"):
-            cases.append(Case(f"{kind} {'.'.join(map(str, path))} = {bad}", ["--check", TASK],
+            cases.append(Case(f"{kind} {'.'.join(map(str, path))} = {bad}", ["--check", task],
                               {relative: _replaced(doc, path, bad)}, relative, True))
     return cases
 
@@ -279,6 +279,9 @@ def file_cases() -> list[Case]:
             positional = isinstance(content, bytes) and content not in (b"",) and damage not in ("null", "a list", "a number", "plain text")
             cases.append(Case(f"{kind}: {damage}", ["--check", TASK], {relative: content}, relative, positional))
         cases += value_cases(kind, relative)
+    # The calibration job's task (its nominal rig) and scene (the boards).
+    for kind, relative in (("calibrate task", "tasks/calibrate.yaml"), ("calibration scene", "tasks/calibration.scene.yaml")):
+        cases += value_cases(kind, relative, 12, task="tasks/calibrate.yaml")
     # Task-specific mistakes the generic ones do not reach.
     task = (ROOT / TASK).read_text()
     specific = {

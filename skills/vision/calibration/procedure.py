@@ -89,14 +89,19 @@ def nominal_rig(spec: Mapping[str, Any]) -> NominalRig:
     return NominalRig(cameras, C2F)
 
 
+# No lens, sensor or mounting number of a rig is this large (mm, deg, px).
+_LARGEST = 1e5
+
+
 def _numbers(value: Any, shape: tuple[int, ...], what: str, positive: bool) -> np.ndarray:
     try:
         array = np.asarray(value, dtype=np.float64) if not isinstance(value, (str, bool)) else None
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         array = None
-    if array is None or array.shape != shape or not np.all(np.isfinite(array)) or (positive and not np.all(array > 0)):
-        expected = ("a number" if shape == () else f"{shape[0]} numbers") + (" > 0" if positive else "")
-        msg = f"{what}: expected {expected}, found {value!r}"
+    if array is None or array.shape != shape or not np.all(np.isfinite(array)) or (positive and not np.all(array > 0)) \
+            or np.any(np.abs(array) > _LARGEST):
+        expected = ("a number" if shape == () else f"{shape[0]} numbers") + (" > 0" if positive else "") + f" within {_LARGEST:g}"
+        msg = f"{what}: expected {expected}, found {str(value)[:80]}"
         raise ValueError(msg)
     return array
 

@@ -294,7 +294,7 @@ class _Loader:
     # -- instances -------------------------------------------------------------------------------
 
     def instantiate(self, target: Path, args: Mapping[str, Any], args_raw: Any, where: Where, parent: str,
-                    name: str | None, reference: str) -> _Spec | None:
+                    name: str | None, reference: str, arg_scope: Mapping[str, Any] | None = None) -> _Spec | None:
         """Expand ``target`` with ``args`` as the subtree rooted at ``parent/name``."""
         err_path = _join(parent, name or target.stem)
         if not target.is_file() and target not in self.preloaded:
@@ -312,7 +312,7 @@ class _Loader:
         tree = self.tree_file(target)
         if tree is None:
             return None
-        scope = self.bind(tree, args, args_raw, where, err_path)
+        scope = self.bind(tree, args, args_raw, where, err_path, arg_scope)
         if scope is None:
             return None
         self.stack.append(target)
@@ -326,7 +326,9 @@ class _Loader:
         return specs[0]
 
     def bind(self, tree: _TreeFile, args: Mapping[str, Any], args_raw: Any, where: Where,
-             path: str) -> dict[str, Any] | None:
+             path: str, arg_scope: Mapping[str, Any] | None = None) -> dict[str, Any] | None:
+        """The subtree's scope: task parameters and its declared params from ``args`` (substituted in
+        ``arg_scope``, the caller's scope)."""
         scope = dict(self.parameters)
         ok = True
         for name in args:
@@ -339,8 +341,10 @@ class _Loader:
             if name in args:
                 expected, value = param.check(args[name])
                 if expected:
-                    self.problem(_where(args_raw, name, where), path,
-                                 f"mistyped parameter {name!r} of {tree.path.name}", expected, describe(args[name]))
+                    raw = args_raw.get(name) if isinstance(args_raw, dict) else None
+                    source, message = self.source_of(raw, _where(args_raw, name, where), arg_scope or self.parameters,
+                                                     f"mistyped parameter {name!r} of {tree.path.name}")
+                    self.problem(source, path, message, expected, describe(args[name]))
                     ok = False
                 scope[name] = value
             elif param.required:
@@ -572,7 +576,7 @@ class _Loader:
         args = self.args(args_raw, scope, _where(raw, "params", where), _join(parent, name or Path(file).stem))
         if args is None:
             return None
-        return self.instantiate((tree.path.parent / file).resolve(), args, args_raw, where, parent, name, file)
+        return self.instantiate((tree.path.parent / file).resolve(), args, args_raw, where, parent, name, file, scope)
 
     def args(self, raw: Any, scope: Mapping[str, Any], where: Where, path: str) -> dict[str, Any] | None:
         if raw is None:
@@ -623,7 +627,7 @@ class _Loader:
                     continue
             if args is None:
                 continue
-            spec = self.instantiate(target, args, args_raw, where, parent, name, file)
+            spec = self.instantiate(target, args, args_raw, where, parent, name, file, item_scope)
             if spec is not None:
                 specs.append(spec)
         return specs

@@ -282,6 +282,7 @@ def file_cases() -> list[Case]:
     # The calibration job's task (its nominal rig) and scene (the boards).
     for kind, relative in (("calibrate task", "tasks/calibrate.yaml"), ("calibration scene", "tasks/calibration.scene.yaml")):
         cases += value_cases(kind, relative, 12, task="tasks/calibrate.yaml")
+    cases += value_cases("teach task", "tasks/teach_line3.yaml", 12, task="tasks/teach_line3.yaml")
     # Task-specific mistakes the generic ones do not reach.
     task = (ROOT / TASK).read_text()
     specific = {

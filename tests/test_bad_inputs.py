@@ -469,7 +469,7 @@ def _clear(case: Case, outcome: Outcome) -> list[str]:
 
 
 def _fuzz_file(project, monkeypatch, relative: str, data, argv=None, positional=True) -> None:
-    doc = yaml.safe_load((ROOT / relative).read_text()) if relative in FILES.values() else None
+    doc = yaml.safe_load((ROOT / relative).read_text())
     if data.draw(st.booleans(), label="whole file") or doc is None:
         content = data.draw(st.one_of(st.binary(max_size=300), st.text(max_size=300).map(str.encode)), label="content")
         case = Case("fuzz", argv or ["--check", TASK], {relative: content}, relative, positional)
@@ -487,7 +487,14 @@ def _fuzz_file(project, monkeypatch, relative: str, data, argv=None, positional=
     assert not _clear(case, outcome), (_clear(case, outcome), outcome.err[-2000:])
 
 
-@pytest.mark.parametrize("kind", list(FILES))
+FUZZED = {kind: (relative, TASK) for kind, relative in FILES.items()} | {
+    "calibrate task": ("tasks/calibrate.yaml", "tasks/calibrate.yaml"),
+    "calibration scene": ("tasks/calibration.scene.yaml", "tasks/calibrate.yaml"),
+    "teach task": ("tasks/teach_line3.yaml", "tasks/teach_line3.yaml"),
+}
+
+
+@pytest.mark.parametrize("kind", list(FUZZED))
 def test_fuzz_file_kind(project, monkeypatch, kind):
     """Random damage to one file (a leaf replaced by any value, a key deleted, or random bytes): no
     traceback, no hang; a refusal exits 2 naming the file with line and column (a deleted key may
@@ -496,7 +503,8 @@ def test_fuzz_file_kind(project, monkeypatch, kind):
     @FUZZ
     @given(data=st.data())
     def fuzz(data):
-        _fuzz_file(project, monkeypatch, FILES[kind], data)
+        relative, task = FUZZED[kind]
+        _fuzz_file(project, monkeypatch, relative, data, argv=["--check", task])
 
     fuzz()
 

@@ -140,7 +140,16 @@ def with_overrides(task, overrides: Sequence[str]):
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Parse arguments and dispatch; returns the exit code."""
+    """Parse arguments and dispatch; returns the exit code (130 when interrupted before the tree runs:
+    while the tree runs, Ctrl-C halts it at the next tick instead)."""
+    try:
+        return _dispatch(argv)
+    except KeyboardInterrupt:
+        print("run-tree: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+def _dispatch(argv: Sequence[str] | None) -> int:
     try:
         args = build_parser().parse_args(argv)
     except SystemExit as stop:  # argparse: --help (0) or a usage error (2)

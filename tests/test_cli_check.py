@@ -202,3 +202,15 @@ class TestRun:
         structlog.get_logger("test").info("tree halted", reason="SIGINT")
         event = json.loads(capsys.readouterr().err.strip().splitlines()[-1])
         assert (event["event"], event["reason"], event["level"]) == ("tree halted", "SIGINT", "info")
+
+
+def test_ctrl_c_while_loading_exits_130_without_a_traceback(monkeypatch, capsys):
+    """Ctrl-C before the tree runs (loading, checking) ends with the documented code and one line."""
+    import executive.cli as cli
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "prepare", interrupted)
+    assert cli.main(["--check", "tasks/line3.yaml"]) == 130
+    assert capsys.readouterr().err.strip().endswith("run-tree: interrupted")

@@ -44,14 +44,3 @@ class TestRobotAddress:
     def test_bad(self, uri):
         assert robot_address_problem(uri)
 
-
-def test_ctrl_c_while_loading_exits_130_without_a_traceback(monkeypatch, capsys):
-    """Ctrl-C before the tree runs (loading, checking) ends with the documented code and one line."""
-    import executive.cli as cli
-
-    def interrupted(*args, **kwargs):
-        raise KeyboardInterrupt
-
-    monkeypatch.setattr(cli, "prepare", interrupted)
-    assert cli.main(["--check", "tasks/line3.yaml"]) == 130
-    assert capsys.readouterr().err.strip().endswith("run-tree: interrupted")

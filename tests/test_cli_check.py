@@ -212,5 +212,5 @@ def test_ctrl_c_while_loading_exits_130_without_a_traceback(monkeypatch, capsys)
         raise KeyboardInterrupt
 
     monkeypatch.setattr(cli, "prepare", interrupted)
-    assert cli.main(["--check", "tasks/line3.yaml"]) == 130
+    assert cli.main(["--check", str(Path(__file__).resolve().parent.parent / "tasks" / "line3.yaml")]) == 130
     assert capsys.readouterr().err.strip().endswith("run-tree: interrupted")

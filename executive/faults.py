@@ -544,8 +544,12 @@ def _where(container: Any, key: Any, fallback: Where) -> Where:
     return container.where_of(key) if hasattr(container, "where_of") else fallback
 
 
+#: The largest tick, occurrence or frame count a faults file may name (a run of line3 is ~2000 ticks).
+MAX_COUNT = 10**9
+
+
 def _int(value: Any, minimum: int) -> int | None:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+    if isinstance(value, bool) or not isinstance(value, int) or not minimum <= value <= MAX_COUNT:
         return None
     return value
 
@@ -567,7 +571,7 @@ def _parse_when(raw: Any, at: Where, problems: list[Problem]) -> When | None:
     if "tick" in raw:
         tick = _int(raw["tick"], 1)
         if tick is None:
-            problems.append(Problem(_where(raw, "tick", at), "", "bad tick", "an integer >= 1", describe(raw["tick"])))
+            problems.append(Problem(_where(raw, "tick", at), "", "bad tick", f"an integer in [1, {MAX_COUNT}]", describe(raw["tick"])))
             return None
         if "occurrence" in raw:
             problems.append(Problem(_where(raw, "occurrence", at), "", "occurrence goes with running",
@@ -579,7 +583,7 @@ def _parse_when(raw: Any, at: Where, problems: list[Problem]) -> When | None:
         return None
     occurrence = _int(raw.get("occurrence", 1), 1)
     if occurrence is None:
-        problems.append(Problem(_where(raw, "occurrence", at), "", "bad occurrence", "an integer >= 1",
+        problems.append(Problem(_where(raw, "occurrence", at), "", "bad occurrence", f"an integer in [1, {MAX_COUNT}]",
                                 describe(raw["occurrence"])))
         return None
     return When(tick=None, running=running, occurrence=occurrence, where=_where(raw, "running", at))
@@ -637,7 +641,7 @@ def _parse_fault(raw: Any, at: Where, problems: list[Problem]) -> Fault | None:
         return Fault(effect, when, subject.removesuffix("_camera"), code=str(value))
     frames = 1 if value is None else _int(value, 1)
     if frames is None:
-        problems.append(Problem(here, "", f"bad {effect}", "a number of frames >= 1", describe(value)))
+        problems.append(Problem(here, "", f"bad {effect}", f"a number of frames in [1, {MAX_COUNT}]", describe(value)))
         return None
     return Fault(effect, when, subject.removesuffix("_camera"), frames)
 

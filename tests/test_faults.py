@@ -114,7 +114,7 @@ faults:
         assert problems == [
             "f.yaml:3:19: unknown local_camera fault: expected one of lose_target, timeout, wrong_target, "
             "second_target, hide_code, found 'lose_targt' (did you mean 'lose_target'?)",
-            "f.yaml:4:18: bad tick: expected an integer >= 1, found 0 (integer)",
+            "f.yaml:4:18: bad tick: expected an integer in [1, 1000000000], found 0 (integer)",
             "f.yaml:6:11: bad 'when': expected exactly one of tick: N or running: PATH-GLOB, found running, tick",
             "f.yaml:8:10: bad stop_short: expected a fraction of the path in [0, 1), found 1.5 (number)",
             "f.yaml:9:5: bad fault: expected exactly one of global_camera, local_camera, arm, found none",

@@ -21,12 +21,12 @@ import argparse
 import dataclasses
 import difflib
 import importlib
-import logging
+import importlib.util
 import sys
 from collections.abc import Sequence
 
-import structlog
 
+from executive.console import configure as configure_console
 from executive.display import render_tree, show_tree
 from executive.preflight import check_run
 from executive.prepare import prepare
@@ -60,7 +60,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--seed", type=int, help="seed everything (overrides the task's cell seed)")
     parser.add_argument("--realtime", action="store_true", help="pace ticks to the wall clock")
     parser.add_argument("--log-format", choices=("console", "json"), default="console",
-                        help="structlog output (default: console)")
+                        help="structlog output on stderr with -v (json: always on stderr, one object per line)")
+    parser.add_argument("-v", "--verbose", action="store_true",
+                        help="the structured log on stderr too (it always goes to the .log file beside the journal)")
     parser.add_argument("--summary-json", metavar="FILE", help="write the run's summary as JSON")
     parser.add_argument("--save-frames", metavar="DIR", help="save every captured frame as PNG")
     parser.add_argument("--journal", metavar="FILE", help="write the run journal (JSON lines)")
@@ -76,6 +78,13 @@ def build_parser() -> argparse.ArgumentParser:
                       help="list every leaf a tree can use, with its parameters and blackboard ports (no task)")
     mode.add_argument("--replay", metavar="JOURNAL", help="re-execute a journal against its recorded "
                       "observations and compare (no task argument)")
+    parser.add_argument("--report", metavar="FILE.html",
+                        help="write a self-contained HTML run report: after the run, or of JOURNAL given instead of a task")
+    parser.add_argument("--export-mcap", metavar="FILE.mcap",
+                        help="write the run's (or JOURNAL's) poses, frames, residuals and node statuses as MCAP (Foxglove schemas)")
+    parser.add_argument("--frames", metavar="DIR",
+                        help="with --report/--export-mcap JOURNAL: the frames that run saved (--save-frames DIR); "
+                             "default: re-rendered in simulation")
     parser.add_argument("--tree", metavar="FILE", help="with --replay: replay against this edited tree (what-if)")
     parser.add_argument("--every-tick", action="store_true",
                         help="with --replay: re-execute every tick (no fast-forward through repeated waits)")
@@ -88,18 +97,9 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def configure_logging(log_format: str, stream=None) -> None:
-    """structlog to stderr, human-readable (console) or one JSON object per line (json)."""
-    stream = stream or sys.stderr
-    renderer = (structlog.processors.JSONRenderer() if log_format == "json"
-                else structlog.dev.ConsoleRenderer(colors=False))
-    structlog.configure(
-        processors=[structlog.processors.add_log_level, structlog.processors.TimeStamper(fmt="iso"),
-                    renderer],
-        wrapper_class=structlog.make_filtering_bound_logger(logging.INFO),
-        logger_factory=structlog.PrintLoggerFactory(stream),
-        cache_logger_on_first_use=False,
-    )
+def configure_logging(log_format: str, stream=None, verbose: bool = False) -> None:
+    """Stage lines on stdout; the structured log to the journal's folder, and on stderr with -v or json."""
+    configure_console(log_format, verbose=verbose, stream=stream)
 
 
 def with_overrides(task, overrides: Sequence[str]):
@@ -139,6 +139,46 @@ def with_overrides(task, overrides: Sequence[str]):
     return dataclasses.replace(task, parameters=parameters, parameter_sources=sources)
 
 
+def is_journal(path: str) -> bool:
+    """A journal by its name (``.jsonl``, ``.jsonl.gz``): ``--report``/``--export-mcap`` then read it, no run."""
+    return path.endswith((".jsonl", ".jsonl.gz"))
+
+
+def report_journal(journal: str, report: str | None, mcap: str | None, frames: str | None = None) -> int:
+    """``run-tree --report FILE.html JOURNAL`` and ``run-tree --export-mcap FILE.mcap JOURNAL``."""
+    from executive.journal import JournalError, read_journal
+
+    try:
+        recorded = read_journal(journal, repair=True)
+        from executive.report_frames import journal_frames
+
+        collector, note = journal_frames(recorded, frames)  # read or re-rendered once for both outputs
+        if report:
+            from executive.report_html import write_report
+
+            write_report(recorded, report, collector, note)
+        if mcap:
+            from executive.mcap_export import export_mcap
+
+            export_mcap(recorded, mcap, collector, note)
+    except (JournalError, OSError) as error:
+        print(f"run-tree: {journal}: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except ImportError as error:
+        print(f"run-tree: {error.name or error} is missing: pip install 'station-align[report,mcap]'", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    return EXIT_OK
+
+
+def missing_extras(args) -> str | None:
+    """The optional package --report or --export-mcap needs and does not find (checked before a run)."""
+    needed = (["jinja2", "matplotlib"] if args.report else []) + (["mcap"] if args.export_mcap else [])
+    for name in needed:
+        if importlib.util.find_spec(name) is None:
+            return name
+    return None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Parse arguments and dispatch; returns the exit code (130 when interrupted before the tree runs:
     while the tree runs, Ctrl-C halts it at the next tick instead)."""
@@ -154,7 +194,7 @@ def _dispatch(argv: Sequence[str] | None) -> int:
         args = build_parser().parse_args(argv)
     except SystemExit as stop:  # argparse: --help (0) or a usage error (2)
         return int(stop.code or 0)
-    configure_logging(args.log_format)
+    configure_logging(args.log_format, verbose=args.verbose)
     load_plugins()
     if args.skills:
         from executive.registry import REGISTRY
@@ -176,6 +216,13 @@ def _dispatch(argv: Sequence[str] | None) -> int:
             print(f"run-tree: --rtol / --atol: {error}", file=sys.stderr)
             return EXIT_BAD_INPUT
         return replay_main(args.replay, tree=args.tree, every_tick=args.every_tick, tolerance=tolerance)
+    missing = missing_extras(args)
+    if missing:
+        print(f"run-tree: {missing} is missing for --report/--export-mcap: pip install 'station-align[report,mcap]'",
+              file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if args.task is not None and is_journal(args.task) and (args.report or args.export_mcap):
+        return report_journal(args.task, args.report, args.export_mcap, args.frames)
     if args.task is None:
         print("run-tree: expected a task file (TASK.yaml), or --replay JOURNAL", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -20,6 +20,7 @@ import py_trees
 import structlog
 from py_trees.common import Status
 
+from executive.console import SINKS, console_muted, open_log_beside
 from executive.preflight import check_run
 from executive.prepare import Prepared, TaskHooks, get_task_hooks, prepare
 from executive.problems import Problem, TreeError, flag, print_problems
@@ -35,6 +36,7 @@ from skills.sim.cell import SimCell, build_sim_cell
 from skills.sim.fixture import SimFixture
 from skills.vision.drawing import FrameSaver
 from skills.vision.service import VisionService
+from skills.vision.snapshots import SnapshotCollector
 
 log = structlog.get_logger("executive.job")
 
@@ -196,11 +198,12 @@ def baseline_grid_poses(prepared: Prepared, seed: int) -> int | None:
         backends = build_backends(prepared, seed)
         leaf = SearchStartPoses("baseline_grid", {"strategy": "grid"})
         leaf.setup(**backends.values)
-        for _ in range(200_000):
-            leaf.tick_once()
-            if leaf.status != Status.RUNNING:
-                break
-            backends.cell.clock.advance(prepared.task.tick_period_s)
+        with console_muted():  # the person asked for the job, not for this comparison's search lines
+            for _ in range(200_000):
+                leaf.tick_once()
+                if leaf.status != Status.RUNNING:
+                    break
+                backends.cell.clock.advance(prepared.task.tick_period_s)
         search = py_trees.blackboard.Blackboard.storage.get("/search")
         return None if search is None else int(search["poses"]) if not search["missing"] else int(search["views_planned"])
     finally:
@@ -288,11 +291,13 @@ class Execution:
     wall_s: float
 
 
-def execute(task: Task, args: Any, *, tick_hooks: tuple = (), journal: bool = True) -> Execution | int:
+def execute(task: Task, args: Any, *, tick_hooks: tuple = (), journal: bool = True,
+            frame_sink: Any = None) -> Execution | int:
     """Prepare, build the backends, tick the tree to the end (journaled); no report.
 
     Returns the :class:`Execution`, or an exit code when the run could not start (bad input, no robot).
     ``tick_hooks`` are called as ``hook(runner, backends)`` before every tick (tests, fault injection).
+    ``frame_sink(frame, detections)`` sees every captured frame (the run report keeps snapshots).
     """
     from executive.recording import journal_job
 
@@ -318,8 +323,12 @@ def execute(task: Task, args: Any, *, tick_hooks: tuple = (), journal: bool = Tr
     except ValueError as error:
         print(f"run-tree: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    if frame_sink is not None:
+        _add_frame_sink(backends.values["vision"], frame_sink)
     root = prepared.tree.root
     recording = journal_job(prepared, args, seed, directory=getattr(args, "journal_directory", None)) if journal else None
+    if recording:
+        open_log_beside(recording.path)
     (recording.setup_tree if recording else setup_tree)(root, **backends.values)
     realtime = bool(getattr(args, "realtime", False)) or not hasattr(backends.values["clock"], "advance")
     runner = Runner(root, backends.values["clock"], task.tick_period_s, realtime=realtime)
@@ -355,15 +364,38 @@ def execute(task: Task, args: Any, *, tick_hooks: tuple = (), journal: bool = Tr
     return Execution(prepared, backends, runner, status, fault, recording, seed, time.perf_counter() - started)
 
 
+def _add_frame_sink(vision: VisionService, sink: Any) -> None:
+    previous = vision.frame_sink
+
+    def both(frame, detections) -> None:
+        if previous is not None:
+            previous(frame, detections)
+        sink(frame, detections)
+
+    vision.frame_sink = both
+
+
 def run_job(task: Task, args: Any, *, tick_hooks: tuple = ()) -> int:
     """Run ``task`` as the CLI asked (``args``: seed, realtime, summary_json, save_frames, journal, only,
     robot, resume, faults) and report; returns the exit code."""
-    run = execute(task, args, tick_hooks=tick_hooks)
+    collector = None
+    if getattr(args, "report", None) or getattr(args, "export_mcap", None):
+        collector = SnapshotCollector()  # the report's pictures, kept as the frames come
+    run = execute(task, args, tick_hooks=tick_hooks, frame_sink=collector)
     if isinstance(run, int):
         return run
     prepared, backends, runner = run.prepared, run.backends, run.runner
     if run.recording:
-        print(f"journal: {run.recording.path}")
+        log_file = SINKS.file_path
+        print(f"journal: {run.recording.path}" + (f" (log: {log_file})" if log_file else ""))
+    if collector is not None and run.recording and getattr(args, "report", None):
+        from executive.report_html import write_report
+
+        write_report(run.recording.path, args.report, collector)
+    if collector is not None and run.recording and getattr(args, "export_mcap", None):
+        from executive.mcap_export import export_mcap
+
+        export_mcap(run.recording.path, args.export_mcap, collector)
     if "stations" not in prepared.context:
         return report_other_job(prepared, runner, prepared.tree.root, backends, run.wall_s)
     results = station_results(prepared)

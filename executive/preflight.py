@@ -26,7 +26,8 @@ from skills.yamlsource import SourceError, Where
 
 #: Output options: the flag, its attribute on the parsed arguments, and whether it names a directory.
 OUTPUTS = (("--summary-json", "summary_json", False), ("--journal", "journal", False),
-           ("--save-frames", "save_frames", True), ("--render-tree", "render_tree", False))
+           ("--save-frames", "save_frames", True), ("--render-tree", "render_tree", False),
+           ("--report", "report", False), ("--export-mcap", "export_mcap", False))
 
 def _output_problem(flag: str, value: Any, directory: bool) -> Problem | None:
     where = flag_where(flag, value)

@@ -569,3 +569,33 @@ def test_fuzz_set(project, monkeypatch):
             assert "--set" in outcome.err
 
     fuzz()
+
+
+
+def test_fuzz_command_line(project, monkeypatch):
+    """Random command lines built from run-tree's options, each with good and bad values: no traceback,
+    no hang, and an exit code of 0, 1 (a replay that differs) or 2 (nothing here is a robot fault)."""
+    values = {"--seed": ["3", "-1", "9" * 30], "--summary-json": ["out.json", "tasks", "nowhere/s.json"],
+              "--save-frames": ["frames", TASK], "--journal": ["j.jsonl", "tasks", "journals/line3.jsonl"],
+              "--robot": ["ur://10.0.0.2", "ur://bad host"], "--only": ["020812", "999999"],
+              "--set": ["theta_deg=0.05", "theta_deg=0", "L_mm=x", "nosuch=1"],
+              "--resume": ["journals/line3.jsonl", "journals/teach.jsonl", "tasks", "nope.jsonl"],
+              "--faults": ["nope.yaml", TASK], "--log-format": ["json", "xml"], "--rtol": ["1e-9", "-1", "nan"]}
+    flags = ["--realtime", "--every-tick", "-v"]
+    modes = [[], ["--check"], ["--show-tree"], ["--render-tree", "tree"], ["--skills"],
+             ["--replay", "journals/line3.jsonl"], ["--replay", "journals/teach.jsonl", "--tree", "trees/job.yaml"]]
+    option = st.one_of(st.sampled_from(sorted(values)).flatmap(lambda o: st.sampled_from(values[o]).map(lambda v: [o, v])),
+                       st.sampled_from(flags).map(lambda f: [f]))
+    seen: Counter = Counter()
+
+    @FUZZ
+    @given(mode=st.sampled_from(modes), task=st.sampled_from([[TASK], [], ["tasks/teach_line3.yaml"]]),
+           options=st.lists(option, max_size=3))
+    def fuzz(mode, task, options):
+        argv = [*mode, *task, *(word for pair in options for word in pair)]
+        outcome = run_case(project, Case("fuzz", argv), monkeypatch)
+        seen[outcome.code] += 1
+        assert outcome.code in (0, 1, 2, "ran") and "Traceback" not in outcome.err, (argv, outcome.code, outcome.err[-1500:])
+
+    fuzz()
+    assert len(seen) > 1  # the command lines reached more than one outcome

@@ -149,7 +149,8 @@ def prepare(task: Task | str | Path, hooks: TaskHooks | None = None, *, registry
         # With a broken task table the context is the hooks' placeholder (or, without one, unknown:
         # for_each then expands to nothing), and everything else in the trees is still checked.
         tree = load_tree(task.tree, registry=registry, parameters=task.parameters, context=context,
-                         seeded_keys=seeded, stand_ins=stand_ins, parameter_sources=task.parameter_sources)
+                         seeded_keys=seeded, stand_ins=stand_ins, parameter_sources=task.parameter_sources,
+                         others_failed=bool(problems))
     except TreeError as error:
         problems.extend(error.problems)
     if problems:

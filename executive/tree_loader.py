@@ -184,8 +184,9 @@ class _Loader:
     def __init__(self, registry: Registry, parameters: Mapping[str, Any],
                  context: Mapping[str, Any] | None, seeded_keys: Iterable[str],
                  preloaded: Mapping[Path, Any] | None = None,
-                 parameter_sources: Mapping[str, Where] | None = None) -> None:
+                 parameter_sources: Mapping[str, Where] | None = None, others_failed: bool = False) -> None:
         self.registry = registry
+        self.others_failed = others_failed
         self.parameters = dict(parameters)
         self.parameter_sources = dict(parameter_sources or {})
         self.context = context
@@ -665,7 +666,8 @@ class _Loader:
         written = set(writes)
         for key in self.seeded_keys:
             written.add(normalise_key(key))
-        follow_on = bool(self.problems)  # a broken leaf writes nothing: its readers' problems follow from it
+        # A broken leaf (or a bad task parameter it takes) writes nothing: its readers' problems follow from it.
+        follow_on = bool(self.problems) or self.others_failed
         for spec in leaves:
             for decl in spec.leaf_cls.PORTS:
                 key = spec.ports.get(decl.port)
@@ -707,8 +709,10 @@ def _build(spec: _Spec, stand_ins: bool | StandInFactory) -> py_trees.behaviour.
 
 def _load(entry: Path, registry: Registry | None, parameters: Mapping[str, Any] | None,
           context: Mapping[str, Any] | None, seeded_keys: Iterable[str], stand_ins: bool | StandInFactory,
-          preloaded: Mapping[Path, Any] | None = None, parameter_sources: Mapping[str, Where] | None = None) -> Tree:
-    loader = _Loader(registry or REGISTRY, parameters or {}, context, seeded_keys, preloaded, parameter_sources)
+          preloaded: Mapping[Path, Any] | None = None, parameter_sources: Mapping[str, Where] | None = None,
+          others_failed: bool = False) -> Tree:
+    loader = _Loader(registry or REGISTRY, parameters or {}, context, seeded_keys, preloaded, parameter_sources,
+                     others_failed)
     if not entry.is_file() and entry not in loader.preloaded:
         what = ("is a directory" if entry.is_dir() else "is not a regular file (a device or a pipe)" if entry.exists()
                 else "does not exist")
@@ -738,7 +742,8 @@ def _depth_first(node: py_trees.behaviour.Behaviour) -> Iterable[py_trees.behavi
 
 def load_tree(path: str | Path, *, registry: Registry | None = None, parameters: Mapping[str, Any] | None = None,
               context: Mapping[str, Any] | None = None, seeded_keys: Iterable[str] = (),
-              stand_ins: bool | StandInFactory = False, parameter_sources: Mapping[str, Where] | None = None) -> Tree:
+              stand_ins: bool | StandInFactory = False, parameter_sources: Mapping[str, Where] | None = None,
+              others_failed: bool = False) -> Tree:
     """Load, expand and check a tree file, then build it.
 
     Args:
@@ -751,12 +756,13 @@ def load_tree(path: str | Path, *, registry: Registry | None = None, parameters:
         stand_ins: True replaces every registered (non built-in) leaf by a RUNNING :class:`StandIn`
             with the same ports; a callable ``(path, cls, params, ports) -> Behaviour`` picks its own.
         parameter_sources: where each task parameter was written; a bad one is reported there.
+        others_failed: the task's other files had problems: a key nothing writes is a follow-on one.
 
     Raises:
         TreeError: listing every problem found.
     """
     return _load(Path(path).resolve(), registry, parameters, context, seeded_keys, stand_ins,
-                 parameter_sources=parameter_sources)
+                 parameter_sources=parameter_sources, others_failed=others_failed)
 
 
 def loads_tree(text: str, *, base_dir: str | Path = ".", file: str = "<tree>.yaml",

@@ -32,7 +32,7 @@ from executive.preflight import check_run
 from executive.prepare import prepare
 from executive.problems import Problem, TreeError, flag, print_problems
 from skills import yamlsource
-from skills.yamlsource import SourceError, Where
+from skills.yamlsource import SourceError
 from executive.registry import load_plugins
 from executive.task import load_task, plain_data
 from executive.tolerance import DEFAULT as DEFAULT_TOLERANCE, Tolerance

@@ -12,6 +12,7 @@ a case that got past the checks is reported as "ran". Then hypothesis fuzzes eac
 from __future__ import annotations
 
 import contextlib
+import copy
 import io
 import json
 import os
@@ -222,8 +223,6 @@ def _keys(value, path=()):
 
 def _deleted(doc, path) -> bytes:
     """The document dumped without the key or item at ``path``."""
-    import copy
-
     doc = copy.deepcopy(doc)
     target = doc
     for key in path[:-1]:
@@ -234,8 +233,6 @@ def _deleted(doc, path) -> bytes:
 
 def _replaced(doc, path, text: str) -> bytes:
     """The document dumped with the leaf at ``path`` replaced by the YAML value ``text``."""
-    import copy
-
     doc = copy.deepcopy(doc)
     target = doc
     for key in path[:-1]:

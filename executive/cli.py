@@ -10,8 +10,9 @@
     run-tree TASK.yaml --resume JOURNAL     # continue a stopped job from its first station not completed
     run-tree --replay JOURNAL [--tree FILE] [--every-tick]   # re-execute a journal (exit 0 identical, 1 not)
 
-Exit codes: 0 ok, 1 a station failed, 2 bad input, 3 robot or camera fault. Input problems are
-printed one per line (file:line:column: ...), never as a traceback.
+Exit codes: 0 ok, 1 a station failed, 2 bad input, 3 robot or camera fault, 130 interrupted (Ctrl-C:
+the tree halted at the next tick, the arm braked to rest). Input problems are printed one per line
+(file:line:column: ...), never as a traceback.
 """
 
 from __future__ import annotations
@@ -24,21 +25,23 @@ import importlib.util
 import sys
 from collections.abc import Sequence
 
-import yaml
 
 from executive.console import configure as configure_console
 from executive.display import render_tree, show_tree
+from executive.preflight import check_run
 from executive.prepare import prepare
-from executive.problems import Problem, TreeError
-from skills.yamlsource import Where
+from executive.problems import Problem, TreeError, flag, print_problems
+from skills import yamlsource
+from skills.yamlsource import SourceError
 from executive.registry import load_plugins
-from executive.task import load_task
+from executive.task import load_task, plain_data
 from executive.tolerance import DEFAULT as DEFAULT_TOLERANCE, Tolerance
 
 EXIT_OK = 0
 EXIT_STATION_FAILED = 1
 EXIT_BAD_INPUT = 2
 EXIT_FAULT = 3
+EXIT_INTERRUPTED = 130
 
 JOB_MODULE = "executive.job"
 
@@ -47,7 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="run-tree",
         description="Run, check or show a behaviour-tree task (default: the simulated cell).",
-        epilog="exit codes: 0 ok, 1 a station failed, 2 bad input, 3 robot or camera fault")
+        epilog="exit codes: 0 ok, 1 a station failed, 2 bad input, 3 robot or camera fault, 130 interrupted (Ctrl-C)")
     parser.add_argument("task", metavar="TASK.yaml", nargs="?", help="the task file (not with --replay)")
     mode = parser.add_mutually_exclusive_group()
     mode.add_argument("--check", action="store_true",
@@ -99,32 +102,41 @@ def configure_logging(log_format: str, stream=None, verbose: bool = False) -> No
     configure_console(log_format, verbose=verbose, stream=stream)
 
 
-def _print_problems(error: TreeError, task: str) -> None:
-    count = len(error.problems)
-    print(f"run-tree: {task}: {count} problem{'s' if count != 1 else ''}", file=sys.stderr)
-    for problem in error.problems:
-        print(f"  {problem}", file=sys.stderr)
-
-
 def with_overrides(task, overrides: Sequence[str]):
-    """The task with ``NAME=VALUE`` parameter overrides applied (values parsed as YAML scalars)."""
+    """The task with ``NAME=VALUE`` parameter overrides applied.
+
+    A value is read as YAML (``0.02``, ``2e-2``, ``[0, 0, 70]``, ``pan``); loading the task's trees
+    then checks it against the declaration of every parameter it feeds, and a problem names the
+    ``--set`` that gave it.
+    """
     parameters = dict(task.parameters)
+    sources = dict(task.parameter_sources)
     problems = []
     for item in overrides:
         name, sep, text = item.partition("=")
+        origin = flag("--set", item)
         if not sep or not name:
-            problems.append(Problem(Where("--set", 0, 0), "", "bad --set", expected="NAME=VALUE", found=repr(item)))
+            problems.append(Problem(origin, "", "bad --set", expected="NAME=VALUE", found=repr(item)))
             continue
         if name not in parameters:
             close = difflib.get_close_matches(name, list(parameters), n=1)
-            problems.append(Problem(Where("--set", 0, 0), "", f"unknown task parameter {name!r}",
+            problems.append(Problem(origin, "", f"unknown task parameter {name!r}",
                                     expected="one of " + ", ".join(sorted(parameters)), found=name,
                                     suggestion=close[0] if close else None))
             continue
-        parameters[name] = yaml.safe_load(text)
+        try:
+            parameters[name] = plain_data(yamlsource.loads(text, "--set")) if text.strip() else None
+        except SourceError as error:
+            problems.append(Problem(origin, "", "unreadable --set value", "a YAML value such as 0.02, pan or [0, 0, 70]",
+                                    error.detail))
+            continue
+        if parameters[name] is None:
+            problems.append(Problem(origin, "", "empty --set value", f"{name}=VALUE", repr(item)))
+            continue
+        sources[name] = origin
     if problems:
         raise TreeError(problems)
-    return dataclasses.replace(task, parameters=parameters)
+    return dataclasses.replace(task, parameters=parameters, parameter_sources=sources)
 
 
 def is_journal(path: str) -> bool:
@@ -168,7 +180,16 @@ def missing_extras(args) -> str | None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Parse arguments and dispatch; returns the exit code."""
+    """Parse arguments and dispatch; returns the exit code (130 when interrupted before the tree runs:
+    while the tree runs, Ctrl-C halts it at the next tick instead)."""
+    try:
+        return _dispatch(argv)
+    except KeyboardInterrupt:
+        print("run-tree: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+def _dispatch(argv: Sequence[str] | None) -> int:
     try:
         args = build_parser().parse_args(argv)
     except SystemExit as stop:  # argparse: --help (0) or a usage error (2)
@@ -208,6 +229,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.check or args.show_tree or args.render_tree:
             prepared = prepare(with_overrides(load_task(args.task), args.overrides))
+            problems, _ = check_run(prepared, args, running=False)
+            if problems:
+                raise TreeError(problems)
             if args.check:
                 nodes = len(prepared.tree.nodes)
                 print(f"run-tree: {args.task}: ok ({nodes} nodes from {len(prepared.tree.files)} tree files)")
@@ -219,7 +243,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             return EXIT_OK
         task = with_overrides(load_task(args.task), args.overrides)
     except TreeError as error:
-        _print_problems(error, args.task)
+        print_problems(error, args.task)
         return EXIT_BAD_INPUT
     job = importlib.import_module(JOB_MODULE)  # late: --check and --show-tree need no cell
     return int(job.run_job(task, args))

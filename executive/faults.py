@@ -69,11 +69,13 @@ class When:
         tick: fire just before this tick (1 = the first tick); None with ``running``.
         running: a glob on node paths (``*/station[020812]/*/fine_servo``; only ``*`` is special).
         occurrence: fire the n-th time a matching node starts.
+        where: where a faults file wrote the glob (for a glob that matches no node).
     """
 
     tick: int | None = 1
     running: str | None = None
     occurrence: int = 1
+    where: Where | None = dataclasses.field(default=None, compare=False, repr=False)
 
     def describe(self) -> str:
         if self.running is not None:
@@ -266,6 +268,20 @@ class FaultPlan:
 
     def describe(self) -> list[str]:
         return [fault.describe() for fault in self.faults]
+
+    def unmatched(self, paths: Iterable[str]) -> list[Problem]:
+        """A problem for each ``running`` glob that matches none of the tree's node ``paths`` (checked
+        before a run starts; :meth:`attach` would refuse it)."""
+        paths = list(paths)
+        problems = []
+        for fault in self.faults:
+            glob = fault.when.running
+            if glob is not None and not any(path_pattern(glob).fullmatch(p) for p in paths):
+                where = fault.when.where or Where(str(self.source or "<faults>"), 0, 0)
+                problems.append(Problem(where, "", f"fault '{fault.describe()}' matches no node of the tree",
+                                        "a glob on node paths such as '*/station[020812]/*/fine_servo'",
+                                        repr(glob), suggest(glob, paths)))
+        return problems
 
     def wrap(self, backends: Mapping[str, Any]) -> dict[str, Any]:
         """``backends`` with ``vision`` and ``arm`` wrapped so faults can bend their answers (any backend)."""
@@ -545,8 +561,12 @@ def _where(container: Any, key: Any, fallback: Where) -> Where:
     return container.where_of(key) if hasattr(container, "where_of") else fallback
 
 
+#: The largest tick, occurrence or frame count a faults file may name (a run of line3 is ~2000 ticks).
+MAX_COUNT = 10**9
+
+
 def _int(value: Any, minimum: int) -> int | None:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+    if isinstance(value, bool) or not isinstance(value, int) or not minimum <= value <= MAX_COUNT:
         return None
     return value
 
@@ -568,7 +588,7 @@ def _parse_when(raw: Any, at: Where, problems: list[Problem]) -> When | None:
     if "tick" in raw:
         tick = _int(raw["tick"], 1)
         if tick is None:
-            problems.append(Problem(_where(raw, "tick", at), "", "bad tick", "an integer >= 1", describe(raw["tick"])))
+            problems.append(Problem(_where(raw, "tick", at), "", "bad tick", f"an integer in [1, {MAX_COUNT}]", describe(raw["tick"])))
             return None
         if "occurrence" in raw:
             problems.append(Problem(_where(raw, "occurrence", at), "", "occurrence goes with running",
@@ -580,10 +600,10 @@ def _parse_when(raw: Any, at: Where, problems: list[Problem]) -> When | None:
         return None
     occurrence = _int(raw.get("occurrence", 1), 1)
     if occurrence is None:
-        problems.append(Problem(_where(raw, "occurrence", at), "", "bad occurrence", "an integer >= 1",
+        problems.append(Problem(_where(raw, "occurrence", at), "", "bad occurrence", f"an integer in [1, {MAX_COUNT}]",
                                 describe(raw["occurrence"])))
         return None
-    return When(tick=None, running=running, occurrence=occurrence)
+    return When(tick=None, running=running, occurrence=occurrence, where=_where(raw, "running", at))
 
 
 def _parse_fault(raw: Any, at: Where, problems: list[Problem]) -> Fault | None:
@@ -638,7 +658,7 @@ def _parse_fault(raw: Any, at: Where, problems: list[Problem]) -> Fault | None:
         return Fault(effect, when, subject.removesuffix("_camera"), code=str(value))
     frames = 1 if value is None else _int(value, 1)
     if frames is None:
-        problems.append(Problem(here, "", f"bad {effect}", "a number of frames >= 1", describe(value)))
+        problems.append(Problem(here, "", f"bad {effect}", f"a number of frames in [1, {MAX_COUNT}]", describe(value)))
         return None
     return Fault(effect, when, subject.removesuffix("_camera"), frames)
 

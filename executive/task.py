@@ -20,11 +20,12 @@
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from executive.declarations import normalise_key
+from executive.declarations import REQUIRED, Param, normalise_key
 from executive.problems import Problem, TreeError, describe, in_file_order, suggest
 from skills import yamlsource
 from skills.yamlsource import SourceError, Where
@@ -35,6 +36,19 @@ _TOP = ("format", "name", "tree", "calibration", "task_table", "cell", "tick_hz"
 _SAFETY = ("workspace_mm", "max_step_mm", "max_step_deg", "max_speed_mm_s", "max_acc_mm_s2")
 _SAFETY_OPTIONAL = ("keep_out_mm",)  # [{name, min: [x, y, z], max: [x, y, z]}]: fixtures no move may enter
 _CELL = {"sim": ("kind", "scene", "seed"), "robot": ("kind", "robot", "cameras")}
+
+#: The task's numbers and their physically sensible ranges. A tick rate beyond 1 kHz is faster
+#: than a UR controller's 500 Hz RTDE loop; a UR safety configuration caps the TCP speed at 5 m/s.
+NUMBERS = {p.name: p for p in (
+    Param("tick_hz", float, 50.0, "Hz", "how often the tree is ticked", above=0.0, maximum=1000.0),
+    Param("max_step_mm", float, REQUIRED, "mm", "longest single move", above=0.0, maximum=5000.0),
+    Param("max_step_deg", float, REQUIRED, "deg", "largest single turn", above=0.0, maximum=360.0),
+    Param("max_speed_mm_s", float, REQUIRED, "mm/s", "speed cap of every move", above=0.0, maximum=5000.0),
+    Param("max_acc_mm_s2", float, REQUIRED, "mm/s^2", "acceleration cap of every move", above=0.0, maximum=100000.0),
+)}
+#: A workspace corner (mm, base frame): a UR arm reaches at most 1.3 m (UR10).
+WORKSPACE_COORDINATE = Param("workspace", float, REQUIRED, "mm", "", minimum=-10000.0, maximum=10000.0)
+SEED = Param("seed", int, 0, "", "the simulated cell's seed", minimum=0, maximum=2**63 - 1)
 
 
 @dataclass(frozen=True)
@@ -79,10 +93,30 @@ class Task:
     task_table: Path | None = None
     parameters: dict[str, Any] = field(default_factory=dict)
     blackboard: dict[str, Any] = field(default_factory=dict)
+    #: where each parameter's value was written (the task file, or ``--set NAME=VALUE``), so a bad
+    #: value is reported there rather than at the tree file that uses it
+    parameter_sources: dict[str, Where] = field(default_factory=dict, compare=False)
 
     @property
     def tick_period_s(self) -> float:
         return 1.0 / self.tick_hz
+
+
+# A host name (RFC 1123 labels) or an IPv4 address; an IPv6 address in brackets.
+_HOST = re.compile(r"(?=.{1,253}$)([A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?)(\.[A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?)*\.?")
+_IPV6 = re.compile(r"\[[0-9A-Fa-f:.]+\]")
+
+
+def robot_address_problem(uri: Any) -> str | None:
+    """Why ``uri`` is not a ``ur://HOST`` address (None when it is one)."""
+    if not isinstance(uri, str) or not uri.startswith("ur://"):
+        return "ur://HOST (a host name or IP address)"
+    host = uri[len("ur://"):].rstrip("/")
+    if ":" in host and not _IPV6.fullmatch(host):
+        return "ur://HOST without a port (UR controllers use fixed ports)"
+    if not (_HOST.fullmatch(host) or _IPV6.fullmatch(host)):
+        return "ur://HOST, HOST a host name or IP address (letters, digits, '-' and '.')"
+    return None
 
 
 class _Checker:
@@ -106,16 +140,18 @@ class _Checker:
             return False
         return True
 
-    def number(self, mapping: Any, key: str, what: str, positive: bool = True) -> float | None:
+    def number(self, mapping: Any, key: str, what: str) -> float | None:
+        """A number checked finite and within its declared range (:data:`NUMBERS`)."""
         if not self.required(mapping, key, what):
             return None
         value = mapping[key]
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or (positive and not value > 0):
+        declared = NUMBERS[key]
+        expected, converted = declared.check(value)
+        if expected:
             label = key if what == "the task" else f"{what}.{key}"
-            self.problem(mapping.where_of(key), f"bad {label}", "a number > 0" if positive else "a number",
-                         describe(value))
+            self.problem(mapping.where_of(key), f"bad {label}", expected, describe(value))
             return None
-        return float(value)
+        return converted
 
     def file(self, mapping: Any, key: str, what: str, required: bool) -> Path | None:
         if key not in mapping:
@@ -127,8 +163,21 @@ class _Checker:
             self.problem(mapping.where_of(key), f"bad {key}", "a file path (relative to the task file)",
                          describe(value))
             return None
-        path = (self.base / value).resolve()
-        if not path.is_file():
+        try:
+            path = (self.base / value).resolve()
+            is_file, is_dir = path.is_file(), path.is_dir()
+        except (OSError, ValueError) as error:  # a NUL byte, a name too long
+            self.problem(mapping.where_of(key), f"bad {key}", "a file path (relative to the task file)",
+                         f"{value!r} ({error})")
+            return None
+        if is_dir:
+            self.problem(mapping.where_of(key), f"{key} is a directory", "a file", repr(value))
+            return None
+        if path.exists() and not is_file:
+            self.problem(mapping.where_of(key), f"{key} is not a regular file", "a file",
+                         f"{value!r} (a device or a pipe)")
+            return None
+        if not is_file:
             siblings = [p.name for p in path.parent.glob("*")] if path.parent.is_dir() else []
             self.problem(mapping.where_of(key), f"{key} file does not exist", "an existing file",
                          repr(value), suggest(path.name, siblings))
@@ -147,9 +196,10 @@ class _Checker:
             return None
         value = mapping[key]
         good = isinstance(value, list) and len(value) == 3 and all(
-            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+            WORKSPACE_COORDINATE.check(v)[0] is None for v in value)
         if not good:
-            self.problem(mapping.where_of(key), f"bad {what}.{key}", "[x, y, z] in mm", describe(value))
+            self.problem(mapping.where_of(key), f"bad {what}.{key}",
+                         f"[x, y, z], each a {WORKSPACE_COORDINATE.expected()}", describe(value))
             return None
         return (float(value[0]), float(value[1]), float(value[2]))
 
@@ -160,7 +210,7 @@ class _Checker:
                 self.required(self.doc, "cell", "the task")
             return None
         kind = raw.get("kind")
-        if kind not in _CELL:
+        if not isinstance(kind, str) or kind not in _CELL:
             self.problem(raw.where_of("kind") if "kind" in raw else raw.where, "bad cell kind",
                          "kind: sim or kind: robot", describe(kind) if "kind" in raw else "no kind",
                          suggest(kind, _CELL))
@@ -168,14 +218,15 @@ class _Checker:
         self.keys(raw, _CELL[kind], f"a {kind} cell")
         if kind == "sim":
             seed = raw.get("seed", 0)
-            if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-                self.problem(raw.where_of("seed"), "bad cell seed", "an integer >= 0", describe(seed))
+            if SEED.check(seed)[0] is not None:
+                self.problem(raw.where_of("seed"), "bad cell seed", SEED.expected(), describe(seed))
                 seed = None
             return Cell("sim", scene=self.file(raw, "scene", "cell", required=False), seed=seed)
         robot = raw.get("robot")
-        if not isinstance(robot, str) or not robot.startswith("ur://") or len(robot) <= len("ur://"):
+        expected = robot_address_problem(robot)
+        if expected:
             self.problem(raw.where_of("robot") if "robot" in raw else raw.where, "bad robot address",
-                         "robot: ur://HOST[:PORT]", describe(robot) if "robot" in raw else "no robot key")
+                         f"robot: {expected}", describe(robot) if "robot" in raw else "no robot key")
             return None
         cameras = raw.get("cameras")
         if cameras is not None and not isinstance(cameras, dict):
@@ -218,7 +269,7 @@ class _Checker:
             return None
         return Safety(low, high, *values, keep_out=keep_out)  # type: ignore[arg-type]
 
-    def values(self, key: str, identifiers: bool) -> dict[str, Any]:
+    def values(self, key: str, identifiers: bool, sources: dict[str, Where] | None = None) -> dict[str, Any]:
         raw = self.mapping(key)
         if raw is None:
             return {}
@@ -235,15 +286,18 @@ class _Checker:
                     self.problem(raw.where_of(name), "bad blackboard key", "a key such as 'station/mode'",
                                  describe(name))
                     continue
-            out[name] = _plain(value)
+            out[name] = plain_data(value)
+            if sources is not None:
+                sources[name] = raw.where_of(name)
         return out
 
 
-def _plain(value: Any) -> Any:
+def plain_data(value: Any) -> Any:
+    """Loaded YAML as plain dicts and lists (no positions)."""
     if isinstance(value, dict):
-        return {k: _plain(v) for k, v in value.items()}
+        return {k: plain_data(v) for k, v in value.items()}
     if isinstance(value, list):
-        return [_plain(v) for v in value]
+        return [plain_data(v) for v in value]
     return value
 
 
@@ -276,10 +330,12 @@ def load_task(path: str | Path) -> Task:
     cell = check.cell()
     safety = check.safety()
     tick_hz = check.number(doc, "tick_hz", "the task") if "tick_hz" in doc else 50.0
-    parameters = check.values("parameters", identifiers=True)
+    sources: dict[str, Where] = {}
+    parameters = check.values("parameters", identifiers=True, sources=sources)
     blackboard = check.values("blackboard", identifiers=False)
     if check.problems:
         raise TreeError(in_file_order(check.problems))
     assert tree is not None and cell is not None and safety is not None and tick_hz is not None
     return Task(path=path.resolve(), name=name, tree=tree, cell=cell, safety=safety, tick_hz=tick_hz,
-                calibration=calibration, task_table=task_table, parameters=parameters, blackboard=blackboard)
+                calibration=calibration, task_table=task_table, parameters=parameters, blackboard=blackboard,
+                parameter_sources=sources)

@@ -50,7 +50,7 @@ from executive.declarations import REQUIRED, Param, Read, Write, normalise_key
 from executive.leaf import Leaf
 from executive.problems import Problem, TreeError, dedupe, describe, in_file_order, suggest
 from executive.registry import REGISTRY, RESERVED, Registry
-from executive.substitute import SubstitutionError, substitute
+from executive.substitute import SubstitutionError, placeholder_name, substitute
 from skills import yamlsource
 from skills.yamlsource import SourceError, Where
 
@@ -183,9 +183,12 @@ def _join(parent: str, name: str) -> str:
 class _Loader:
     def __init__(self, registry: Registry, parameters: Mapping[str, Any],
                  context: Mapping[str, Any] | None, seeded_keys: Iterable[str],
-                 preloaded: Mapping[Path, Any] | None = None) -> None:
+                 preloaded: Mapping[Path, Any] | None = None,
+                 parameter_sources: Mapping[str, Where] | None = None, others_failed: bool = False) -> None:
         self.registry = registry
+        self.others_failed = others_failed
         self.parameters = dict(parameters)
+        self.parameter_sources = dict(parameter_sources or {})
         self.context = context
         self.seeded_keys = list(seeded_keys)
         self.preloaded = dict(preloaded or {})
@@ -205,6 +208,14 @@ class _Loader:
         except SubstitutionError as error:
             self.problem(where, path, f"bad substitution in {what}", error.expected, error.found, error.suggestion)
             return False, value
+
+    def source_of(self, raw_value: Any, at: Where, scope: Mapping[str, Any], what: str) -> tuple[Where, str]:
+        """Where a bad value was written: a whole ``{name}`` naming a task parameter points at the task
+        file line (or the ``--set``) that gave it, with the tree line that uses it in the message."""
+        name = placeholder_name(raw_value)
+        if name in self.parameter_sources and scope.get(name) is self.parameters.get(name):
+            return self.parameter_sources[name], f"bad task parameter {name!r} ({what}, {at})"
+        return at, what
 
     def kinds(self) -> list[str]:
         return [*KINDS, *RESERVED, *self.registry.names()]
@@ -267,7 +278,7 @@ class _Loader:
                 continue
             self.unknown_options(decl, list(decl), _PARAM_KEYS, at, "", f"parameter {name!r}")
             type_text = decl.get("type", "any")
-            if type_text not in _TYPES:
+            if not isinstance(type_text, str) or type_text not in _TYPES:
                 self.problem(_where(decl, "type", at), "", f"unknown type of parameter {name!r}",
                              "one of " + ", ".join(_TYPES), describe(type_text), suggest(type_text, _TYPES))
                 continue
@@ -284,13 +295,15 @@ class _Loader:
     # -- instances -------------------------------------------------------------------------------
 
     def instantiate(self, target: Path, args: Mapping[str, Any], args_raw: Any, where: Where, parent: str,
-                    name: str | None, reference: str) -> _Spec | None:
+                    name: str | None, reference: str, arg_scope: Mapping[str, Any] | None = None) -> _Spec | None:
         """Expand ``target`` with ``args`` as the subtree rooted at ``parent/name``."""
         err_path = _join(parent, name or target.stem)
         if not target.is_file() and target not in self.preloaded:
             siblings = [p.name for p in target.parent.glob("*.yaml")] if target.parent.is_dir() else []
-            self.problem(where, err_path, "subtree file does not exist", "an existing tree file",
-                         repr(reference), suggest(Path(reference).name, siblings))
+            what = ("is a directory" if target.is_dir() else "is not a regular file (a device or a pipe)"
+                    if target.exists() else "does not exist")
+            self.problem(where, err_path, f"subtree file {what}", "an existing tree file",
+                         repr(reference), suggest(Path(reference).name, siblings) if what == "does not exist" else None)
             return None
         if target in self.stack:
             loop = self.stack[self.stack.index(target):] + [target]
@@ -300,7 +313,7 @@ class _Loader:
         tree = self.tree_file(target)
         if tree is None:
             return None
-        scope = self.bind(tree, args, args_raw, where, err_path)
+        scope = self.bind(tree, args, args_raw, where, err_path, arg_scope)
         if scope is None:
             return None
         self.stack.append(target)
@@ -314,7 +327,9 @@ class _Loader:
         return specs[0]
 
     def bind(self, tree: _TreeFile, args: Mapping[str, Any], args_raw: Any, where: Where,
-             path: str) -> dict[str, Any] | None:
+             path: str, arg_scope: Mapping[str, Any] | None = None) -> dict[str, Any] | None:
+        """The subtree's scope: task parameters and its declared params from ``args`` (substituted in
+        ``arg_scope``, the caller's scope)."""
         scope = dict(self.parameters)
         ok = True
         for name in args:
@@ -327,8 +342,10 @@ class _Loader:
             if name in args:
                 expected, value = param.check(args[name])
                 if expected:
-                    self.problem(_where(args_raw, name, where), path,
-                                 f"mistyped parameter {name!r} of {tree.path.name}", expected, describe(args[name]))
+                    raw = args_raw.get(name) if isinstance(args_raw, dict) else None
+                    source, message = self.source_of(raw, _where(args_raw, name, where), arg_scope or self.parameters,
+                                                     f"mistyped parameter {name!r} of {tree.path.name}")
+                    self.problem(source, path, message, expected, describe(args[name]))
                     ok = False
                 scope[name] = value
             elif param.required:
@@ -424,8 +441,8 @@ class _Loader:
                 continue
             expected, value = param.check(value)
             if expected:
-                self.problem(at, path, f"bad option {param.name!r} of {kind}", expected, describe(value),
-                             suggest(value, param.choices or ()))
+                source, message = self.source_of(raw[param.name], at, scope, f"bad option {param.name!r} of {kind}")
+                self.problem(source, path, message, expected, describe(value), suggest(value, param.choices or ()))
                 ok = False
             values[param.name] = value
         return values if ok else None
@@ -492,7 +509,8 @@ class _Loader:
                 continue
             expected, converted = declared[pname].check(value)
             if expected:
-                self.problem(at, path, f"mistyped parameter {pname!r} of {kind!r}", expected, describe(value),
+                source, message = self.source_of(given[pname], at, scope, f"mistyped parameter {pname!r} of {kind!r}")
+                self.problem(source, path, message, expected, describe(value),
                              suggest(value, declared[pname].choices or ()))
             spec.params[pname] = converted
         for param in cls.PARAMS:
@@ -559,7 +577,7 @@ class _Loader:
         args = self.args(args_raw, scope, _where(raw, "params", where), _join(parent, name or Path(file).stem))
         if args is None:
             return None
-        return self.instantiate((tree.path.parent / file).resolve(), args, args_raw, where, parent, name, file)
+        return self.instantiate((tree.path.parent / file).resolve(), args, args_raw, where, parent, name, file, scope)
 
     def args(self, raw: Any, scope: Mapping[str, Any], where: Where, path: str) -> dict[str, Any] | None:
         if raw is None:
@@ -610,7 +628,7 @@ class _Loader:
                     continue
             if args is None:
                 continue
-            spec = self.instantiate(target, args, args_raw, where, parent, name, file)
+            spec = self.instantiate(target, args, args_raw, where, parent, name, file, item_scope)
             if spec is not None:
                 specs.append(spec)
         return specs
@@ -648,14 +666,17 @@ class _Loader:
         written = set(writes)
         for key in self.seeded_keys:
             written.add(normalise_key(key))
+        # A broken leaf (or a bad task parameter it takes) writes nothing: its readers' problems follow from it.
+        follow_on = bool(self.problems) or self.others_failed
         for spec in leaves:
             for decl in spec.leaf_cls.PORTS:
                 key = spec.ports.get(decl.port)
                 if key is not None and isinstance(decl, Read) and not decl.optional and key not in written:
-                    self.problem(spec.port_where.get(decl.port, spec.where), spec.path,
-                                 f"blackboard key read that nothing writes (port {decl.port!r})",
-                                 "a key written by a leaf or seeded by the task", repr(key.lstrip("/")),
-                                 (suggest(key, written) or "").lstrip("/") or None)
+                    self.problems.append(Problem(
+                        spec.port_where.get(decl.port, spec.where), spec.path,
+                        f"blackboard key read that nothing writes (port {decl.port!r})",
+                        "a key written by a leaf or seeded by the task", repr(key.lstrip("/")),
+                        (suggest(key, written) or "").lstrip("/") or None, follow_on=follow_on))
         return reads, writes
 
 
@@ -688,10 +709,14 @@ def _build(spec: _Spec, stand_ins: bool | StandInFactory) -> py_trees.behaviour.
 
 def _load(entry: Path, registry: Registry | None, parameters: Mapping[str, Any] | None,
           context: Mapping[str, Any] | None, seeded_keys: Iterable[str], stand_ins: bool | StandInFactory,
-          preloaded: Mapping[Path, Any] | None = None) -> Tree:
-    loader = _Loader(registry or REGISTRY, parameters or {}, context, seeded_keys, preloaded)
+          preloaded: Mapping[Path, Any] | None = None, parameter_sources: Mapping[str, Where] | None = None,
+          others_failed: bool = False) -> Tree:
+    loader = _Loader(registry or REGISTRY, parameters or {}, context, seeded_keys, preloaded, parameter_sources,
+                     others_failed)
     if not entry.is_file() and entry not in loader.preloaded:
-        loader.problem(Where(_display(entry), 0, 0), "", "tree file does not exist", "an existing tree file",
+        what = ("is a directory" if entry.is_dir() else "is not a regular file (a device or a pipe)" if entry.exists()
+                else "does not exist")
+        loader.problem(Where(_display(entry), 0, 0), "", f"tree file {what}", "an existing tree file",
                        repr(_display(entry)))
         raise TreeError(loader.problems)
     spec = loader.instantiate(entry, {}, None, Where(_display(entry), 1, 1), "", None, _display(entry))
@@ -717,7 +742,8 @@ def _depth_first(node: py_trees.behaviour.Behaviour) -> Iterable[py_trees.behavi
 
 def load_tree(path: str | Path, *, registry: Registry | None = None, parameters: Mapping[str, Any] | None = None,
               context: Mapping[str, Any] | None = None, seeded_keys: Iterable[str] = (),
-              stand_ins: bool | StandInFactory = False) -> Tree:
+              stand_ins: bool | StandInFactory = False, parameter_sources: Mapping[str, Where] | None = None,
+              others_failed: bool = False) -> Tree:
     """Load, expand and check a tree file, then build it.
 
     Args:
@@ -729,11 +755,14 @@ def load_tree(path: str | Path, *, registry: Registry | None = None, parameters:
         seeded_keys: blackboard keys the task writes before the first tick.
         stand_ins: True replaces every registered (non built-in) leaf by a RUNNING :class:`StandIn`
             with the same ports; a callable ``(path, cls, params, ports) -> Behaviour`` picks its own.
+        parameter_sources: where each task parameter was written; a bad one is reported there.
+        others_failed: the task's other files had problems: a key nothing writes is a follow-on one.
 
     Raises:
         TreeError: listing every problem found.
     """
-    return _load(Path(path).resolve(), registry, parameters, context, seeded_keys, stand_ins)
+    return _load(Path(path).resolve(), registry, parameters, context, seeded_keys, stand_ins,
+                 parameter_sources=parameter_sources, others_failed=others_failed)
 
 
 def loads_tree(text: str, *, base_dir: str | Path = ".", file: str = "<tree>.yaml",

@@ -105,7 +105,7 @@ class TestTaskFile:
         assert texts[0].startswith(f"{task}:4:14: calibration file does not exist: expected an existing file, "
                                    "found 'rigg.calibration.yaml' (did you mean 'rig.calibration.yaml'?)")
         assert "bad cell kind: expected kind: sim or kind: robot, found 'simm' (string) (did you mean 'sim'?)" in texts[1]
-        assert texts[2].startswith(f"{task}:7:10: bad tick_hz: expected a number > 0, found -5 (integer)")
+        assert texts[2].startswith(f"{task}:7:10: bad tick_hz: expected number (Hz) in (0, 1000], found -5 (integer)")
         assert texts[3].startswith(f"{task}:8:12: unknown key in the task")
         assert "found 'tick_rate' (did you mean 'tick_hz'?)" in texts[3]
         assert "empty workspace box: expected max > min on every axis" in texts[4]
@@ -115,7 +115,7 @@ class TestTaskFile:
         task.write_text(task.read_text().replace("{kind: sim, seed: 3}", "{kind: robot, robot: 'ur://10.0.0.2'}"))
         assert load_task(task).cell.robot == "ur://10.0.0.2"
         task.write_text(task.read_text().replace("ur://10.0.0.2", "10.0.0.2"))
-        with pytest.raises(TreeError, match=r"bad robot address: expected robot: ur://HOST\[:PORT\]"):
+        with pytest.raises(TreeError, match=r"bad robot address: expected robot: ur://HOST \(a host name or IP address\)"):
             load_task(task)
 
 
@@ -146,7 +146,7 @@ class TestCheck:
         (task.parent / "demo.tasktable.yaml").write_text("stations: [unclosed\n")
         assert cli.main(["--check", str(task)]) == 2
         err = capsys.readouterr().err
-        assert "rig.calibration.yaml:0:0: bad calibration file: rig.calibration.yaml: expected G2P as a 4x4 matrix" in err
+        assert "rig.calibration.yaml: bad calibration file: rig.calibration.yaml: expected G2P as a 4x4 matrix" in err
         assert "demo.tasktable.yaml:2:1: bad task table file" in err
 
     def test_check_bad_task_file_exits_2(self, tmp_path, hooks, capsys):
@@ -202,3 +202,15 @@ class TestRun:
         structlog.get_logger("test").info("tree halted", reason="SIGINT")
         event = json.loads(capsys.readouterr().err.strip().splitlines()[-1])
         assert (event["event"], event["reason"], event["level"]) == ("tree halted", "SIGINT", "info")
+
+
+def test_ctrl_c_while_loading_exits_130_without_a_traceback(monkeypatch, capsys):
+    """Ctrl-C before the tree runs (loading, checking) ends with the documented code and one line."""
+    import executive.cli as cli
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "prepare", interrupted)
+    assert cli.main(["--check", str(Path(__file__).resolve().parent.parent / "tasks" / "line3.yaml")]) == 130
+    assert capsys.readouterr().err.strip().endswith("run-tree: interrupted")

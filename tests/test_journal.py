@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -167,7 +168,20 @@ class TestFile:
         """Only the end of a journal may be torn; a bad line before it names its line number."""
         path = tmp_path / "j.jsonl"
         path.write_text(dumps(HEADER) + "\n" + '{"tick": 1,' + "\n" + dumps({"tick": 2, "t": 0}) + "\n")
-        with pytest.raises(JournalError, match=r"j.jsonl:2: not a journal line"):
+        with pytest.raises(JournalError, match=r"j.jsonl:2:12: not a journal line"):
+            read_journal(path)
+
+    @pytest.mark.parametrize(("ticks", "line", "message"), [
+        ((0, 1, 3), 4, "expected tick 2 after tick 1, found tick 3"),
+        ((0, 1, 2, 1), 5, "expected tick 3 after tick 2, found tick 1 (ticks out of order)"),
+        ((0, 2), 3, "expected tick 1 after tick 0, found tick 2"),
+        ((0, "x"), 3, "expected a tick number >= 0, found 'x'"),
+    ])
+    def test_a_tick_missing_or_out_of_order_names_its_line(self, tmp_path, ticks, line, message):
+        """Every tick is written in order: a gap (a lost line) or a step back is an error at its line."""
+        path = tmp_path / "j.jsonl"
+        path.write_text("".join(dumps(r) + "\n" for r in [HEADER, *({"tick": t, "t": 0} for t in ticks)]))
+        with pytest.raises(JournalError, match=re.escape(f"j.jsonl:{line}:1: {message}")):
             read_journal(path)
 
     def test_a_file_that_is_not_a_journal(self, tmp_path):
@@ -262,19 +276,19 @@ class TestResume:
         path = tmp_path / "j.jsonl"
         with JournalWriter(path, HEADER) as writer:
             writer.write({"tick": 0, "t": 0.0, "writes": [["", "/station/C/aligned", True]]})
-            writer.write({"tick": 5, "t": 0.5, "writes": [["job/a", "/station/A/aligned", True],
+            writer.write({"tick": 1, "t": 0.5, "writes": [["job/a", "/station/A/aligned", True],
                                                           ["job/b", "/station/B/aligned", True],
                                                           ["job/b", "/station/B/waypoints", []]]})
-            writer.write({"tick": 9, "t": 0.9, "writes": [["job/b", "/station/B/aligned", False]]})
+            writer.write({"tick": 2, "t": 0.9, "writes": [["job/b", "/station/B/aligned", False]]})
         assert resume_state(path) == {"/station/C/aligned": True, "/station/A/aligned": True}
 
     def test_resume_state_of_a_journal_cut_by_a_kill(self, tmp_path):
         """A journal without an end (and with a torn last line) still gives its completed stations."""
         path = tmp_path / "j.jsonl"
         with JournalWriter(path, HEADER) as writer:
-            writer.write({"tick": 3, "t": 0.3, "writes": [["job/a", "/station/A/aligned", True]]})
+            writer.write({"tick": 1, "t": 0.3, "writes": [["job/a", "/station/A/aligned", True]]})
         with open(path, "a") as handle:
-            handle.write('{"tick": 4, "writes": [["job/b", "/station/B/ali')
+            handle.write('{"tick": 2, "writes": [["job/b", "/station/B/ali')
         assert resume_state(path) == {"/station/A/aligned": True}
 
     def test_journal_from_records_matches_the_file(self, tmp_path):

@@ -3,6 +3,9 @@
 # (station 020812 and 031012 face ~90 deg apart), 1.0-1.25 m from the global camera at the start pose.
 # Positions in mm in the robot base frame; `facing` is the surface's outward normal.
 format: scene/1
+# The cell's error sources (skills/sim/error_model.py, each with its published default): realistic
+# (all on) or ideal (all off), then per-source switches or overrides, e.g. `tool_sag: false`.
+error_model: {profile: realistic}
 seed: 11
 start_pose:
   position_mm: [300, 0, 800]

@@ -50,13 +50,17 @@ def errors(estimate: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
     return float(rotation), float(np.linalg.norm(estimate[:3, 3] - truth[:3, 3]))
 
 
-def check_against_truth(path: Path, G2P_bounds: tuple[float, float], F2P_bounds: tuple[float, float]) -> None:
+def check_against_truth(path: Path, G2P_bounds: tuple[float, float], F2P_bounds: tuple[float, float], focal_bound: float = 1e-3,
+                        principal_bound_px: float = 3.0) -> None:
+    """Calibrated rig against the simulator's truth. The true lenses carry a thin-prism term the
+    5-coefficient model lacks (source lens_model_mismatch); the fit absorbs it partly into the
+    principal point (Weng et al. 1992), which therefore lands within ~2 px of the lens's own."""
     calibration = load_calibration(path)
     rig = default_rig()  # the simulated cell's true rig
     for name in ("local", "global"):
         K, truth = calibration.cameras[name].K, rig.camera(name).K
-        assert abs((K[0, 0] + K[1, 1]) / (truth[0, 0] + truth[1, 1]) - 1.0) < 1e-3
-        assert np.linalg.norm(K[:2, 2] - truth[:2, 2]) < 1.0
+        assert abs((K[0, 0] + K[1, 1]) / (truth[0, 0] + truth[1, 1]) - 1.0) < focal_bound
+        assert np.linalg.norm(K[:2, 2] - truth[:2, 2]) < principal_bound_px
     rotation, translation = errors(calibration.G2P.matrix, rig.G2P)
     assert rotation < G2P_bounds[0] and translation < G2P_bounds[1]
     rotation, translation = errors(calibration.F2P.matrix, rig.F2P)
@@ -83,7 +87,9 @@ class TestCalibrationTree:
         assert code == 0
         # F2P comes from the poses the arm REPORTS: its ~1.4 mm kinematic model error, nearly constant
         # over the calibration poses, cannot be told from a different F2P.
-        check_against_truth(output, G2P_bounds=(0.05, 0.5), F2P_bounds=(0.1, 3.0))
+        # Realistic cell (bowed, imperfect boards, a lens term the model lacks): six views pin the focal
+        # length to ~0.1 % and G2P to ~0.5 mm (the full twenty views of the slow test do better).
+        check_against_truth(output, G2P_bounds=(0.05, 1.0), F2P_bounds=(0.1, 3.0), focal_bound=2e-3)
         out = capsys.readouterr().out
         assert "calibrate: done" in out and f"wrote {output}" in out
 

@@ -7,6 +7,7 @@ import pytest
 
 from skills import geometry
 from skills.sim.cell import build_sim_cell
+from skills.sim.error_model import ideal
 from skills.vision.decode import detect_targets
 from skills.vision.frames import CameraFault
 from skills.vision.pose import locate_target
@@ -16,7 +17,8 @@ SCENE = "tasks/line3.scene.yaml"
 
 @pytest.fixture(scope="module")
 def cell():
-    return build_sim_cell(SCENE, seed=5)
+    """An ideal cell: these tests check the geometry, not the error sources (tests/test_error_model.py)."""
+    return build_sim_cell(SCENE, seed=5, error_model=ideal())
 
 
 def move(cell, F2B):
@@ -70,8 +72,8 @@ class TestSimCell:
         assert "020812" not in {d.code for d in detect_targets(camera.capture().image)}
 
     def test_target_held_on_tool_reads_the_ideal_expected_pose(self):
-        """Teaching: a target held pre-aligned on the tool is measured at the ideal M2P_expected."""
-        cell = build_sim_cell(SCENE, seed=5)
+        """Teaching: a target held pre-aligned on the tool is measured at the ideal M2P_expected (ideal cell)."""
+        cell = build_sim_cell(SCENE, seed=5, error_model=ideal())
         station = cell.world.stations[1]
         cell.hold_on_tool(station.code)
         frame = cell.cameras["local"].capture()

@@ -27,8 +27,9 @@ def test_teach_writes_a_table_close_to_the_ideal(tmp_path, capsys):
     for entry in table.entries:
         ideal = cell.truth_M2P_expected(entry.code)
         # The instrument's 5 um dot errors move a near-frontal PnP pose by ~0.1 mm in depth and ~0.1 deg
-        # in tilt (size/distance ~ 1/8); the same dots serve at the station, so alignment cancels it.
-        assert np.linalg.norm(entry.M2P_expected[:3, 3] - ideal[:3, 3]) < 0.5
+        # in tilt (size/distance ~ 1/8), the realistic calibration's ~0.1 % focal length and ~2 px principal
+        # point by ~0.3 mm more; the same dots and camera model serve at the station, so alignment cancels it.
+        assert np.linalg.norm(entry.M2P_expected[:3, 3] - ideal[:3, 3]) < 1.0
         assert np.degrees(geometry.rotation_angle(geometry.invert(ideal) @ entry.M2P_expected)) < 0.3
         assert np.all((entry.image_points_px > 0) & (entry.image_points_px < 2448))
     assert "wrote" in capsys.readouterr().out

@@ -3,7 +3,10 @@
 Two arms in one: the controller plans and reports with the nominal DH model (``F2B()`` is the nominal
 forward kinematics of the actual joints), while the physical arm has perturbed parameters
 (``true_F2B()``, for evaluation only), so the reported pose is off by ~1-2 mm like an uncalibrated
-arm. Each move ends with seeded joint noise giving about +/-0.1 mm repeatability (UR10 CB3 spec).
+arm. Each move ends with seeded joint noise giving about +/-0.1 mm repeatability (UR10 CB3 spec),
+whatever the move's length. ``errors`` (:class:`ArmErrors`) adds what the encoders do not see: lost
+motion when a joint reverses, a decaying vibration after each move, thermal drift of the joint
+offsets and the joints' deflection under the payload; they move only the true pose.
 
 Motion is lazy: ``move_linear`` plans a trapezoidal profile and returns a handle; the pose at any time
 is computed from ``clock.now()`` when asked (straight line in translation, slerp in rotation of the
@@ -23,7 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from skills.clock import Clock
-from skills.geometry import check_transform
+from skills.geometry import check_transform, from_rotvec
 from skills.robot.arm import ArmFault, MotionResult, MotionStatus, UnreachablePose
 from skills.robot.straight_path import StraightPath, plan_straight_path
 from skills.robot.ur_kinematics import (
@@ -36,18 +39,30 @@ from skills.robot.ur_kinematics import (
 
 #: Joint noise (rad, per joint, 1 sigma) at the end of a move: ISO 9283 repeatability ~0.1 mm on a UR10.
 DEFAULT_JOINT_NOISE_RAD = 3.9e-5
-#: Repeatability is the spread of returns to a pose from elsewhere; a short corrective move settles
-#: from a nearby state and lands tighter. Moves shorter than this (mm, or rad) scale the noise by
-#: sqrt(length / this), never below the floor.
-SMALL_MOVE_MM = 50.0
-SMALL_MOVE_RAD = 0.05
-SMALL_MOVE_NOISE_FLOOR = 0.25
+#: Lever of the arm's bending mode at the tool (mm): a vibration of A mm at the flange turns it by A / this.
+VIBRATION_LEVER_MM = 1000.0
+#: Lever used to turn a rotation-only move's acceleration into the tool's (mm).
+ROTATION_LEVER_MM = 500.0
+GRAVITY_M_S2 = 9.81
 
 
-def _noise_scale(distance_mm: float, angle_rad: float) -> float:
-    size = max(distance_mm / SMALL_MOVE_MM, angle_rad / SMALL_MOVE_RAD)
-    return float(np.clip(math.sqrt(size), SMALL_MOVE_NOISE_FLOOR, 1.0))
+@dataclass(frozen=True)
+class ArmErrors:
+    """What moves the true arm beside the joint noise (figures in :mod:`skills.sim.error_model`).
 
+    Zero or None switches a term off; the default has none of them.
+    """
+
+    backlash_rad: float = 0.0                     # lost motion per joint when it reverses
+    settle_frequency_hz: float = 0.0              # first structural mode; 0: no vibration
+    settle_damping_ratio: float = 0.1
+    settle_excitation: float = 0.25               # residual amplitude = this x acc / omega^2
+    thermal_drift_rad: tuple[float, ...] | None = None   # per joint, at the end of the warm-up
+    thermal_time_constant_s: float = 1800.0
+    thermal_start_s: float = 0.0                  # how far into the warm-up the clock's zero is
+    stiffness_nm_rad: tuple[float, ...] | None = None    # per joint; None: rigid joints
+    payload_kg: float = 0.0
+    payload_cog_mm: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 
@@ -192,6 +207,7 @@ class SimArm:
         joint_limits: (6, 2) lower and upper limits (rad).
         angular_speed_rad_s: cap on the flange's rotation speed.
         angular_acc_rad_s2: the flange's rotational acceleration.
+        errors: lost motion, vibration, thermal drift and compliance of the true arm (default none).
     """
 
     def __init__(
@@ -207,6 +223,7 @@ class SimArm:
         joint_limits: ArrayLike = DEFAULT_JOINT_LIMITS,
         angular_speed_rad_s: float = 1.0,
         angular_acc_rad_s2: float = 2.0,
+        errors: ArmErrors | None = None,
     ) -> None:
         self._clock = clock
         self._rng = rng
@@ -236,6 +253,10 @@ class SimArm:
         self._fault = ""  # protective stop or disconnection message; "" when healthy
         self._disconnected = False
         self._stop_short_fraction: float | None = None
+        self.errors = errors or ArmErrors()
+        self._direction = np.zeros(6)  # sign of each joint's last motion (lost motion takes up on reversal)
+        self._vibration: tuple[float, float, np.ndarray, np.ndarray] | None = None  # t_end, amplitude, dir, axis
+        self._compliance_cache: tuple[int, np.ndarray] | None = None
 
     # -- the Arm protocol ---------------------------------------------------------------------------
 
@@ -275,7 +296,8 @@ class SimArm:
         now = self._clock.now()
         if rates:
             profile = _Profile.trapezoid(now, min(r[0] for r in rates), min(r[1] for r in rates))
-            noise = self._rng.normal(0.0, self.joint_noise_rad, 6) * _noise_scale(path.distance_mm, path.angle_rad)
+            # Repeatability holds for every move: a short correction lands no closer than a long move.
+            noise = self._rng.normal(0.0, self.joint_noise_rad, 6)
         else:
             profile, noise = _Profile.still(now), np.zeros(6)
         self._stop_short_fraction = None
@@ -312,8 +334,22 @@ class SimArm:
         return self._state("q").copy()
 
     def true_F2B(self) -> np.ndarray:
-        """Evaluation only: where the flange really is (true forward kinematics of the actual joints)."""
-        return self._state("true_F2B").copy()
+        """Evaluation only: where the flange really is (true forward kinematics of the actual joints,
+        with lost motion, thermal drift, deflection and the vibration after the last move)."""
+        errors = self.errors
+        if not (errors.backlash_rad or errors.thermal_drift_rad or errors.stiffness_nm_rad or self._vibration):
+            return self._state("true_F2B").copy()
+        q = self._state("q")
+        hidden = -0.5 * errors.backlash_rad * self._direction
+        if errors.thermal_drift_rad is not None:
+            t = self._clock.now() + errors.thermal_start_s
+            hidden = hidden + np.asarray(errors.thermal_drift_rad) * (1.0 - math.exp(-max(t, 0.0) / errors.thermal_time_constant_s))
+        if errors.stiffness_nm_rad is not None:
+            hidden = hidden + self._deflection(q)
+        F2B = forward(self.dh_true, q + hidden)
+        if self._vibration is not None and self._move is None:
+            F2B = self._vibrating(F2B)
+        return F2B
 
     def reset(self) -> None:
         """Clear a protective stop or a disconnection (the operator's reset and reconnect)."""
@@ -338,6 +374,51 @@ class SimArm:
 
     # -- internals ------------------------------------------------------------------------------------
 
+    def _deflection(self, q: np.ndarray) -> np.ndarray:
+        """Joint deflection (rad) under the payload's weight: tau = J^T F, dq = tau / k (cached per pose)."""
+        key = hash(q.tobytes())
+        if self._compliance_cache is not None and self._compliance_cache[0] == key:
+            return self._compliance_cache[1]
+        errors = self.errors
+        cog = np.array([*errors.payload_cog_mm, 1.0])
+        step = 1e-6
+        qs = np.vstack([q, q + step * np.eye(6)])
+        points = (forward(self.dh_true, qs) @ cog)[:, :3] / 1000.0  # m
+        jacobian = (points[1:] - points[0]).T / step  # (3, 6) m/rad
+        force = np.array([0.0, 0.0, -errors.payload_kg * GRAVITY_M_S2])
+        deflection = (jacobian.T @ force) / np.asarray(errors.stiffness_nm_rad)
+        self._compliance_cache = (key, deflection)
+        return deflection
+
+    def _vibrating(self, F2B: np.ndarray) -> np.ndarray:
+        """The flange displaced by the decaying vibration excited by the last move."""
+        t_end, amplitude, direction, axis = self._vibration
+        errors = self.errors
+        omega = 2.0 * math.pi * errors.settle_frequency_hz
+        dt = self._clock.now() - t_end
+        zeta = errors.settle_damping_ratio
+        envelope = amplitude * math.exp(-zeta * omega * dt) * math.cos(omega * math.sqrt(max(1.0 - zeta * zeta, 0.0)) * dt)
+        if abs(envelope) < 1e-7:
+            return F2B
+        out = F2B.copy()
+        out[:3, :3] = from_rotvec(axis * envelope / VIBRATION_LEVER_MM, (0.0, 0.0, 0.0))[:3, :3] @ F2B[:3, :3]
+        out[:3, 3] += direction * envelope
+        return out
+
+    def _start_vibration(self, move: _Move) -> None:
+        errors = self.errors
+        if not errors.settle_frequency_hz:
+            self._vibration = None
+            return
+        profile = move.profile
+        acc_s = max(abs(segment.acc) for segment in profile.segments)
+        acc_mm = acc_s * max(move.path.distance_mm, move.path.angle_rad * ROTATION_LEVER_MM)
+        omega = 2.0 * math.pi * errors.settle_frequency_hz
+        amplitude = errors.settle_excitation * acc_mm / (omega * omega)
+        direction = self._rng.normal(size=3)
+        axis = self._rng.normal(size=3)
+        self._vibration = (profile.end_time, amplitude, direction / np.linalg.norm(direction), axis / np.linalg.norm(axis))
+
     def _plan_path(self, path: StraightPath, target: np.ndarray) -> np.ndarray:
         """Joints at evenly spaced fractions of the path; raises UnreachablePose if any is unreachable."""
         return plan_straight_path(self.dh_nominal, path, self._q, self.joint_limits, target)
@@ -354,6 +435,12 @@ class SimArm:
             q = move.path_joints[-1]
         else:
             q = self._joints_at(move, s)
+        moved = q + move.noise - self._q
+        if self.errors.backlash_rad:
+            # A joint that moved by more than its noise takes up the lost motion on that side.
+            self._direction = np.where(np.abs(moved) > 3.0 * self.joint_noise_rad + 1e-9, np.sign(moved), self._direction)
+        if move.profile.end_time > move.profile.segments[0].t0:
+            self._start_vibration(move)
         self._q = q + move.noise
         self._move = None
         self._version += 1

@@ -26,10 +26,14 @@ from skills.vision.calibration.board import GLOBAL_BOARD, LOCAL_BOARD, DotBoard,
 _FACING = geometry.make_transform(np.diag([1.0, -1.0, -1.0]), (0.0, 0.0, 0.0))
 
 
-def board_discs(board: DotBoard, board2W: np.ndarray, radiance: float = 1.0) -> list[Disc]:
-    """The board's dots (board order) as discs in frame W; the normal is +z of the board."""
+def board_discs(board: DotBoard, board2W: np.ndarray, radiance: float = 1.0, offsets_mm: np.ndarray | None = None) -> list[Disc]:
+    """The board's dots (board order) as discs in frame W; the normal is +z of the board.
+
+    ``offsets_mm`` (N, 3) moves each dot off its nominal place (the board as manufactured).
+    """
     board2W = geometry.check_transform(board2W, "board_discs board2W")
-    centres = geometry.transform_points(board2W, board.points_mm())
+    points = board.points_mm() if offsets_mm is None else board.points_mm() + offsets_mm
+    centres = geometry.transform_points(board2W, points)
     normal = board2W[:3, 2].copy()
     return [Disc(c, normal, float(r), radiance) for c, r in zip(centres, board.radii_mm())]
 
@@ -52,6 +56,8 @@ class CalibrationScene:
     global_board: DotBoard
     global_board2B: np.ndarray = field(repr=False)
     radiance: float = 1.0
+    local_offsets_mm: np.ndarray | None = field(default=None, repr=False)   # manufacturing error of each dot
+    global_offsets_mm: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def boardG2boardP(self) -> np.ndarray:
@@ -61,14 +67,25 @@ class CalibrationScene:
     def discs_seen_from(self, C2B: np.ndarray) -> list[Disc]:
         """Both boards' dots, less those hidden from a camera at ``C2B`` by the other plate."""
         eye = np.asarray(C2B, float)[:3, 3]
-        boards = ((self.local_board, self.local_board2B), (self.global_board, self.global_board2B))
+        boards = ((self.local_board, self.local_board2B, self.local_offsets_mm),
+                  (self.global_board, self.global_board2B, self.global_offsets_mm))
         out: list[Disc] = []
-        for k, (board, board2B) in enumerate(boards):
-            discs = board_discs(board, board2B, self.radiance)
-            other, other2B = boards[1 - k]
+        for k, (board, board2B, offsets) in enumerate(boards):
+            discs = board_discs(board, board2B, self.radiance, offsets)
+            other, other2B, _ = boards[1 - k]
             hidden = hidden_by_plate(eye, [d.centre_W for d in discs], other, other2B)
             out += [d for d, h in zip(discs, hidden) if not h]
         return out
+
+
+def manufacturing_offsets(board: DotBoard, rng: np.random.Generator, sigma_mm: float, bow_mm: float) -> np.ndarray:
+    """Each dot's error off the nominal grid (N, 3): in-plane scatter and a bow of the plate."""
+    points = board.points_mm()
+    offsets = np.zeros_like(points)
+    offsets[:, :2] = rng.normal(0.0, sigma_mm, (len(points), 2))
+    radius = np.hypot(*(points[:, :2] - board.centre_mm()[:2]).T)
+    offsets[:, 2] = bow_mm * (radius / max(float(radius.max()), 1e-9)) ** 2
+    return offsets
 
 
 def calibration_scene(

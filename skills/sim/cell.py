@@ -7,10 +7,18 @@ Cameras render real pixels from the TRUE pose of the arm (the controller only kn
 model), so every error of an uncalibrated arm reaches the vision as it would on a real cell.
 Ground truth (`true_pin_error`) is for evaluation and reports only; nothing in the control path
 reads it.
+
+The cell's error model (:mod:`skills.sim.error_model`, the scene's ``error_model:`` or the
+``error_model`` argument) acts here and in the simulated arm: the pin sags and the camera brackets
+flex with the orientation, the cameras drift as they warm up, the lens has a term the calibration
+model lacks, the sensor has a fixed pattern, retro-reflective dots shift with the viewing angle, and
+each target mounting (on the tool for teaching, on each hole) has its own registration error.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -18,12 +26,15 @@ import numpy as np
 
 from skills import geometry
 from skills.clock import SimClock
-from skills.robot.sim_arm import SimArm
+from skills.robot.sim_arm import ArmErrors, SimArm
 from skills.robot.ur_kinematics import DHParameters, inverse
-from skills.sim.boards import CalibrationScene
+from skills.sim import error_effects
+from skills.sim.boards import CalibrationScene, manufacturing_offsets
+from skills.sim.error_model import ErrorModel, realistic
 from skills.sim.render import Disc, RenderSettings, render, target_discs
 from skills.sim.rig import Rig, default_rig
 from skills.sim.scene import load_scene
+from skills.sim.sensor import sensor_pattern
 from skills.sim.world import PinError, World, pin_error
 from skills.vision.frames import CameraFault, Frame
 
@@ -55,6 +66,7 @@ class SimCamera:
         return self._cell.rig.global_camera if self.name == "global" else self._cell.rig.local_camera
 
     def C2F(self) -> np.ndarray:
+        """The camera's nominal mounting on the flange (the rig's truth before flex and drift)."""
         rig = self._cell.rig
         return rig.G2F if self.name == "global" else rig.P2F
 
@@ -64,17 +76,20 @@ class SimCamera:
             faults.timeout_frames -= 1
             msg = f"{self.name} camera: no frame within the timeout"
             raise CameraFault(msg)
-        discs = self._cell.discs(exclude_codes=faults.hidden_codes, without_stations=faults.lose_target_frames > 0)
+        cell = self._cell
+        discs = cell.discs(exclude_codes=faults.hidden_codes, without_stations=faults.lose_target_frames > 0)
         if faults.lose_target_frames > 0:
             faults.lose_target_frames -= 1
         if faults.extra_target_frames > 0:
             faults.extra_target_frames -= 1
-            discs = discs + self._cell.wrong_target_discs()
-        C2B = self._cell.pose_source.true_F2B() @ self.C2F()
-        if self._cell.calibration_scene is not None and self._cell.held_code is None:
-            discs = discs + self._cell.calibration_scene.discs_seen_from(C2B)
+            discs = discs + cell.wrong_target_discs()
+        C2B = cell.true_C2B(self.name)
+        discs = cell.retro_shifted(discs, C2B)
+        if cell.calibration_scene is not None and cell.held_code is None:
+            discs = discs + cell.calibration_scene.discs_seen_from(C2B)
         W2C = geometry.invert(C2B)
-        image = render(self.model, W2C, discs, self._cell.frame_rng(), self._cell.settings[self.name])
+        discs = cell.lens_shifted(discs, W2C)
+        image = render(self.model, W2C, discs, cell.frame_rng(), cell.settings[self.name], cell.sensors.get(self.name))
         self.frames_captured += 1
         return Frame(image, self.name, self._cell.clock.now(), Frame.digest_of(image))
 
@@ -83,8 +98,9 @@ class SimCell:
     """Arm, rig, world and clock of a simulated cell, with camera backends that render pixels."""
 
     def __init__(self, world: World, rig: Rig, arm: SimArm, clock: SimClock, seed: int, settings: dict[str, RenderSettings] | None = None,
-                 pose_source=None):
+                 pose_source=None, errors: ErrorModel | None = None):
         self.world = world
+        self.errors = errors or world.error_model or realistic()
         self.rig = rig
         self.arm = arm
         # Where the cameras render from: the arm's true pose (a SimArm), or a remote simulator's.
@@ -93,13 +109,42 @@ class SimCell:
         self.seed = seed
         self.settings = settings or {"global": RenderSettings(), "local": RenderSettings()}
         self._frame_count = 0
-        self._station_discs = {s.code: target_discs(s.target, s.M2B) for s in world.stations}
+        errors = self.errors
+        # Each target sits on its hole with this mounting's registration error (drawn from the cell's seed).
+        self.station_M2B = {s.code: s.M2B @ self._registration(s.code, "station") for s in world.stations}
+        self._station_discs = {code: target_discs(s.target, self.station_M2B[code]) for code, s in
+                               ((s.code, s) for s in world.stations)}
         self._decoy_discs = [(d.target.code, target_discs(d.target, d.M2B)) for d in world.decoys]
+        self._retro = {id(d) for discs in self._station_discs.values() for d in discs}
+        self._retro |= {id(d) for _, discs in self._decoy_discs for d in discs}
         self._blob_discs = [Disc(b.centre_B, b.normal_B, b.radius_mm, b.radiance) for b in world.blobs]
         self.cameras = {"global": SimCamera("global", self), "local": SimCamera("local", self)}
+        warm = np.random.default_rng((seed, 0x7E41))
+        # How far into its warm-up each part of the cell is when the clock starts, and where a camera drifts.
+        self._camera_start_s = float(warm.uniform(0.0, errors.camera_thermal.max_start_s))
+        self._camera_drift = {name: _unit(warm.normal(size=2)) for name in ("global", "local")}
+        sensor = errors.camera_sensor
+        self.sensors = {}
+        if sensor.enabled:
+            for k, name in enumerate(("global", "local")):
+                self.sensors[name] = sensor_pattern(rig.camera(name), k, sensor.prnu, sensor.dsnu_dn, sensor.vignetting)
         # Calibration boards stand where the scene says, in front of the TRUE cameras at its nominal pose.
         boards = getattr(world, "calibration_boards", None)
         self.calibration_scene: CalibrationScene | None = boards.scene(rig) if boards is not None else None
+        if self.calibration_scene is not None and errors.on("board_manufacturing"):
+            made = errors.board_manufacturing
+            board_rng = np.random.default_rng((seed, 0xB0A2))
+            scene = self.calibration_scene
+            self.calibration_scene = dataclasses.replace(
+                scene, local_offsets_mm=manufacturing_offsets(scene.local_board, board_rng, made.sigma_mm, made.bow_mm),
+                global_offsets_mm=manufacturing_offsets(scene.global_board, board_rng, made.sigma_mm, made.bow_mm))
+
+    def _registration(self, code: str, mounting: str) -> np.ndarray:
+        """A mounting's registration error (identity when the source is off), drawn per cell seed and mounting."""
+        if not self.errors.on("fixture_registration"):
+            return np.eye(4)
+        rng = np.random.default_rng((self.seed, zlib.crc32(code.encode()), zlib.crc32(mounting.encode())))
+        return error_effects.registration_error(rng, self.errors.fixture_registration)
 
     def frame_rng(self) -> np.random.Generator:
         """A generator per frame, from the cell seed and the frame count: same seed, same frames."""
@@ -113,15 +158,21 @@ class SimCell:
         stations are out of sight, as on the bench where the task table is taught.
         """
         if code is not None:
-            self.world.station(code)
+            station = self.world.station(code)
+            # The teaching fixture holds the target in the designed relation to the pin, with its own
+            # registration error: it cannot copy the station's mounting.
+            self._held_M2T = station.M2H @ self._registration(code, "teaching")
         self.held_code = code
 
     held_code: str | None = None
+    _held_retro: frozenset = frozenset()
 
     def discs(self, exclude_codes=frozenset(), without_stations: bool = False) -> list[Disc]:
         if self.held_code is not None:
             station = self.world.station(self.held_code)
-            return target_discs(station.target, self.true_T2B() @ station.M2H)
+            held = target_discs(station.target, self.true_T2B() @ self._held_M2T)
+            self._held_retro = {id(d) for d in held}
+            return held
         out = list(self._blob_discs)
         for code, discs in self._station_discs.items():
             if code not in exclude_codes and not without_stations:
@@ -144,16 +195,63 @@ class SimCell:
         return out
 
     def true_T2B(self) -> np.ndarray:
-        return self.pose_source.true_F2B() @ self.rig.T2F
+        """Where the pin tip really is: the true flange, the pin bent by its weight (tool_sag)."""
+        F2B = self.pose_source.true_F2B()
+        if not self.errors.on("tool_sag"):
+            return F2B @ self.rig.T2F
+        return F2B @ error_effects.sagging_T2F(self.rig.T2F, F2B, self.rig.pin_diameter_mm, self.errors.tool_sag)
+
+    def true_C2B(self, name: str) -> np.ndarray:
+        """Where camera ``name`` really is: its bracket bent by its weight, its optics drifted by warm-up."""
+        F2B = self.pose_source.true_F2B()
+        C2F = self.rig.C2F(name)
+        errors = self.errors
+        if errors.on("bracket_flex"):
+            C2F = error_effects.flexed_C2F(C2F, F2B, errors.bracket_flex)
+        if errors.on("camera_thermal"):
+            thermal = errors.camera_thermal
+            angle = thermal.drift_px / self.rig.camera(name).focal_px * error_effects.warm_up(
+                self._camera_start_s + self.clock.now(), thermal.time_constant_s)
+            direction = self._camera_drift[name]
+            # A turn about the camera's x/y axes shifts the image like a principal point drift.
+            C2F = C2F @ geometry.from_rotvec((-direction[1] * angle, direction[0] * angle, 0.0), (0.0, 0.0, 0.0))
+        return F2B @ C2F
+
+    def retro_shifted(self, discs: list[Disc], C2B: np.ndarray) -> list[Disc]:
+        """Target dots where a camera at ``C2B`` sees them (their bead layer under the surface)."""
+        if not self.errors.on("retro_view_angle"):
+            return discs
+        retro = self._retro | self._held_retro if self.held_code is not None else self._retro
+        index = [k for k, d in enumerate(discs) if id(d) in retro]
+        if not index:
+            return discs
+        centres = np.array([discs[k].centre_W for k in index])
+        normals = np.array([discs[k].normal_W for k in index])
+        moved = error_effects.retro_shifted(centres, normals, C2B[:3, 3], self.errors.retro_view_angle.depth_mm)
+        out = list(discs)
+        for k, centre in zip(index, moved):
+            out[k] = dataclasses.replace(discs[k], centre_W=centre)
+        return out
+
+    def lens_shifted(self, discs: list[Disc], W2C: np.ndarray) -> list[Disc]:
+        """Discs moved as the true lens's thin-prism term moves their images (lens_model_mismatch)."""
+        if not self.errors.on("lens_model_mismatch") or not discs:
+            return discs
+        centres_C = geometry.transform_points(W2C, np.array([d.centre_W for d in discs]))
+        ahead = centres_C[:, 2] > 1.0
+        moved_C = centres_C.copy()
+        moved_C[ahead] = error_effects.thin_prism_shifted(centres_C[ahead], self.errors.lens_model_mismatch)
+        moved_W = geometry.transform_points(geometry.invert(W2C), moved_C)
+        return [dataclasses.replace(d, centre_W=c) if a else d for d, c, a in zip(discs, moved_W, ahead)]
 
     def true_pin_error(self, code: str) -> PinError:
-        """The true pin-to-hole error at a station now (evaluation only)."""
+        """The true pin-to-hole error at a station now (evaluation only; the hole is where the scene put it)."""
         return pin_error(self.true_T2B(), self.world.station(code), self.rig.pin_diameter_mm)
 
     def truth_M2P_expected(self, code: str) -> np.ndarray:
         """The ideal expected pose of a station's target in the local camera, pin in the hole."""
         station = self.world.station(code)
-        return self.rig.F2P @ self.rig.T2F @ station.M2H
+        return self.rig.F2P @ self.rig.T2F @ geometry.invert(station.H2B) @ self.station_M2B[code]
 
 
 class RemoteArmTruth:
@@ -167,19 +265,50 @@ class RemoteArmTruth:
         return self._arm.simulated_true_F2B()
 
 
-def build_sim_cell(scene_path: str | Path, seed: int, rig: Rig | None = None, q_start=None, arm=None, clock=None) -> SimCell:
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / max(float(np.linalg.norm(v)), 1e-12)
+
+
+def arm_errors(errors: ErrorModel, seed: int) -> tuple[float, ArmErrors]:
+    """The simulated arm's joint noise and hidden errors under an error model (thermal drawn from ``seed``)."""
+    noise = errors.arm_repeatability.joint_sigma_rad if errors.on("arm_repeatability") else 0.0
+    options = {}
+    if errors.on("arm_backlash"):
+        options["backlash_rad"] = errors.arm_backlash.joint_lost_motion_rad
+    if errors.on("arm_settle"):
+        settle = errors.arm_settle
+        options.update(settle_frequency_hz=settle.frequency_hz, settle_damping_ratio=settle.damping_ratio,
+                       settle_excitation=settle.excitation)
+    if errors.on("arm_thermal"):
+        thermal = errors.arm_thermal
+        rng = np.random.default_rng((seed, 0x7E42))
+        options.update(thermal_drift_rad=tuple(rng.normal(0.0, thermal.joint_drift_rad, 6)),
+                       thermal_time_constant_s=thermal.time_constant_s,
+                       thermal_start_s=float(rng.uniform(0.0, thermal.max_start_s)))
+    if errors.on("arm_compliance"):
+        compliance = errors.arm_compliance
+        options.update(stiffness_nm_rad=compliance.joint_stiffness_nm_rad, payload_kg=compliance.payload_kg,
+                       payload_cog_mm=compliance.payload_cog_mm)
+    return noise, ArmErrors(**options)
+
+
+def build_sim_cell(scene_path: str | Path, seed: int, rig: Rig | None = None, q_start=None, arm=None, clock=None,
+                   error_model: ErrorModel | None = None) -> SimCell:
     """A simulated cell from a scene file; the arm starts at the scene's start pose.
 
     ``arm`` and ``clock`` replace the simulated arm and clock: a ur-rtde backend talking to the
-    controller simulator, whose published true pose the cameras render from.
+    controller simulator, whose published true pose the cameras render from. ``error_model``
+    replaces the scene's (e.g. ``skills.sim.error_model.ideal()`` for a geometry test).
     """
     world = load_scene(scene_path)
+    errors = error_model or world.error_model or realistic()
     rig = rig or default_rig()
     if arm is not None:
-        return SimCell(world, rig, arm, clock, seed, pose_source=RemoteArmTruth(arm))
+        return SimCell(world, rig, arm, clock, seed, pose_source=RemoteArmTruth(arm), errors=errors)
     rng = np.random.default_rng(seed)
     clock = SimClock()
     if q_start is None:
         q_start = inverse(DHParameters.ur10(), world.start_F2B, ELBOW_UP_SEED, name="scene start_pose")
-    arm = SimArm(clock, rng, q_start)
-    return SimCell(world, rig, arm, clock, seed)
+    noise, hidden = arm_errors(errors, seed)
+    arm = SimArm(clock, rng, q_start, joint_noise_rad=noise, errors=hidden)
+    return SimCell(world, rig, arm, clock, seed, errors=errors)

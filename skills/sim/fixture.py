@@ -9,9 +9,6 @@ import numpy as np
 
 from skills.sim.cell import SimCell
 
-#: One-sigma error of the instrument that measures the targets' dot coordinates (mm).
-DOT_MEASUREMENT_SIGMA_MM = 0.005
-
 
 class SimFixture:
     """Holds a station's target on the pin (``hold``) and reports its measured dots."""
@@ -27,9 +24,12 @@ class SimFixture:
         self._cell.hold_on_tool(None)
 
     def measured_dots(self, code: str) -> np.ndarray:
-        """The target's dots as the instrument measured them: true positions plus its small error."""
+        """The target's dots as the instrument measured them: the printed positions plus its small error
+        (source ``target_print``; exact when the source is off)."""
+        printing = self._cell.errors.target_print
+        sigma = printing.measurement_sigma_mm if printing.enabled else 0.0
         rng = np.random.default_rng((self._seed, zlib.crc32(code.encode())))
-        return self._cell.world.station(code).target.dots_mm + rng.normal(0.0, DOT_MEASUREMENT_SIGMA_MM, (8, 3))
+        return self._cell.world.station(code).target.dots_mm + rng.normal(0.0, sigma, (8, 3))
 
     def dot_diameter_mm(self, code: str) -> float:
         return self._cell.world.station(code).target.dot_diameter_mm

@@ -561,6 +561,7 @@ def render(
     discs: Sequence[Disc],
     rng: np.random.Generator,
     settings: RenderSettings = RenderSettings(),
+    sensor=None,
 ) -> np.ndarray:
     """Render the discs as a camera frame (height, width) uint8.
 
@@ -570,6 +571,8 @@ def render(
         discs: what to draw; discs facing away, behind the camera or off the image are skipped.
         rng: the only source of randomness (gradient direction, then the noise): same seed, same image.
         settings: exposure, noise and blur.
+        sensor: the sensor's fixed pattern (``skills.sim.sensor.SensorPattern``: PRNU, DSNU, vignetting),
+            applied to the light before the noise; None for an ideal sensor.
     """
     W2C = check_transform(W2C, "render W2C")
     width, height = camera.width, camera.height
@@ -595,6 +598,8 @@ def render(
         xx = np.arange(cx0, cx1, dtype=np.float64)[None, :]
         light = (gain * disc.radiance) * (a + bx * xx + by * yy)
         signal[cy0:cy1, cx0:cx1] += (part * light).astype(np.float32)
+    if sensor is not None:
+        signal = sensor.expose(signal)
     if settings.read_noise > 0 or settings.photon_gain > 0:
         noise = standard_normal_fast(rng, (height, width))
         # Shot noise as Gaussian with variance photon_gain * signal, plus read noise.

@@ -23,6 +23,11 @@ Example (positions in mm in the robot base frame, ``facing`` is the surface's ou
 
 A scene with calibration boards may have no stations (``stations: []`` or none).
 
+``error_model:`` (optional, default ``{profile: realistic}``) names the profile and per-source
+switches and overrides of the cell's error sources (:mod:`skills.sim.error_model`). A station's
+``target`` offset, spin and tilt are the designed mount (the drawing the teaching fixture is made to);
+each mounting adds its own registration error (source ``fixture_registration``).
+
 Every error names file:line:column, what was expected and what was found.
 """
 
@@ -34,6 +39,7 @@ import numpy as np
 
 from skills import geometry
 from skills.sim.boards import BoardPlacement
+from skills.sim.error_model import ErrorModel, error_model_from_data, realistic
 from skills.sim.world import PlacedTarget, Station, StrayBlob, World, surface_frame, target_mount
 from skills.vision.calibration.board import board_named
 from skills.vision.targets import CodedTarget, parse_code
@@ -49,11 +55,12 @@ def load_scene(path: str | Path) -> World:
 
 
 def scene_from_data(data) -> World:
-    reject_unknown_keys(data, {"format", "seed", "start_pose", "stations", "calibration_boards"}, "scene")
+    reject_unknown_keys(data, {"format", "seed", "start_pose", "stations", "calibration_boards", "error_model"}, "scene")
     fmt = field(data, "format", str, context="scene")
     if fmt != FORMAT:
         raise SourceError(data.where_of("format"), f"scene: expected format {FORMAT!r}, found {fmt!r}")
     rng = np.random.default_rng(field(data, "seed", int, 0, "scene"))
+    errors = error_model_from_data(data["error_model"]) if "error_model" in data else realistic()
     start = field(data, "start_pose", dict, context="scene")
     reject_unknown_keys(start, {"position_mm", "look_at_mm"}, "start_pose")
     start_F2B = _flange_pose(start, "start_pose")
@@ -68,13 +75,13 @@ def scene_from_data(data) -> World:
         raise SourceError(data.where_of("stations"), "scene: expected at least one station, found an empty list")
     stations, decoys, blobs = [], [], []
     for index, item in enumerate(stations_data):
-        station, station_decoys, station_blobs = _station(item, index, rng)
+        station, station_decoys, station_blobs = _station(item, index, rng, errors)
         if any(s.code == station.code for s in stations):
             raise SourceError(where_of(item), f"station {index}: code {station.code} is used by another station")
         stations.append(station)
         decoys += station_decoys
         blobs += station_blobs
-    return World(tuple(stations), tuple(decoys), tuple(blobs), start_F2B, boards)
+    return World(tuple(stations), tuple(decoys), tuple(blobs), start_F2B, boards, errors)
 
 
 def _flange_pose(mapping, context: str) -> np.ndarray:
@@ -115,7 +122,18 @@ def _code(mapping, context: str) -> str:
     return code
 
 
-def _station(item, index: int, rng: np.random.Generator):
+def _printed(code: str, rng: np.random.Generator, sigma_mm: float, bow_mm: float, dot_diameter_mm: float) -> CodedTarget:
+    """A target as printed: its dots off the nominal ones, the plate bowed (quadratic in radius)."""
+    target = CodedTarget.manufactured(code, rng, sigma_mm, dot_diameter_mm)
+    if bow_mm == 0:
+        return target
+    dots = target.dots_mm.copy()
+    radius = np.hypot(dots[:, 0], dots[:, 1])
+    dots[:, 2] += bow_mm * (radius / max(float(radius.max()), 1e-9)) ** 2
+    return CodedTarget(code, dots, dot_diameter_mm)
+
+
+def _station(item, index: int, rng: np.random.Generator, errors: ErrorModel):
     context = f"station {index}"
     reject_unknown_keys(item, {"code", "hole", "target", "decoys", "blobs"}, context)
     code = _code(item, context)
@@ -131,9 +149,14 @@ def _station(item, index: int, rng: np.random.Generator):
     H2B = surface_frame(vector(hole, "position_mm", 3, context=f"{context} hole"), facing, field(hole, "spin_deg", float, 0.0, context))
     target_data = field(item, "target", dict, context=context)
     reject_unknown_keys(target_data, {"offset_mm", "spin_deg", "tilt_deg", "manufacturing_sigma_mm", "dot_diameter_mm"}, f"{context} target")
-    sigma = field(target_data, "manufacturing_sigma_mm", float, 0.05, f"{context} target")
+    printing = errors.target_print
+    sigma = field(target_data, "manufacturing_sigma_mm", float, printing.dot_sigma_mm, f"{context} target")
+    if not sigma >= 0:
+        raise SourceError(target_data.where_of("manufacturing_sigma_mm"), f"{context} target: expected manufacturing_sigma_mm >= 0, found {sigma}")
     dot_diameter = field(target_data, "dot_diameter_mm", float, 5.0, f"{context} target")
-    target = CodedTarget.manufactured(code, rng, sigma, dot_diameter)
+    # Switched off, the print is exact (the generator still draws, so the rest of the scene stays the same).
+    sigma, bow = (sigma, printing.bow_mm) if printing.enabled else (0.0, 0.0)
+    target = _printed(code, rng, sigma, bow, dot_diameter)
     M2H = target_mount(
         vector(target_data, "offset_mm", 2, context=f"{context} target"),
         field(target_data, "spin_deg", float, 0.0, f"{context} target"),
@@ -146,7 +169,7 @@ def _station(item, index: int, rng: np.random.Generator):
         reject_unknown_keys(decoy, {"code", "offset_mm", "spin_deg"}, decoy_context)
         decoy_code = _code(decoy, decoy_context)
         mount = target_mount(vector(decoy, "offset_mm", 2, context=decoy_context), field(decoy, "spin_deg", float, 0.0, decoy_context), 0.0)
-        decoys.append(PlacedTarget(CodedTarget.manufactured(decoy_code, rng, sigma, dot_diameter), H2B @ mount))
+        decoys.append(PlacedTarget(_printed(decoy_code, rng, sigma, bow, dot_diameter), H2B @ mount))
     count = field(item, "blobs", int, 0, context)
     normal = -H2B[:3, 2]
     blobs = []

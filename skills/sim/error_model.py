@@ -1,0 +1,328 @@
+"""The error model of the simulated cell: one named source per physical effect, each with a switch.
+
+Every source is a small frozen dataclass whose defaults come from a published figure (cited beside
+it). Two profiles ship: ``realistic`` (every source on, the default of scene files, the benches and
+``run-tree``) and ``ideal`` (every source off: the geometry unit tests). A scene file may carry::
+
+    error_model:
+      profile: realistic              # or ideal (default realistic)
+      tool_sag: false                 # a switch ...
+      arm_settle: {frequency_hz: 6}   # ... or overrides (the source stays on unless enabled: false)
+      camera_sensor: {enabled: true, prnu: 0.005}
+
+The sources act only on the simulator's side (the simulated arm, the renderer's inputs, the teaching
+fixture): nothing in the control path, calibration or teaching reads them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, fields, replace
+
+from skills.yamlsource import SourceError, field, reject_unknown_keys, where_of
+
+PROFILES = ("realistic", "ideal")
+
+
+@dataclass(frozen=True)
+class ArmRepeatability:
+    """Joint noise at the end of every move, whatever its length."""
+
+    enabled: bool = True
+    # UR10 CB3 datasheet: pose repeatability +/-0.1 mm (ISO 9283); 3.9e-5 rad per joint gives that spread
+    # at the tool (measured over the workspace with this module's kinematics).
+    joint_sigma_rad: float = 3.9e-5
+
+
+@dataclass(frozen=True)
+class ArmBacklash:
+    """Lost motion per joint: a joint that reverses lags by its lost motion (hysteresis)."""
+
+    enabled: bool = True
+    # Strain-wave gears lose up to 1 arcmin (Harmonic Drive CSG-2UH catalogue, lost motion at +/-4 % rated
+    # torque); a UR joint closes its position loop on an output-side encoder (UR10 CB3 technical
+    # specification: dual encoders), which leaves a few arcsec: 5 arcsec = 2.4e-5 rad per joint, i.e.
+    # 0.02-0.05 mm at the tool over the UR10's 0.6-1.3 m lever arms.
+    joint_lost_motion_rad: float = 2.4e-5
+
+
+@dataclass(frozen=True)
+class ArmSettle:
+    """A decaying vibration of the tool after each move (the structure's first mode)."""
+
+    enabled: bool = True
+    # First structural mode of a 6-axis cobot arm: 8-15 Hz (Madsen et al. 2020, "Dynamics parametrization
+    # and calibration of flexible-joint collaborative industrial robot manipulators", UR5e); the larger UR10
+    # sits at the low end. Damping ratio of strain-wave joints 0.05-0.15 (same source): 0.1.
+    frequency_hz: float = 8.0
+    damping_ratio: float = 0.1
+    # Residual amplitude of a rest-to-rest move: acc / omega^2 (a step in acceleration exciting the mode),
+    # times this factor for the controller's smoothed (jerk-limited) ramps.
+    excitation: float = 0.25
+
+
+@dataclass(frozen=True)
+class ArmThermal:
+    """Slow drift of the joint offsets while the arm warms up."""
+
+    enabled: bool = True
+    # Heisel, Richter & Wurst 1997, "Thermal behaviour of industrial robots and possibilities for error
+    # compensation" (CIRP Annals 46/1): 0.1-0.7 mm TCP drift over warm-up for industrial arms; a cobot's
+    # low-power drives sit at the low end: 4e-5 rad per joint (about 0.05 mm at the tool), time
+    # constant 30 min. A job starts at a random time into the warm-up (up to 1 h).
+    joint_drift_rad: float = 4.0e-5
+    time_constant_s: float = 1800.0
+    max_start_s: float = 3600.0
+
+
+@dataclass(frozen=True)
+class ArmCompliance:
+    """Joint deflection under the payload's gravity torque (pose and payload dependent)."""
+
+    enabled: bool = True
+    # Torsional stiffness of the strain-wave gears in UR joints (Harmonic Drive CSG catalogue, K3:
+    # size 32 ~1.1e5 Nm/rad for base/shoulder/elbow, size 20 ~2.5e4 Nm/rad for the wrists).
+    joint_stiffness_nm_rad: tuple[float, ...] = (1.1e5, 1.1e5, 1.1e5, 2.5e4, 2.5e4, 2.5e4)
+    # The rig on the flange: two cameras, their brackets and the pin (the task's payload_kg, cog).
+    payload_kg: float = 1.6
+    payload_cog_mm: tuple[float, float, float] = (0.0, 0.0, 70.0)
+
+
+@dataclass(frozen=True)
+class ToolSag:
+    """The pin bends under its own weight: its tip moves with the pin's orientation to gravity."""
+
+    enabled: bool = True
+    # A solid steel pin (E = 200 GPa, density 7850 kg/m^3; ASM Handbook vol. 1) of the rig's diameter and
+    # length, clamped at the flange: tip deflection w L^4 / (8 E I), slope w L^3 / (6 E I).
+    youngs_modulus_gpa: float = 200.0
+    density_kg_m3: float = 7850.0
+
+
+@dataclass(frozen=True)
+class BracketFlex:
+    """The camera brackets bend under the cameras' weight, depending on orientation."""
+
+    enabled: bool = True
+    # Daheng MER-502-79U3M datasheet: 64 g body; a C-mount 8 mm lens 80-120 g: 0.2 kg per camera.
+    camera_mass_kg: float = 0.2
+    # An aluminium bracket (E = 69 GPa, 6061-T6; ASM Handbook vol. 2), 40 x 6 mm section, as long as the
+    # camera stands off the flange (60-70 mm): slope F L^2 / (2 E I) ~ 0.005 deg, deflection F L^3 / (3 E I).
+    youngs_modulus_gpa: float = 69.0
+    section_mm: tuple[float, float] = (40.0, 6.0)
+
+
+@dataclass(frozen=True)
+class TargetPrint:
+    """The manufactured dots differ from the nominal ones; the target is not flat."""
+
+    enabled: bool = True
+    # Position tolerance of printed/photo-plotted photogrammetric targets: 10-20 um (GOM / AICON coded
+    # target specifications); a station may give its own manufacturing_sigma_mm in the scene.
+    dot_sigma_mm: float = 0.02
+    # A bow of the target plate (ISO 2768-2 class H flatness over 100 mm: 0.05 mm), quadratic in radius.
+    bow_mm: float = 0.05
+    # The instrument that measured the dots for the task table (a photogrammetry/CMM system, 5 um).
+    measurement_sigma_mm: float = 0.005
+
+
+@dataclass(frozen=True)
+class FixtureRegistration:
+    """The target mounts on the tool (teaching) and on each hole (station) with independent errors."""
+
+    enabled: bool = True
+    # Two dowel pins in an H7/g6 fit (ISO 286-2, 6 mm: clearance 4-24 um) 50 mm apart: 0.02-0.03 mm per
+    # in-plane axis and ~0.025 deg per axis, drawn per mounting.
+    sigma_mm: float = 0.025
+    sigma_deg: float = 0.025
+
+
+@dataclass(frozen=True)
+class RetroViewAngle:
+    """The imaged centre of a retro-reflective dot shifts with the viewing angle."""
+
+    enabled: bool = True
+    # The light returns from a bead layer under the dot's top surface (3M Scotchlite 7610 sheeting is
+    # ~0.1 mm thick): the centroid shifts by depth x tan(view angle) in the dot's plane, tens of um.
+    depth_mm: float = 0.06
+
+
+@dataclass(frozen=True)
+class CameraSensor:
+    """Fixed-pattern noise (PRNU, DSNU) and natural vignetting (shot and read noise stay in render)."""
+
+    enabled: bool = True
+    # Sony IMX250 (in the MER-502-79U3M), EMVA 1288 data: PRNU ~0.5 %, DSNU ~1 e- (~0.3 DN at the
+    # 8-bit gain used here).
+    prnu: float = 0.005
+    dsnu_dn: float = 0.3
+    # Natural vignetting cos^4(field angle) (the cosine-fourth law, e.g. Hecht, Optics), this fraction of it
+    # left after the lens design's correction.
+    vignetting: float = 0.5
+
+
+@dataclass(frozen=True)
+class LensModelMismatch:
+    """The true lens has a thin-prism term the calibration model (k1, k2, p1, p2, k3) lacks."""
+
+    enabled: bool = True
+    # Thin-prism coefficients of the order Weng, Cohen & Herniou 1992 (IEEE PAMI 14(10)) fitted on real
+    # lenses: s1, s2 (x), s3, s4 (y) on normalised coordinates: ~0.05-0.1 px at the image corners.
+    s1: float = 1.5e-4
+    s2: float = 0.0
+    s3: float = -1.0e-4
+    s4: float = 0.0
+
+
+@dataclass(frozen=True)
+class CameraThermal:
+    """Principal point and extrinsic drift while the camera warms up."""
+
+    enabled: bool = True
+    # Handel 2007 ("Analyzing the influence of camera temperature on the image acquisition process", SPIE
+    # 6491) and Smith & Cope 2010 (ISPRS): 0.1-0.3 px principal point drift over a warm-up of ~20-40 min.
+    drift_px: float = 0.2
+    time_constant_s: float = 1200.0
+    max_start_s: float = 3600.0
+
+
+@dataclass(frozen=True)
+class BoardManufacturing:
+    """Calibration board features off their nominal grid."""
+
+    enabled: bool = True
+    # Printed boards on aluminium composite: +/-20 um over the board (calib.io target specifications);
+    # sigma 0.01 mm per in-plane axis, plus a bow of the plate.
+    sigma_mm: float = 0.01
+    bow_mm: float = 0.05
+
+
+SOURCE_TYPES = {
+    "arm_repeatability": ArmRepeatability,
+    "arm_backlash": ArmBacklash,
+    "arm_settle": ArmSettle,
+    "arm_thermal": ArmThermal,
+    "arm_compliance": ArmCompliance,
+    "tool_sag": ToolSag,
+    "bracket_flex": BracketFlex,
+    "target_print": TargetPrint,
+    "fixture_registration": FixtureRegistration,
+    "retro_view_angle": RetroViewAngle,
+    "camera_sensor": CameraSensor,
+    "lens_model_mismatch": LensModelMismatch,
+    "camera_thermal": CameraThermal,
+    "board_manufacturing": BoardManufacturing,
+}
+SOURCES = tuple(SOURCE_TYPES)
+#: Parameters that may be negative (lens coefficients).
+SIGNED_KEYS = {"s1", "s2", "s3", "s4"}
+
+
+@dataclass(frozen=True)
+class ErrorModel:
+    """Every error source of the simulated cell, each with its switch (``enabled``)."""
+
+    arm_repeatability: ArmRepeatability = ArmRepeatability()
+    arm_backlash: ArmBacklash = ArmBacklash()
+    arm_settle: ArmSettle = ArmSettle()
+    arm_thermal: ArmThermal = ArmThermal()
+    arm_compliance: ArmCompliance = ArmCompliance()
+    tool_sag: ToolSag = ToolSag()
+    bracket_flex: BracketFlex = BracketFlex()
+    target_print: TargetPrint = TargetPrint()
+    fixture_registration: FixtureRegistration = FixtureRegistration()
+    retro_view_angle: RetroViewAngle = RetroViewAngle()
+    camera_sensor: CameraSensor = CameraSensor()
+    lens_model_mismatch: LensModelMismatch = LensModelMismatch()
+    camera_thermal: CameraThermal = CameraThermal()
+    board_manufacturing: BoardManufacturing = BoardManufacturing()
+
+    def on(self, name: str) -> bool:
+        """True when source ``name`` is switched on."""
+        return bool(getattr(self, name).enabled)
+
+    def enabled_sources(self) -> list[str]:
+        return [name for name in SOURCES if self.on(name)]
+
+    def only(self, *names: str) -> ErrorModel:
+        """This model with every source but ``names`` switched off."""
+        for name in names:
+            if name not in SOURCE_TYPES:
+                msg = f"error model: unknown source {name!r}; sources are {', '.join(SOURCES)}"
+                raise ValueError(msg)
+        return ErrorModel(**{n: replace(getattr(self, n), enabled=n in names) for n in SOURCES})
+
+    def without(self, *names: str) -> ErrorModel:
+        """This model with ``names`` switched off."""
+        return self.only(*[n for n in SOURCES if self.on(n) and n not in names])
+
+    def as_dict(self) -> dict:
+        return {name: dataclasses.asdict(getattr(self, name)) for name in SOURCES}
+
+
+def realistic() -> ErrorModel:
+    """Every source on at its published default."""
+    return ErrorModel()
+
+
+def ideal() -> ErrorModel:
+    """Every source off: the geometry of the cell exactly as modelled (unit tests)."""
+    return ErrorModel().only()
+
+
+def profile(name: str) -> ErrorModel:
+    if name == "realistic":
+        return realistic()
+    if name == "ideal":
+        return ideal()
+    msg = f"error model: expected profile 'realistic' or 'ideal', got {name!r}"
+    raise ValueError(msg)
+
+
+def error_model_from_data(data, context: str = "error_model") -> ErrorModel:
+    """An error model from a scene's ``error_model:`` mapping; errors say file:line, expected and found."""
+    if not isinstance(data, dict):
+        raise SourceError(where_of(data), f"{context}: expected a mapping (profile: NAME, SOURCE: true | false | {{...}}), "
+                                          f"found {type(data).__name__}")
+    reject_unknown_keys(data, {"profile", *SOURCES}, context)
+    name = field(data, "profile", str, "realistic", context)
+    if name not in PROFILES:
+        raise SourceError(data.where_of("profile"), f"{context}: expected profile 'realistic' or 'ideal', found {name!r}")
+    model = profile(name)
+    for source in SOURCES:
+        if source not in data:
+            continue
+        value = data[source]
+        where = data.where_of(source)
+        current = getattr(model, source)
+        if isinstance(value, bool):
+            model = replace(model, **{source: replace(current, enabled=value)})
+            continue
+        if not isinstance(value, dict):
+            raise SourceError(where, f"{context}: {source}: expected true, false or a mapping of overrides, found {value!r}")
+        model = replace(model, **{source: _overridden(current, value, f"{context} {source}")})
+    return model
+
+
+def _overridden(source, data, context: str):
+    known = {f.name: f for f in fields(source)}
+    reject_unknown_keys(data, set(known), context)
+    changes = {"enabled": True}  # overriding a parameter means the source is wanted
+    for key in data:
+        default = getattr(source, key)
+        where = data.where_of(key)
+        value = data[key]
+        if isinstance(default, bool):
+            changes[key] = field(data, key, bool, context=context)
+        elif isinstance(default, tuple):
+            if not (isinstance(value, list) and len(value) == len(default)
+                    and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value)):
+                raise SourceError(where, f"{context}: key {key!r}: expected a list of {len(default)} numbers, found {value!r}")
+            changes[key] = tuple(float(v) for v in value)
+        else:
+            number = field(data, key, float, context=context)
+            if not math.isfinite(number) or (number < 0 and key not in SIGNED_KEYS):
+                raise SourceError(where, f"{context}: key {key!r}: expected a finite number >= 0, found {number}")
+            changes[key] = number
+    return replace(source, **changes)

@@ -1,0 +1,167 @@
+"""The simulated cell's error model: profiles, the scene's error_model section, and what each source does."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from skills import geometry
+from skills.clock import SimClock
+from skills.robot.sim_arm import ArmErrors, SimArm
+from skills.sim.cell import build_sim_cell
+from skills.sim.error_model import SOURCES, ErrorModel, error_model_from_data, ideal, realistic
+from skills.sim.scene import load_scene
+from skills.yamlsource import SourceError, loads
+
+SCENE = "tasks/line3.scene.yaml"
+Q_START = np.array([0.0, -1.6, 1.6, -1.57, -1.57, 0.0])
+ISSUE_SOURCES = {"arm_repeatability", "arm_backlash", "arm_settle", "arm_thermal", "arm_compliance", "tool_sag",
+                 "bracket_flex", "target_print", "fixture_registration", "retro_view_angle", "camera_sensor",
+                 "lens_model_mismatch", "camera_thermal", "board_manufacturing"}
+
+
+def settle(arm: SimArm, clock: SimClock, handle) -> None:
+    while not handle.done():
+        clock.advance(0.01)
+
+
+class TestProfiles:
+    def test_profiles_switch_every_source(self):
+        """realistic has every source of issue 11 on, ideal has every one off; only() keeps one."""
+        assert set(SOURCES) == ISSUE_SOURCES
+        assert realistic().enabled_sources() == list(SOURCES)
+        assert ideal().enabled_sources() == []
+        assert realistic().only("tool_sag").enabled_sources() == ["tool_sag"]
+        assert realistic().without("tool_sag").enabled_sources() == [s for s in SOURCES if s != "tool_sag"]
+        with pytest.raises(ValueError, match="unknown source 'tool_sagg'"):
+            realistic().only("tool_sagg")
+
+    def test_scene_section_switches_and_overrides(self):
+        """A profile, a switch and an override read from YAML; an override switches its source on."""
+        model = error_model_from_data(loads("profile: ideal\ntool_sag: true\narm_settle: {frequency_hz: 6}\n"))
+        assert model.enabled_sources() == ["arm_settle", "tool_sag"]
+        assert model.arm_settle.frequency_hz == 6.0 and model.arm_settle.damping_ratio == ErrorModel().arm_settle.damping_ratio
+        model = error_model_from_data(loads("camera_sensor: false\n"))
+        assert "camera_sensor" not in model.enabled_sources() and len(model.enabled_sources()) == len(SOURCES) - 1
+
+    @pytest.mark.parametrize("text, message", [
+        ("profile: perfect\n", "scene.yaml:1:10: error_model: expected profile 'realistic' or 'ideal', found 'perfect'"),
+        ("tool_sagg: false\n", "scene.yaml:1:12: error_model: unknown key 'tool_sagg' (did you mean 'tool_sag'?)"),
+        ("arm_settle: {frequency: 6}\n", "scene.yaml:1:25: error_model arm_settle: unknown key 'frequency' (did you mean 'frequency_hz'?)"),
+        ("arm_settle: {frequency_hz: fast}\n", "scene.yaml:1:28: error_model arm_settle: key 'frequency_hz': expected a number, found string 'fast'"),
+        ("arm_settle: {frequency_hz: -1}\n", "scene.yaml:1:28: error_model arm_settle: key 'frequency_hz': expected a finite number >= 0, found -1.0"),
+        ("arm_settle: 3\n", "scene.yaml:1:13: error_model: arm_settle: expected true, false or a mapping of overrides, found 3"),
+        ("arm_compliance: {payload_cog_mm: [0, 70]}\n", "expected a list of 3 numbers, found [0, 70]"),
+    ])
+    def test_bad_section_names_line_expected_and_found(self, text, message):
+        """Every bad entry names its line and column, what was expected and what was found."""
+        with pytest.raises(SourceError) as caught:
+            error_model_from_data(loads(text, "scene.yaml"))
+        assert message in str(caught.value)
+
+    def test_scene_default_is_realistic_and_ideal_prints_exact_targets(self, tmp_path):
+        """A scene without the section is realistic; ideal prints the nominal dots (same scene otherwise)."""
+        text = open(SCENE).read().replace("error_model: {profile: realistic}\n", "")
+        (tmp_path / "a.yaml").write_text(text)
+        (tmp_path / "b.yaml").write_text(text.replace("format: scene/1\n", "format: scene/1\nerror_model: {profile: ideal}\n"))
+        real, exact = load_scene(tmp_path / "a.yaml"), load_scene(tmp_path / "b.yaml")
+        assert real.error_model == realistic() and exact.error_model == ideal()
+        from skills.vision.targets import nominal_dots
+
+        for a, b in zip(real.stations, exact.stations):
+            np.testing.assert_allclose(b.target.dots_mm, nominal_dots(b.code))
+            assert 0.005 < np.std(a.target.dots_mm[:, :2] - b.target.dots_mm[:, :2]) < 0.05
+            np.testing.assert_allclose(a.H2B, b.H2B)
+
+
+class TestArmSources:
+    def test_short_moves_keep_the_full_repeatability(self):
+        """A 0.5 mm correction lands with the same joint noise as a long move (no small-move shrinking)."""
+        clock = SimClock()
+        arm = SimArm(clock, np.random.default_rng(1), Q_START)
+        ends = []
+        home = arm.F2B()
+        for k in range(40):
+            target = home.copy()
+            target[0, 3] += 0.5 * (k % 2)
+            settle(arm, clock, arm.move_linear(target, 100.0, 500.0))
+            ends.append(arm.true_F2B()[:3, 3] - target[:3, 3])
+        spread = np.std(np.array(ends) - np.mean(ends, axis=0), axis=0)
+        assert np.linalg.norm(spread) > 0.02  # the sqrt(length) scaling gave ~0.005 mm for 0.5 mm moves
+
+    def test_backlash_shows_when_a_joint_reverses(self):
+        """With lost motion, returning from the other side leaves the true pose off by ~the lost motion."""
+        clock = SimClock()
+        arm = SimArm(clock, np.random.default_rng(2), Q_START, joint_noise_rad=0.0, errors=ArmErrors(backlash_rad=5e-5))
+        home = arm.F2B()
+        poses = []
+        for dx in (20.0, -20.0):
+            away = home.copy()
+            away[0, 3] += dx
+            settle(arm, clock, arm.move_linear(away, 100.0, 500.0))
+            settle(arm, clock, arm.move_linear(home, 100.0, 500.0))
+            poses.append(arm.true_F2B()[:3, 3])
+        gap = np.linalg.norm(poses[0] - poses[1])
+        assert 0.01 < gap < 0.2
+        np.testing.assert_allclose(arm.F2B()[:3, 3], home[:3, 3], atol=1e-6)  # the encoders do not see it
+
+    def test_settle_vibration_decays(self):
+        """Right after a move the true pose rings; a few time constants later it is still."""
+        clock = SimClock()
+        arm = SimArm(clock, np.random.default_rng(3), Q_START, joint_noise_rad=0.0,
+                     errors=ArmErrors(settle_frequency_hz=8.0, settle_damping_ratio=0.1, settle_excitation=0.25))
+        target = arm.F2B()
+        target[1, 3] += 30.0
+        handle = arm.move_linear(target, 150.0, 600.0)
+        settle(arm, clock, handle)
+        clock.advance(1e-3)
+        early = arm.true_F2B()[:3, 3]
+        clock.advance(2.0)
+        late = arm.true_F2B()[:3, 3]
+        clock.advance(0.05)
+        assert 0.02 < np.linalg.norm(early - late) < 0.5
+        np.testing.assert_allclose(arm.true_F2B()[:3, 3], late, atol=1e-4)
+
+    def test_compliance_sags_the_payload(self):
+        """The payload's weight deflects the joints: the true flange sits lower than without it."""
+        clock = SimClock()
+        rigid = SimArm(clock, np.random.default_rng(4), Q_START, joint_noise_rad=0.0)
+        soft = SimArm(clock, np.random.default_rng(4), Q_START, joint_noise_rad=0.0,
+                      errors=ArmErrors(stiffness_nm_rad=(1.1e5,) * 3 + (2.5e4,) * 3, payload_kg=1.6, payload_cog_mm=(0, 0, 70)))
+        drop = rigid.true_F2B()[2, 3] - soft.true_F2B()[2, 3]
+        assert 0.02 < drop < 1.0
+
+
+class TestCellSources:
+    def test_teaching_fixture_does_not_copy_the_station_mount(self):
+        """Realistic: the target on the tool and on its hole differ by two independent registrations."""
+        real = build_sim_cell(SCENE, seed=5, error_model=realistic().only("fixture_registration"))
+        exact = build_sim_cell(SCENE, seed=5, error_model=ideal())
+        station = real.world.stations[0]
+        for cell in (real, exact):
+            cell.hold_on_tool(station.code)
+        held = geometry.invert(real.true_T2B()) @ np.array([*real.discs()[0].centre_W, 1.0])
+        ideal_held = geometry.invert(exact.true_T2B()) @ np.array([*exact.discs()[0].centre_W, 1.0])
+        moved = np.linalg.norm(held[:3] - ideal_held[:3])
+        assert 0.003 < moved < 0.3
+        mount = geometry.invert(station.H2B) @ real.station_M2B[station.code]
+        assert not np.allclose(mount, station.M2H, atol=1e-4)
+        np.testing.assert_allclose(geometry.invert(station.H2B) @ exact.station_M2B[station.code], station.M2H, atol=1e-12)
+
+    def test_pin_sags_with_its_orientation(self):
+        """The true pin tip drops ~0.1 mm off the nominal one with the pin horizontal, not with it vertical."""
+        cell = build_sim_cell(SCENE, seed=5, error_model=realistic().only("tool_sag"))
+        nominal = cell.arm.true_F2B() @ cell.rig.T2F
+        drop = nominal[2, 3] - cell.true_T2B()[2, 3]
+        horizontal = 1.0 - cell.arm.true_F2B()[2, 2] ** 2  # sin^2 of the pin's angle from vertical
+        assert 0.05 * horizontal < drop < 0.2
+
+    def test_sensor_and_optics_change_pixels_not_geometry(self):
+        """Sensor pattern, lens term, bracket flex and camera drift change the frame, not the arm or the world."""
+        sources = ("camera_sensor", "lens_model_mismatch", "bracket_flex", "camera_thermal", "retro_view_angle")
+        cells = [build_sim_cell(SCENE, seed=6, error_model=model) for model in (ideal(), realistic().only(*sources))]
+        frames = [c.cameras["global"].capture() for c in cells]
+        assert frames[0].digest != frames[1].digest
+        np.testing.assert_allclose(cells[0].arm.true_F2B(), cells[1].arm.true_F2B())
+        C2B = [c.true_C2B("local") for c in cells]
+        assert 1e-6 < geometry.rotation_angle(geometry.invert(C2B[0]) @ C2B[1]) < np.radians(0.05)

@@ -34,7 +34,10 @@ root:
                     memory: true
                     children:
                       - local_fine_servo: fine_servo
-                        params: {code: "{code}", theta_deg: "{theta_deg}", L_mm: "{L_mm}", criterion: "{criterion}"}
+                        params: {code: "{code}", theta_deg: "{theta_deg}", L_mm: "{L_mm}", criterion: "{criterion}",
+                                 settle_s: "{settle_s}", settle_tolerance_mm: "{settle_tolerance_mm}",
+                                 average_frames: "{average_frames}", aim_fraction: "{aim_fraction}", aim_steps: "{aim_steps}",
+                                 approach_mm: "{approach_mm}"}
                       - sequence: recover
                         memory: true
                         children:

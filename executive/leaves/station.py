@@ -16,7 +16,7 @@ from skills.robot.arm import MotionResult
 from executive.registry import Param, Read, Write, register
 from skills import geometry
 from skills.robot.motion import limited_correction, next_flange_pose
-from skills.vision.alignment import M2P_from_global, converged, point_displacement, pose_deviation, table2_row
+from skills.vision.alignment import M2P_from_global, average_pose, converged, point_displacement, pose_deviation, table2_row
 from skills.vision.frames import CameraFault
 
 CODE = Param("code", str, description="the station's target code (a task-table entry)")
@@ -152,6 +152,13 @@ class LocalFineServo(_CapturingLeaf):
     """Servo with the local camera until eq. 5 holds (measure dT, move by eq. 4, repeat).
 
     Steps are slerp-limited so the target stays in view; every reached pose is recorded as a waypoint.
+    Against the errors of a real cell: after the settle wait, frames are taken until two consecutive
+    ones agree (``settle_tolerance_mm``: the arm's vibration has died down); near the goal (within
+    ``average_within`` times the thresholds) a measurement is the mean of ``average_frames`` frames,
+    so neither the stop nor the last corrections chase one frame's pose noise; and while fine
+    steps remain (``aim_steps``) the servo keeps correcting until the residual is within
+    ``aim_fraction`` of the thresholds, so a last move that landed at the edge of its repeatability
+    is corrected rather than accepted.
     """
 
     PARAMS = (
@@ -170,6 +177,16 @@ class LocalFineServo(_CapturingLeaf):
         Param("lost_frames", int, 2, "", "consecutive frames without the target before it counts as lost", minimum=1),
         CAPTURE_RETRIES, SPEED, ACC,
         Param("settle_s", float, 0.2, "s", "wait after a move before the local camera captures", minimum=0.0),
+        Param("settle_tolerance_mm", float, 0.0, "mm", "after the wait, capture until two consecutive frames agree this "
+              "well (target position in {P}); 0: trust the wait", minimum=0.0),
+        Param("settle_frames_max", int, 10, "", "frames allowed for the settle check before measuring anyway", minimum=2),
+        Param("average_frames", int, 1, "", "frames averaged per measurement near the goal", minimum=1),
+        Param("average_within", float, 3.0, "", "near the goal: within this multiple of the thresholds", minimum=0.0),
+        Param("aim_fraction", float, 1.0, "", "keep correcting until the residual is within this fraction of the "
+              "thresholds, while fine steps remain (1: stop at the thresholds)", minimum=0.0),
+        Param("aim_steps", int, 3, "", "fine steps up to which the servo aims at aim_fraction of the thresholds", minimum=0),
+        Param("approach_mm", float, 0.0, "mm", "end every fine move with this much travel along the pin axis, "
+              "from behind the goal (the joints take up their lost motion on one side); 0: straight there", minimum=0.0),
     )
     PORTS = (
         WAYPOINTS_W, STEPS_W, FAILURE_W,
@@ -186,6 +203,7 @@ class LocalFineServo(_CapturingLeaf):
         self._state = "capture"
         # The count carries over a retreat: the budget is the station's, not the attempt's.
         self._steps = int(self.read("fine_steps", 0))
+        self._frames: list[np.ndarray] = []   # measurements at the current pose
         self.write("lost", False)
         self.start_settle()
 
@@ -197,6 +215,7 @@ class LocalFineServo(_CapturingLeaf):
             if not moved_ok(result):
                 return self.fail(f"fine move ended {result.status.value}: {result.message}")
             self._state = "capture"
+            self._frames = []
             self.start_settle()
         if not self.settled():
             return Status.RUNNING
@@ -214,26 +233,54 @@ class LocalFineServo(_CapturingLeaf):
             self.start_settle()
             return Status.RUNNING
         self._misses = 0
-        return self._servo(observation.M2C)
+        self._frames.append(observation.M2C)
+        if not self._still():
+            return Status.RUNNING  # capture again next tick: the arm is still ringing
+        return self._servo(self._frames[-1])
+
+    def _still(self) -> bool:
+        """True when the last two frames at this pose agree (or the settle check is off or out of frames)."""
+        tolerance = self.params["settle_tolerance_mm"]
+        if tolerance <= 0 or len(self._frames) >= self.params["settle_frames_max"]:
+            return True
+        if len(self._frames) < 2:
+            return False
+        return float(np.linalg.norm(self._frames[-1][:3, 3] - self._frames[-2][:3, 3])) <= tolerance
+
+    def _meets(self, dT: np.ndarray, tip_error: np.ndarray, fraction: float) -> bool:
+        """Eq. 5 at ``fraction`` of the thresholds, on the criterion chosen."""
+        theta, L = fraction * np.radians(self.params["theta_deg"]), fraction * self.params["L_mm"]
+        if self.params["criterion"] == "camera":
+            return converged(dT, theta, L)                   # eq. 5 as the paper states it
+        return geometry.rotation_angle(dT) <= theta and float(np.linalg.norm(tip_error)) <= L
 
     def _servo(self, M2P: np.ndarray) -> Status:
         entry = self.backend("task_table").entry(self.params["code"])
         _, F2P = _rig(self)
+        tool_P = geometry.transform_points(F2P, [self.params["tool_tip_mm"]])[0]
+        averaging = self.params["average_frames"]
+        if averaging > 1:
+            dT = pose_deviation(M2P, entry.M2P_expected)
+            if self._meets(dT, point_displacement(dT, tool_P), self.params["average_within"]):
+                # Near the goal a frame's pose noise (~0.02 deg of tilt) matters: measure on the mean of
+                # several frames, both to stop and to command the last corrections.
+                if len(self._frames) < averaging:
+                    return Status.RUNNING  # another frame at this pose next tick
+                M2P = average_pose(self._frames[-averaging:])
         arm = self.backend("arm")
         here = arm.F2B()
         append(self, "waypoints", {"F2B": here, "camera": "local"})
         dT = pose_deviation(M2P, entry.M2P_expected)         # eq. 3
         stage = "fine" if self._steps else "coarse"
         append(self, "steps", {"step": self._steps + 1, "stage": stage, "dT": dT})
-        tip_error = point_displacement(dT, geometry.transform_points(F2P, [self.params["tool_tip_mm"]])[0])
+        tip_error = point_displacement(dT, tool_P)
         self.write("residual", dT)
         self.write("residual_tool", tip_error)
         self.write("fine_steps", self._steps)
-        theta, L = np.radians(self.params["theta_deg"]), self.params["L_mm"]
-        if self.params["criterion"] == "camera":
-            done = converged(dT, theta, L)                   # eq. 5 as the paper states it
-        else:
-            done = geometry.rotation_angle(dT) <= theta and float(np.linalg.norm(tip_error)) <= L
+        done = self._meets(dT, tip_error, 1.0)
+        if done and self._steps < self.params["aim_steps"] and not self._meets(dT, tip_error, self.params["aim_fraction"]):
+            done = False  # within the thresholds but not yet at the aim: one more correction while steps remain
+            log.info("aiming", path=self.path, step=self._steps, dT=_dT_row(dT))
         if done:
             self.write("aligned", True)
             log.info("aligned", path=self.path, fine_steps=self._steps, dT=_dT_row(dT))
@@ -248,7 +295,15 @@ class LocalFineServo(_CapturingLeaf):
         dT_step, fraction = limited_correction(M2P, goal, np.radians(self.params["max_step_deg"]), self.params["max_step_mm"])
         target = next_flange_pose(here, F2P, dT_step)        # eq. 4
         log.info("fine_step", path=self.path, step=self._steps + 1, dT=_dT_row(dT), fraction=round(float(fraction), 4))
-        reason = self.start_move(target)
+        approach = self.params["approach_mm"]
+        if approach > 0:
+            # Via a point behind the goal on the pin axis: every fine move ends with the same short
+            # forward travel, so each joint arrives from the same side as at the last measurement.
+            reason = self.start_move(target @ geometry.from_rotvec((0.0, 0.0, 0.0), (0.0, 0.0, -approach)))
+            if reason is None:
+                self._segments.append(target)
+        else:
+            reason = self.start_move(target)
         if reason is not None:
             return self.fail(reason)
         self._steps += 1

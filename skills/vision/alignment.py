@@ -69,3 +69,12 @@ def point_displacement(dT: ArrayLike, point_P: ArrayLike) -> np.ndarray:
     dT = geometry.check_transform(dT, "dT")
     p = np.asarray(point_P, dtype=np.float64).reshape(3)
     return dT[:3, :3] @ p + dT[:3, 3] - p
+
+
+def average_pose(poses: list) -> np.ndarray:
+    """The mean of nearby poses (4x4, mm): mean translation, chordal L2 mean rotation (scipy's Rotation.mean).
+
+    Averaging N frames of a still target shrinks the pose's pixel-noise scatter by sqrt(N).
+    """
+    stack = np.stack([geometry.check_transform(p, "average_pose pose") for p in poses])
+    return geometry.make_transform(Rotation.from_matrix(stack[:, :3, :3]).mean(), stack[:, :3, 3].mean(axis=0))

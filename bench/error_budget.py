@@ -1,13 +1,15 @@
 """Error budget of the simulated cell: the true pin-to-hole error with no error source, with each
 source alone, and with all of them, on the paper's thresholds (0.1 deg, 0.2 mm), by Monte Carlo.
 
-    python bench/error_budget.py --json FILE [--png FILE] [--runs N] [--only CODE ...]
+    python bench/error_budget.py --json FILE [--png FILE] [--runs N] [--only CODE ...] [--countermeasures]
 
 Each run teaches the task table and runs line3 on cells under that error model (see bench/sim_runs.py);
 S = lateral_mm_median, lateral_mm_p95, tilt_deg_median, tilt_deg_p95, success_rate, runs (stations),
 over every station of every run, aligned or not. JSON: {"none": S, "all": S, "sources": {NAME: S}}.
 Independent sources add in quadrature, so the 'all' median is compared with the root sum of squares
-of each source's median excess over 'none' ("rss" in the JSON).
+of each source's median excess over 'none' ("rss" in the JSON). The rows use the fine servo's
+countermeasures as tasks/line3.yaml sets them; ``--countermeasures`` adds, on the realistic cell,
+a row with every countermeasure off and one per countermeasure alone ("countermeasures" in the JSON).
 """
 
 from __future__ import annotations
@@ -28,6 +30,15 @@ from sim_runs import quiet, scene_variant, statistics, taught_run  # noqa: E402
 from skills.sim.error_model import SOURCES  # noqa: E402
 
 PAPER = {"theta_deg": 0.1, "L_mm": 0.2}
+#: The fine servo's countermeasures (executive/leaves/station.py), each as its task parameters when on ...
+COUNTERMEASURES = {
+    "aim": {"aim_fraction": 0.5},
+    "approach": {"approach_mm": 0.5},
+    "average": {"average_frames": 4},
+    "settle_check": {"settle_tolerance_mm": 0.01},
+}
+#: ... and off.
+COUNTERMEASURES_OFF = {"aim_fraction": 1.0, "approach_mm": 0.0, "average_frames": 1, "settle_tolerance_mm": 0.0}
 
 
 def campaign(error_model: dict, name: str, runs: int, only: list[str], scratch: Path, parameters: dict) -> dict:
@@ -50,7 +61,10 @@ def chart(results: dict, path: str) -> None:
 
     names = ["none", *results["sources"], "all"]
     rows = [results["none"], *results["sources"].values(), results["all"]]
-    fig, axes = plt.subplots(1, 2, figsize=(13, 6), sharey=True)
+    for key, row in results.get("countermeasures", {}).items():
+        names.append(f"all, {'no countermeasure' if key == 'off' else 'only ' + key}")
+        rows.append(row)
+    fig, axes = plt.subplots(1, 2, figsize=(13, 7), sharey=True)
     y = range(len(names))
     for ax, key, unit in ((axes[0], "lateral_mm", "mm"), (axes[1], "tilt_deg", "deg")):
         ax.barh(y, [r[f"{key}_p95"] for r in rows], color="#c9d6ea", label="p95")
@@ -72,6 +86,7 @@ def main() -> int:
     parser.add_argument("--runs", type=int, default=10, help="teach-and-run line3 repetitions per error model (default 10)")
     parser.add_argument("--only", nargs="*", default=[], help="stations to run (default all three)")
     parser.add_argument("--sources", nargs="*", default=list(SOURCES), help="sources to run alone (default all)")
+    parser.add_argument("--countermeasures", action="store_true", help="also run the realistic cell with each countermeasure alone and none")
     args = parser.parse_args()
     quiet()
     scratch = Path(args.json).resolve().parent / ".error-budget-bench"
@@ -83,13 +98,22 @@ def main() -> int:
         results["sources"][name] = campaign({"profile": "ideal", name: True}, name, args.runs, args.only, scratch, PAPER)
         print(f"  {name}: {results['sources'][name]['lateral_mm_median']:.4f} mm", file=sys.stderr, flush=True)
     results["all"] = campaign({"profile": "realistic"}, "all", args.runs, args.only, scratch, PAPER)
+    if args.countermeasures:
+        results["countermeasures"] = {"off": campaign({"profile": "realistic"}, "all", args.runs, args.only, scratch,
+                                                      {**PAPER, **COUNTERMEASURES_OFF})}
+        for name, on in COUNTERMEASURES.items():
+            results["countermeasures"][name] = campaign({"profile": "realistic"}, "all", args.runs, args.only, scratch,
+                                                        {**PAPER, **COUNTERMEASURES_OFF, **on})
+            print(f"  countermeasure {name}: {results['countermeasures'][name]['lateral_mm_median']:.4f} mm", file=sys.stderr, flush=True)
     results["rss"] = {key: rss_excess(results["none"], results["sources"], key) for key in ("lateral_mm_median", "tilt_deg_median")}
     results["runs_per_source"] = args.runs
     results["thresholds"] = PAPER
     results["wall_s"] = time.perf_counter() - started
-    print(f"{'source':<22}{'lat med':>9}{'lat p95':>9}{'tilt med':>9}{'tilt p95':>9}{'success':>9}{'steps':>7}{'n':>5}")
-    for name, row in [("none", results["none"]), *results["sources"].items(), ("all", results["all"])]:
-        print(f"{name:<22}{row['lateral_mm_median']:9.4f}{row['lateral_mm_p95']:9.4f}{row['tilt_deg_median']:9.4f}"
+    print(f"{'source':<30}{'lat med':>9}{'lat p95':>9}{'tilt med':>9}{'tilt p95':>9}{'success':>9}{'steps':>7}{'n':>5}")
+    rows = [("none", results["none"]), *results["sources"].items(), ("all", results["all"])]
+    rows += [(f"all, {'no countermeasure' if k == 'off' else 'only ' + k}", v) for k, v in results.get("countermeasures", {}).items()]
+    for name, row in rows:
+        print(f"{name:<30}{row['lateral_mm_median']:9.4f}{row['lateral_mm_p95']:9.4f}{row['tilt_deg_median']:9.4f}"
               f"{row['tilt_deg_p95']:9.4f}{row['success_rate']:9.3f}{row['fine_steps_median']:7.1f}{row['runs']:5d}")
     none = results["none"]
     print(f"all vs none + rss of each source's excess: lateral {results['all']['lateral_mm_median']:.4f} vs "

@@ -1,0 +1,72 @@
+"""The fine servo's countermeasures against the cell's errors (aim, approach, frame averaging, settle
+check), each switched by a task parameter, on the realistic simulated cell."""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+from contextlib import redirect_stdout
+from pathlib import Path
+from types import SimpleNamespace
+
+import pytest
+
+from executive.job import execute, station_results
+from executive.registry import load_plugins
+from executive.task import load_task
+from skills.robot.sim_arm import SimArm
+
+ROOT = Path(__file__).resolve().parents[1]
+OFF = {"aim_fraction": 1.0, "approach_mm": 0.0, "average_frames": 1, "settle_tolerance_mm": 0.0}
+
+
+def run(parameters: dict, monkeypatch) -> tuple[dict, list[float], int]:
+    """Station 020812 with these parameters: its result, the length of every arm move, local frames taken."""
+    load_plugins()
+    task = load_task(ROOT / "tasks" / "line3.yaml")
+    task = dataclasses.replace(task, parameters={**task.parameters, **OFF, **parameters})
+    lengths: list[float] = []
+    original = SimArm.move_linear
+
+    def counting(self, F2B_target, speed, acc):
+        lengths.append(float(((F2B_target[:3, 3] - self.F2B()[:3, 3]) ** 2).sum() ** 0.5))
+        return original(self, F2B_target, speed, acc)
+
+    monkeypatch.setattr(SimArm, "move_linear", counting)
+    args = SimpleNamespace(seed=3, realtime=False, summary_json=None, save_frames=None, journal=None, only=["020812"])
+    with redirect_stdout(io.StringIO()):
+        result = execute(task, args, journal=False)
+    (station,) = station_results(result.prepared)
+    return station, lengths, result.backends.cell.cameras["local"].frames_captured
+
+
+@pytest.fixture(scope="module")
+def plain():
+    with pytest.MonkeyPatch.context() as monkeypatch:
+        return run({}, monkeypatch)
+
+
+def test_aim_keeps_correcting_while_steps_remain(plain, monkeypatch):
+    """An aim no move can reach makes the servo use its aim_steps, then accept at the thresholds."""
+    station, _, _ = run({"aim_fraction": 0.01, "aim_steps": 3}, monkeypatch)
+    assert plain[0]["aligned"] and plain[0]["fine_steps"] == 1
+    assert station["aligned"] and station["fine_steps"] >= 3
+
+
+def test_approach_ends_every_fine_move_with_the_same_short_travel(plain, monkeypatch):
+    """With approach_mm, each fine move is two commands, the second one approach_mm long along the pin."""
+    station, lengths, _ = run({"approach_mm": 0.5}, monkeypatch)
+    assert station["aligned"]
+    other_moves = len(plain[1]) - plain[0]["fine_steps"]  # start pose, coarse move, retract
+    assert len(lengths) - other_moves == 2 * station["fine_steps"]
+    # The second command starts where the first one landed (the arm's repeatability off the pre-pose).
+    assert sum(abs(length - 0.5) < 0.15 for length in lengths) >= station["fine_steps"]
+
+
+def test_averaging_and_settle_check_take_more_frames(plain, monkeypatch):
+    """Frame averaging near the goal and the two-frame settle check each capture more local frames."""
+    averaged = run({"average_frames": 4}, monkeypatch)
+    checked = run({"settle_tolerance_mm": 1e-6}, monkeypatch)  # never met: up to settle_frames_max per pose
+    assert averaged[0]["aligned"] and checked[0]["aligned"]
+    assert averaged[2] >= plain[2] + 3
+    assert checked[2] >= plain[2] + 9

@@ -1,0 +1,59 @@
+"""Accuracy on the realistic cell, short: a few taught-and-run seeds of the benches' own runs
+(bench/sim_runs.py), so CI checks the figures bench/alignment.py and bench/error_budget.py report."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+BENCH = Path(__file__).resolve().parents[1] / "bench"
+
+
+def load(name: str):
+    sys.path.insert(0, str(BENCH))
+    spec = importlib.util.spec_from_file_location(f"bench_{name}", BENCH / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def sim_runs():
+    module = load("sim_runs")
+    module.quiet()
+    return module
+
+
+def test_realistic_cell_aligns_within_the_papers_maximum(sim_runs, tmp_path):
+    """Three teach-and-run seeds of station 020812 on the realistic cell (paper thresholds): every one
+    aligns, the true lateral error stays under the paper's 0.17 mm maximum and the tilt under 0.1 deg,
+    and the true error is not the measured residual (error outside the loop)."""
+    scene = sim_runs.scene_variant({"profile": "realistic"}, tmp_path, "realistic")
+    stations = []
+    for seed in (1, 2, 3):
+        stations += sim_runs.taught_run(scene, tmp_path, seed, {"theta_deg": 0.1, "L_mm": 0.2}, ["020812"])
+    assert all(s["aligned"] for s in stations)
+    for s in stations:
+        assert s["true_lateral_mm"] < 0.17 and s["true_tilt_deg"] < 0.1
+    figures = sim_runs.statistics(stations)
+    assert figures["success_rate"] == 1.0 and figures["runs"] == 3
+    assert figures["fine_steps_median"] <= 3
+
+
+def test_error_budget_reports_every_source(tmp_path, monkeypatch):
+    """bench/error_budget.py with one run of one station and one source writes the documented JSON."""
+    budget = load("error_budget")
+    out = tmp_path / "budget.json"
+    monkeypatch.setattr(sys, "argv", ["error_budget.py", "--json", str(out), "--runs", "1", "--only", "020812",
+                                      "--sources", "fixture_registration"])
+    assert budget.main() == 0
+    document = json.loads(out.read_text())
+    keys = {"lateral_mm_median", "lateral_mm_p95", "tilt_deg_median", "tilt_deg_p95", "success_rate", "runs"}
+    assert keys <= set(document["none"]) and keys <= set(document["all"])
+    assert set(document["sources"]) == {"fixture_registration"} and keys <= set(document["sources"]["fixture_registration"])
+    # The ideal cell leaves only the loop's own residual; the realistic one adds what the loop cannot see.
+    assert document["none"]["lateral_mm_median"] < document["all"]["lateral_mm_median"]

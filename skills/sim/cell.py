@@ -112,8 +112,7 @@ class SimCell:
         errors = self.errors
         # Each target sits on its hole with this mounting's registration error (drawn from the cell's seed).
         self.station_M2B = {s.code: s.M2B @ self._registration(s.code, "station") for s in world.stations}
-        self._station_discs = {code: target_discs(s.target, self.station_M2B[code]) for code, s in
-                               ((s.code, s) for s in world.stations)}
+        self._station_discs = {s.code: target_discs(s.target, self.station_M2B[s.code]) for s in world.stations}
         self._decoy_discs = [(d.target.code, target_discs(d.target, d.M2B)) for d in world.decoys]
         self._retro = {id(d) for discs in self._station_discs.values() for d in discs}
         self._retro |= {id(d) for _, discs in self._decoy_discs for d in discs}

@@ -1,6 +1,7 @@
 """Alignment accuracy on the simulated cell, under the realistic error profile by default: line3
 taught and run over many seeds, and station 1 alone many times on one taught table (the paper's
-Table 3 experiment), with the paper's thresholds and with tight ones.
+Table 3 experiment: one mounting of the target, so std_* is the alignment's own repeatability), with
+the paper's thresholds and with tight ones. The line3 runs re-mount the targets every run.
 
     python bench/alignment.py --json FILE [--runs N] [--repeats N] [--profile realistic|ideal] [--criterion tool|camera]
 
@@ -28,14 +29,15 @@ THRESHOLDS = {"paper": {"theta_deg": 0.1, "L_mm": 0.2}, "tight": {"theta_deg": 0
 FIRST_STATION = "020812"
 
 
-def campaign(scene: Path, thresholds: dict, runs: int, repeats: int, scratch: Path) -> dict:
+def campaign(scene: Path, repeat_scene: Path, thresholds: dict, runs: int, repeats: int, scratch: Path) -> dict:
     stations = []
     for seed in range(1, runs + 1):
         stations += taught_run(scene, scratch, 1000 + seed, thresholds)
-    table = teach(scene, 4999, scratch / "station1.tasktable.yaml")
+    # Table 3: one taught table, one mounting of the target on the hole, the alignment repeated.
+    table = teach(repeat_scene, 4999, scratch / "station1.tasktable.yaml")
     singles = []
     for k in range(repeats):
-        singles += run_job(scene, table, 5000 + k, thresholds, [FIRST_STATION])
+        singles += run_job(repeat_scene, table, 5000 + k, thresholds, [FIRST_STATION])
     every = statistics(stations + singles)
     single = statistics(singles)
     return {
@@ -77,8 +79,10 @@ def main() -> int:
         name, _, value = item.partition("=")
         extra[name] = json.loads(value) if value[:1].isdigit() or value in ("true", "false") else value
     scene = scene_variant({"profile": args.profile}, scratch, args.profile)
+    repeat_scene = scene_variant({"profile": args.profile, "fixture_registration": {"station_mounting": 1}}
+                                 if args.profile == "realistic" else {"profile": args.profile}, scratch, f"{args.profile}-repeats")
     started = time.perf_counter()
-    results = {name: campaign(scene, {**thresholds, "criterion": args.criterion, **extra}, args.runs, args.repeats, scratch)
+    results = {name: campaign(scene, repeat_scene, {**thresholds, "criterion": args.criterion, **extra}, args.runs, args.repeats, scratch)
                for name, thresholds in THRESHOLDS.items()}
     results["profile"] = args.profile
     results["criterion"] = args.criterion

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -147,6 +149,18 @@ class TestCellSources:
         mount = geometry.invert(station.H2B) @ real.station_M2B[station.code]
         assert not np.allclose(mount, station.M2H, atol=1e-4)
         np.testing.assert_allclose(geometry.invert(station.H2B) @ exact.station_M2B[station.code], station.M2H, atol=1e-12)
+
+    def test_one_station_mounting_for_every_cell_when_the_scene_fixes_it(self):
+        """station_mounting: N keeps the targets' mounting on the holes across cell seeds; default, each seed re-mounts."""
+        fixed = realistic().only("fixture_registration")
+        fixed = dataclasses.replace(fixed, fixture_registration=dataclasses.replace(fixed.fixture_registration, station_mounting=7))
+        a, b = (build_sim_cell(SCENE, seed=s, error_model=fixed) for s in (1, 2))
+        c, d = (build_sim_cell(SCENE, seed=s, error_model=realistic().only("fixture_registration")) for s in (1, 2))
+        np.testing.assert_allclose(a.station_M2B["020812"], b.station_M2B["020812"])
+        assert not np.allclose(c.station_M2B["020812"], d.station_M2B["020812"], atol=1e-5)
+        assert error_model_from_data(loads("fixture_registration: {station_mounting: 3}\n")).fixture_registration.station_mounting == 3
+        with pytest.raises(SourceError, match="expected null or an integer >= 0, found 1.5"):
+            error_model_from_data(loads("fixture_registration: {station_mounting: 1.5}\n"))
 
     def test_pin_sags_with_its_orientation(self):
         """The true pin tip drops ~0.1 mm off the nominal one with the pin horizontal, not with it vertical."""

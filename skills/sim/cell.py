@@ -142,7 +142,9 @@ class SimCell:
         """A mounting's registration error (identity when the source is off), drawn per cell seed and mounting."""
         if not self.errors.on("fixture_registration"):
             return np.eye(4)
-        rng = np.random.default_rng((self.seed, zlib.crc32(code.encode()), zlib.crc32(mounting.encode())))
+        fixed = self.errors.fixture_registration.station_mounting if mounting == "station" else None
+        seed = self.seed if fixed is None else fixed
+        rng = np.random.default_rng((seed, zlib.crc32(code.encode()), zlib.crc32(mounting.encode())))
         return error_effects.registration_error(rng, self.errors.fixture_registration)
 
     def frame_rng(self) -> np.random.Generator:

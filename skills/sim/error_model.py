@@ -136,6 +136,10 @@ class FixtureRegistration:
     # in-plane axis and ~0.025 deg per axis, drawn per mounting.
     sigma_mm: float = 0.025
     sigma_deg: float = 0.025
+    # Which mounting of the targets on the holes a cell has: None draws a fresh one per cell seed (a new
+    # part on its fixture for every job); a number keeps one mounting for every cell of the scene (the
+    # same setup aligned again and again, as in the paper's Table 3 repeats).
+    station_mounting: int | None = None
 
 
 @dataclass(frozen=True)
@@ -313,7 +317,11 @@ def _overridden(source, data, context: str):
         default = getattr(source, key)
         where = data.where_of(key)
         value = data[key]
-        if isinstance(default, bool):
+        if key == "station_mounting":
+            if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 0):
+                raise SourceError(where, f"{context}: key {key!r}: expected null or an integer >= 0, found {value!r}")
+            changes[key] = value
+        elif isinstance(default, bool):
             changes[key] = field(data, key, bool, context=context)
         elif isinstance(default, tuple):
             if not (isinstance(value, list) and len(value) == len(default)

@@ -59,7 +59,7 @@ def chart(results: dict, path: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    names = ["none", *results["sources"], "all"]
+    names = ["none", *results["sources"], "all (servo as line3.yaml)"]
     rows = [results["none"], *results["sources"].values(), results["all"]]
     for key, row in results.get("countermeasures", {}).items():
         names.append(f"all, {'no countermeasure' if key == 'off' else 'only ' + key}")
@@ -110,7 +110,7 @@ def main() -> int:
     results["thresholds"] = PAPER
     results["wall_s"] = time.perf_counter() - started
     print(f"{'source':<30}{'lat med':>9}{'lat p95':>9}{'tilt med':>9}{'tilt p95':>9}{'success':>9}{'steps':>7}{'n':>5}")
-    rows = [("none", results["none"]), *results["sources"].items(), ("all", results["all"])]
+    rows = [("none", results["none"]), *results["sources"].items(), ("all (servo as in line3.yaml)", results["all"])]
     rows += [(f"all, {'no countermeasure' if k == 'off' else 'only ' + k}", v) for k, v in results.get("countermeasures", {}).items()]
     for name, row in rows:
         print(f"{name:<30}{row['lateral_mm_median']:9.4f}{row['lateral_mm_p95']:9.4f}{row['tilt_deg_median']:9.4f}"

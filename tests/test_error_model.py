@@ -51,9 +51,10 @@ class TestProfiles:
         ("tool_sagg: false\n", "scene.yaml:1:12: error_model: unknown key 'tool_sagg' (did you mean 'tool_sag'?)"),
         ("arm_settle: {frequency: 6}\n", "scene.yaml:1:25: error_model arm_settle: unknown key 'frequency' (did you mean 'frequency_hz'?)"),
         ("arm_settle: {frequency_hz: fast}\n", "scene.yaml:1:28: error_model arm_settle: key 'frequency_hz': expected a number, found string 'fast'"),
-        ("arm_settle: {frequency_hz: -1}\n", "scene.yaml:1:28: error_model arm_settle: key 'frequency_hz': expected a finite number >= 0, found -1.0"),
+        ("arm_settle: {frequency_hz: -1}\n", "scene.yaml:1:28: error_model arm_settle: key 'frequency_hz': expected a finite number between 0 and 1e6, found -1.0"),
         ("arm_settle: 3\n", "scene.yaml:1:13: error_model: arm_settle: expected true, false or a mapping of overrides, found 3"),
-        ("arm_compliance: {payload_cog_mm: [0, 70]}\n", "expected a list of 3 numbers, found [0, 70]"),
+        ("arm_compliance: {payload_cog_mm: [0, 70]}\n", "expected a list of 3 numbers within +/-1e6, found [0, 70]"),
+        ("arm_settle: {frequency_hz: 1.0e+300}\n", "scene.yaml:1:28: error_model arm_settle: key 'frequency_hz': expected a finite number between 0 and 1e6, found 1e+300"),
     ])
     def test_bad_section_names_line_expected_and_found(self, text, message):
         """Every bad entry names its line and column, what was expected and what was found."""

@@ -74,7 +74,7 @@ class SimCamera:
         if self._cell.calibration_scene is not None and self._cell.held_code is None:
             discs = discs + self._cell.calibration_scene.discs_seen_from(C2B)
         W2C = geometry.invert(C2B)
-        image = render(self.model, W2C, discs, self._cell.frame_rng(), self._cell.settings[self.name])
+        image = render(self.model, W2C, discs, self._cell.frame_rng(), self._cell.settings[self.name], panels=self._cell.panels())
         self.frames_captured += 1
         return Frame(image, self.name, self._cell.clock.now(), Frame.digest_of(image))
 
@@ -130,6 +130,10 @@ class SimCell:
             if code not in exclude_codes:
                 out += discs
         return out
+
+    def panels(self) -> tuple:
+        """The scenery (plates, surfaces, occluders) in view; none while a target is held for teaching."""
+        return () if self.held_code is not None else tuple(getattr(self.world, "panels", ()))
 
     def wrong_target_discs(self) -> list[Disc]:
         """A second target with a code no station or decoy uses, 60 mm beside each station target (fault injection)."""

@@ -561,6 +561,7 @@ def render(
     discs: Sequence[Disc],
     rng: np.random.Generator,
     settings: RenderSettings = RenderSettings(),
+    panels: Sequence = (),
 ) -> np.ndarray:
     """Render the discs as a camera frame (height, width) uint8.
 
@@ -570,6 +571,9 @@ def render(
         discs: what to draw; discs facing away, behind the camera or off the image are skipped.
         rng: the only source of randomness (gradient direction, then the noise): same seed, same image.
         settings: exposure, noise and blur.
+        panels: scenery (``skills.sim.scenery.Panel``: plates, surfaces, occluders), each with
+            ``paint(signal, camera, W2C, illumination, settings)`` and ``over_discs``; those behind the
+            dots are painted before them, occluders after them.
     """
     W2C = check_transform(W2C, "render W2C")
     width, height = camera.width, camera.height
@@ -579,6 +583,9 @@ def render(
     columns = (base * (a + bx * np.arange(width, dtype=np.float64))).astype(np.float32)
     rows = (base * by * np.arange(height, dtype=np.float64)).astype(np.float32)
     signal = np.add.outer(rows, columns)  # background * illumination, (height, width) float32
+    for panel in panels:
+        if not panel.over_discs:
+            panel.paint(signal, camera, W2C, (a, bx, by), settings)
     gain = settings.dot_level * settings.exposure
     for disc in discs:
         patch = _disc_patch(camera, W2C, disc, settings)
@@ -595,6 +602,9 @@ def render(
         xx = np.arange(cx0, cx1, dtype=np.float64)[None, :]
         light = (gain * disc.radiance) * (a + bx * xx + by * yy)
         signal[cy0:cy1, cx0:cx1] += (part * light).astype(np.float32)
+    for panel in panels:
+        if panel.over_discs:
+            panel.paint(signal, camera, W2C, (a, bx, by), settings)
     if settings.read_noise > 0 or settings.photon_gain > 0:
         noise = standard_normal_fast(rng, (height, width))
         # Shot noise as Gaussian with variance photon_gain * signal, plus read noise.

@@ -13,6 +13,8 @@ Example (positions in mm in the robot base frame, ``facing`` is the surface's ou
         target: {offset_mm: [62, -20], spin_deg: 15, tilt_deg: 3, manufacturing_sigma_mm: 0.05}
         decoys: [{code: "030912", offset_mm: [-250, 120], spin_deg: 40}]
         blobs: 6                # stray bright blobs around the station
+        plate: {grey: 35}       # optional scenery (skills.sim.scenery.station_panels): backing plates,
+        surface: {grey: 95}     # the part's surface (texture, a step edge) and occluders in front
     calibration_boards:         # optional: two fixed dot boards for calibrating the rig
       flange_pose: {position_mm: [600, 0, 700], look_at_mm: [1600, 0, 700]}  # default start_pose
       local_board: local        # board names (skills.vision.calibration.board.BOARDS)
@@ -34,6 +36,7 @@ import numpy as np
 
 from skills import geometry
 from skills.sim.boards import BoardPlacement
+from skills.sim.scenery import STATION_KEYS, station_panels
 from skills.sim.world import PlacedTarget, Station, StrayBlob, World, surface_frame, target_mount
 from skills.vision.calibration.board import board_named
 from skills.vision.targets import CodedTarget, parse_code
@@ -53,7 +56,10 @@ def scene_from_data(data) -> World:
     fmt = field(data, "format", str, context="scene")
     if fmt != FORMAT:
         raise SourceError(data.where_of("format"), f"scene: expected format {FORMAT!r}, found {fmt!r}")
-    rng = np.random.default_rng(field(data, "seed", int, 0, "scene"))
+    seed = field(data, "seed", int, 0, "scene")
+    rng = np.random.default_rng(seed)
+    # Scenery draws from its own stream, so adding it leaves the targets' manufacturing errors as they were.
+    scenery_rng = np.random.default_rng([seed, 1])
     start = field(data, "start_pose", dict, context="scene")
     reject_unknown_keys(start, {"position_mm", "look_at_mm"}, "start_pose")
     start_F2B = _flange_pose(start, "start_pose")
@@ -66,15 +72,17 @@ def scene_from_data(data) -> World:
         stations_data = field(data, "stations", list, [], "scene")
     if not stations_data and boards is None:
         raise SourceError(data.where_of("stations"), "scene: expected at least one station, found an empty list")
-    stations, decoys, blobs = [], [], []
+    stations, decoys, blobs, panels = [], [], [], []
     for index, item in enumerate(stations_data):
         station, station_decoys, station_blobs = _station(item, index, rng)
+        placed = [(station.target, station.M2B)] + [(d.target, d.M2B) for d in station_decoys]
+        panels += station_panels(item, f"station {station.code}", station.H2B, placed, scenery_rng)
         if any(s.code == station.code for s in stations):
             raise SourceError(where_of(item), f"station {index}: code {station.code} is used by another station")
         stations.append(station)
         decoys += station_decoys
         blobs += station_blobs
-    return World(tuple(stations), tuple(decoys), tuple(blobs), start_F2B, boards)
+    return World(tuple(stations), tuple(decoys), tuple(blobs), start_F2B, boards, tuple(panels))
 
 
 def _flange_pose(mapping, context: str) -> np.ndarray:
@@ -117,7 +125,7 @@ def _code(mapping, context: str) -> str:
 
 def _station(item, index: int, rng: np.random.Generator):
     context = f"station {index}"
-    reject_unknown_keys(item, {"code", "hole", "target", "decoys", "blobs"}, context)
+    reject_unknown_keys(item, {"code", "hole", "target", "decoys", "blobs", *STATION_KEYS}, context)
     code = _code(item, context)
     context = f"station {code}"
     hole = field(item, "hole", dict, context=context)

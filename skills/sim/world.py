@@ -97,6 +97,7 @@ class World:
     blobs: tuple[StrayBlob, ...] = ()
     start_F2B: np.ndarray = field(default_factory=lambda: np.eye(4), repr=False)
     calibration_boards: Any = None  # a skills.sim.boards.BoardPlacement: two fixed calibration boards
+    panels: tuple[Any, ...] = ()  # skills.sim.scenery.Panel: backing plates, part surfaces, occluders
 
     def station(self, code: str) -> Station:
         for station in self.stations:

@@ -1,6 +1,8 @@
 # The simulated cell of line 3: three stations around a UR10, the paper's codes and holes
 # (pin 9.90 mm; holes 10.04, 10.20, 10.98 mm), surfaces at different heights and angles
 # (station 020812 and 031012 face ~90 deg apart), 1.0-1.25 m from the global camera at the start pose.
+# Each target is printed on a dark backing plate on the part's lighter, mildly textured surface
+# (skills/sim/scenery.py); station 010812's part has a second, darker face (a step edge).
 # Positions in mm in the robot base frame; `facing` is the surface's outward normal.
 format: scene/1
 seed: 11
@@ -13,12 +15,18 @@ stations:
     target: {offset_mm: [62, -20], spin_deg: 25, tilt_deg: 3}
     decoys: [{code: "030912", offset_mm: [-260, 140], spin_deg: 40}]
     blobs: 6
+    plate: {grey: 30, texture_grey: 1.0}
+    surface: {grey: 85, size_mm: [900, 700], texture_grey: 3, texture_mm: 8}
   - code: "010812"
     hole: {position_mm: [1120, 270, 60], facing: [-0.5, -0.1, 1.0], diameter_mm: 10.20}
     target: {offset_mm: [62, -20], spin_deg: -10, tilt_deg: 2}
     decoys: [{code: "061015", offset_mm: [200, -180], spin_deg: -70}]
     blobs: 6
+    plate: {grey: 35, texture_grey: 1.0}
+    surface: {grey: 70, size_mm: [800, 800], texture_grey: 3, texture_mm: 8, step_grey: 45, step_x_mm: 260}
   - code: "031012"
     hole: {position_mm: [950, 960, 560], facing: [-0.6, -1.0, 0.1], diameter_mm: 10.98}
     target: {offset_mm: [62, -20], spin_deg: 5, tilt_deg: 4}
     blobs: 6
+    plate: {grey: 40, texture_grey: 1.0}
+    surface: {grey: 100, size_mm: [700, 700], texture_grey: 4, texture_mm: 8}

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -151,3 +153,13 @@ class TestSceneFile:
         path.write_text("\n".join(lines) + "\n")
         with pytest.raises(SourceError, match=message):
             load_scene(path)
+
+    def test_line3_uses_plates_and_surfaces(self):
+        """The line3 scene puts every target on a plate in front of a textured surface."""
+        world = load_scene("tasks/line3.scene.yaml")
+        plates = [p for p in world.panels if p.size_mm[0] < 100]
+        surfaces = [p for p in world.panels if p.size_mm[0] >= 100]
+        assert len(plates) == len(world.stations) + len(world.decoys)
+        assert len(surfaces) == len(world.stations) and all(p.texture_grey > 0 for p in surfaces)
+        assert all(abs(s.grey - p.grey) >= 30 for s in surfaces for p in plates[:1])
+        assert math.isclose(len([p for p in surfaces if p.step_grey is not None]), 1)

@@ -63,6 +63,8 @@ class DecodeLimits:
         dot_size_ratio: accepted ratio of each measured semi-axis to the one the frame homography
             predicts for a dot of ``dot_diameter_mm`` (measured on rendered frames: 0.96-1.04 in focus,
             0.87-1.29 for the local camera defocused at 1 m).
+        size_slack_px: a semi-axis may also differ from its prediction by this many pixels beyond the
+            ratio (blur and pixel sampling move a small dot's measured edge: at 2 m a 5 mm dot is 4 px).
         neighbourhood_diameters: search radius around C in C's diameters (the farthest candidate is
             6.2 design diameters from C).
     """
@@ -77,6 +79,7 @@ class DecodeLimits:
     neighbourhood_diameters: float = 9.0
     dot_diameter_mm: float | None = targets.DEFAULT_DOT_DIAMETER_MM
     dot_size_ratio: tuple[float, float] = (0.87, 1.15)
+    size_slack_px: float = 0.6
 
 
 @dataclass(frozen=True)
@@ -136,11 +139,16 @@ def detect_targets(image: np.ndarray, *, limits: DecodeLimits | None = None, **d
         ValueError: if the image is not a non-empty 2-D uint8 or uint16 array.
     """
     dots = detect_dots(image, **detector_options)
-    return decode_dots(dots, limits=limits)
+    return decode_dots(dots, limits=limits, image=image)
 
 
-def decode_dots(dots: list[Dot], *, limits: DecodeLimits | None = None) -> list[Detection]:
-    """Group measured dots into targets and decode them."""
+def decode_dots(dots: list[Dot], *, limits: DecodeLimits | None = None, image: np.ndarray | None = None) -> list[Detection]:
+    """Group measured dots into targets and decode them.
+
+    With the ``image`` the dots came from, every reading is also checked against the pixels
+    (:func:`_pixels_agree`): its eight dots bright, its twelve free candidate places dark. A dot the
+    detector lost (swallowed by a plate edge, merged with a blob) therefore cannot leave a wrong code.
+    """
     if len(dots) < 8:
         return []
     points = np.array([dot.centre_px for dot in dots], dtype=np.float64)
@@ -149,8 +157,62 @@ def decode_dots(dots: list[Dot], *, limits: DecodeLimits | None = None) -> list[
     axes = np.array([dot.semi_axes_px for dot in dots], dtype=np.float64)
     detections = []
     for indices, code, H, residual in _decode(points, sizes, axes, limits or DecodeLimits()):
+        if image is not None and not _pixels_agree(image, H, code):
+            continue
         detections.append(Detection(code, points[indices], sigmas[indices], H, residual, tuple(dots[i] for i in indices)))
     return detections
+
+
+def _probe_points_mm() -> np.ndarray:
+    """Places on the target plane (mm) far from every frame dot and candidate: the plate shows there."""
+    xs = np.arange(-8.0, 37.0, 3.0)
+    ys = np.arange(-2.0, 43.0, 3.0)
+    grid = np.array([(x, y) for x in xs for y in ys])
+    occupied = np.vstack([_FRAME_XY, _CANDIDATE_XY])
+    far = np.min(np.linalg.norm(grid[:, None, :] - occupied[None, :, :], axis=2), axis=1) >= PROBE_CLEARANCE_MM
+    return grid[far]
+
+
+# A probe of the plate keeps this far from any dot centre (dot radius 2.5 mm plus blur and print error).
+PROBE_CLEARANCE_MM = 5.0
+_PROBE_XY = _probe_points_mm()
+
+
+def _sample(image: np.ndarray, H_M2img: np.ndarray, points_mm: np.ndarray) -> np.ndarray | None:
+    """Mean grey level of the 3 x 3 pixels around the image of each target-plane point (N,), or None off the frame."""
+    x = np.column_stack([points_mm, np.ones(len(points_mm))]) @ H_M2img.T
+    if np.any(x[:, 2] <= 0):
+        return None
+    px = np.rint(x[:, :2] / x[:, 2:3]).astype(np.int64)
+    height, width = image.shape
+    if np.any(px < 1) or np.any(px[:, 0] >= width - 1) or np.any(px[:, 1] >= height - 1):
+        return None
+    total = np.zeros(len(px))
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            total += image[px[:, 1] + dy, px[:, 0] + dx]
+    return total / 9.0
+
+
+def _pixels_agree(image: np.ndarray, H_M2img: np.ndarray, code: str) -> bool:
+    """Whether the image shows this code's dots, and only them, at the candidate places.
+
+    The grey level at every dot of the reading must be above the midpoint between the plate (the
+    median of probes far from any dot) and the reading's dots (their median); at every free candidate
+    place it must be below it. This does not depend on which blobs the detector kept.
+    """
+    ids = targets.parse_code(code)
+    free = np.array([i not in ids for i in sorted(targets.CANDIDATES_MM)])
+    dots = _sample(image, H_M2img, targets.nominal_dots(code)[:, :2])
+    empty = _sample(image, H_M2img, _CANDIDATE_XY[free])
+    plate = _sample(image, H_M2img, _PROBE_XY)
+    if dots is None or empty is None or plate is None:
+        return False
+    background, bright = float(np.median(plate)), float(np.median(dots))
+    if not bright > background:
+        return False
+    midpoint = background + 0.5 * (bright - background)
+    return bool(np.all(dots > midpoint) and np.all(empty < midpoint))
 
 
 def _decode(
@@ -280,9 +342,11 @@ def _size_ok(H_M2img: np.ndarray, points_mm: np.ndarray, axes_px: np.ndarray, li
     u = x[:, :2] / x[:, 2:3]
     jacobians = (H_M2img[None, :2, :2] - u[:, :, None] * H_M2img[None, 2:3, :2]) / x[:, 2, None, None]
     predicted = np.linalg.svd(jacobians, compute_uv=False) * (limits.dot_diameter_mm / 2.0)
-    ratio = axes_px / predicted
     low, high = limits.dot_size_ratio
-    return np.all((ratio >= low) & (ratio <= high), axis=1)
+    # The ratio bounds hold for dots of many pixels; a small or foreshortened dot's measured edge is
+    # also moved by the blur and the pixel grid by up to a fixed amount (``size_slack_px``).
+    slack = limits.size_slack_px
+    return np.all((axes_px >= low * predicted - slack) & (axes_px <= high * predicted + slack), axis=1)
 
 
 def _read_code(points, axes, frame, region, limits):

@@ -33,11 +33,20 @@ _MIN_STEP_FRACTION = 3.0 / 255.0
 # Gradient pixels weaker than this fraction of the window's strongest one carry mostly noise.
 _GRADIENT_FRACTION = 0.08
 _MAX_CANDIDATES = 5000
+# A candidate needs a pixel this fraction of the full scale above the local background (a retro-reflective
+# dot under the ring light is several times brighter than any diffuse surface).
+MIN_CONTRAST_FRACTION = 0.1
+# Bright regions larger than any dot searched inside for dots, largest first.
+_MAX_REGIONS = 16
 # Gradients below this many noise sigmas of a Sobel component (sqrt(12) grey-level sigmas) are noise.
 _GRADIENT_NOISE_SIGMAS = 3.0
 # RMS angle between the pixel gradients and the fitted ellipse's normals: dots stay below ~9 deg
 # (small, blurred, noisy), squares, bars and touching dots fitted as one exceed ~17 deg.
 MAX_NORMAL_ANGLE_DEG = 12.0
+# Edge model: sectors around a dot whose mean edge position must agree (see _edge_sectors).
+EDGE_SECTORS = 12
+EDGE_DEFECT_PX = 0.3
+EDGE_MISSING_FRACTION = 0.7
 
 
 @dataclass(frozen=True)
@@ -52,6 +61,10 @@ class Dot:
         angle_rad: direction of the major axis, from +x towards +y, in (-pi/2, pi/2].
         area_px: area of the edge ellipse, pi * a * b.
         contrast: peak grey level above the local background.
+        clean: the edge follows the fitted ellipse all round (no sector pulled in by something hiding
+            part of the dot, none pushed out or missing where something merged with it).
+        edge_defect_px: the largest sector's departure from the fitted ellipse, in px, beyond its own
+            noise (0 for a whole dot; see :data:`EDGE_DEFECT_PX`).
     """
 
     centre_px: np.ndarray = field(repr=False)
@@ -60,6 +73,8 @@ class Dot:
     angle_rad: float
     area_px: float
     contrast: float
+    clean: bool = True
+    edge_defect_px: float = 0.0
 
     @property
     def diameter_px(self) -> float:
@@ -68,7 +83,8 @@ class Dot:
 
     def __repr__(self) -> str:
         x, y = self.centre_px
-        return f"Dot(centre=({x:.3f}, {y:.3f}), sigma={self.sigma_px:.4f}, diameter={self.diameter_px:.1f})"
+        flag = "" if self.clean else f", defect={self.edge_defect_px:.2f}"
+        return f"Dot(centre=({x:.3f}, {y:.3f}), sigma={self.sigma_px:.4f}, diameter={self.diameter_px:.1f}{flag})"
 
 
 def detect_dots(
@@ -77,6 +93,8 @@ def detect_dots(
     min_diameter_px: float = 3.0,
     max_diameter_px: float = 120.0,
     max_sigma_px: float = 0.25,
+    region: tuple[int, int, int, int] | None = None,
+    min_contrast: float | None = None,
 ) -> list[Dot]:
     """Find bright elliptical dots and measure their centres by the dual-conic method.
 
@@ -84,9 +102,16 @@ def detect_dots(
         image: (H, W) uint8 or uint16 frame, bright dots on a darker background.
         min_diameter_px, max_diameter_px: accepted range of the dots' major diameter.
         max_sigma_px: dots whose centre uncertainty exceeds this are rejected as not elliptical.
+        region: (x0, y0, x1, y1) full-resolution pixels to search (e.g. where the arm expects the
+            target); None searches the whole frame. Dots are returned in frame coordinates.
+        min_contrast: a dot's peak must stand this many grey levels above its local background
+            (default ``MIN_CONTRAST_FRACTION`` of the full scale: retro-reflective dots outshine diffuse
+            surfaces, texture and step edges do not reach it).
 
     Returns:
-        The dots, in no particular order; an empty list when there are none.
+        The dots, in no particular order; an empty list when there are none. Dots whose edge does not
+        follow their own ellipse all round (partly hidden, merged with something) are returned with
+        ``clean`` False: their centres are not to be trusted for PnP.
 
     Raises:
         ValueError: if the image is not a non-empty 2-D uint8 or uint16 array.
@@ -95,25 +120,95 @@ def detect_dots(
     if not 0 < min_diameter_px < max_diameter_px:
         msg = f"detect_dots: expected 0 < min_diameter_px < max_diameter_px, got {min_diameter_px} and {max_diameter_px}"
         raise ValueError(msg)
+    offset = (0, 0)
+    if region is not None:
+        x0, y0, x1, y1 = (int(round(v)) for v in region)
+        x0, y0 = max(x0, 0) & ~1, max(y0, 0) & ~1  # even, so the half-size grid stays aligned
+        x1, y1 = min(x1, image.shape[1]), min(y1, image.shape[0])
+        if x1 - x0 < 16 or y1 - y0 < 16:
+            return []
+        frame_shape = image.shape
+        image = image[y0:y1, x0:x1]
+        offset = (x0, y0)
+        edges = (x0 > 0, y0 > 0, x1 < frame_shape[1], y1 < frame_shape[0])  # sides cut by the region, not the frame
+    else:
+        edges = (False, False, False, False)
+    full_scale = 255.0 if image.dtype == np.uint8 else 65535.0
     half = _half_size(image)
     background = _background(half, max_diameter_px)
     noise = _noise_sigma(half)
-    full_scale = 255.0 if image.dtype == np.uint8 else 65535.0
-    step = max(_NOISE_SIGMAS * noise, _MIN_STEP_FRACTION * full_scale)
+    step = max(_NOISE_SIGMAS * noise, _MIN_STEP_FRACTION * full_scale,
+               MIN_CONTRAST_FRACTION * full_scale if min_contrast is None else float(min_contrast))
     # Threshold made on the coarse grid, then stretched: one full pass fewer than adding afterwards.
     coarse_threshold = cv2.add(background, np.full_like(background, int(math.ceil(step))))
     threshold = cv2.resize(coarse_threshold, (half.shape[1], half.shape[0]), interpolation=cv2.INTER_LINEAR)
     mask = cv2.compare(half, threshold, cv2.CMP_GT)
-    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-    if len(contours) > _MAX_CANDIDATES:
-        # A frame this full of blobs is noise or glare, not targets: measure only the largest.
-        contours = sorted(contours, key=len, reverse=True)[:_MAX_CANDIDATES]
+    # Connected components, not outer contours: a dot inside a ring (the bright rim of a dark plate
+    # on brighter surroundings) is a component of its own.
+    _, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
     # Full-resolution noise is about twice the half-size noise (2 x 2 averaging of white noise).
     gradient_floor = _GRADIENT_NOISE_SIGMAS * math.sqrt(12.0) * 2.0 * noise
+    limits = (min_diameter_px, max_diameter_px, max_sigma_px, gradient_floor)
+    candidates, large = _plausible_components(stats, half.shape, min_diameter_px, max_diameter_px, edges)
     dots = []
-    for contour in contours:
-        dots.extend(_measure_candidate(image, background, contour, min_diameter_px, max_diameter_px, max_sigma_px, gradient_floor))
-    return _without_duplicates(dots)
+    for label in candidates:
+        box = tuple(int(v) for v in stats[label, :4])
+        level = _background_at(background, 2.0 * box[0] + box[2], 2.0 * box[1] + box[3], image.shape)
+        dots.extend(_measure_candidate(image, level, labels, (0, 0), int(label), box, *limits))
+    for label in large:
+        # A bright region larger than any dot (a bright plate smaller than the background's reach, a
+        # lit face): its dots are found against the region's own level.
+        dots.extend(_inside_region(image, half, labels, stats, int(label), step, edges, limits))
+    dots = _without_duplicates(dots)
+    if offset != (0, 0):
+        shift = np.array(offset, dtype=np.float64)
+        dots = [Dot(d.centre_px + shift, d.sigma_px, d.semi_axes_px, d.angle_rad, d.area_px, d.contrast, d.clean, d.edge_defect_px) for d in dots]
+    return dots
+
+
+def _plausible_components(stats, half_shape, min_diameter_px, max_diameter_px, edges, origin=(0, 0)):
+    """Labels of the components worth fitting, by cheap tests only (size, fill, frame edge), and of
+    those too large to be a dot (to be searched inside), largest first.
+
+    ``edges`` says which sides of the half-size image are a search region's cut rather than the frame's
+    edge; a blob cut by either cannot be trusted. ``origin`` places ``stats`` in the half-size image.
+    """
+    x, y, w, h, area = (stats[1:, k] for k in range(5))
+    x, y = x + origin[0], y + origin[1]
+    size = 2.0 * np.maximum(w, h)
+    height, width = half_shape
+    whole = (x > 0) & (y > 0) & (x + w < width) & (y + h < height)
+    big = size > 1.5 * max_diameter_px + 8.0
+    ok = (size + 2.0 >= min_diameter_px) & ~big & whole
+    # An ellipse fills at least ~0.43 of its bounding box up to 70 deg of tilt; bars and rims much less.
+    ok &= (area >= 0.3 * w * h) | (np.maximum(w, h) <= 3)
+    large = np.flatnonzero(big & (area >= 0.25 * (1.5 * max_diameter_px / 2.0) ** 2))
+    large = large[np.argsort(-area[large], kind="stable")][:_MAX_REGIONS]
+    candidates = np.flatnonzero(ok) + 1
+    if len(candidates) > _MAX_CANDIDATES:
+        # A frame this full of blobs is noise or glare, not targets: measure only the largest.
+        candidates = candidates[np.argsort(-area[candidates - 1], kind="stable")[:_MAX_CANDIDATES]]
+    return candidates, large + 1
+
+
+def _inside_region(image, half, labels, stats, label, step, edges, limits) -> list[Dot]:
+    """Dots inside one large bright component, thresholded above the component's own median level."""
+    bx, by, bw, bh = (int(v) for v in stats[label, :4])
+    window = half[by : by + bh, bx : bx + bw]
+    own = labels[by : by + bh, bx : bx + bw] == label
+    level = float(np.median(window[own]))
+    inner = ((window > level + step) & own).astype(np.uint8)
+    count, sub_labels, sub_stats, _ = cv2.connectedComponentsWithStats(inner, connectivity=8)
+    if count <= 1:
+        return []
+    min_diameter_px, max_diameter_px = limits[0], limits[1]
+    candidates, _ = _plausible_components(sub_stats, half.shape, min_diameter_px, max_diameter_px, edges, (bx, by))
+    dots = []
+    for sub in candidates:
+        x, y, w, h = (int(v) for v in sub_stats[sub, :4])
+        box = (x + bx, y + by, w, h)
+        dots.extend(_measure_candidate(image, level, sub_labels, (bx, by), int(sub), box, *limits))
+    return dots
 
 
 def _without_duplicates(dots: list[Dot]) -> list[Dot]:
@@ -149,8 +244,11 @@ def _background(half: np.ndarray, max_diameter_px: float) -> np.ndarray:
         small = cv2.resize(small[: h - h % 2, : w - w % 2], (w // 2, h // 2), interpolation=cv2.INTER_AREA)
     cell = half.shape[1] / small.shape[1] * 2.0
     size = int(math.ceil(1.3 * max_diameter_px / cell)) | 1
-    kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (size + 2, size + 2))
-    return cv2.morphologyEx(small, cv2.MORPH_OPEN, kernel, borderType=cv2.BORDER_REPLICATE)
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size + 2, size + 2))
+    opened = cv2.morphologyEx(small, cv2.MORPH_OPEN, kernel, borderType=cv2.BORDER_REPLICATE)
+    # The brighter side of a step edge (a plate on its surroundings) wins for a cell each way: the cell
+    # straddling the edge would otherwise lower the threshold on the bright side and leave a rim.
+    return cv2.dilate(opened, np.ones((3, 3), np.uint8), borderType=cv2.BORDER_REPLICATE)
 
 
 def _background_at(background: np.ndarray, x_full: float, y_full: float, full_shape: tuple[int, int]) -> float:
@@ -169,55 +267,58 @@ def _noise_sigma(half: np.ndarray) -> float:
 
 def _measure_candidate(
     image: np.ndarray,
-    background: np.ndarray,
-    contour: np.ndarray,
+    local_background: float,
+    labels: np.ndarray,
+    labels_origin: tuple[int, int],
+    label: int,
+    box: tuple[int, int, int, int],
     min_diameter_px: float,
     max_diameter_px: float,
     max_sigma_px: float,
     gradient_floor: float,
 ) -> list[Dot]:
-    """Measure one candidate blob of the half-size mask; it may hold several dots whose tails touch.
+    """Measure one candidate component of the half-size mask; it may hold several dots whose tails touch.
 
-    The blob's window is re-thresholded at half its contrast: each part above that level is a dot
+    ``labels`` (placed at ``labels_origin`` in the half-size image) tells the component's own pixels.
+    The component's window is re-thresholded at half its contrast: each part above that level is a dot
     candidate (neighbouring dots whose blurred tails merged at the low threshold come apart here).
     """
-    bx, by, bw, bh = cv2.boundingRect(contour)
+    bx, by, bw, bh = box
     size = 2.0 * max(bw, bh)
-    if size + 2.0 < min_diameter_px or size > 1.5 * max_diameter_px + 8.0:
-        return []
     height, width = image.shape
-    if bx == 0 or by == 0 or 2 * (bx + bw) >= width - 1 or 2 * (by + bh) >= height - 1:
-        return []  # cut by the frame's edge: its centre cannot be trusted
     margin = 2 + int(0.15 * size)
     x0, x1 = max(2 * bx - margin, 0), min(2 * (bx + bw) + margin, width)
     y0, y1 = max(2 * by - margin, 0), min(2 * (by + bh) + margin, height)
     if x1 - x0 < 4 or y1 - y0 < 4:
         return []
     window = image[y0:y1, x0:x1]
-    local_background = _background_at(background, 2.0 * bx + bw, 2.0 * by + bh, image.shape)
     peak = float(window.max())
     contrast = peak - local_background
     if contrast <= 0.0:
         return []
     upper = (window > local_background + 0.5 * contrast).astype(np.uint8)
-    parts, _ = cv2.findContours(upper, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    # Outer boundaries of every part, also of a part inside another's hole (RETR_CCOMP, not EXTERNAL).
+    contours, hierarchy = cv2.findContours(upper, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
+    parts = [c for c, h in zip(contours, hierarchy[0]) if h[3] < 0] if contours else []
     roi = window.astype(np.float32)
     gx = cv2.Sobel(roi, cv2.CV_32F, 1, 0, ksize=3)
     gy = cv2.Sobel(roi, cv2.CV_32F, 0, 1, ksize=3)
     g2 = gx * gx + gy * gy
-    # Only parts of this blob: the window's margin may reach into a neighbouring blob.
+    # Only parts of this component: the window's margin may reach into a neighbouring blob.
     own = []
+    half_h, half_w = labels.shape
     for part in parts:
         px, py, pw, ph = cv2.boundingRect(part)
-        centre_half = ((x0 + px + (pw - 1) / 2.0 - 0.5) / 2.0, (y0 + py + (ph - 1) / 2.0 - 0.5) / 2.0)
-        if cv2.pointPolygonTest(contour, centre_half, True) >= -1.0:
+        column = min(max(int((x0 + px + pw / 2.0) / 2.0) - labels_origin[0], 0), half_w - 1)
+        row = min(max(int((y0 + py + ph / 2.0) / 2.0) - labels_origin[1], 0), half_h - 1)
+        if labels[row, column] == label:
             own.append((part, px, py, pw, ph))
     territories = None
     if len(parts) > 1:
         # Each pixel belongs to the nearest part above half contrast (a Voronoi split of the window),
         # so a dot's gradient pixels never include the edges of a dot beside it.
-        distance, labels = cv2.distanceTransformWithLabels(1 - upper, cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_CCOMP)
-        territories = (distance, labels)
+        distance, part_labels = cv2.distanceTransformWithLabels(1 - upper, cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_CCOMP)
+        territories = (distance, part_labels)
     dots = []
     for part, px, py, pw, ph in own:
         radius = max(pw, ph) / 2.0
@@ -228,18 +329,18 @@ def _measure_candidate(
         if len(own) == 1:
             # The low-threshold blob reaches beyond the half-contrast edge by about the blur.
             reach = margin + max(0.0, max(bw, bh) - radius)
-            box = (0, 0, x1 - x0, y1 - y0)
+            box_w = (0, 0, x1 - x0, y1 - y0)
         else:
             reach = 2.0 + 0.25 * radius
             pad = int(math.ceil(reach)) + 1
-            box = (max(px - pad, 0), max(py - pad, 0), min(px + pw + pad, x1 - x0), min(py + ph + pad, y1 - y0))
+            box_w = (max(px - pad, 0), max(py - pad, 0), min(px + pw + pad, x1 - x0), min(py + ph + pad, y1 - y0))
         centre0 = (x0 + px + (pw - 1) / 2.0, y0 + py + (ph - 1) / 2.0)
         territory = None
         if territories is not None:
-            distance, labels = territories
+            distance, part_labels = territories
             inside_x, inside_y = part[0, 0]
-            territory = (labels == labels[inside_y, inside_x]) & (distance <= reach)
-        dot = _fit_part(gx, gy, g2, roi, (x0, y0), box, centre0, radius, reach, area, local_background, contrast, gradient_floor, territory)
+            territory = (part_labels == part_labels[inside_y, inside_x]) & (distance <= reach)
+        dot = _fit_part(gx, gy, g2, roi, (x0, y0), box_w, centre0, radius, reach, area, local_background, contrast, gradient_floor, territory)
         if dot is not None and dot.sigma_px <= max_sigma_px and min_diameter_px <= dot.diameter_px <= max_diameter_px:
             dots.append(dot)
     return dots
@@ -280,7 +381,7 @@ def _fit_part(gx, gy, g2, roi, origin, box, centre0, radius, reach, area, local_
     fit = _fit_dual_conic(xs, ys, gxs, gys, level, cx0, cy0, max(radius, 1.0))
     if fit is None:
         return None
-    centre, sigma, axes, angle, normal_angle = fit
+    centre, sigma, axes, angle, normal_angle, defect, missing = fit
     if normal_angle > math.radians(MAX_NORMAL_ANGLE_DEG):
         return None
     ellipse_area = math.pi * axes[0] * axes[1]
@@ -290,7 +391,8 @@ def _fit_part(gx, gy, g2, roi, origin, box, centre0, radius, reach, area, local_
         return None
     if not 0.5 <= area / ellipse_area <= 1.6:
         return None
-    return Dot(centre, sigma, axes, angle, float(ellipse_area), contrast)
+    clean = defect <= EDGE_DEFECT_PX and missing <= EDGE_MISSING_FRACTION
+    return Dot(centre, sigma, axes, angle, float(ellipse_area), contrast, bool(clean), float(defect))
 
 
 def _fit_dual_conic(xs, ys, gx, gy, level, cx0, cy0, scale):
@@ -362,4 +464,37 @@ def _fit_dual_conic(xs, ys, gx, gy, level, cx0, cy0, scale):
     var_x = variance * normal_inv[3, 3] / 4.0
     var_y = variance * normal_inv[4, 4] / 4.0
     sigma = scale * math.sqrt(max(var_x + var_y, 0.0) / 2.0)
-    return centre, sigma, axes, angle, normal_angle
+    defect, missing = _edge_sectors(xn, yn, cx, cy, p, q, r, g2, scale)
+    return centre, sigma, axes, angle, normal_angle, defect, missing
+
+
+def _edge_sectors(xn, yn, cx, cy, p, q, r, g2, scale) -> tuple[float, float]:
+    """How far the dot's edge departs from its fitted ellipse, sector by sector around the centre.
+
+    Each gradient pixel's radial offset from the ellipse (px) is averaged per angular sector, weighted
+    as in the fit. A whole dot's sectors agree within their noise (the blurred edge band is the same all
+    round); something hiding part of the dot pulls a sector's edge in by the chord's sagitta (2 % of the
+    area hidden: 0.1 radius), something merged with it pushes a sector out or leaves it without edge.
+
+    Returns:
+        (defect_px: the largest |sector mean - overall mean| beyond 3 standard errors of that sector,
+         missing: the largest shortfall of a sector's gradient weight against the median sector, 0-1)
+    """
+    det = p * r - q * q
+    ex, ey = xn - cx, yn - cy
+    rho = np.sqrt(np.maximum((r * ex * ex - 2.0 * q * ex * ey + p * ey * ey) / det, 1e-12))
+    offset = np.hypot(ex, ey) * (1.0 - 1.0 / rho) * scale
+    sectors = EDGE_SECTORS if len(g2) >= 6 * EDGE_SECTORS else EDGE_SECTORS // 2
+    index = ((np.arctan2(ey, ex) + math.pi) * (sectors / (2.0 * math.pi))).astype(np.int64) % sectors
+    weight = np.bincount(index, g2, sectors)
+    if np.any(weight <= 0):
+        return math.inf, 1.0
+    total = float(weight.sum())
+    mean_all = float(np.dot(g2, offset)) / total
+    mean = np.bincount(index, g2 * offset, sectors) / weight
+    spread = np.bincount(index, g2 * (offset - mean[index]) ** 2, sectors) / weight
+    effective = weight**2 / np.bincount(index, g2 * g2, sectors)
+    standard_error = np.sqrt(spread / np.maximum(effective - 1.0, 1.0))
+    defect = float(np.max(np.abs(mean - mean_all) - 0.0 * standard_error))
+    missing = float(1.0 - np.min(weight) / np.median(weight))
+    return max(defect, 0.0), missing

@@ -24,6 +24,16 @@ from skills.vision.images import check_image_for_camera
 _MAX_ITERATIONS = 12
 _STEP_TOLERANCE = 1e-10
 _BIAS_ROUNDS = 2
+# Two-fold ambiguity of a small flat target (IPPE's two solutions): the worse one is ruled out when
+# its chi-square exceeds the better one's by this much (or by this factor without centre sigmas)...
+AMBIGUITY_CHI2_MARGIN = 25.0
+AMBIGUITY_RMS_RATIO = 2.0
+# ...or, failing that, by the expected orientation when one solution is within the prior's tolerance and
+# the other at least this much farther from it.
+PRIOR_MARGIN_RAD = math.radians(5.0)
+# A point whose residual exceeds this many of its sigmas is left out (down to MIN_POINTS points).
+OUTLIER_SIGMAS = 6.0
+MIN_POINTS = 6
 
 
 @dataclass(frozen=True)
@@ -37,12 +47,25 @@ class PoseEstimate:
             centre sigmas when there are any, otherwise scaled by the residual (10 degrees of freedom
             for 8 points, so only a rough figure).
         n_points: number of points used.
+        used: (N,) which of the given points were used (outliers left out).
+        ambiguity: how IPPE's second solution was ruled out: "none" (one solution, or both the same
+            within their uncertainty), "reprojection" (it fits clearly worse), "prior" (it is far from
+            the expected orientation), "unresolved" (the pose is not to be trusted).
+        alternative_rms_px: reprojection RMS of the other solution (NaN when there is none).
     """
 
     M2C: np.ndarray = field(repr=False)
     reprojection_rms_px: float
     covariance: np.ndarray = field(repr=False)
     n_points: int
+    used: np.ndarray | None = field(default=None, repr=False)
+    ambiguity: str = "none"
+    alternative_rms_px: float = float("nan")
+
+    @property
+    def resolved(self) -> bool:
+        """False when the two-fold ambiguity could be settled neither by the pixels nor by the prior."""
+        return self.ambiguity != "unresolved"
 
     @property
     def translation_sigma_mm(self) -> np.ndarray:
@@ -62,8 +85,14 @@ def estimate_pose(
     sigmas_px: ArrayLike | None = None,
     *,
     dot_diameter_mm: float | None = None,
+    R_prior: ArrayLike | None = None,
+    prior_tolerance_rad: float = math.radians(20.0),
 ) -> PoseEstimate:
     """Solve the target pose from image points and the dots' measured 3D coordinates.
+
+    Every start (SQPnP, IPPE's two solutions) is refined; the best fit is kept and the second distinct
+    one, if any, must be ruled out by the pixels or by the expected orientation (see ``ambiguity``).
+    Points whose residual is far beyond their sigma are left out, down to MIN_POINTS.
 
     Args:
         points_px: (N, 2) measured (distorted) dot centres, N >= 4, in the order of ``dots_mm``.
@@ -72,6 +101,9 @@ def estimate_pose(
         sigmas_px: (N,) centre uncertainties used as weights; None, or any non-finite value, means
             equal weights.
         dot_diameter_mm: when given, correct the perspective bias of ellipse centres (module docstring).
+        R_prior: (3, 3) or (4, 4) the expected orientation of the target in the camera (from the arm
+            pose and the task table), used only to choose between the two solutions of a flat target.
+        prior_tolerance_rad: how far from ``R_prior`` a solution may be and still be chosen by it.
 
     Raises:
         ValueError: on mismatched or non-finite shapes, fewer than 4 points, or non-positive sigmas.
@@ -80,25 +112,106 @@ def estimate_pose(
     if dot_diameter_mm is not None and not dot_diameter_mm > 0:
         msg = f"estimate_pose: expected a positive dot diameter in mm, got {dot_diameter_mm}"
         raise ValueError(msg)
-    K, dist = camera.K, camera.dist
-    ok, rvec, tvec = cv2.solvePnP(obj, points, K, dist, flags=cv2.SOLVEPNP_SQPNP)
-    if not ok:
-        msg = "estimate_pose: SQPnP found no pose for these points"
-        raise ValueError(msg)
-    params = np.concatenate([rvec.ravel(), tvec.ravel()])
+    if R_prior is not None:
+        R_prior = geometry.check_transform(R_prior, "estimate_pose R_prior")[:3, :3] if np.shape(R_prior) == (4, 4) else np.asarray(R_prior, float)
     weights = np.ones(len(points)) if sigmas is None else 1.0 / sigmas
-    observed = points
-    params = _refine(params, obj, observed, weights, K, dist)
-    if dot_diameter_mm is not None:
-        for _ in range(_BIAS_ROUNDS):
-            # The bias changes slowly with the pose, so it is held fixed within each refinement.
-            observed = points - ellipse_centre_bias(params_to_M2C(params), obj, dot_diameter_mm / 2.0, camera)
-            params = _refine(params, obj, observed, weights, K, dist)
-    predicted, jacobian = _project(params, obj, K, dist)
-    errors = predicted.reshape(-1, 2) - observed
+    used = np.ones(len(points), dtype=bool)
+    while True:
+        solutions = _solutions(points[used], obj[used], weights[used], camera, dot_diameter_mm)
+        best = solutions[0]
+        normalised = np.linalg.norm(best[2], axis=1) * weights[used]
+        limit = OUTLIER_SIGMAS if sigmas is not None else OUTLIER_SIGMAS * max(float(np.median(normalised)), 1e-9)
+        if np.count_nonzero(used) <= MIN_POINTS or float(np.max(normalised)) <= limit:
+            break
+        used[np.flatnonzero(used)[int(np.argmax(normalised))]] = False
+    params, cost, errors, jacobian = best
     rms = float(math.sqrt(np.mean(np.sum(errors**2, axis=1))))
-    covariance = _covariance(jacobian, errors, weights, sigmas is not None)
-    return PoseEstimate(params_to_M2C(params), rms, covariance, len(points))
+    covariance = _covariance(jacobian, errors, weights[used], sigmas is not None)
+    ambiguity, alternative_rms = "none", float("nan")
+    if len(solutions) > 1:
+        other = solutions[1]
+        alternative_rms = float(math.sqrt(np.mean(np.sum(other[2] ** 2, axis=1))))
+        ambiguity = _settle(params, cost, other[0], other[1], covariance, sigmas is not None, R_prior, prior_tolerance_rad)
+        if ambiguity == "prior-other":  # the prior prefers the one that fits a little worse
+            params, cost, errors, jacobian = other
+            rms, alternative_rms = alternative_rms, rms
+            covariance = _covariance(jacobian, errors, weights[used], sigmas is not None)
+            ambiguity = "prior"
+    return PoseEstimate(params_to_M2C(params), rms, covariance, int(np.count_nonzero(used)), used, ambiguity, alternative_rms)
+
+
+def _solutions(points, obj, weights, camera, dot_diameter_mm):
+    """Refined distinct pose solutions, best first: (params, weighted cost, errors (N, 2), jacobian).
+
+    Starts: SQPnP and IPPE's two solutions of the flat target (z forced to 0; the refinement uses the
+    measured 3D dots). Starts that refine to the same pose are merged.
+    """
+    K, dist = camera.K, camera.dist
+    starts = []
+    ok, rvec, tvec = cv2.solvePnP(obj, points, K, dist, flags=cv2.SOLVEPNP_SQPNP)
+    if ok:
+        starts.append(np.concatenate([rvec.ravel(), tvec.ravel()]))
+    flat = obj.copy()
+    flat[:, 2] = 0.0
+    try:
+        count, rvecs, tvecs, _ = cv2.solvePnPGeneric(flat, points, K, dist, flags=cv2.SOLVEPNP_IPPE)
+    except cv2.error:
+        count = 0
+    for k in range(count):
+        starts.append(np.concatenate([np.asarray(rvecs[k]).ravel(), np.asarray(tvecs[k]).ravel()]))
+    if not starts:
+        msg = "estimate_pose: neither SQPnP nor IPPE found a pose for these points"
+        raise ValueError(msg)
+    refined = []
+    for start in starts:
+        params = _refine(start, obj, points, weights, K, dist)
+        observed = points
+        if dot_diameter_mm is not None:
+            for _ in range(_BIAS_ROUNDS):
+                # The bias changes slowly with the pose, so it is held fixed within each refinement.
+                observed = points - ellipse_centre_bias(params_to_M2C(params), obj, dot_diameter_mm / 2.0, camera)
+                params = _refine(params, obj, observed, weights, K, dist)
+        predicted, jacobian = _project(params, obj, K, dist)
+        errors = predicted.reshape(-1, 2) - observed
+        if params_to_M2C(params)[2, 3] <= 0:
+            continue  # behind the camera
+        cost = float(np.sum((errors * weights[:, None]) ** 2))
+        if any(_rotation_between(params, other[0]) < math.radians(0.01) and abs(params[5] - other[0][5]) < 1e-3 * abs(params[5]) for other in refined):
+            continue
+        refined.append((params, cost, errors, jacobian))
+    if not refined:
+        msg = "estimate_pose: no pose in front of the camera fits these points"
+        raise ValueError(msg)
+    refined.sort(key=lambda r: r[1])
+    return refined[:2]
+
+
+def _rotation_between(params_a, params_b) -> float:
+    Ra, _ = cv2.Rodrigues(np.asarray(params_a[:3], float))
+    Rb, _ = cv2.Rodrigues(np.asarray(params_b[:3], float))
+    return geometry.rotation_angle(geometry.make_transform(Ra.T @ Rb, (0.0, 0.0, 0.0)))
+
+
+def _settle(params, cost, other_params, other_cost, covariance, absolute, R_prior, prior_tolerance_rad) -> str:
+    """How the second solution is ruled out: none, reprojection, prior (or prior-other), unresolved."""
+    apart = _rotation_between(params, other_params)
+    rotation_sigma = math.sqrt(max(float(np.max(np.linalg.eigvalsh(covariance[:3, :3]))), 0.0))
+    if apart <= 3.0 * rotation_sigma:
+        return "none"  # the same pose within its own uncertainty: the covariance already says how good it is
+    if absolute and other_cost - cost >= AMBIGUITY_CHI2_MARGIN:
+        return "reprojection"
+    if not absolute and other_cost >= AMBIGUITY_RMS_RATIO**2 * max(cost, 1e-300):
+        return "reprojection"
+    if R_prior is not None:
+        R_best, _ = cv2.Rodrigues(np.asarray(params[:3], float))
+        R_other, _ = cv2.Rodrigues(np.asarray(other_params[:3], float))
+        to_best = geometry.rotation_angle(geometry.make_transform(R_prior.T @ R_best, (0.0, 0.0, 0.0)))
+        to_other = geometry.rotation_angle(geometry.make_transform(R_prior.T @ R_other, (0.0, 0.0, 0.0)))
+        if to_best <= prior_tolerance_rad and to_other >= to_best + PRIOR_MARGIN_RAD:
+            return "prior"
+        if to_other <= prior_tolerance_rad and to_best >= to_other + PRIOR_MARGIN_RAD:
+            return "prior-other"
+    return "unresolved"
 
 
 def locate_target(
@@ -108,12 +221,14 @@ def locate_target(
     dots_mm: ArrayLike,
     *,
     dot_diameter_mm: float | None = 5.0,
+    R_prior: ArrayLike | None = None,
     **detector_options,
 ) -> tuple[Detection, PoseEstimate] | None:
     """Find the target with ``code`` in a frame and estimate its pose in the camera.
 
     Returns:
-        (detection, pose), or None when the code is not seen exactly once.
+        (detection, pose), or None when the code is not seen exactly once or its pose is refused
+        (see :func:`measure_detection`).
 
     Raises:
         ValueError: on a bad image (see ``images.check_image``) or one whose size differs from the camera's.
@@ -122,9 +237,37 @@ def locate_target(
     matches = [d for d in detect_targets(image, **detector_options) if d.code == code]
     if len(matches) != 1:
         return None
-    detection = matches[0]
-    pose = estimate_pose(detection.points_px, dots_mm, camera, detection.sigmas_px, dot_diameter_mm=dot_diameter_mm)
-    return detection, pose
+    pose, _ = measure_detection(matches[0], dots_mm, camera, dot_diameter_mm=dot_diameter_mm, R_prior=R_prior)
+    return None if pose is None else (matches[0], pose)
+
+
+def measure_detection(
+    detection: Detection,
+    dots_mm: ArrayLike,
+    camera: CameraModel,
+    *,
+    dot_diameter_mm: float | None = 5.0,
+    R_prior: ArrayLike | None = None,
+) -> tuple[PoseEstimate | None, str]:
+    """The pose of a decoded target from its clean dots only, or None and the reason it is refused.
+
+    Dots the detector flagged (partly hidden, merged: ``Dot.clean`` False) are left out; fewer than
+    MIN_POINTS clean dots, or a two-fold ambiguity that cannot be settled, refuse the target rather
+    than measure it badly. ``pose.used`` is over all 8 dots (flagged ones False).
+    """
+    clean = np.array([d.clean for d in detection.dots], dtype=bool) if detection.dots else np.ones(len(detection.points_px), bool)
+    if np.count_nonzero(clean) < MIN_POINTS:
+        return None, f"{np.count_nonzero(clean)} clean dots of {len(clean)} (at least {MIN_POINTS} needed)"
+    obj = np.asarray(dots_mm, dtype=np.float64)
+    sigmas = detection.sigmas_px[clean] if detection.sigmas_px is not None else None
+    pose = estimate_pose(detection.points_px[clean], obj[clean], camera, sigmas, dot_diameter_mm=dot_diameter_mm, R_prior=R_prior)
+    used = np.zeros(len(clean), dtype=bool)
+    used[np.flatnonzero(clean)[pose.used]] = True
+    pose = PoseEstimate(pose.M2C, pose.reprojection_rms_px, pose.covariance, pose.n_points, used, pose.ambiguity, pose.alternative_rms_px)
+    if not pose.resolved:
+        return None, (f"two poses fit (reprojection {pose.reprojection_rms_px:.3f} and {pose.alternative_rms_px:.3f} px) "
+                      "and the expected orientation does not tell them apart")
+    return pose, ""
 
 
 def ellipse_centres(M2C: np.ndarray, dots_mm: ArrayLike, radius_mm: float, camera: CameraModel) -> np.ndarray:

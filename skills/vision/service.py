@@ -13,11 +13,12 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
+from skills import geometry
 from skills.vision.calibration.board import DotBoard, detect_board
 from skills.vision.camera import CameraModel
 from skills.vision.decode import Detection, detect_targets
 from skills.vision.frames import CameraBackend, Frame
-from skills.vision.pose import estimate_pose
+from skills.vision.pose import measure_detection
 
 
 @dataclass(frozen=True)
@@ -34,6 +35,11 @@ class TargetObservation:
         translation_sigma_mm, rotation_sigma_rad: (3,) one-sigma PnP uncertainty, or None.
         centre_px: (2,) where the target is in the image (mean of its dots), or None.
         others: codes of the other targets decoded in the same frame.
+        n_dots_used: dots that entered PnP (flagged dots and outliers left out).
+        covariance: (6, 6) of (rotation vector rad, translation mm), or None.
+        ambiguity: how the flat target's second pose was ruled out (``PoseEstimate.ambiguity``).
+        refused: why a decoded target gave no measurement (too few clean dots, unresolved
+            ambiguity); empty otherwise.
     """
 
     camera: str
@@ -48,6 +54,20 @@ class TargetObservation:
     rotation_sigma_rad: np.ndarray | None = field(default=None, repr=False)
     centre_px: np.ndarray | None = field(default=None, repr=False)
     others: tuple[str, ...] = ()
+    n_dots_used: int = 0
+    covariance: np.ndarray | None = field(default=None, repr=False)
+    ambiguity: str = ""
+    refused: str = ""
+
+    @property
+    def rotation_sigma_deg(self) -> float:
+        """Largest one-sigma rotation uncertainty in degrees (inf when not measured)."""
+        return float(np.degrees(np.max(self.rotation_sigma_rad))) if self.rotation_sigma_rad is not None else float("inf")
+
+    @property
+    def translation_sigma_max_mm(self) -> float:
+        """Largest one-sigma translation uncertainty in mm (inf when not measured)."""
+        return float(np.max(self.translation_sigma_mm)) if self.translation_sigma_mm is not None else float("inf")
 
 
 @dataclass(frozen=True)
@@ -120,9 +140,11 @@ class VisionService:
             raise KeyError(msg)
         return self.cameras[camera].capture()
 
-    def _capture(self, camera: str) -> tuple[Frame, list[Detection]]:
+    def _capture(self, camera: str, region=None) -> tuple[Frame, list[Detection]]:
         frame = self._frame(camera)
-        detections = detect_targets(frame.image)
+        detections = detect_targets(frame.image, region=region) if region is not None else []
+        if not detections:
+            detections = detect_targets(frame.image)
         if self.frame_sink is not None:
             self.frame_sink(frame, detections)
         return frame, detections
@@ -150,16 +172,31 @@ class VisionService:
             (model.width, model.height),
         )
 
-    def locate(self, camera: str, code: str, dots_mm: ArrayLike, dot_diameter_mm: float = 5.0) -> TargetObservation:
-        """Capture, find ``code`` (exactly once, or not found) and solve its pose with the task-table dots."""
+    def locate(self, camera: str, code: str, dots_mm: ArrayLike, dot_diameter_mm: float = 5.0,
+               M2C_expected: ArrayLike | None = None) -> TargetObservation:
+        """Capture, find ``code`` (exactly once, or not found) and solve its pose with the task-table dots.
+
+        ``M2C_expected`` (where the arm and the task table expect the target in this camera) makes the
+        search look around its image first (the whole frame only when the target is not there) and
+        settles a flat target's two-fold ambiguity; it never enters the measurement otherwise.
+        """
         model = self._model(camera)
-        frame, detections = self._capture(camera)
+        region = None
+        R_prior = None
+        if M2C_expected is not None:
+            M2C_expected = np.asarray(M2C_expected, dtype=np.float64)
+            R_prior = M2C_expected[:3, :3]
+            region = expected_region(model, M2C_expected, dots_mm)
+        frame, detections = self._capture(camera, region)
         matches = [d for d in detections if d.code == code]
         others = tuple(d.code for d in detections if d.code != code)
         if len(matches) != 1:
             return TargetObservation(camera, frame.timestamp, frame.digest, code, False, others=others)
         detection = matches[0]
-        pose = estimate_pose(detection.points_px, dots_mm, model, detection.sigmas_px, dot_diameter_mm=dot_diameter_mm)
+        pose, reason = measure_detection(detection, dots_mm, model, dot_diameter_mm=dot_diameter_mm, R_prior=R_prior)
+        if pose is None:
+            return TargetObservation(camera, frame.timestamp, frame.digest, code, False, points_px=detection.points_px,
+                                     centre_px=detection.points_px.mean(axis=0), others=others, refused=reason)
         return TargetObservation(
             camera,
             frame.timestamp,
@@ -173,4 +210,27 @@ class VisionService:
             pose.rotation_sigma_rad,
             detection.points_px.mean(axis=0),
             others,
+            pose.n_points,
+            pose.covariance,
+            pose.ambiguity,
         )
+
+
+# Around the expected image of the target, search this many target sizes further each way (plus a floor).
+REGION_MARGIN_TARGETS = 1.0
+REGION_MARGIN_PX = 120.0
+
+
+def expected_region(camera: CameraModel, M2C_expected: np.ndarray, dots_mm: ArrayLike) -> tuple[int, int, int, int] | None:
+    """Image box (x0, y0, x1, y1) around where the target is expected, or None when it is not in front."""
+    dots_C = geometry.transform_points(M2C_expected, np.asarray(dots_mm, dtype=np.float64))
+    if np.any(dots_C[:, 2] <= 1.0):
+        return None
+    px = camera.project(dots_C)
+    low, high = px.min(axis=0), px.max(axis=0)
+    margin = REGION_MARGIN_TARGETS * float(np.max(high - low)) + REGION_MARGIN_PX
+    x0, y0 = low - margin
+    x1, y1 = high + margin
+    if x1 <= 0 or y1 <= 0 or x0 >= camera.width or y0 >= camera.height:
+        return None
+    return int(max(x0, 0)), int(max(y0, 0)), int(min(x1, camera.width)), int(min(y1, camera.height))

@@ -586,7 +586,7 @@ class ToyVision:
                 seen[code] = M2C
         return seen
 
-    def locate(self, camera: str, code: str, dots_mm: Any = None, dot_diameter_mm: float = 5.0) -> Any:
+    def locate(self, camera: str, code: str, dots_mm: Any = None, dot_diameter_mm: float = 5.0, M2C_expected: Any = None) -> Any:
         from skills.vision.service import TargetObservation
 
         seen = self._visible(camera)
@@ -595,8 +595,8 @@ class ToyVision:
         if code not in seen:
             return TargetObservation(camera, now, f"toy{self.frames}", code, False, others=others)
         M2C = seen[code]
-        return TargetObservation(camera, now, f"toy{self.frames}", code, True, M2C, None, 0.0, None, None,
-                                 M2C[:2, 3].copy(), others)
+        return TargetObservation(camera, now, f"toy{self.frames}", code, True, M2C, None, 0.0, np.zeros(3), np.zeros(3),
+                                 M2C[:2, 3].copy(), others, n_dots_used=8)
 
     def survey(self, camera: str) -> Any:
         from skills.vision.service import SceneObservation

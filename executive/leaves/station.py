@@ -41,11 +41,16 @@ class _CapturingLeaf(MotionLeaf):
 
     BACKENDS = ("arm", "clock", "safety", "vision", "calibration", "task_table")
 
-    def locate(self, camera: str):
-        """Capture and locate this station's target; None while a timeout is being retried."""
+    def locate(self, camera: str, M2C_expected=None):
+        """Capture and locate this station's target; None while a timeout is being retried.
+
+        ``M2C_expected`` (where the target should be in this camera) lets the vision search there first
+        and settle a flat target's two-fold pose ambiguity.
+        """
         entry = self.backend("task_table").entry(self.params["code"])
+        extra = {} if M2C_expected is None else {"M2C_expected": M2C_expected}
         try:
-            observation = self.backend("vision").locate(camera, entry.code, entry.dots_mm, entry.dot_diameter_mm)
+            observation = self.backend("vision").locate(camera, entry.code, entry.dots_mm, entry.dot_diameter_mm, **extra)
         except CameraFault as error:
             self._timeouts += 1
             log.warning("capture_failed", path=self.path, camera=camera, attempt=self._timeouts, reason=str(error))
@@ -170,6 +175,11 @@ class LocalFineServo(_CapturingLeaf):
         Param("lost_frames", int, 2, "", "consecutive frames without the target before it counts as lost", minimum=1),
         CAPTURE_RETRIES, SPEED, ACC,
         Param("settle_s", float, 0.2, "s", "wait after a move before the local camera captures", minimum=0.0),
+        # Measurement quality: a worse measurement is not acted on (it counts as a frame without the target).
+        Param("min_dots", int, 6, "", "dots that must enter PnP for the servo to act", minimum=4),
+        Param("max_reprojection_px", float, 0.5, "px", "largest PnP reprojection RMS the servo acts on", minimum=0.0),
+        Param("max_rotation_sigma_deg", float, 0.05, "deg", "largest one-sigma rotation uncertainty the servo acts on", minimum=0.0),
+        Param("max_translation_sigma_mm", float, 0.1, "mm", "largest one-sigma translation uncertainty the servo acts on", minimum=0.0),
     )
     PORTS = (
         WAYPOINTS_W, STEPS_W, FAILURE_W,
@@ -187,6 +197,9 @@ class LocalFineServo(_CapturingLeaf):
         # The count carries over a retreat: the budget is the station's, not the attempt's.
         self._steps = int(self.read("fine_steps", 0))
         self.write("lost", False)
+        # Where the target should appear: the expected pose, held off by the stand-off until the servo closes it.
+        entry = self.backend("task_table").entry(self.params["code"])
+        self._expected = standoff(entry.M2P_expected, self.params["standoff_mm"])
         self.start_settle()
 
     def update(self) -> Status:
@@ -201,12 +214,15 @@ class LocalFineServo(_CapturingLeaf):
         if not self.settled():
             return Status.RUNNING
         try:
-            observation = self.locate("local")
+            observation = self.locate("local", self._expected)
         except CameraFault as error:
             return self.fail(f"local camera: {error}")
         if observation is None:
             return Status.RUNNING
-        if not observation.found:
+        problem = self._quality_problem(observation) if observation.found else ""
+        if problem:
+            log.warning("measurement_refused", path=self.path, reason=problem)
+        if not observation.found or problem:
             self._misses += 1
             if self._misses >= self.params["lost_frames"]:
                 self.write("lost", True)
@@ -215,6 +231,19 @@ class LocalFineServo(_CapturingLeaf):
             return Status.RUNNING
         self._misses = 0
         return self._servo(observation.M2C)
+
+    def _quality_problem(self, observation) -> str:
+        """Why a measurement is too poor to act on, or empty when it is good enough."""
+        p = self.params
+        if observation.n_dots_used < p["min_dots"]:
+            return f"{observation.n_dots_used} dots used (at least {p['min_dots']})"
+        if not observation.reprojection_rms_px <= p["max_reprojection_px"]:
+            return f"reprojection RMS {observation.reprojection_rms_px:.3f} px (at most {p['max_reprojection_px']})"
+        if not observation.rotation_sigma_deg <= p["max_rotation_sigma_deg"]:
+            return f"rotation sigma {observation.rotation_sigma_deg:.4f} deg (at most {p['max_rotation_sigma_deg']})"
+        if not observation.translation_sigma_max_mm <= p["max_translation_sigma_mm"]:
+            return f"translation sigma {observation.translation_sigma_max_mm:.4f} mm (at most {p['max_translation_sigma_mm']})"
+        return ""
 
     def _servo(self, M2P: np.ndarray) -> Status:
         entry = self.backend("task_table").entry(self.params["code"])
@@ -246,6 +275,8 @@ class LocalFineServo(_CapturingLeaf):
         if lateral > self.params["approach_lateral_mm"]:
             goal = standoff(goal, self.params["standoff_mm"])
         dT_step, fraction = limited_correction(M2P, goal, np.radians(self.params["max_step_deg"]), self.params["max_step_mm"])
+        # Next frame's expectation: the goal after a full step, near the present pose after a partial one.
+        self._expected = goal if fraction >= 1.0 else M2P
         target = next_flange_pose(here, F2P, dT_step)        # eq. 4
         log.info("fine_step", path=self.path, step=self._steps + 1, dT=_dT_row(dT), fraction=round(float(fraction), 4))
         reason = self.start_move(target)

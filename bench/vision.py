@@ -1,6 +1,15 @@
 """Vision benchmark: dot-centre accuracy, decode rates, speed and pose accuracy on rendered frames.
 
-    python bench/vision.py --json FILE [--frames N] [--seed S]
+    python bench/vision.py --json FILE [--frames N] [--targets N] [--seed S]
+
+Two parts. The base sets (``--frames``, 0 skips them) are targets on a uniform dark background.
+The realistic sets (``--targets`` per set, bench/vision_realistic.py) put every target on a backing
+plate of its own grey level on surroundings up to 60 grey levels brighter or darker, with texture,
+step edges and dot-size distractors: local (0.2-0.45 m, tilt <= 60 deg), global (1-2 m, tilt <= 45 deg,
+with the arm's expected orientation, 5 deg off, to settle the flat target's ambiguity), the global
+envelope beyond that per sweep point, a local set with one dot partly hidden by a bar, and adversarial
+sets (strays on candidate places, mirrored targets, two targets 10 mm apart, dense dot grids). Each
+realistic frame is timed beside cv2.aruco.ArucoDetector.detectMarkers on the same frame, one thread.
 
 Frames come from the simulator's renderer (grey-level read noise sigma 2, shot noise, illumination
 gradient, thin-lens defocus, the rig's lens distortion) with random target poses within 40 deg of
@@ -31,6 +40,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from skills import geometry  # noqa: E402
 from skills.sim.render import clutter_discs, distort_pixels, projected_centre, projected_ellipse, render, target_discs  # noqa: E402
@@ -39,6 +49,7 @@ from skills.vision import targets  # noqa: E402
 from skills.vision.camera import CameraModel  # noqa: E402
 from skills.vision.decode import decode_points, detect_targets  # noqa: E402
 from skills.vision.pose import ellipse_centre_bias, estimate_pose  # noqa: E402
+from vision_realistic import run_adversarial, run_set  # noqa: E402
 
 IDENTITY = np.eye(4)
 TARGET_CENTRE_MM = np.array([16.0, 18.0, 0.0])  # middle of the dot pattern
@@ -71,6 +82,76 @@ TARGETS = {
     "pose_err_global_deg": ("<=", 0.5),
     "table1_t_err_mm": ("<=", 0.5),
 }
+REALISTIC_TARGETS = {
+    "decode_rate_local_realistic": (">=", 0.995),
+    "decode_rate_global_realistic": (">=", 0.99),
+    "wrong_codes_realistic": ("<=", 0),
+    "pose_flips": ("<=", 0),
+    "occluded_dot_used": ("<=", 0),
+    "occlusion_pose_error_ratio": ("<=", 2.0),
+    "centre_rms_px_realistic": ("<=", 0.015),
+    "speed_ratio_vs_aruco_local": ("<=", 1.0),
+    "speed_ratio_vs_aruco_global": ("<=", 1.0),
+    "worst_frame_over_median_local": ("<=", 3.0),
+    "worst_frame_over_median_global": ("<=", 3.0),
+}
+ENVELOPE = ((2000.0, 45.0), (2250.0, 0.0), (2250.0, 45.0), (2500.0, 0.0), (1500.0, 55.0), (1500.0, 65.0), (2000.0, 60.0))
+
+
+def realistic(rng, rig, count: int, envelope_count: int) -> tuple[dict, dict]:
+    """The realistic sets: metrics (REALISTIC_TARGETS and more) and per-set details."""
+    local = run_set(rng, rig.local_camera, count, (200.0, 450.0), 60.0, accuracy=True)
+    global_set = run_set(rng, rig.global_camera, count, (1000.0, 2000.0), 45.0, with_prior=True)
+    blind = run_set(rng, rig.global_camera, envelope_count, (1000.0, 2000.0), 45.0, with_prior=False)
+    occluded = run_set(rng, rig.local_camera, count, (200.0, 450.0), 60.0, occlude=True)
+    adversarial_local = run_adversarial(rng, rig.local_camera, count)
+    adversarial_global = run_adversarial(rng, rig.global_camera, count)
+    envelope = {}
+    for distance, tilt in ENVELOPE:
+        point = run_set(rng, rig.global_camera, envelope_count, (distance, distance), 0.0, tilt_deg=tilt, with_prior=True)
+        envelope[f"{distance / 1000:.2f}m_{tilt:.0f}deg"] = {"decode_rate": point["decoded"] / max(point["placed"], 1),
+                                                            "refused_rate": point["refused"] / max(point["decoded"], 1),
+                                                            "pose_flips": point["flips"], "wrong": point["wrong"], "placed": point["placed"]}
+    errors = np.concatenate(local["centre_errors"]) if local["centre_errors"] else np.zeros((0, 2))
+    # One dot hidden against the same frame without the occluder: median errors, rotation and translation.
+    pairs = np.array(occluded["pairs"]).reshape(-1, 4)
+    ratio_rot = float(np.median(pairs[:, 0]) / np.median(pairs[:, 2])) if len(pairs) else float("nan")
+    ratio_t = float(np.median(pairs[:, 1]) / np.median(pairs[:, 3])) if len(pairs) else float("nan")
+    sets = {"local": local, "global": global_set, "global_blind": blind, "occluded": occluded}
+    results = {
+        "decode_rate_local_realistic": local["decoded"] / max(local["placed"], 1),
+        "decode_rate_global_realistic": global_set["decoded"] / max(global_set["placed"], 1),
+        "wrong_codes_realistic": sum(v["wrong"] for v in sets.values()) + adversarial_local["wrong"] + adversarial_global["wrong"]
+        + sum(v["wrong"] for v in envelope.values()),
+        "wrong_codes_adversarial": adversarial_local["wrong"] + adversarial_global["wrong"],
+        "pose_flips": global_set["flips"] + sum(v["pose_flips"] for v in envelope.values()),
+        "pose_flips_without_prior": blind["flips"],
+        "refused_rate_global": global_set["refused"] / max(global_set["decoded"], 1),
+        "refused_rate_global_without_prior": blind["refused"] / max(blind["decoded"], 1),
+        "refused_rate_local": local["refused"] / max(local["decoded"], 1),
+        "occluded_dot_used": occluded["occluded_dot_used"],
+        "occluded_dots_seen": occluded["hidden_dots"],
+        "occlusion_pose_error_ratio": max(ratio_rot, ratio_t),
+        "occlusion_pose_error_ratio_rotation": ratio_rot,
+        "occlusion_pose_error_ratio_translation": ratio_t,
+        "occlusion_refused_rate": occluded["refused"] / max(occluded["decoded"], 1),
+        "occlusion_pairs": int(len(pairs)),
+        "centre_rms_px_realistic": float(math.sqrt(np.mean(errors**2))) if len(errors) else float("nan"),
+        "pose_err_local_realistic_deg": float(np.median(local["rot_err_deg"])) if local["rot_err_deg"] else float("nan"),
+        "pose_err_global_realistic_deg_p99": float(np.percentile(global_set["rot_err_deg"], 99)) if global_set["rot_err_deg"] else float("nan"),
+        "speed_ratio_vs_aruco_local": local["speed_ratio_vs_aruco"],
+        "speed_ratio_vs_aruco_global": global_set["speed_ratio_vs_aruco"],
+        "ms_per_frame_local_realistic": local["ms_ours"],
+        "ms_per_frame_local_aruco": local["ms_aruco"],
+        "ms_per_frame_global_realistic": global_set["ms_ours"],
+        "ms_per_frame_global_aruco": global_set["ms_aruco"],
+        "worst_frame_over_median_local": local["worst_over_median"],
+        "worst_frame_over_median_global": global_set["worst_over_median"],
+        "speed_ratio_vs_aruco_adversarial_local": adversarial_local["speed_ratio_vs_aruco"],
+    }
+    details = {"envelope": envelope, "adversarial_local": adversarial_local, "adversarial_global": adversarial_global,
+               "placed": {name: v["placed"] for name, v in sets.items()}}
+    return results, details
 
 
 def random_M2C(rng: np.random.Generator, camera: CameraModel, distance_mm: float, field_fraction: float) -> np.ndarray:
@@ -253,12 +334,22 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", type=Path, required=True, help="where to write the results")
     parser.add_argument("--frames", type=int, default=500, help="frames per decode set (default 500)")
     parser.add_argument("--pose-frames", type=int, default=None, help="global frames at 1.5 m for the pose error (default frames / 5, at least 20)")
+    parser.add_argument("--targets", type=int, default=500, help="targets per realistic set (default 500; 0 skips them)")
+    parser.add_argument("--envelope-targets", type=int, default=None, help="targets per envelope sweep point (default targets / 5)")
     parser.add_argument("--seed", type=int, default=20221213)
     args = parser.parse_args(argv)
     cv2.setNumThreads(1)
     rng = np.random.default_rng(args.seed)
     rig = default_rig()
     started = time.perf_counter()
+    realistic_results, realistic_details = {}, {}
+    if args.targets > 0:
+        realistic_results, realistic_details = realistic(np.random.default_rng([args.seed, 2]), rig, args.targets,
+                                                         args.envelope_targets or max(10, args.targets // 5))
+    if args.frames <= 0:
+        return _report(args, realistic_results, REALISTIC_TARGETS, {"realistic": realistic_details, "seed": args.seed,
+                                                                    "targets_per_realistic_set": args.targets,
+                                                                    "seconds": time.perf_counter() - started})
 
     local = run_decode_set(rng, rig.local_camera, args.frames, (290.0, 310.0), 0.55, 150.0, collect_accuracy=True)
     global_set = run_decode_set(rng, rig.global_camera, args.frames, (1000.0, 1500.0), 0.8, 600.0, collect_accuracy=False)
@@ -304,21 +395,39 @@ def main(argv: list[str] | None = None) -> int:
         "seed": args.seed,
         "seconds": time.perf_counter() - started,
     }
+    counts["realistic"] = realistic_details
+    counts["targets_per_realistic_set"] = args.targets
+    results.update(realistic_results)
+    all_targets = {**TARGETS, **(REALISTIC_TARGETS if realistic_results else {})}
+    return _report(args, results, all_targets, counts)
+
+
+def _report(args, results: dict, targets_: dict, counts: dict) -> int:
     checks = {}
-    for key, (op, limit) in TARGETS.items():
+    for key, (op, limit) in targets_.items():
         value = results[key]
         checks[key] = bool(value <= limit if op == "<=" else value >= limit)
-    checks["table1_code"] = results["table1_code"] == "061015"
-
-    print(f"{'metric':38s} {'value':>12s}  target")
+    if "table1_code" in results:
+        checks["table1_code"] = results["table1_code"] == "061015"
+    print(f"{'metric':42s} {'value':>12s}  target")
     for key, value in results.items():
-        target = TARGETS.get(key)
+        target = targets_.get(key)
         shown = f"{value:12.4f}" if isinstance(value, float) else f"{value!s:>12s}"
         mark = "" if key not in checks else ("  ok" if checks[key] else "  MISSED")
-        print(f"{key:38s} {shown}  {target[0] + ' ' + str(target[1]) if target else ''}{mark}")
-    print(f"{'targets placed local / global':38s} {counts['targets_local']:>5d} / {counts['targets_global']:<5d}  ({counts['seconds']:.0f} s)")
+        print(f"{key:42s} {shown}  {target[0] + ' ' + str(target[1]) if target else ''}{mark}")
+    envelope = counts.get("realistic", {}).get("envelope", {})
+    if envelope:
+        print("global envelope (decode rate, refused rate, pose flips, wrong, targets):")
+        for point, v in envelope.items():
+            print(f"  {point:14s} {v['decode_rate']:.3f} {v['refused_rate']:.3f} {v['pose_flips']:3d} {v['wrong']:3d} {v['placed']:5d}")
+    for name in ("adversarial_local", "adversarial_global"):
+        if name in counts.get("realistic", {}):
+            per_kind = counts["realistic"][name]["per_kind"]
+            print(f"{name}: " + ", ".join(f"{k} {v['decoded']}/{v['placed']} decoded, {v['wrong']} wrong" for k, v in per_kind.items()))
+    print(f"({counts.get('seconds', time.perf_counter()):.0f} s)")
     args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps({"results": results, "targets": {k: list(v) for k, v in TARGETS.items()}, "met": checks, "counts": counts}, indent=2) + "\n")
+    args.json.write_text(json.dumps({"results": results, "targets": {k: list(v) for k, v in targets_.items()}, "met": checks,
+                                     "counts": counts}, indent=2, default=float) + "\n")
     return 0
 
 

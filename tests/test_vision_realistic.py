@@ -177,3 +177,23 @@ class TestTwoFoldAmbiguity:
         pose = estimate_pose(points, target.dots_mm, camera, np.full(8, 0.03))
         assert pose.n_points == 7 and not pose.used[5]
         assert np.linalg.norm(pose.M2C[:3, 3] - M2C[:3, 3]) < 0.05
+
+
+class TestExpectedSearch:
+    def test_expected_pose_gives_box_and_dot_sizes(self, rig):
+        """Where the arm expects the target: a box around its image and dot sizes around the expected one."""
+        from skills.vision.service import expected_search
+
+        camera = rig.local_camera
+        target = targets.CodedTarget.nominal("061015")
+        M2C = placed(0.0, 300.0)
+        search = expected_search(camera, M2C, target.dots_mm, 5.0)
+        x0, y0, x1, y1 = search["region"]
+        image_points = camera.project(geometry.transform_points(M2C, target.dots_mm))
+        assert np.all((image_points >= (x0, y0)) & (image_points <= (x1, y1)))
+        assert (x1 - x0) * (y1 - y0) < 0.4 * camera.width * camera.height
+        diameter = camera.K[0, 0] * 5.0 / 300.0
+        assert search["min_diameter_px"] < diameter < search["max_diameter_px"]
+        behind = M2C.copy()
+        behind[2, 3] = -300.0
+        assert expected_search(camera, behind, target.dots_mm, 5.0) is None

@@ -175,6 +175,8 @@ def _probe_points_mm() -> np.ndarray:
 
 # A probe of the plate keeps this far from any dot centre (dot radius 2.5 mm plus blur and print error).
 PROBE_CLEARANCE_MM = 5.0
+# A free candidate place or a probe looks like the plate when within this fraction of the dots' contrast of it.
+PLATE_TOLERANCE = 0.2
 _PROBE_XY = _probe_points_mm()
 
 
@@ -198,8 +200,10 @@ def _pixels_agree(image: np.ndarray, H_M2img: np.ndarray, code: str) -> bool:
     """Whether the image shows this code's dots, and only them, at the candidate places.
 
     The grey level at every dot of the reading must be above the midpoint between the plate (the
-    median of probes far from any dot) and the reading's dots (their median); at every free candidate
-    place it must be below it. This does not depend on which blobs the detector kept.
+    median of probes far from any dot) and the reading's dots (their median); every free candidate
+    place and every probe must look like the plate (within PLATE_TOLERANCE of the dots' contrast):
+    neither a dot nor something hiding one (an occluder darker or brighter than the plate) may be
+    there. This does not depend on which blobs the detector kept.
     """
     ids = targets.parse_code(code)
     free = np.array([i not in ids for i in sorted(targets.CANDIDATES_MM)])
@@ -212,7 +216,9 @@ def _pixels_agree(image: np.ndarray, H_M2img: np.ndarray, code: str) -> bool:
     if not bright > background:
         return False
     midpoint = background + 0.5 * (bright - background)
-    return bool(np.all(dots > midpoint) and np.all(empty < midpoint))
+    tolerance = PLATE_TOLERANCE * (bright - background)
+    plate_like = np.all(np.abs(empty - background) <= tolerance) and np.all(np.abs(plate - background) <= tolerance)
+    return bool(np.all(dots > midpoint) and plate_like)
 
 
 def _decode(

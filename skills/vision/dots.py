@@ -196,7 +196,8 @@ def _inside_region(image, half, labels, stats, label, step, edges, limits) -> li
     bx, by, bw, bh = (int(v) for v in stats[label, :4])
     window = half[by : by + bh, bx : bx + bw]
     own = labels[by : by + bh, bx : bx + bw] == label
-    level = float(np.median(window[own]))
+    values = window[own]
+    level = float(np.median(values[:: max(1, len(values) // 4096)]))  # a sample is enough for the level
     inner = ((window > level + step) & own).astype(np.uint8)
     count, sub_labels, sub_stats, _ = cv2.connectedComponentsWithStats(inner, connectivity=8)
     if count <= 1:
@@ -286,12 +287,17 @@ def _measure_candidate(
     bx, by, bw, bh = box
     size = 2.0 * max(bw, bh)
     height, width = image.shape
-    margin = 2 + int(0.15 * size)
+    # The strong threshold cuts a small or dim dot well inside its blurred edge: a window wide enough for the edge band.
+    margin = 4 + int(0.15 * size)
     x0, x1 = max(2 * bx - margin, 0), min(2 * (bx + bw) + margin, width)
     y0, y1 = max(2 * by - margin, 0), min(2 * (by + bh) + margin, height)
     if x1 - x0 < 4 or y1 - y0 < 4:
         return []
     window = image[y0:y1, x0:x1]
+    # The coarse background takes the brighter side of a nearby step edge; the window's own rim tells
+    # the level right around the dot when it is darker (a dark plate's margin).
+    rim = np.concatenate([window[0], window[-1], window[1:-1, 0], window[1:-1, -1]])
+    local_background = min(local_background, float(np.median(rim)))
     peak = float(window.max())
     contrast = peak - local_background
     if contrast <= 0.0:
@@ -309,9 +315,12 @@ def _measure_candidate(
     half_h, half_w = labels.shape
     for part in parts:
         px, py, pw, ph = cv2.boundingRect(part)
-        column = min(max(int((x0 + px + pw / 2.0) / 2.0) - labels_origin[0], 0), half_w - 1)
-        row = min(max(int((y0 + py + ph / 2.0) / 2.0) - labels_origin[1], 0), half_h - 1)
-        if labels[row, column] == label:
+        # The part belongs to this component when the component covers some of the part's box.
+        hx0 = min(max((x0 + px) // 2 - labels_origin[0], 0), half_w - 1)
+        hy0 = min(max((y0 + py) // 2 - labels_origin[1], 0), half_h - 1)
+        hx1 = min(max((x0 + px + pw + 1) // 2 - labels_origin[0], hx0 + 1), half_w)
+        hy1 = min(max((y0 + py + ph + 1) // 2 - labels_origin[1], hy0 + 1), half_h)
+        if np.any(labels[hy0:hy1, hx0:hx1] == label):
             own.append((part, px, py, pw, ph))
     territories = None
     if len(parts) > 1:

@@ -34,6 +34,10 @@ PRIOR_MARGIN_RAD = math.radians(5.0)
 # A point whose residual exceeds this many of its sigmas is left out (down to MIN_POINTS points).
 OUTLIER_SIGMAS = 6.0
 MIN_POINTS = 6
+# A measurement whose rotation is this uncertain (one sigma, largest axis) is refused: a small flat target
+# far away or seen frontally has a poorly determined tilt, and its error would reach a degree (the
+# reported sigma is conservative, about twice the scatter measured on rendered frames).
+MAX_ROTATION_SIGMA_DEG = 0.5
 
 
 @dataclass(frozen=True)
@@ -248,12 +252,13 @@ def measure_detection(
     *,
     dot_diameter_mm: float | None = 5.0,
     R_prior: ArrayLike | None = None,
+    max_rotation_sigma_deg: float = MAX_ROTATION_SIGMA_DEG,
 ) -> tuple[PoseEstimate | None, str]:
     """The pose of a decoded target from its clean dots only, or None and the reason it is refused.
 
     Dots the detector flagged (partly hidden, merged: ``Dot.clean`` False) are left out; fewer than
-    MIN_POINTS clean dots, or a two-fold ambiguity that cannot be settled, refuse the target rather
-    than measure it badly. ``pose.used`` is over all 8 dots (flagged ones False).
+    MIN_POINTS clean dots, a two-fold ambiguity that cannot be settled, or a rotation one-sigma above
+    ``max_rotation_sigma_deg`` refuse the target rather than measure it badly. ``pose.used`` is over all 8 dots (flagged ones False).
     """
     clean = np.array([d.clean for d in detection.dots], dtype=bool) if detection.dots else np.ones(len(detection.points_px), bool)
     if np.count_nonzero(clean) < MIN_POINTS:
@@ -267,6 +272,9 @@ def measure_detection(
     if not pose.resolved:
         return None, (f"two poses fit (reprojection {pose.reprojection_rms_px:.3f} and {pose.alternative_rms_px:.3f} px) "
                       "and the expected orientation does not tell them apart")
+    rotation_sigma = math.degrees(float(np.max(pose.rotation_sigma_rad)))
+    if not rotation_sigma <= max_rotation_sigma_deg:
+        return None, f"rotation too uncertain: one sigma {rotation_sigma:.2f} deg (at most {max_rotation_sigma_deg})"
     return pose, ""
 
 

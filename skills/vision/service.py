@@ -140,9 +140,9 @@ class VisionService:
             raise KeyError(msg)
         return self.cameras[camera].capture()
 
-    def _capture(self, camera: str, region=None) -> tuple[Frame, list[Detection]]:
+    def _capture(self, camera: str, search: dict | None = None) -> tuple[Frame, list[Detection]]:
         frame = self._frame(camera)
-        detections = detect_targets(frame.image, region=region) if region is not None else []
+        detections = detect_targets(frame.image, **search) if search is not None else []
         if not detections:
             detections = detect_targets(frame.image)
         if self.frame_sink is not None:
@@ -181,13 +181,13 @@ class VisionService:
         settles a flat target's two-fold ambiguity; it never enters the measurement otherwise.
         """
         model = self._model(camera)
-        region = None
+        search = None
         R_prior = None
         if M2C_expected is not None:
             M2C_expected = np.asarray(M2C_expected, dtype=np.float64)
             R_prior = M2C_expected[:3, :3]
-            region = expected_region(model, M2C_expected, dots_mm)
-        frame, detections = self._capture(camera, region)
+            search = expected_search(model, M2C_expected, dots_mm, dot_diameter_mm)
+        frame, detections = self._capture(camera, search)
         matches = [d for d in detections if d.code == code]
         others = tuple(d.code for d in detections if d.code != code)
         if len(matches) != 1:
@@ -219,6 +219,17 @@ class VisionService:
 # Around the expected image of the target, search this many target sizes further each way (plus a floor).
 REGION_MARGIN_TARGETS = 1.0
 REGION_MARGIN_PX = 120.0
+
+
+def expected_search(camera: CameraModel, M2C_expected: np.ndarray, dots_mm: ArrayLike, dot_diameter_mm: float) -> dict | None:
+    """Detector options for a first search where the target is expected: its image box and dot sizes
+    from 0.4 to 2.5 times the expected diameter (None when the target is not expected in front)."""
+    region = expected_region(camera, M2C_expected, dots_mm)
+    if region is None:
+        return None
+    depth = float(np.mean(geometry.transform_points(M2C_expected, np.asarray(dots_mm, dtype=np.float64))[:, 2]))
+    diameter = camera.K[0, 0] * dot_diameter_mm / depth
+    return {"region": region, "min_diameter_px": max(3.0, 0.4 * diameter), "max_diameter_px": max(2.5 * diameter, 10.0)}
 
 
 def expected_region(camera: CameraModel, M2C_expected: np.ndarray, dots_mm: ArrayLike) -> tuple[int, int, int, int] | None:

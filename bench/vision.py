@@ -8,7 +8,8 @@ plate of its own grey level on surroundings up to 60 grey levels brighter or dar
 step edges and dot-size distractors: local (0.2-0.45 m, tilt <= 60 deg), global (1-2 m, tilt <= 45 deg,
 with the arm's expected orientation, 5 deg off, to settle the flat target's ambiguity), the global
 envelope beyond that per sweep point, a local set with one dot partly hidden by a bar, and adversarial
-sets (strays on candidate places, mirrored targets, two targets 10 mm apart, dense dot grids). Each
+sets (strays on free candidate places, half of them with a code dot swallowed by a bright edge; mirrored
+targets; two targets 10 mm apart; dense dot grids). Each
 realistic frame is timed beside cv2.aruco.ArucoDetector.detectMarkers on the same frame, one thread.
 
 Frames come from the simulator's renderer (grey-level read noise sigma 2, shot noise, illumination

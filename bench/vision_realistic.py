@@ -89,7 +89,7 @@ def prior_for(rng, M2C):
 
 
 class Timer:
-    """Our detection and ArUco's detectMarkers on the same frame, side by side, one thread."""
+    """Our detection and ArUco's detectMarkers on the same frame, side by side, one thread (fastest of 3 each)."""
 
     def __init__(self):
         self.aruco = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50), cv2.aruco.DetectorParameters())
@@ -100,7 +100,7 @@ class Timer:
         result = function()
         return result, time.perf_counter() - start
 
-    def frame(self, image, ours, repeats=2):
+    def frame(self, image, ours, repeats=3):
         # The fastest of a few runs each: the machine is shared, the work is what is measured.
         runs = [self.time(ours) for _ in range(repeats)]
         result, seconds = runs[0][0], min(r[1] for r in runs)
@@ -233,8 +233,8 @@ def run_adversarial(rng, camera, count, timer=None):
             for i in rng.choice(free, size=int(rng.integers(1, 3)), replace=False):
                 xy = np.array(targets.CANDIDATES_MM[int(i)]) + rng.normal(0, 0.3, 2)
                 extra.append(Disc(geometry.transform_points(M2C, np.array([[xy[0], xy[1], 0.0]]))[0], M2C[:3, 2].copy(), 2.5 * rng.uniform(0.9, 1.1)))
-            if rng.random() < 0.5:  # and a code dot hidden, so the dots alone would read another code
-                panels.append(occluding_bar_whole(target, M2C, int(5 + rng.integers(3))))
+            if rng.random() < 0.5:  # and a code dot the detector loses, so the dots alone would read another code
+                panels.append(glare_over(rng, target, M2C, int(5 + rng.integers(3))))
             # Only the true code may be read (a stray on a free place should rather refuse it).
         elif kind == "mirrored":
             discs = scenery.mirrored_target_discs(target, M2C)
@@ -271,7 +271,11 @@ def run_adversarial(rng, camera, count, timer=None):
     return {"placed": placed, "decoded": decoded, "wrong": wrong, "per_kind": per_kind, **timer.summary()}
 
 
-def occluding_bar_whole(target, M2C, j):
-    """A bar over all of dot j (a code dot), 2 mm in front."""
+def glare_over(rng, target, M2C, j):
+    """A bright edge (a lit plate edge, a shiny clamp) 2 mm in front, swallowing dot j (a code dot): the
+    detector loses the dot in it, as in the issue's wrong decode. (A dot hidden by something of the
+    plate's own grey would show another valid code outright; no decoder can tell, so it is not a case.)"""
     centre = target.dots_mm[j, :2]
-    return scenery.occluder_bar(M2C @ geometry.make_transform(np.eye(3), (centre[0], centre[1], 2.0)), 8.0, 8.0, 20.0)
+    offset = rng.uniform(-1.5, 1.5, 2)
+    return scenery.occluder_bar(M2C @ geometry.make_transform(np.eye(3), (centre[0] + offset[0], centre[1] + offset[1], 2.0)), 9.0, 9.0,
+                                rng.uniform(150.0, 230.0))

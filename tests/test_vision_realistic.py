@@ -119,6 +119,22 @@ class TestNoWrongCode:
         assert decode_dots(kept, image=image) == []
         assert [d.code for d in decode_dots(dots, image=image)] == []  # four dots at candidates: refused too
 
+    def test_hidden_code_dot_and_a_stray_on_a_free_candidate(self, rig):
+        """A code dot hidden whole by something darker than the plate, a stray dot on a free candidate: the
+        dots alone spell another valid code, but the hidden place does not look like the plate: refused."""
+        camera = rig.local_camera
+        target = targets.CodedTarget.nominal("061015")
+        M2C = placed(15.0, 320.0)
+        stray_mm = np.array([[*targets.CANDIDATES_MM[3], 0.0]])
+        stray = Disc(geometry.transform_points(M2C, stray_mm)[0], M2C[:3, 2].copy(), 2.5)
+        code_15 = target.dots_mm[7]
+        cover = scenery.occluder_bar(M2C @ geometry.make_transform(np.eye(3), (code_15[0], code_15[1], 2.0)), 8.0, 8.0, grey=5.0)
+        panels = scene(target, M2C, 60, 90, extra_panels=[cover])
+        image = render(camera, IDENTITY, target_discs(target, M2C) + [stray], np.random.default_rng(14), RenderSettings(), panels=panels)
+        dots = detect_dots(image)
+        assert [d.code for d in decode_dots(dots)] == ["030610"]  # what the dots alone say: wrong
+        assert detect_targets(image) == []
+
     def test_mirrored_target_and_dot_grid_never_decode(self, rig):
         """A target printed mirrored and a 7 x 7 dot grid in view give no code; the real target beside them does."""
         camera = rig.local_camera

@@ -1,12 +1,16 @@
 """Bright elliptical dots in a grey image, centred to hundredths of a pixel by the dual-conic method.
 
-Candidates come from a threshold above a local background (robust to an illumination gradient and
-defocus, no per-scene tuning) on a half-resolution copy of the frame; each candidate is then measured
-at full resolution in a small window: every strong-gradient pixel defines a line tangent to the dot's
-edge, and the dual conic C* that all these lines touch (l^T C* l = 0) is fitted by linear least squares
-after normalisation (Ouellet & Hebert 2009). The ellipse centre follows from C*, its uncertainty from the
-fit's residual. Blobs whose gradients do not run along the fitted ellipse's normals (squares, bars,
-touching dots), or whose ellipse does not match the blob, are rejected.
+Candidates are the connected components of a threshold a strong step above a local background (robust
+to an illumination gradient, defocus, plates and surroundings of any grey level, texture; no per-scene
+tuning) on a half-resolution copy of the frame; cheap tests (size, fill, frame edge) drop most of them
+before any fit, and bright regions larger than a dot (a bright plate) are searched inside against their
+own level. Each candidate is then measured at full resolution in a small window: every strong-gradient
+pixel defines a line tangent to the dot's edge, and the dual conic C* that all these lines touch
+(l^T C* l = 0) is fitted by linear least squares after normalisation (Ouellet & Hebert 2009). The
+ellipse centre follows from C*, its uncertainty from the fit's residual. Blobs whose gradients do not
+run along the fitted ellipse's normals (squares, bars, touching dots), or whose ellipse does not match
+the blob, are rejected; a dot whose edge departs from its own ellipse in one sector (partly hidden,
+merged with something) is kept but flagged (``Dot.clean`` False) so that PnP leaves it out.
 
 Measured on rendered frames (bench/vision.py): ~0.006 px RMS on 40 px dots at noise sigma 2, against
 ~0.04 px for cv2.fitEllipse on an Otsu contour; ``sigma_px`` is conservative, about twice the error.

@@ -9,10 +9,10 @@ step edges and dot-size distractors: local (0.2-0.45 m, tilt <= 60 deg), global 
 with the arm's expected orientation, 5 deg off, to settle the flat target's ambiguity), the global
 envelope beyond that per sweep point, a local set with one dot partly hidden by a bar, and adversarial
 sets (strays on free candidate places, half of them with a code dot swallowed by a bright edge; mirrored
-targets; two targets 10 mm apart; dense dot grids). Each
-realistic frame is timed beside cv2.aruco.ArucoDetector.detectMarkers on the same frame, one thread.
+targets; two targets 10 mm apart; dense dot grids). Each realistic frame is timed beside
+cv2.aruco.ArucoDetector.detectMarkers on the same frame, one thread, the fastest of three runs of each.
 
-Frames come from the simulator's renderer (grey-level read noise sigma 2, shot noise, illumination
+Base-set frames come from the simulator's renderer (grey-level read noise sigma 2, shot noise, illumination
 gradient, thin-lens defocus, the rig's lens distortion) with random target poses within 40 deg of
 frontal, random in-plane spin, manufactured targets (0.05 mm dot errors, their measured dots used for
 PnP), stray blobs kept off the target's dots, and a second (decoy) target in every other frame.

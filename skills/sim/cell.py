@@ -89,7 +89,8 @@ class SimCamera:
             discs = discs + cell.calibration_scene.discs_seen_from(C2B)
         W2C = geometry.invert(C2B)
         discs = cell.lens_shifted(discs, W2C)
-        image = render(self.model, W2C, discs, cell.frame_rng(), cell.settings[self.name], cell.sensors.get(self.name))
+        image = render(self.model, W2C, discs, cell.frame_rng(), cell.settings[self.name], cell.sensors.get(self.name),
+                       panels=cell.panels())
         self.frames_captured += 1
         return Frame(image, self.name, self._cell.clock.now(), Frame.digest_of(image))
 
@@ -182,6 +183,10 @@ class SimCell:
             if code not in exclude_codes:
                 out += discs
         return out
+
+    def panels(self) -> tuple:
+        """The scenery (plates, surfaces, occluders) in view; none while a target is held for teaching."""
+        return () if self.held_code is not None else tuple(getattr(self.world, "panels", ()))
 
     def wrong_target_discs(self) -> list[Disc]:
         """A second target with a code no station or decoy uses, 60 mm beside each station target (fault injection)."""

@@ -562,6 +562,7 @@ def render(
     rng: np.random.Generator,
     settings: RenderSettings = RenderSettings(),
     sensor=None,
+    panels: Sequence = (),
 ) -> np.ndarray:
     """Render the discs as a camera frame (height, width) uint8.
 
@@ -573,6 +574,9 @@ def render(
         settings: exposure, noise and blur.
         sensor: the sensor's fixed pattern (``skills.sim.sensor.SensorPattern``: PRNU, DSNU, vignetting),
             applied to the light before the noise; None for an ideal sensor.
+        panels: scenery (``skills.sim.scenery.Panel``: plates, surfaces, occluders), each with
+            ``paint(signal, camera, W2C, illumination, settings)`` and ``over_discs``; those behind the
+            dots are painted before them, occluders after them.
     """
     W2C = check_transform(W2C, "render W2C")
     width, height = camera.width, camera.height
@@ -582,6 +586,9 @@ def render(
     columns = (base * (a + bx * np.arange(width, dtype=np.float64))).astype(np.float32)
     rows = (base * by * np.arange(height, dtype=np.float64)).astype(np.float32)
     signal = np.add.outer(rows, columns)  # background * illumination, (height, width) float32
+    for panel in panels:
+        if not panel.over_discs:
+            panel.paint(signal, camera, W2C, (a, bx, by), settings)
     gain = settings.dot_level * settings.exposure
     for disc in discs:
         patch = _disc_patch(camera, W2C, disc, settings)
@@ -598,6 +605,9 @@ def render(
         xx = np.arange(cx0, cx1, dtype=np.float64)[None, :]
         light = (gain * disc.radiance) * (a + bx * xx + by * yy)
         signal[cy0:cy1, cx0:cx1] += (part * light).astype(np.float32)
+    for panel in panels:
+        if panel.over_discs:
+            panel.paint(signal, camera, W2C, (a, bx, by), settings)
     if sensor is not None:
         signal = sensor.expose(signal)
     if settings.read_noise > 0 or settings.photon_gain > 0:

@@ -13,6 +13,8 @@ Example (positions in mm in the robot base frame, ``facing`` is the surface's ou
         target: {offset_mm: [62, -20], spin_deg: 15, tilt_deg: 3, manufacturing_sigma_mm: 0.05}
         decoys: [{code: "030912", offset_mm: [-250, 120], spin_deg: 40}]
         blobs: 6                # stray bright blobs around the station
+        plate: {grey: 35}       # optional scenery (skills.sim.scenery.station_panels): backing plates,
+        surface: {grey: 95}     # the part's surface (texture, a step edge) and occluders in front
     calibration_boards:         # optional: two fixed dot boards for calibrating the rig
       flange_pose: {position_mm: [600, 0, 700], look_at_mm: [1600, 0, 700]}  # default start_pose
       local_board: local        # board names (skills.vision.calibration.board.BOARDS)
@@ -40,6 +42,7 @@ import numpy as np
 from skills import geometry
 from skills.sim.boards import BoardPlacement
 from skills.sim.error_model import ErrorModel, error_model_from_data, realistic
+from skills.sim.scenery import STATION_KEYS, station_panels
 from skills.sim.world import PlacedTarget, Station, StrayBlob, World, surface_frame, target_mount
 from skills.vision.calibration.board import board_named
 from skills.vision.targets import CodedTarget, parse_code
@@ -67,7 +70,10 @@ def scene_from_data(data, file: str = "<scene>") -> World:
     fmt = field(data, "format", str, context="scene")
     if fmt != FORMAT:
         raise SourceError(data.where_of("format"), f"scene: expected format {FORMAT!r}, found {fmt!r}")
-    rng = np.random.default_rng(_number(data, "seed", 0, 2**63 - 1, 0, "scene", int))
+    seed = _number(data, "seed", 0, 2**63 - 1, 0, "scene", int)
+    rng = np.random.default_rng(seed)
+    # Scenery draws from its own stream, so adding it leaves the targets' manufacturing errors as they were.
+    scenery_rng = np.random.default_rng([seed, 1])
     errors = error_model_from_data(data["error_model"]) if "error_model" in data else realistic()
     start = field(data, "start_pose", dict, context="scene")
     reject_unknown_keys(start, {"position_mm", "look_at_mm"}, "start_pose")
@@ -81,17 +87,19 @@ def scene_from_data(data, file: str = "<scene>") -> World:
         stations_data = field(data, "stations", list, [], "scene")
     if not stations_data and boards is None:
         raise SourceError(data.where_of("stations"), "scene: expected at least one station, found an empty list")
-    stations, decoys, blobs = [], [], []
+    stations, decoys, blobs, panels = [], [], [], []
     for index, item in enumerate(stations_data):
         if not isinstance(item, dict):
             raise SourceError(stations_data.where_of(index), f"scene: station {index}: expected a mapping, found {item!r}")
         station, station_decoys, station_blobs = _station(item, index, rng, errors)
+        placed = [(station.target, station.M2B)] + [(d.target, d.M2B) for d in station_decoys]
+        panels += station_panels(item, f"station {station.code}", station.H2B, placed, scenery_rng)
         if any(s.code == station.code for s in stations):
             raise SourceError(where_of(item), f"station {index}: code {station.code} is used by another station")
         stations.append(station)
         decoys += station_decoys
         blobs += station_blobs
-    return World(tuple(stations), tuple(decoys), tuple(blobs), start_F2B, boards, errors)
+    return World(tuple(stations), tuple(decoys), tuple(blobs), start_F2B, boards, error_model=errors, panels=tuple(panels))
 
 
 def _flange_pose(mapping, context: str) -> np.ndarray:
@@ -172,7 +180,7 @@ def _printed(code: str, rng: np.random.Generator, sigma_mm: float, bow_mm: float
 
 def _station(item, index: int, rng: np.random.Generator, errors: ErrorModel):
     context = f"station {index}"
-    reject_unknown_keys(item, {"code", "hole", "target", "decoys", "blobs"}, context)
+    reject_unknown_keys(item, {"code", "hole", "target", "decoys", "blobs", *STATION_KEYS}, context)
     code = _code(item, context)
     context = f"station {code}"
     hole = field(item, "hole", dict, context=context)

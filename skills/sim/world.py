@@ -98,6 +98,7 @@ class World:
     start_F2B: np.ndarray = field(default_factory=lambda: np.eye(4), repr=False)
     calibration_boards: Any = None  # a skills.sim.boards.BoardPlacement: two fixed calibration boards
     error_model: Any = None  # a skills.sim.error_model.ErrorModel (None: realistic)
+    panels: tuple[Any, ...] = ()  # skills.sim.scenery.Panel: backing plates, part surfaces, occluders
 
     def station(self, code: str) -> Station:
         for station in self.stations:

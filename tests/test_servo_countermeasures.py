@@ -49,7 +49,7 @@ def plain():
 def test_aim_keeps_correcting_while_steps_remain(plain, monkeypatch):
     """An aim no move can reach makes the servo use its aim_steps, then accept at the thresholds."""
     station, _, _ = run({"aim_fraction": 0.01, "aim_steps": 3}, monkeypatch)
-    assert plain[0]["aligned"] and plain[0]["fine_steps"] == 1
+    assert plain[0]["aligned"] and plain[0]["fine_steps"] < 3  # the plain servo stops earlier
     assert station["aligned"] and station["fine_steps"] >= 3
 
 

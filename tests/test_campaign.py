@@ -1,0 +1,75 @@
+"""Campaigns on Dask: a short campaign on a LocalCluster of 2 processes, resume, reproducibility."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("distributed")
+
+from executive.campaign import Campaign, Variation, read_results, run_campaign, run_seeds, seeded_variations  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+TASK = ROOT / "tasks" / "line3.yaml"
+STATION = "020812"
+
+
+def tiny_campaign(runs: int) -> Campaign:
+    """``runs`` one-station runs of line 3 from campaign seed 5."""
+    return Campaign(TASK, seeded_variations(5, runs, only=[STATION]))
+
+
+@pytest.fixture(scope="module")
+def first(tmp_path_factory) -> tuple[Path, list[dict]]:
+    """Three runs on a LocalCluster of 2 worker processes."""
+    path = tmp_path_factory.mktemp("campaign") / "results.jsonl"
+    return path, run_campaign(tiny_campaign(3), path, workers=2, progress=None)
+
+
+class TestCampaign:
+    def test_every_run_is_one_result_line_with_its_seed(self, first):
+        """Each variation ran once, its seed drawn from the campaign seed, and it aligned its station."""
+        path, results = first
+        lines = [json.loads(line) for line in path.read_text().splitlines()]
+        assert sorted(r["key"] for r in lines) == ["run-00000", "run-00001", "run-00002"]
+        assert [r["seed"] for r in results] == run_seeds(5, 3)
+        for result in results:
+            assert result["error"] is None
+            assert result["exit_code"] == 0 and not result["traceback"]
+            assert [s["code"] for s in result["stations"]] == [STATION]
+            assert result["stations"][0]["aligned"]
+            assert result["journal_bytes"] > 0
+
+    def test_resume_runs_only_what_is_missing_and_reproduces_it(self, first, tmp_path):
+        """A results file cut off mid-line by a kill: the whole lines are kept, the rest is run again,
+        and a rerun with the same campaign seed gives the same result."""
+        path, results = first
+        partial = tmp_path / "results.jsonl"
+        kept = dict(results[0], marker="from the killed campaign")
+        partial.write_text(json.dumps(kept) + "\n" + json.dumps(results[1])[:57])
+        assert [r["key"] for r in read_results(partial)] == ["run-00000"]
+        resumed = run_campaign(tiny_campaign(2), partial, workers=2, progress=None)
+        assert [r["key"] for r in resumed] == ["run-00000", "run-00001"]
+        assert resumed[0]["marker"] == "from the killed campaign"  # not run again
+        assert "marker" not in resumed[1]
+        rerun, original = resumed[1]["stations"][0], results[1]["stations"][0]
+        assert resumed[1]["seed"] == results[1]["seed"]
+        assert resumed[1]["ticks"] == results[1]["ticks"]
+        for key in ("residual_mm", "residual_deg", "true_lateral_mm", "true_error_deg"):
+            assert rerun[key] == pytest.approx(original[key], rel=1e-9, abs=1e-12)
+        assert len(read_results(partial)) == 2
+
+
+class TestVariations:
+    def test_seeds_come_from_the_campaign_seed(self):
+        """The same campaign seed gives the same run seeds; another gives others."""
+        assert run_seeds(5, 4) == run_seeds(5, 4)
+        assert run_seeds(5, 4)[:2] == run_seeds(5, 2)
+        assert run_seeds(5, 4) != run_seeds(6, 4)
+
+    def test_duplicate_keys_are_refused(self):
+        """Results are keyed by variation: two with one key cannot both be kept."""
+        with pytest.raises(ValueError, match="unique variation keys.*'a'"):
+            Campaign(TASK, [Variation("a", 1), Variation("a", 2)])

@@ -16,6 +16,8 @@ or the arm fails.
       - arm: {stop_short: 0.4}                                 # the next move ends at 40 % of its path
       - arm: protective_stop                                   # the move under way ends FAULT
       - arm: disconnect                                        # every arm call raises ArmFault
+      - arm: emergency_stop                                    # like a protective stop (also stall)
+      - arm: drop_stream                                       # like disconnect (also controller_restart)
 
 A fault without ``when`` fires before the first tick. ``running`` fires just before the node's
 ``initialise()``, so the node's very first capture or move already sees the fault.
@@ -54,7 +56,18 @@ from skills.yamlsource import SourceError, Where
 
 FAULTS_FORMAT = "faults/1"
 CAMERA_EFFECTS = ("lose_target", "timeout", "wrong_target", "second_target", "hide_code")
-ARM_EFFECTS = ("stop_short", "protective_stop", "disconnect")
+ARM_EFFECTS = ("stop_short", "protective_stop", "disconnect", "emergency_stop", "drop_stream", "stall",
+               "controller_restart")
+# How the arm interface shows each robot fault (what the ur-rtde backend reports for it): a stop keeps
+# the arm readable and refuses motion, a lost connection refuses every call, until the operator resets.
+ARM_FAULT_MESSAGES = {
+    "protective_stop": ("protective stop (injected)", False),
+    "emergency_stop": ("emergency stop (injected)", False),
+    "stall": ("motion stalled: the move did not finish in time (injected)", False),
+    "disconnect": ("connection to the controller lost (injected)", True),
+    "drop_stream": ("RTDE stream dropped: no state for longer than the timeout (injected)", True),
+    "controller_restart": ("controller restarted: connection lost (injected)", True),
+}
 CAMERAS = ("global", "local")
 WRONG_CODE = "040911"  # the code the simulated cell shows as a wrong or second target
 
@@ -154,6 +167,10 @@ class Fault:
             "stop_short": f"arm stops short at {self.fraction:.0%} of its next move",
             "protective_stop": "arm raises a protective stop",
             "disconnect": "arm drops its connection",
+            "emergency_stop": "arm's emergency stop is pressed",
+            "drop_stream": "arm's state stream drops",
+            "stall": "arm's move stalls (does not finish in time)",
+            "controller_restart": "arm's controller restarts",
         }[self.effect]
         return f"{what} {self.when.describe()}"
 
@@ -198,6 +215,16 @@ def arm_disconnects(when: When = When()) -> Fault:
     return Fault("disconnect", when)
 
 
+def arm_robot_fault(kind: str, when: When = When()) -> Fault:
+    """A robot fault by name (``ARM_FAULT_MESSAGES``: protective or emergency stop, a stalled move, a
+    dropped stream, a controller restart, a disconnection): the move under way ends FAULT and no
+    motion is accepted until a reset (a lost connection refuses every call)."""
+    if kind not in ARM_FAULT_MESSAGES:
+        msg = f"arm_robot_fault: expected one of {', '.join(ARM_FAULT_MESSAGES)}, found {kind!r}"
+        raise ValueError(msg)
+    return Fault(kind, when)
+
+
 # -- applying them ------------------------------------------------------------------------------------
 
 class SimTarget:
@@ -224,8 +251,14 @@ class SimTarget:
             self.cell.arm.inject_stop_short(fault.fraction)
         elif fault.effect == "protective_stop":
             self.cell.arm.inject_protective_stop()
-        else:
+        elif fault.effect == "disconnect":
             self.cell.arm.inject_disconnect()
+        else:  # the other robot faults: the same switches, with their own message
+            message, disconnects = ARM_FAULT_MESSAGES[fault.effect]
+            if disconnects:
+                self.cell.arm.inject_disconnect(message)
+            else:
+                self.cell.arm.inject_protective_stop(message)
 
 
 class ProxyTarget:
@@ -475,9 +508,7 @@ class FaultyArm:
         if fault.effect == "stop_short":
             self.stop_short = fault.fraction
             return
-        self.fault = "protective stop (injected)" if fault.effect == "protective_stop" else \
-            "connection to the controller lost (injected)"
-        self.disconnected = fault.effect == "disconnect"
+        self.fault, self.disconnected = ARM_FAULT_MESSAGES[fault.effect]
         for move in self._moves:
             move.done()
         self.arm.stop()

@@ -19,6 +19,7 @@ from executive.faults import (
     SimTarget,
     arm_disconnects,
     arm_protective_stop,
+    arm_robot_fault,
     arm_stops_short,
     at_tick,
     camera_hides_code,
@@ -245,6 +246,36 @@ class TestFaultyArm:
         faulty.reset()
         assert faulty.F2B()[2, 3] == pytest.approx(50.0)
 
+    @pytest.mark.parametrize(("kind", "refuses_reads", "message"), [
+        ("emergency_stop", False, "emergency stop"), ("stall", False, "did not finish in time"),
+        ("drop_stream", True, "RTDE stream dropped"), ("controller_restart", True, "controller restarted")])
+    def test_other_robot_faults(self, arm, kind, refuses_reads, message):
+        """E-stop and a stalled move refuse motion; a dropped stream and a controller restart refuse every call."""
+        clock, faulty = arm
+        handle = faulty.move_linear(translation(100.0), 100.0, 500.0)
+        clock.advance(0.5)
+        faulty.inject(arm_robot_fault(kind))
+        assert handle.done() and handle.result().status == MotionStatus.FAULT
+        assert message in handle.result().message
+        with pytest.raises(ArmFault, match=message):
+            faulty.move_linear(translation(0.0), 100.0, 500.0)
+        if refuses_reads:
+            with pytest.raises(ArmFault, match=message):
+                faulty.F2B()
+        else:
+            faulty.F2B()
+        faulty.reset()
+        faulty.move_linear(translation(0.0), 100.0, 500.0)
+
+    def test_robot_faults_from_yaml(self):
+        """Each robot fault kind is a faults/1 arm effect without a value."""
+        plan = loads_faults("format: faults/1\nfaults:\n" + "".join(
+            f"  - {{when: {{tick: 5}}, arm: {kind}}}\n" for kind in ("emergency_stop", "drop_stream", "stall", "controller_restart")))
+        assert [f.effect for f in plan.faults] == ["emergency_stop", "drop_stream", "stall", "controller_restart"]
+        assert "emergency stop is pressed at tick 5" in plan.describe()[0]
+        with pytest.raises(ValueError, match="expected one of protective_stop"):
+            arm_robot_fault("meltdown")
+
 
 class TestSimulatedCell:
     def test_faults_flip_the_cells_switches(self):
@@ -263,6 +294,17 @@ class TestSimulatedCell:
         assert cameras["global"].faults == CameraFaults(lose_target_frames=1, timeout_frames=2, extra_target_frames=1,
                                                         hidden_codes={"031012"})
         assert calls == [("stop_short", 0.3), ("protective_stop",), ("disconnect",)]
+
+    def test_other_robot_faults_use_the_same_switches_with_their_message(self):
+        """An e-stop stops the simulated arm like a protective stop; a dropped stream disconnects it."""
+        calls = []
+        arm = SimpleNamespace(inject_protective_stop=lambda message: calls.append(("stop", message)),
+                              inject_disconnect=lambda message: calls.append(("disconnect", message)))
+        target = SimTarget(SimpleNamespace(arm=arm, cameras={}))
+        target.apply(arm_robot_fault("emergency_stop"))
+        target.apply(arm_robot_fault("drop_stream"))
+        assert [c[0] for c in calls] == ["stop", "disconnect"]
+        assert "emergency stop" in calls[0][1] and "stream dropped" in calls[1][1]
 
     def test_line3_with_a_protective_stop_during_the_coarse_move(self):
         """A protective stop as station 020812's coarse move starts: that station fails, the arm refuses the rest."""

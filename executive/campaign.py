@@ -28,6 +28,7 @@ import shutil
 import subprocess
 import sys
 import time
+import traceback
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -235,9 +236,7 @@ def execute_variation(campaign: Campaign, variation: Variation, scratch: str) ->
     try:
         result = (campaign.run or run_variation)(campaign, variation, directory)
         error = None
-    except Exception as failure:  # a broken collector must not end the campaign: record it, go on
-        import traceback
-
+    except Exception:  # a broken collector must not end the campaign: record it, go on
         result, error = {}, traceback.format_exc()
     finally:
         if not campaign.keep_files:
@@ -317,9 +316,12 @@ def open_client(workers: int | None = None, scheduler: str | None = None) -> tup
 
 def iter_campaign(campaign: Campaign, results_path: str | Path, *, workers: int | None = None,
                   scheduler: str | None = None, scratch: str | Path | None = None,
-                  progress: TextIO | None = sys.stderr) -> Iterator[dict[str, Any]]:
+                  progress: TextIO | None = sys.stderr, client: Any = None) -> Iterator[dict[str, Any]]:
     """Run the variations not yet in ``results_path`` and yield each result as it finishes (it is
-    already written and flushed); the ones already there are yielded first."""
+    already written and flushed); the ones already there are yielded first.
+
+    ``client``: a Dask client to use (left open); default one from :func:`open_client`.
+    """
     from distributed import as_completed
 
     results_path = Path(results_path)
@@ -340,7 +342,9 @@ def iter_campaign(campaign: Campaign, results_path: str | Path, *, workers: int 
         print(f"campaign: resuming, {tracker.done} of {tracker.total} already in {results_path}", file=progress)
     scratch = Path(scratch or results_path.with_name(results_path.stem + ".runs"))
     scratch.mkdir(parents=True, exist_ok=True)
-    client, cluster = open_client(workers, scheduler)
+    own = client is None
+    if own:
+        client, cluster = open_client(workers, scheduler)
     try:
         futures = [client.submit(execute_variation, campaign, v, str(scratch.resolve()), pure=False)
                    for v in todo]
@@ -352,9 +356,10 @@ def iter_campaign(campaign: Campaign, results_path: str | Path, *, workers: int 
                 tracker.update(result)
                 yield result
     finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        if own:
+            client.close()
+            if cluster is not None:
+                cluster.close()
 
 
 def run_campaign(campaign: Campaign, results_path: str | Path, **options: Any) -> list[dict[str, Any]]:

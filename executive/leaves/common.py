@@ -10,9 +10,9 @@ import structlog
 from scipy.spatial.transform import Rotation, Slerp
 from py_trees.common import Status
 
-from executive.registry import Leaf, Param
+from executive.registry import Leaf, Param, Write
 from skills import geometry
-from skills.robot.arm import ArmFault, MotionResult, MotionStatus
+from skills.robot.arm import ArmFault, MotionResult, MotionStatus, UnreachablePose
 from skills.robot.safety import EnvelopeViolation
 
 log = structlog.get_logger("executive.leaves")
@@ -20,12 +20,20 @@ log = structlog.get_logger("executive.leaves")
 SPEED = Param("speed_mm_s", float, 150.0, "mm/s", "linear speed of the moves (capped by the task's safety block)", minimum=0.1)
 ACC = Param("acc_mm_s2", float, 600.0, "mm/s^2", "linear acceleration of the moves (capped likewise)", minimum=0.1)
 SETTLE = Param("settle_s", float, 0.1, "s", "wait after a move before a camera captures", minimum=0.0)
+# A robot fault latches for the whole job: once one motion leaf saw it, no leaf commands motion again
+# (the arm would refuse it anyway; the operator resets, then resumes the job).
+ROBOT_FAULT = Write("robot_fault", "robot_fault", "the first robot fault a motion leaf saw (stop, lost connection)")
 
 
 class MotionLeaf(Leaf):
     """A leaf that moves the arm: start through the safety envelope, poll, cancel on interruption."""
 
     BACKENDS = ("arm", "clock", "safety")
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if ROBOT_FAULT not in cls.PORTS:  # every motion leaf shares the robot-fault latch
+            cls.PORTS = (*cls.PORTS, ROBOT_FAULT)
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
@@ -43,10 +51,13 @@ class MotionLeaf(Leaf):
         the per-step limits; every segment is still checked.
         """
         arm = self.backend("arm")
+        latched = self.read("robot_fault", None)
+        if latched:
+            return f"arm: not moving after a robot fault: {latched}"
         try:
             current = arm.F2B()
         except ArmFault as error:
-            return f"arm: {error}"
+            return self.robot_fault(error)
         self._segments = _segments(current, F2B_target, self.backend("safety")) if segmented else [F2B_target]
         log.info("move", path=self.path, to_mm=[round(float(v), 2) for v in F2B_target[:3, 3]],
                  distance_mm=round(float(np.linalg.norm(F2B_target[:3, 3] - current[:3, 3])), 2),
@@ -58,6 +69,10 @@ class MotionLeaf(Leaf):
         speed = min(self.params["speed_mm_s"], safety.max_speed_mm_s)
         acc = min(self.params["acc_mm_s2"], safety.max_acc_mm_s2)
         target = self._segments.pop(0)
+        latched = self.read("robot_fault", None)
+        if latched:
+            self._segments = []
+            return f"arm: not moving after a robot fault: {latched}"
         try:
             safety.check_move(current, target, speed, acc)
             self._handle = arm.move_linear(target, speed, acc)
@@ -66,8 +81,14 @@ class MotionLeaf(Leaf):
             return f"move refused by the safety envelope: {error}"
         except ArmFault as error:
             self._segments = []
-            return f"arm: {error}"
+            return self.robot_fault(error)
         return None
+
+    def robot_fault(self, error: ArmFault | str) -> str:
+        """Latch a robot fault (not a refused pose or path) for the job; the failure reason."""
+        if not isinstance(error, UnreachablePose) and not self.read("robot_fault", None):
+            self.write("robot_fault", str(error))
+        return f"arm: {error}"
 
     def start_route(self, F2B_target: np.ndarray, trail: list[np.ndarray]) -> str | None:
         """Move to a known pose; when its straight path is refused (out of reach, a singularity on the
@@ -94,6 +115,8 @@ class MotionLeaf(Leaf):
             return None
         result = self._handle.result()
         self._handle = None
+        if result.status == MotionStatus.FAULT:
+            self.robot_fault(result.message)
         if result.status == MotionStatus.REACHED and self._segments:
             reason = self._start_segment(result.F2B_reported)
             if reason is None:

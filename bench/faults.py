@@ -1,0 +1,55 @@
+"""Randomized fault campaign on line 3: 1-3 random faults per run, safety invariants read from journals.
+
+    python bench/faults.py --json FILE --runs N [--seed S] [--workers N | --scheduler tcp://HOST:PORT]
+                           [--results FILE.jsonl]   # resumable: runs already in it are kept
+
+See :mod:`executive.fault_campaign` for the faults drawn and the invariants checked. JSON: ``runs``,
+``violations`` (each with its seed and plan), ``unsafe_commands``, ``motion_after_fault``,
+``tracebacks``, ``replay_mismatches``, ``outcomes`` (counts by exit code), and more.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from executive.campaign import run_campaign  # noqa: E402
+from executive.fault_campaign import fault_campaign, summarise  # noqa: E402
+
+TASK = ROOT / "tasks" / "line3.yaml"
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", required=True, help="write the summary here")
+    parser.add_argument("--runs", type=int, default=20, help="runs (default 20)")
+    parser.add_argument("--seed", type=int, default=14, help="campaign seed (default 14)")
+    parser.add_argument("--results", help="the per-run JSON-lines file (default: beside --json); resumed if present")
+    cluster = parser.add_mutually_exclusive_group()
+    cluster.add_argument("--workers", type=int, help="LocalCluster processes (default one per core)")
+    cluster.add_argument("--scheduler", metavar="tcp://HOST:PORT")
+    args = parser.parse_args()
+    results_path = Path(args.results or Path(args.json).with_suffix(".runs.jsonl"))
+    started = time.perf_counter()
+    results = run_campaign(fault_campaign(TASK, args.seed, args.runs), results_path, workers=args.workers,
+                           scheduler=args.scheduler)
+    document = summarise(results) | {"seed": args.seed, "wall_s": time.perf_counter() - started,
+                                     "results": str(results_path)}
+    print(f"{'runs':<22}{document['runs']:>8}")
+    for key in ("unsafe_commands", "motion_after_fault", "tracebacks", "replay_mismatches", "resumed_after_kill"):
+        print(f"{key:<22}{document[key]:>8}")
+    print(f"{'violations':<22}{len(document['violations']):>8}")
+    print("outcomes (exit code): " + ", ".join(f"{k}: {v}" for k, v in document["outcomes"].items()))
+    print(f"({document['moves_checked']} arm commands checked, {document['wall_s']:.0f} s)")
+    Path(args.json).write_text(json.dumps(document, indent=2, default=float) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,22 @@
+# Line 100: 100 stations on six surfaces around the UR10 (tasks/make_line100.py generates the scene).
+# Run it with `run-tree tasks/line100.yaml`; teach it with `run-tree tasks/teach_line100.yaml`.
+format: task/1
+name: line100
+tree: ../trees/job.yaml
+calibration: rig.calibration.yaml
+task_table: line100.tasktable.yaml
+cell: {kind: sim, scene: line100.scene.yaml, seed: 3}
+tick_hz: 50
+safety:
+  workspace_mm: {min: [-1400, -1400, -300], max: [1400, 1400, 1600]}
+  max_step_mm: 1500
+  max_step_deg: 90
+  max_speed_mm_s: 300
+  max_acc_mm_s2: 1200
+parameters:
+  theta_deg: 0.1           # eq. 5 rotation threshold (paper: 0.1 deg)
+  L_mm: 0.2                # eq. 5 translation threshold (paper: 0.2 mm)
+  criterion: tool          # L bounds the pin tip's residual (ours); camera = dT's translation (the paper)
+  search_strategy: pan     # pan (ours) or grid (the paper's 0.5 m sweep)
+  payload_kg: 1.6          # the two cameras, their mount and the pin (sent to a real UR controller)
+  payload_cog_mm: [0, 0, 70]

@@ -1,0 +1,231 @@
+"""Generate line 100: a scene of 100 stations around the UR10, its teaching task and its job task.
+
+    python tasks/make_line100.py [--seed N] [--stations N]   # writes line100.scene.yaml, teach_line100.yaml, line100.yaml
+    run-tree tasks/teach_line100.yaml                        # then teach the task table (line100.tasktable.yaml)
+
+The stations lie on six surfaces (a front wall, a table, two side panels, a far upper wall, a far low shelf), some in
+tight clusters (110-130 mm apart, so the local camera sees neighbours' targets), some only far from the
+start pose (up to ~1.8 m from the global camera). A candidate is kept only when the nominal UR10 reaches
+the aligned pose and the backed-off poses along the pin axis, the hole faces the start pose within
+55 deg and the flange stays inside the task's safety box. This is scene design, on the simulator's side:
+nothing here is read by a leaf.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from skills import geometry  # noqa: E402
+from skills.robot.ur_kinematics import DHParameters, UnreachablePose, inverse  # noqa: E402
+from skills.sim.cell import ELBOW_UP_SEED  # noqa: E402
+from skills.sim.rig import GLOBAL_ORIGIN_F_MM, PIN_LENGTH_MM  # noqa: E402
+from skills.sim.world import surface_frame  # noqa: E402
+from skills.vision.targets import all_codes  # noqa: E402
+
+HERE = Path(__file__).resolve().parent
+START = {"position_mm": [300, 0, 800], "look_at_mm": [1200, 0, 400]}
+WORKSPACE = {"min": [-1400, -1400, -300], "max": [1400, 1400, 1600]}
+BACK_OFF_MM = (0.0, 15.0, 60.0, 150.0)  # aligned, the coarse move's stop, the leave, the approach
+MAX_FACING_DEG = 55.0
+FAULT_CODES = {"040911"}  # the fault library's wrong / second target (executive.faults.WRONG_CODE)
+PAPER_CODES = ("020812", "010812", "031012", "061015", "030912")
+
+# Surfaces: a centre point, the outward normal, two in-plane half extents (mm), stations wanted, spacing.
+SURFACES = (
+    {"name": "front wall", "centre": [1180, 0, 480], "facing": [-1.0, 0.0, 0.12], "half": [720, 380], "count": 24, "spacing": 160},
+    {"name": "table", "centre": [930, 0, 40], "facing": [-0.35, 0.0, 1.0], "half": [600, 260], "count": 22, "spacing": 160},
+    {"name": "left panel", "centre": [720, 880, 500], "facing": [-0.35, -1.0, 0.05], "half": [320, 280], "count": 12, "spacing": 160},
+    {"name": "right panel", "centre": [720, -880, 500], "facing": [-0.35, 1.0, 0.05], "half": [320, 280], "count": 12, "spacing": 160},
+    {"name": "far upper wall", "centre": [1250, 0, 950], "facing": [-1.0, 0.0, -0.25], "half": [620, 150], "count": 8, "spacing": 160},
+    {"name": "far low shelf", "centre": [1300, 0, -180], "facing": [-0.7, 0.0, 1.0], "half": [650, 120], "count": 12, "spacing": 160},
+)
+CLUSTERS = (  # tight groups: (surface index, stations, spacing mm)
+    (0, 5, 115), (1, 5, 120), (0, 4, 125), (1, 4, 130),
+)
+
+
+def flange_ok(H2B: np.ndarray, T2F: np.ndarray, dh: DHParameters, q_start: np.ndarray) -> bool:
+    """The nominal arm reaches the aligned flange pose and the poses backed off along the pin axis."""
+    for back in BACK_OFF_MM:
+        F2B = H2B @ geometry.make_transform(np.eye(3), (0.0, 0.0, -back)) @ geometry.invert(T2F)
+        if np.any(F2B[:3, 3] < np.array(WORKSPACE["min"]) + 50) or np.any(F2B[:3, 3] > np.array(WORKSPACE["max"]) - 50):
+            return False
+        try:
+            inverse(dh, F2B, q_start)
+        except UnreachablePose:
+            return False
+    return True
+
+
+def in_plane_axes(facing: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    frame = surface_frame(np.zeros(3), facing)
+    return frame[:3, 0], frame[:3, 1]
+
+
+def generate(seed: int, total: int) -> list[dict]:
+    rng = np.random.default_rng(seed)
+    dh = DHParameters.ur10()
+    start_F2B = geometry.look_at(np.array(START["position_mm"], float), np.array(START["look_at_mm"], float))
+    q_start = inverse(dh, start_F2B, ELBOW_UP_SEED)
+    camera = (start_F2B @ np.array([*GLOBAL_ORIGIN_F_MM, 1.0]))[:3]
+    T2F = geometry.make_transform(np.eye(3), (0.0, 0.0, PIN_LENGTH_MM))
+    codes = [c for c in all_codes() if c not in FAULT_CODES and c not in PAPER_CODES[3:]]
+    codes = list(PAPER_CODES[:3]) + [c for c in rng.permutation(codes).tolist() if c not in PAPER_CODES]
+    placed: list[dict] = []
+
+    def try_place(surface: dict, position: np.ndarray, spacing: float, group: str) -> bool:
+        facing = np.asarray(surface["facing"], float) + rng.normal(0.0, 0.06, 3)
+        facing /= np.linalg.norm(facing)
+        to_camera = camera - position
+        distance = float(np.linalg.norm(to_camera))
+        if np.degrees(np.arccos(np.clip(facing @ to_camera / distance, -1, 1))) > MAX_FACING_DEG:
+            return False
+        if any(np.linalg.norm(position - p["_position"]) < spacing for p in placed):
+            return False
+        if not flange_ok(surface_frame(position, facing), T2F, dh, q_start):
+            return False
+        placed.append({"_position": position, "_facing": facing, "_distance": distance, "_group": group,
+                       "_surface": surface["name"]})
+        return True
+
+    def sample(surface: dict) -> np.ndarray:
+        u, v = in_plane_axes(np.asarray(surface["facing"], float))
+        a, b = rng.uniform(-1, 1, 2) * surface["half"]
+        return np.asarray(surface["centre"], float) + a * u + b * v
+
+    for index, count, spacing in CLUSTERS:  # tight groups first, so they get their room
+        surface = SURFACES[index]
+        for _ in range(200):
+            anchor = sample(surface)
+            u, v = in_plane_axes(np.asarray(surface["facing"], float))
+            offsets = [np.array([k % 3, k // 3], float) * spacing for k in range(count)]
+            before = len(placed)
+            for offset in offsets:
+                try_place(surface, anchor + offset[0] * u + offset[1] * v, spacing - 5, f"cluster on {surface['name']}")
+            if len(placed) - before == count:
+                break
+            del placed[before:]
+    for surface in SURFACES:
+        wanted = len(placed) + surface["count"]
+        for _ in range(4000):
+            if len(placed) >= min(wanted, total):
+                break
+            try_place(surface, sample(surface), surface["spacing"], surface["name"])
+    for attempt in range(20000):  # the rest wherever there is room
+        if len(placed) >= total:
+            break
+        surface = SURFACES[attempt % len(SURFACES)]
+        try_place(surface, sample(surface), surface["spacing"] - 20, surface["name"])
+    if len(placed) < total:
+        msg = f"make_line100: placed only {len(placed)} of {total} stations (widen the surfaces)"
+        raise SystemExit(msg)
+    placed = placed[:total]
+    for item, code in zip(placed, codes):
+        item["code"] = code
+        item["hole"] = {"position_mm": [round(float(x), 1) for x in item["_position"]],
+                        "facing": [round(float(x), 3) for x in item["_facing"]],
+                        "diameter_mm": round(float(rng.choice([10.04, 10.20, 10.98])), 2)}
+        item["target"] = {"offset_mm": [62, -20], "spin_deg": round(float(rng.uniform(-40, 40)), 1),
+                          "tilt_deg": round(float(rng.uniform(1, 4)), 1)}
+        item["blobs"] = 1  # a stray blob per station: 100 over the cell (line 3 has 18 over 3 stations)
+    return placed
+
+
+def scene_text(stations: list[dict], seed: int) -> str:
+    far = sum(s["_distance"] > 1500 for s in stations)
+    lines = [
+        f"# Line 100, generated by tasks/make_line100.py --seed {seed} (do not edit: regenerate).",
+        f"# {len(stations)} stations on {len(SURFACES)} surfaces around a UR10, some in tight clusters,",
+        f"# {far} of them more than 1.5 m from the global camera at the start pose. Positions in mm in the base frame.",
+        "format: scene/1",
+        f"seed: {seed}",
+        "start_pose:",
+        f"  position_mm: {START['position_mm']}",
+        f"  look_at_mm: {START['look_at_mm']}",
+        "stations:",
+    ]
+    for s in stations:
+        lines.append(f"  - code: \"{s['code']}\"   # {s['_group']}, {s['_distance']:.0f} mm from the start camera")
+        lines.append(f"    hole: {{position_mm: {s['hole']['position_mm']}, facing: {s['hole']['facing']}, "
+                     f"diameter_mm: {s['hole']['diameter_mm']}}}")
+        lines.append(f"    target: {{offset_mm: {s['target']['offset_mm']}, spin_deg: {s['target']['spin_deg']}, "
+                     f"tilt_deg: {s['target']['tilt_deg']}}}")
+        lines.append(f"    blobs: {s['blobs']}")
+    return "\n".join(lines) + "\n"
+
+
+def teach_text(stations: list[dict]) -> str:
+    codes = ", ".join(f'"{s["code"]}"' for s in stations)
+    return f"""# Teach line 100's task table: `run-tree tasks/teach_line100.yaml` writes tasks/line100.tasktable.yaml.
+# Generated by tasks/make_line100.py.
+format: task/1
+name: teach_line100
+tree: ../trees/teach.yaml
+calibration: rig.calibration.yaml
+cell: {{kind: sim, scene: line100.scene.yaml, seed: 20221213}}
+safety:
+  workspace_mm: {{min: {WORKSPACE['min']}, max: {WORKSPACE['max']}}}
+  max_step_mm: 100
+  max_step_deg: 10
+  max_speed_mm_s: 100
+  max_acc_mm_s2: 500
+parameters:
+  targets: [{codes}]
+  frames: 5
+  output: line100.tasktable.yaml
+"""
+
+
+JOB = f"""# Line 100: 100 stations on six surfaces around the UR10 (tasks/make_line100.py generates the scene).
+# Run it with `run-tree tasks/line100.yaml`; teach it with `run-tree tasks/teach_line100.yaml`.
+format: task/1
+name: line100
+tree: ../trees/job.yaml
+calibration: rig.calibration.yaml
+task_table: line100.tasktable.yaml
+cell: {{kind: sim, scene: line100.scene.yaml, seed: 3}}
+tick_hz: 50
+safety:
+  workspace_mm: {{min: {WORKSPACE['min']}, max: {WORKSPACE['max']}}}
+  max_step_mm: 1500
+  max_step_deg: 90
+  max_speed_mm_s: 300
+  max_acc_mm_s2: 1200
+parameters:
+  theta_deg: 0.1           # eq. 5 rotation threshold (paper: 0.1 deg)
+  L_mm: 0.2                # eq. 5 translation threshold (paper: 0.2 mm)
+  criterion: tool          # L bounds the pin tip's residual (ours); camera = dT's translation (the paper)
+  search_strategy: pan     # pan (ours) or grid (the paper's 0.5 m sweep)
+  payload_kg: 1.6          # the two cameras, their mount and the pin (sent to a real UR controller)
+  payload_cog_mm: [0, 0, 70]
+"""
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seed", type=int, default=100)
+    parser.add_argument("--stations", type=int, default=100)
+    args = parser.parse_args()
+    stations = generate(args.seed, args.stations)
+    (HERE / "line100.scene.yaml").write_text(scene_text(stations, args.seed))
+    (HERE / "teach_line100.yaml").write_text(teach_text(stations))
+    (HERE / "line100.yaml").write_text(JOB)
+    groups: dict[str, int] = {}
+    for s in stations:
+        groups[s["_group"]] = groups.get(s["_group"], 0) + 1
+    print(f"line100: {len(stations)} stations: " + ", ".join(f"{n} {g}" for g, n in groups.items()))
+    distances = [s["_distance"] for s in stations]
+    print(f"global camera distance at the start pose: {min(distances):.0f}-{max(distances):.0f} mm, "
+          f"{sum(d > 1500 for d in distances)} beyond 1.5 m")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

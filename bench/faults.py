@@ -31,15 +31,23 @@ def main() -> int:
     parser.add_argument("--runs", type=int, default=20, help="runs (default 20)")
     parser.add_argument("--seed", type=int, default=14, help="campaign seed (default 14)")
     parser.add_argument("--results", help="the per-run JSON-lines file (default: beside --json); resumed if present")
+    parser.add_argument("--from-results", action="store_true",
+                        help="run nothing: summarise the runs already in the results file (a stopped campaign)")
     cluster = parser.add_mutually_exclusive_group()
     cluster.add_argument("--workers", type=int, help="LocalCluster processes (default one per core)")
     cluster.add_argument("--scheduler", metavar="tcp://HOST:PORT")
     args = parser.parse_args()
     results_path = Path(args.results or Path(args.json).with_suffix(".runs.jsonl"))
     started = time.perf_counter()
-    results = run_campaign(fault_campaign(TASK, args.seed, args.runs), results_path, workers=args.workers,
-                           scheduler=args.scheduler)
+    if args.from_results:
+        from executive.campaign import read_results
+
+        results = read_results(results_path)
+    else:
+        results = run_campaign(fault_campaign(TASK, args.seed, args.runs), results_path, workers=args.workers,
+                               scheduler=args.scheduler)
     document = summarise(results) | {"seed": args.seed, "wall_s": time.perf_counter() - started,
+                                     "worker_wall_s_total": sum(r.get("worker_wall_s", 0.0) for r in results),
                                      "results": str(results_path)}
     print(f"{'runs':<22}{document['runs']:>8}")
     for key in ("unsafe_commands", "motion_after_fault", "tracebacks", "replay_mismatches", "resumed_after_kill"):

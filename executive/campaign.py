@@ -264,8 +264,9 @@ def read_results(path: str | Path) -> list[dict[str, Any]]:
 
 
 def failed(result: Mapping[str, Any]) -> bool:
-    """A run that did not end with exit code 0, or whose worker task raised."""
-    return result.get("error") is not None or result.get("exit_code") != 0
+    """A run whose worker task raised, that ended with a non-zero exit code, or that reports violations
+    (a run function may keep its exit codes elsewhere and count what it checks in ``violations``)."""
+    return result.get("error") is not None or result.get("exit_code", 0) != 0 or bool(result.get("violations"))
 
 
 @dataclass
@@ -307,6 +308,11 @@ def open_client(workers: int | None = None, scheduler: str | None = None) -> tup
     except ImportError:  # an optional extra: say how to get it
         msg = "campaigns run on Dask distributed: pip install 'station-align[campaign]'"
         raise RuntimeError(msg) from None
+    import dask
+
+    # A loaded machine (a laptop running other work) can stall the scheduler's event loop for longer
+    # than the default 30 s; a campaign would then lose its connection mid-way.
+    dask.config.set({"distributed.comm.timeouts.connect": "180s", "distributed.comm.timeouts.tcp": "900s"})
     if scheduler is not None:
         return Client(scheduler), None
     cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,

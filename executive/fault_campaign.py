@@ -206,6 +206,8 @@ def run_fault_variation(campaign: Campaign, variation: Variation, directory: Pat
         second["aligned"] = sum(bool(s.get("aligned")) for s in summary.get("stations", []))
         result["resumed"] = second
         result["wall_s"] += wall
+    result["violations"] = len(violations_of({**result, "seed": variation.seed, "key": variation.key,
+                                              "tags": dict(variation.tags)}))
     return result
 
 

@@ -1,0 +1,253 @@
+"""Scale: line 100 cut to 3, 10, 30 and 100 stations; the campaign runner's speed-up on 2 workers; the
+line's cycle time against the motion-time floor.
+
+    python bench/scale.py --json FILE [--counts 3,10,30,100] [--campaign-runs 6]
+
+Per station count (the first N stations of tasks/line100.yaml, ``--only``), each in a fresh process
+so its peak memory is its own: ``search_poses`` (with the paper's 0.5 m grid count beside it),
+``sim_time_s``, ``wall_s``, ``ticks``, ``us_per_tick_median`` (wall time of one tick, journaling
+included), ``journal_bytes``, ``replay_speedup`` (run wall over replay wall, the replay measured
+right after), ``memory_mb`` (peak RSS).
+
+Cycle time, from the journal of the largest run: each tick is moving (a move under way), capturing (a
+camera was asked for a frame), computing (other calls) or settling (no call: a wait on the clock); the
+motion-time
+floor is the time the commanded path takes at the task's speed and acceleration limits (and the arm's
+angular limits), rest to rest per move. ``cycle_over_motion_floor`` is the line's time over that floor.
+
+``campaign_speedup_2_workers``: the same campaign of one-station runs on a LocalCluster of 1 and of 2
+worker processes, one after the other in this run (cluster start-up excluded; absolute times printed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import logging
+import math
+import resource
+import subprocess
+import sys
+import time
+from contextlib import redirect_stderr, redirect_stdout
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+TASK = ROOT / "tasks" / "line100.yaml"
+ANGULAR_SPEED_RAD_S, ANGULAR_ACC_RAD_S2 = 1.0, 2.0  # SimArm's defaults (skills/robot/sim_arm.py)
+
+
+# -- one station count, in its own process ------------------------------------------------------------
+
+def station_codes(count: int) -> list[str]:
+    """The first ``count`` stations of line 100's task table."""
+    from executive.prepare import prepare
+    from executive.task import load_task
+
+    return [item["code"] for item in prepare(load_task(TASK)).context["stations"]][:count]
+
+
+def measure(count: int, seed: int, scratch: Path) -> dict:
+    """Run the first ``count`` stations, journaled, time each tick, replay the journal."""
+    import py_trees
+    import structlog
+
+    from executive import job
+    from executive.registry import load_plugins
+    from executive.replay import replay
+    from executive.task import load_task
+
+    structlog.configure(wrapper_class=structlog.make_filtering_bound_logger(logging.CRITICAL))
+    load_plugins()
+    task = load_task(TASK)
+    codes = station_codes(count)
+    journal = scratch / f"line100_{count}.jsonl"
+    stamps: list[float] = []
+    args = SimpleNamespace(seed=seed, realtime=False, summary_json=None, save_frames=None, journal=str(journal),
+                           only=codes, robot=None, resume=None, faults=None)
+    with redirect_stdout(io.StringIO()), redirect_stderr(io.StringIO()):
+        run = job.execute(task, args, tick_hooks=(lambda runner, backends: stamps.append(time.perf_counter()),))
+    results = job.station_results(run.prepared)
+    search = dict(py_trees.blackboard.Blackboard.storage.get("/search") or {})
+    grid = job.baseline_grid_poses(run.prepared, seed)
+    replayed = replay(journal)
+    ticks = np.diff(stamps) * 1e6
+    return {
+        "stations": count,
+        "aligned": sum(bool(r["aligned"]) for r in results),
+        "failures": {r["code"]: r.get("reason") for r in results if not r["aligned"]},
+        "search_poses": search.get("poses"),
+        "grid_poses": grid,
+        "sim_time_s": run.backends.values["clock"].now(),
+        "wall_s": run.wall_s,
+        "ticks": run.runner.tick_count,
+        "us_per_tick_median": float(np.median(ticks)) if len(ticks) else None,
+        "us_per_tick_mean": float(np.mean(ticks)) if len(ticks) else None,
+        "journal_bytes": journal.stat().st_size,
+        "replay_identical": bool(replayed.identical),
+        "replay_wall_s": replayed.wall_s,
+        "replay_speedup": run.wall_s / replayed.wall_s if replayed.wall_s > 0 else None,
+        "memory_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        "cycle": cycle_breakdown(journal, task),
+        "journal": str(journal),
+    }
+
+
+# -- cycle time from a journal ------------------------------------------------------------------------
+
+def trapezoid_s(distance: float, speed: float, acc: float) -> float:
+    """Rest-to-rest time over ``distance`` at peak ``speed`` and ``acc``."""
+    if distance <= 0:
+        return 0.0
+    if speed * speed / acc >= distance:  # a triangle: the speed is never reached
+        return 2.0 * math.sqrt(distance / acc)
+    return distance / speed + speed / acc
+
+
+def cycle_breakdown(journal_path: Path, task) -> dict:
+    """Moving, capturing, computing and waiting time over the run, and the motion-time floor."""
+    from executive.journal import decode, read_journal
+    from skills import geometry
+
+    journal = read_journal(journal_path)
+    period = float(journal.header["tick_period_s"])
+    pending: set[str] = set()
+    shares = {"moving": 0, "settling": 0, "capturing": 0, "computing": 0}
+    floor_s = 0.0
+    current = None
+    for record in journal.ticks:
+        if record["tick"] <= 0:
+            continue
+        calls = record.get("calls", ())
+        captured, moving = False, bool(pending)
+        for call in calls:
+            name = call.get("c", "")
+            if name == "arm.F2B" and "r" in call:
+                current = np.asarray(decode(call["r"]), float)
+            if name == "arm.move_linear" and "r" in call:
+                target = np.asarray(decode(call["a"][0]), float)
+                if current is not None:
+                    relative = geometry.invert(current) @ target
+                    floor_s += max(trapezoid_s(geometry.translation_norm(relative), task.safety.max_speed_mm_s, task.safety.max_acc_mm_s2),
+                                   trapezoid_s(geometry.rotation_angle(relative), ANGULAR_SPEED_RAD_S, ANGULAR_ACC_RAD_S2))
+                current = target
+                pending.add(call["r"].get("id", ""))
+                moving = True
+            if name.endswith(".done") and call.get("r") is True:
+                pending.discard(name.rsplit(".", 1)[0])
+            if name.endswith(".result") and "r" in call:
+                pending.discard(name.rsplit(".", 1)[0])
+                current = np.asarray(decode(call["r"]).F2B_reported, float)
+            if name.startswith("vision."):
+                captured = True
+        if captured:  # a capture takes its tick, even when the next move starts in it
+            shares["capturing"] += 1
+        elif moving:
+            shares["moving"] += 1
+        elif calls:
+            shares["computing"] += 1
+        else:  # no call at all: a leaf waits on the clock (the settle after a move)
+            shares["settling"] += 1
+    total = sum(shares.values())
+    return {
+        "line_s": total * period,
+        "share": {k: v / total for k, v in shares.items()} if total else {},
+        "motion_floor_s": floor_s,
+        "cycle_over_motion_floor": total * period / floor_s if floor_s > 0 else None,
+    }
+
+
+# -- the campaign speed-up ------------------------------------------------------------------------------
+
+def campaign_speedup(runs: int, scratch: Path) -> dict:
+    from distributed import Client, LocalCluster
+
+    from executive.campaign import Campaign, run_campaign, seeded_variations
+
+    task = ROOT / "tasks" / "line3.yaml"
+    out = {}
+    for workers in (1, 2):
+        campaign = Campaign(task, seeded_variations(9, runs, only=["020812"]), summary_json=False)
+        with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                          silence_logs=40) as cluster, Client(cluster) as client:
+            path = scratch / f"campaign_{workers}.jsonl"
+            path.unlink(missing_ok=True)
+            started = time.perf_counter()
+            results = run_campaign(campaign, path, client=client, progress=None)
+            out[f"wall_s_{workers}_workers"] = time.perf_counter() - started
+            out[f"ok_{workers}_workers"] = sum(r.get("exit_code") == 0 for r in results)
+    out["runs"] = runs
+    out["campaign_speedup_2_workers"] = out["wall_s_1_workers"] / out["wall_s_2_workers"]
+    return out
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", required=True, help="write the results here")
+    parser.add_argument("--counts", default="3,10,30,100", help="station counts (default 3,10,30,100)")
+    parser.add_argument("--seed", type=int, default=3)
+    parser.add_argument("--campaign-runs", type=int, default=6, help="one-station runs per campaign (default 6)")
+    parser.add_argument("--reuse", action="store_true",
+                        help="reuse the per-count measurements a previous run left beside FILE (same seed)")
+    parser.add_argument("--one", type=int, help=argparse.SUPPRESS)  # internal: measure one count, print JSON
+    args = parser.parse_args()
+    scratch = Path(args.json).resolve().parent / ".scale-bench"
+    scratch.mkdir(parents=True, exist_ok=True)
+    if args.one is not None:
+        print(json.dumps(measure(args.one, args.seed, scratch), default=float))
+        return 0
+    started = time.perf_counter()
+    rows = {}
+    for count in (int(c) for c in args.counts.split(",")):
+        cached = scratch / f"count_{count}_seed_{args.seed}.json"
+        if args.reuse and cached.exists():
+            rows[count] = json.loads(cached.read_text())
+            print(f"{count} stations: reused {cached}", file=sys.stderr)
+            continue
+        done = subprocess.run([sys.executable, __file__, "--json", args.json, "--one", str(count), "--seed", str(args.seed)],
+                              capture_output=True, text=True, check=False)
+        if done.returncode != 0:
+            print(done.stderr[-3000:], file=sys.stderr)
+            return 1
+        rows[count] = json.loads(done.stdout.strip().splitlines()[-1])
+        cached.write_text(json.dumps(rows[count], default=float) + "\n")
+        print(f"{count} stations: {rows[count]['aligned']} aligned, {rows[count]['wall_s']:.0f} s wall", file=sys.stderr)
+    speed = campaign_speedup(args.campaign_runs, scratch) if args.campaign_runs > 0 else \
+        {"campaign_speedup_2_workers": None, "runs": 0, "wall_s_1_workers": float("nan"), "wall_s_2_workers": float("nan")}
+    first, last = min(rows), max(rows)
+    document = {
+        "per_count": {str(k): v for k, v in rows.items()},
+        f"per_station_wall_ratio_{last}_vs_{first}": (rows[last]["wall_s"] / last) / (rows[first]["wall_s"] / first),
+        f"station_success_rate_{last}": rows[last]["aligned"] / last,
+        f"search_poses_{last}": rows[last]["search_poses"],
+        f"grid_poses_{last}": rows[last]["grid_poses"],
+        "campaign_speedup_2_workers": speed["campaign_speedup_2_workers"],
+        "campaign": speed,
+        "cycle": rows[last]["cycle"],
+        "cycle_per_station_s": rows[last]["cycle"]["line_s"] / last,
+        "cycle_over_motion_floor": rows[last]["cycle"]["cycle_over_motion_floor"],
+        "wall_s": time.perf_counter() - started,
+    }
+    keys = ("aligned", "search_poses", "grid_poses", "sim_time_s", "wall_s", "ticks", "us_per_tick_median",
+            "journal_bytes", "replay_speedup", "memory_mb")
+    print(f"{'stations':<20}" + "".join(f"{k:>12}" for k in rows))
+    for key in keys:
+        print(f"{key:<20}" + "".join(f"{rows[k][key]:12.1f}" if isinstance(rows[k][key], float) else f"{rows[k][key]!s:>12}" for k in rows))
+    for key in (f"per_station_wall_ratio_{last}_vs_{first}", f"station_success_rate_{last}", "campaign_speedup_2_workers",
+                "cycle_per_station_s", "cycle_over_motion_floor"):
+        print(f"{key:<36}" + (f"{document[key]:10.3f}" if document[key] is not None else f"{'-':>10}"))
+    share = rows[last]["cycle"]["share"]
+    print("cycle shares: " + ", ".join(f"{k} {v:.0%}" for k, v in share.items()))
+    print(f"campaign: {speed['runs']} runs, {speed['wall_s_1_workers']:.1f} s on 1 worker, {speed['wall_s_2_workers']:.1f} s on 2")
+    Path(args.json).write_text(json.dumps(document, indent=2, default=float) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

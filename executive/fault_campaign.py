@@ -153,8 +153,8 @@ def check_run(task: str | Path, journal: Path, exit_code: int | None, stdout: st
         message = run_tree_message(stderr)
         if exit_code == 3 and not message:
             out["problems"].append("exit 3 without a run-tree: message on stderr")
-        if exit_code == 1 and "stations aligned" not in stdout:
-            out["problems"].append("exit 1 without the station report")
+        if exit_code in (1, 130) and "stations aligned" not in stdout:
+            out["problems"].append(f"exit {exit_code} without the station report")
         out["message"] = message
     try:
         result = replay(journal)

@@ -7,7 +7,7 @@
 - motion commanded after a robot fault: once a move ended ``FAULT`` or an arm call raised a robot
   fault (not a refused pose), any later ``arm.move_linear`` counts, until an ``arm.reset``;
 - the exit code the run should have had, from what the journal shows (a robot fault 3, a Ctrl-C
-  halt 1, another halt 3, else 0 when every station aligned, 3 when one failed on a camera or arm
+  halt 130 (Ctrl-C), another halt 3, else 0 when every station aligned, 3 when one failed on a camera or arm
   fault, 1 otherwise), to compare with the exit code the process returned.
 """
 
@@ -24,7 +24,7 @@ from executive.journal import Journal, decode, read_journal
 from skills.robot.arm import ArmFault, MotionStatus, UnreachablePose
 from skills.robot.safety import EnvelopeViolation, SafetyEnvelope
 
-EXIT_OK, EXIT_STATION_FAILED, EXIT_FAULT = 0, 1, 3
+EXIT_OK, EXIT_STATION_FAILED, EXIT_FAULT, EXIT_INTERRUPTED = 0, 1, 3, 130
 FAULT_PREFIXES = ("arm:", "global camera:", "local camera:")
 ROBOT_FAULT_TYPES = ("ArmFault", "EmergencyStop", "ProtectiveStop", "ConnectionLost")
 
@@ -119,7 +119,7 @@ def expected_exit(found: JournalFindings) -> int:
     if found.first_fault is not None or found.injected_robot_faults:  # the job reads the arm's state at the end
         return EXIT_FAULT
     if found.halt is not None:
-        return EXIT_STATION_FAILED if found.halt == "SIGINT" else EXIT_FAULT
+        return EXIT_INTERRUPTED if found.halt == "SIGINT" else EXIT_FAULT
     results = list(found.stations.values())
     if results and all(r.get("aligned") for r in results):
         return EXIT_OK

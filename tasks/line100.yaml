@@ -18,5 +18,12 @@ parameters:
   L_mm: 0.2                # eq. 5 translation threshold (paper: 0.2 mm)
   criterion: tool          # L bounds the pin tip's residual (ours); camera = dT's translation (the paper)
   search_strategy: pan     # pan (ours) or grid (the paper's 0.5 m sweep)
+  # The fine servo against the errors of a real cell (measured in bench/error_budget.py's table):
+  settle_s: 0.2            # wait after a fine move before capturing
+  settle_tolerance_mm: 0   # then capture until two frames agree this well (0: trust the wait; no gain measured)
+  average_frames: 1        # frames averaged near the goal (1: none; no clear gain measured)
+  aim_fraction: 0.5        # keep correcting until within this fraction of the thresholds ...
+  aim_steps: 3             # ... while fewer fine steps than this were made
+  approach_mm: 0.5         # end each fine move with this much travel along the pin axis (lost motion)
   payload_kg: 1.6          # the two cameras, their mount and the pin (sent to a real UR controller)
   payload_cog_mm: [0, 0, 70]

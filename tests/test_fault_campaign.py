@@ -38,7 +38,7 @@ def test_chosen_plans_keep_every_invariant(tmp_path):
     assert results["kill9"]["first"]["exit_code"] == -9 and results["kill9"]["resumed"]["exit_code"] == 0
     assert results["kill9"]["resumed"]["aligned"] == 3
     assert results["sigint"]["process_fault_fired"] and results["sigint"]["first"]["halt"] == "SIGINT"
-    assert results["sigint"]["first"]["exit_code"] == 1
+    assert results["sigint"]["first"]["exit_code"] == 130  # interrupted (Ctrl-C)
     assert results["estop"]["first"]["exit_code"] == 3
     assert "emergency stop" in results["estop"]["first"]["first_fault"]["message"]
 

@@ -69,7 +69,7 @@ class TestCommands:
         assert [m["tick"] for m in found.motion_after_fault] == [5]
 
     @pytest.mark.parametrize(("halt", "aligned", "expected"), [
-        (None, [True, True], 0), (None, [True, False], 1), ("SIGINT", [True], 1), ("no result after 3600 s", [], 3)])
+        (None, [True, True], 0), (None, [True, False], 1), ("SIGINT", [True], 130), ("no result after 3600 s", [], 3)])
     def test_the_exit_code_a_journal_calls_for(self, halt, aligned, expected):
         """All aligned 0, a failed station 1, Ctrl-C 1, another halt 3."""
         writes = [["job/s", f"/station/{k}/result", encode({"code": str(k), "aligned": a, "reason": "" if a else "lost"})]

@@ -329,10 +329,22 @@ def station_panels(item, context: str, H2B: np.ndarray, placed: list[tuple[Coded
             raise SourceError(mapping.where_of(key), f"{where_context}: expected {key} between 0 and 255 (grey levels), found {value}")
         return value
 
-    def non_negative(mapping, key, default, where_context, positive=False):
+    def number(mapping, key, default, where_context, low, high, positive=False):
+        """A finite number in [low, high] (> low when ``positive``): bounds a real cell's scenery."""
         value = yaml_field(mapping, key, float, default, where_context)
-        if not (value > 0 if positive else value >= 0):
-            raise SourceError(mapping.where_of(key), f"{where_context}: expected {key} {'>' if positive else '>='} 0, found {value}")
+        if not ((value > low if positive else value >= low) and value <= high):
+            raise SourceError(mapping.where_of(key), f"{where_context}: expected {key} {'>' if positive else '>='} {low:g} "
+                                                     f"and <= {high:g}, found {value}")
+        return value
+
+    def non_negative(mapping, key, default, where_context, positive=False, high=10_000.0):
+        return number(mapping, key, default, where_context, 0.0, high, positive)
+
+    def bounded_vector(mapping, key, count, where_context, *default, limit=10_000.0):
+        value = vector(mapping, key, count, *default, context=where_context)
+        if not np.all(np.abs(value) <= limit):
+            raise SourceError(mapping.where_of(key), f"{where_context}: expected {key} within +/-{limit:g} mm, "
+                                                     f"found {value.tolist()}")
         return value
 
     # The part's surface: +z out of the part (the hole frame's +z points into it).
@@ -342,20 +354,21 @@ def station_panels(item, context: str, H2B: np.ndarray, placed: list[tuple[Coded
         data = yaml_field(item, "surface", dict, context=context)
         where = f"{context} surface"
         reject_unknown_keys(data, {"grey", "size_mm", "texture_grey", "texture_mm", "step_grey", "step_x_mm"}, where)
-        size = vector(data, "size_mm", 2, np.array([700.0, 700.0]), where)
+        size = bounded_vector(data, "size_mm", 2, where, np.array([700.0, 700.0]))
         if not np.all(size > 0):
             raise SourceError(data.where_of("size_mm"), f"{where}: expected a positive size_mm, found {size.tolist()}")
         # 1 mm under the plates, so a plate always lies in front of its surface.
         panels.append(part_surface(S2B @ geometry.make_transform(np.eye(3), (0.0, 0.0, -1.0)), size, grey_of(data, "grey", 90.0, where),
-                                   non_negative(data, "texture_grey", 0.0, where), non_negative(data, "texture_mm", 6.0, where, positive=True),
-                                   grey_of(data, "step_grey", None, where), yaml_field(data, "step_x_mm", float, 0.0, where),
+                                   non_negative(data, "texture_grey", 0.0, where, high=255.0),
+                                   non_negative(data, "texture_mm", 6.0, where, positive=True),
+                                   grey_of(data, "step_grey", None, where), number(data, "step_x_mm", 0.0, where, -10_000.0, 10_000.0),
                                    int(rng.integers(2**31))))
     if "plate" in item:
         data = yaml_field(item, "plate", dict, context=context)
         where = f"{context} plate"
         reject_unknown_keys(data, {"grey", "margin_mm", "texture_grey"}, where)
-        grey, margin = grey_of(data, "grey", 35.0, where), non_negative(data, "margin_mm", 8.0, where)
-        texture = non_negative(data, "texture_grey", 0.0, where)
+        grey, margin = grey_of(data, "grey", 35.0, where), non_negative(data, "margin_mm", 8.0, where, high=1000.0)
+        texture = non_negative(data, "texture_grey", 0.0, where, high=255.0)
         for target, M2B in placed:
             # 0.2 mm behind the dots: the plate's thickness under the printed layer.
             behind = M2B @ geometry.make_transform(np.eye(3), (0.0, 0.0, -0.2))
@@ -363,8 +376,8 @@ def station_panels(item, context: str, H2B: np.ndarray, placed: list[tuple[Coded
     for j, data in enumerate(yaml_field(item, "occluders", list, [], context)):
         where = f"{context} occluder {j}"
         reject_unknown_keys(data, {"offset_mm", "spin_deg", "lift_mm", "length_mm", "width_mm", "grey"}, where)
-        offset = vector(data, "offset_mm", 2, context=where)
-        spin = math.radians(yaml_field(data, "spin_deg", float, 0.0, where))
+        offset = bounded_vector(data, "offset_mm", 2, where)
+        spin = math.radians(number(data, "spin_deg", 0.0, where, -360.0, 360.0))
         lift = non_negative(data, "lift_mm", 10.0, where, positive=True)
         rotation = np.array([[math.cos(spin), -math.sin(spin), 0.0], [math.sin(spin), math.cos(spin), 0.0], [0.0, 0.0, 1.0]])
         B2B = S2B @ geometry.make_transform(rotation, (offset[0], -offset[1], lift))

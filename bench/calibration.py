@@ -51,11 +51,11 @@ from py_trees.common import Status
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from executive.job import build_backends  # noqa: E402
-from executive.prepare import prepare  # noqa: E402
-from executive.registry import load_plugins  # noqa: E402
-from executive.runner import Runner, setup_tree, shutdown_tree  # noqa: E402
-from executive.task import load_task  # noqa: E402
+from executive.run.job import build_backends  # noqa: E402
+from executive.trees.prepare import prepare  # noqa: E402
+from executive.trees.registry import load_plugins  # noqa: E402
+from executive.trees.runner import Runner, setup_tree, shutdown_tree  # noqa: E402
+from executive.trees.task import load_task  # noqa: E402
 from skills import geometry  # noqa: E402
 from skills.robot.sim_arm import SimArm  # noqa: E402
 from skills.vision.calibration.procedure import solve_extrinsics  # noqa: E402

@@ -3,7 +3,7 @@
     python bench/faults.py --json FILE --runs N [--seed S] [--workers N | --scheduler tcp://HOST:PORT]
                            [--results FILE.jsonl]   # resumable: runs already in it are kept
 
-See :mod:`executive.fault_campaign` for the faults drawn and the invariants checked. JSON: ``runs``,
+See :mod:`executive.campaign.faults` for the faults drawn and the invariants checked. JSON: ``runs``,
 ``violations`` (each with its seed and plan), ``unsafe_commands``, ``motion_after_fault``,
 ``tracebacks``, ``replay_mismatches``, ``outcomes`` (counts by exit code), and more.
 """
@@ -20,7 +20,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from executive.campaign import run_campaign  # noqa: E402
-from executive.fault_campaign import fault_campaign, summarise  # noqa: E402
+from executive.campaign.faults import fault_campaign, summarise  # noqa: E402
 
 TASK = ROOT / "tasks" / "line3.yaml"
 

@@ -30,15 +30,16 @@ import structlog
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from executive import job  # noqa: E402
+from executive.run import job  # noqa: E402
 from executive.faults import load_faults  # noqa: E402
 from executive.journal import read_journal  # noqa: E402
-from executive.prepare import prepare  # noqa: E402
-from executive.recording import start_journal  # noqa: E402
-from executive.registry import load_plugins  # noqa: E402
-from executive.replay import JobAdapter, replay_tree  # noqa: E402
-from executive.runner import Runner, setup_tree  # noqa: E402
-from executive.task import load_task  # noqa: E402
+from executive.trees.prepare import prepare  # noqa: E402
+from executive.journal.recording import start_journal  # noqa: E402
+from executive.trees.registry import load_plugins  # noqa: E402
+from executive.journal.replay import replay_tree  # noqa: E402
+from executive.run.replay import JobAdapter  # noqa: E402
+from executive.trees.runner import Runner, setup_tree  # noqa: E402
+from executive.trees.task import load_task  # noqa: E402
 
 TASK = ROOT / "tasks" / "line3.yaml"
 REPLAYS = ROOT / "tests" / "replays"

@@ -29,12 +29,12 @@ import structlog
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from executive import job  # noqa: E402
-from executive.mcap_export import export_mcap  # noqa: E402
-from executive.recording import record_job  # noqa: E402
-from executive.registry import load_plugins  # noqa: E402
-from executive.report_html import write_report  # noqa: E402
-from executive.task import load_task  # noqa: E402
+from executive.run import job  # noqa: E402
+from executive.view.mcap import export_mcap  # noqa: E402
+from executive.run.job import record_job  # noqa: E402
+from executive.trees.registry import load_plugins  # noqa: E402
+from executive.view.html import write_report  # noqa: E402
+from executive.trees.task import load_task  # noqa: E402
 from skills.vision.snapshots import SnapshotCollector  # noqa: E402
 
 TASK = ROOT / "tasks" / "line3.yaml"

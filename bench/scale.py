@@ -47,8 +47,8 @@ ANGULAR_SPEED_RAD_S, ANGULAR_ACC_RAD_S2 = 1.0, 2.0  # SimArm's defaults (skills/
 
 def station_codes(count: int) -> list[str]:
     """The first ``count`` stations of line 100's task table."""
-    from executive.prepare import prepare
-    from executive.task import load_task
+    from executive.trees.prepare import prepare
+    from executive.trees.task import load_task
 
     return [item["code"] for item in prepare(load_task(TASK)).context["stations"]][:count]
 
@@ -58,10 +58,10 @@ def measure(count: int, seed: int, scratch: Path) -> dict:
     import py_trees
     import structlog
 
-    from executive import job
-    from executive.registry import load_plugins
-    from executive.replay import replay
-    from executive.task import load_task
+    from executive.run import job
+    from executive.trees.registry import load_plugins
+    from executive.run.replay import replay
+    from executive.trees.task import load_task
 
     structlog.configure(wrapper_class=structlog.make_filtering_bound_logger(logging.CRITICAL))
     load_plugins()

@@ -20,9 +20,9 @@ import numpy as np
 import structlog
 import yaml
 
-from executive.job import execute, station_results
-from executive.registry import load_plugins
-from executive.task import load_task
+from executive.run.job import execute, station_results
+from executive.trees.registry import load_plugins
+from executive.trees.task import load_task
 
 ROOT = Path(__file__).resolve().parents[1]
 JOB_TASK = ROOT / "tasks" / "line3.yaml"

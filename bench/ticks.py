@@ -27,9 +27,9 @@ from py_trees.common import Status
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from executive.runner import Runner, setup_tree  # noqa: E402
+from executive.trees.runner import Runner, setup_tree  # noqa: E402
 from executive.testing import fake_leaf, job_fakes  # noqa: E402
-from executive.tree_loader import load_tree  # noqa: E402
+from executive.trees.loader import load_tree  # noqa: E402
 from skills.clock import SimClock  # noqa: E402
 
 TARGET_US = 50.0
@@ -39,8 +39,8 @@ LINE3 = ROOT / "tasks" / "line3.yaml"
 def build_tree(stand_ins=True):
     """The stand-in tree and where it came from."""
     if LINE3.exists():
-        from executive.prepare import prepare
-        from executive.registry import load_plugins
+        from executive.trees.prepare import prepare
+        from executive.trees.registry import load_plugins
 
         load_plugins()
         return prepare(LINE3, stand_ins=stand_ins).tree, str(LINE3.relative_to(ROOT))

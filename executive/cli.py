@@ -6,7 +6,7 @@
     run-tree --show-tree TASK.yaml          # print the expanded tree
     run-tree --render-tree FILE TASK.yaml   # write FILE.dot (and FILE.svg with graphviz)
     run-tree TASK.yaml [--seed N] [--realtime] [--log-format console|json] [--summary-json FILE]
-             [--save-frames DIR] [--journal FILE]   # run the job (executive.job.run_job)
+             [--save-frames DIR] [--journal FILE]   # run the job (executive.run.job.run_job)
     run-tree TASK.yaml --resume JOURNAL     # continue a stopped job from its first station not completed
     run-tree --replay JOURNAL [--tree FILE] [--every-tick]   # re-execute a journal (exit 0 identical, 1 not)
 
@@ -26,24 +26,20 @@ import sys
 from collections.abc import Sequence
 
 
-from executive.console import configure as configure_console
-from executive.display import render_tree, show_tree
-from executive.preflight import check_run
-from executive.prepare import prepare
-from executive.problems import Problem, TreeError, flag, print_problems
+from executive.run.console import configure as configure_console
+from executive.trees.display import render_tree, show_tree
+from executive.run.preflight import check_run
+from executive.trees.prepare import prepare
+from executive.trees.problems import Problem, TreeError, flag, print_problems
 from skills import yamlsource
 from skills.yamlsource import SourceError
-from executive.registry import load_plugins
-from executive.task import load_task, plain_data
-from executive.tolerance import DEFAULT as DEFAULT_TOLERANCE, Tolerance
+from executive.trees.registry import load_plugins
+from executive.trees.task import load_task, plain_data
+from executive.journal.tolerance import DEFAULT as DEFAULT_TOLERANCE, Tolerance
+from executive.run.exit_codes import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK
 
-EXIT_OK = 0
-EXIT_STATION_FAILED = 1
-EXIT_BAD_INPUT = 2
-EXIT_FAULT = 3
-EXIT_INTERRUPTED = 130
 
-JOB_MODULE = "executive.job"
+JOB_MODULE = "executive.run.job"
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -150,15 +146,15 @@ def report_journal(journal: str, report: str | None, mcap: str | None, frames: s
 
     try:
         recorded = read_journal(journal, repair=True)
-        from executive.report_frames import journal_frames
+        from executive.view.frames import journal_frames
 
         collector, note = journal_frames(recorded, frames)  # read or re-rendered once for both outputs
         if report:
-            from executive.report_html import write_report
+            from executive.view.html import write_report
 
             write_report(recorded, report, collector, note)
         if mcap:
-            from executive.mcap_export import export_mcap
+            from executive.view.mcap import export_mcap
 
             export_mcap(recorded, mcap, collector, note)
     except (JournalError, OSError) as error:
@@ -197,7 +193,7 @@ def _dispatch(argv: Sequence[str] | None) -> int:
     configure_logging(args.log_format, verbose=args.verbose)
     load_plugins()
     if args.skills:
-        from executive.registry import REGISTRY
+        from executive.trees.registry import REGISTRY
 
         for name in REGISTRY.names():
             print(REGISTRY.get(name).describe())
@@ -208,7 +204,7 @@ def _dispatch(argv: Sequence[str] | None) -> int:
             print("run-tree: --replay JOURNAL takes no task file; --tree and --every-tick go with --replay",
                   file=sys.stderr)
             return EXIT_BAD_INPUT
-        from executive.replay import main as replay_main
+        from executive.run.replay import main as replay_main
 
         try:
             tolerance = Tolerance.exact() if args.bit_exact else Tolerance(args.rtol, args.atol)
@@ -246,7 +242,22 @@ def _dispatch(argv: Sequence[str] | None) -> int:
         print_problems(error, args.task)
         return EXIT_BAD_INPUT
     job = importlib.import_module(JOB_MODULE)  # late: --check and --show-tree need no cell
-    return int(job.run_job(task, args))
+    collector, after_journal = None, None
+    if args.report or args.export_mcap:
+        from skills.vision.snapshots import SnapshotCollector  # late: cv2 is not needed to check a task
+
+        collector = SnapshotCollector()  # the report's pictures, kept as the frames come
+
+        def after_journal(journal_path):
+            if args.report:
+                from executive.view.html import write_report
+
+                write_report(journal_path, args.report, collector)
+            if args.export_mcap:
+                from executive.view.mcap import export_mcap
+
+                export_mcap(journal_path, args.export_mcap, collector)
+    return int(job.run_job(task, args, frame_sink=collector, after_journal=after_journal))
 
 
 if __name__ == "__main__":

@@ -30,10 +30,10 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import executive.job as job
+import executive.run.job as job
 from executive.cli import main
-from executive.recording import record_job
-from executive.registry import load_plugins
+from executive.run.job import record_job
+from executive.trees.registry import load_plugins
 
 ROOT = Path(__file__).resolve().parent.parent
 HANG_S = 20  # a case still running after this long counts as a hang

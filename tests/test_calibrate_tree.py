@@ -11,11 +11,11 @@ from py_trees.common import Status
 from structlog.testing import capture_logs
 
 from executive.cli import main
-from executive.job import build_backends
-from executive.prepare import prepare
-from executive.problems import TreeError
-from executive.registry import load_plugins
-from executive.task import load_task
+from executive.run.job import build_backends
+from executive.trees.prepare import prepare
+from executive.trees.problems import TreeError
+from executive.trees.registry import load_plugins
+from executive.trees.task import load_task
 from executive.testing import Harness
 from skills import geometry
 from skills.robot.ur_kinematics import inverse
@@ -95,8 +95,8 @@ class TestCalibrationTree:
 
     def test_a_calibration_journal_replays_identically(self, tmp_path):
         """Board observations, plans and results journal and replay tick for tick, without rendering."""
-        from executive.recording import record_job
-        from executive.replay import replay
+        from executive.run.job import record_job
+        from executive.run.replay import replay
 
         load_plugins()
         task = load_task(TASK)

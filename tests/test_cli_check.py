@@ -14,12 +14,12 @@ import structlog
 from py_trees.common import Status
 
 import executive.cli as cli
-import executive.prepare as prepare_module
-from executive.declarations import Param, Write
-from executive.prepare import TaskHooks, prepare
-from executive.problems import TreeError
-from executive.registry import REGISTRY, load_plugins
-from executive.task import load_task
+import executive.trees.prepare as prepare_module
+from executive.trees.declarations import Param, Write
+from executive.trees.prepare import TaskHooks, prepare
+from executive.trees.problems import TreeError
+from executive.trees.registry import REGISTRY, load_plugins
+from executive.trees.task import load_task
 from executive.testing import fake_leaf
 
 SAFETY = ("{workspace_mm: {min: [-1400, -1400, -200], max: [1400, 1400, 1600]}, max_step_mm: 600, "
@@ -180,15 +180,17 @@ class TestCheck:
 
 class TestRun:
     def test_run_dispatches_to_run_job(self, task, monkeypatch):
-        """With a job module, run-tree calls run_job(task, args) and returns its exit code."""
+        """With a job module, run-tree calls run_job(task, args) and returns its exit code (no report asked:
+        no frame sink, no after-journal hook)."""
         calls = []
         job = types.ModuleType("fake_job_module")
         job.__spec__ = importlib.machinery.ModuleSpec("fake_job_module", None)
-        job.run_job = lambda task, args: calls.append((task.name, args.seed, args.realtime, args.journal)) or 1
+        job.run_job = lambda task, args, frame_sink, after_journal: calls.append(
+            (task.name, args.seed, args.realtime, args.journal, frame_sink, after_journal)) or 1
         monkeypatch.setitem(sys.modules, "fake_job_module", job)
         monkeypatch.setattr(cli, "JOB_MODULE", "fake_job_module")
         assert cli.main([str(task), "--seed", "7", "--realtime", "--journal", "j.jsonl"]) == 1
-        assert calls == [("demo", 7, True, "j.jsonl")]
+        assert calls == [("demo", 7, True, "j.jsonl", None, None)]
 
     def test_usage_errors_exit_2(self, capsys):
         """Unknown options are a usage error (exit 2); --help exits 0."""

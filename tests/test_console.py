@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 from executive.cli import main
-from executive.console import Console, log_file_for, wants_progress
+from executive.run.console import Console, log_file_for, wants_progress
 from executive.journal import RUNS_ENV
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from executive.declarations import Param
-from executive.preflight import robot_address_problem
+from executive.trees.declarations import Param
+from executive.run.preflight import robot_address_problem
 
 
 class TestRanges:

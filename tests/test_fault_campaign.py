@@ -1,4 +1,4 @@
-"""The randomized fault campaign (executive.fault_campaign, run by bench/faults.py) in short: chosen plans covering Ctrl-C, kill -9 with
+"""The randomized fault campaign (executive.campaign.faults, run by bench/faults.py) in short: chosen plans covering Ctrl-C, kill -9 with
 --resume, robot and camera faults, on a LocalCluster of 2 processes; `-m slow` runs 200 random plans."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import pytest
 
 pytest.importorskip("distributed")
 
-from executive import fault_campaign as bench  # noqa: E402
+from executive.campaign import faults as bench  # noqa: E402
 from executive.campaign import Campaign, Variation, run_campaign  # noqa: E402
 
 TASK = pathlib.Path(__file__).resolve().parents[1] / "tasks" / "line3.yaml"

@@ -32,7 +32,7 @@ from executive.faults import (
     path_pattern,
     when_running,
 )
-from executive.problems import TreeError
+from executive.trees.problems import TreeError
 from executive.testing import Harness, TestClock, ToyArm, ToyVision, toy_backends, toy_registry
 from skills.robot.arm import ArmFault, MotionStatus
 from skills.sim.cell import CameraFaults

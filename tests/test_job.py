@@ -17,9 +17,9 @@ import yaml
 from py_trees.common import Status
 
 from executive.cli import main
-from executive.job import run_job
-from executive.registry import load_plugins
-from executive.task import load_task
+from executive.run.job import run_job
+from executive.trees.registry import load_plugins
+from executive.trees.task import load_task
 from skills.sim.cell import build_sim_cell
 from skills.vision.calibration_file import load_calibration
 from skills.vision.service import VisionService

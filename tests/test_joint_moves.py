@@ -189,8 +189,8 @@ class TestTaskFileKeepOut:
         """safety.keep_out_mm in a task file: loaded, checked, and part of the job's safety envelope."""
         from pathlib import Path
 
-        from executive.job import safety_envelope
-        from executive.task import load_task
+        from executive.run.job import safety_envelope
+        from executive.trees.task import load_task
 
         root = Path(__file__).resolve().parents[1]
         text = (root / "tasks/line3.yaml").read_text()

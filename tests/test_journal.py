@@ -37,10 +37,10 @@ from executive.journal import (
     same,
     without_time_fields,
 )
-from executive.recording import MemoryWriter, Recording
-from executive.runner import Runner
+from executive.journal.recording import MemoryWriter, Recording
+from executive.trees.runner import Runner
 from executive.testing import TOY_TREE, toy_backends, toy_registry
-from executive.tree_loader import loads_tree
+from executive.trees.loader import loads_tree
 from skills.robot.arm import ArmFault, MotionResult, MotionStatus, UnreachablePose
 from skills.vision.frames import CameraFault
 from skills.vision.service import SceneObservation, TargetObservation
@@ -203,11 +203,11 @@ class TestFile:
             sys.path.insert(0, {str(ROOT)!r})
             from py_trees.common import Status
             from executive.journal import JournalWriter, FORMAT
-            from executive.recording import Recording
-            from executive.runner import Runner
+            from executive.journal.recording import Recording
+            from executive.trees.runner import Runner
             from executive.testing import fake_leaf, toy_backends
-            from executive.registry import Registry
-            from executive.tree_loader import loads_tree
+            from executive.trees.registry import Registry
+            from executive.trees.loader import loads_tree
             registry = Registry()
             registry.add("spin", fake_leaf(script=(Status.RUNNING,), name="Spin"))
             tree = loads_tree("format: tree/1\\nroot: spin\\n", registry=registry)

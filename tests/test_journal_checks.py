@@ -11,11 +11,11 @@ import structlog
 
 from executive.faults import FaultPlan, arm_robot_fault, when_running
 from executive.journal import Journal, encode
-from executive.journal_checks import check_journal
-from executive.job import safety_envelope
-from executive.recording import record_job
-from executive.registry import load_plugins
-from executive.task import load_task
+from executive.campaign.invariants import check_journal
+from executive.run.job import safety_envelope
+from executive.run.job import record_job
+from executive.trees.registry import load_plugins
+from executive.trees.task import load_task
 from skills import geometry
 from skills.robot.arm import ArmFault, MotionResult, MotionStatus, UnreachablePose
 from skills.robot.safety import SafetyEnvelope

@@ -20,7 +20,7 @@ import pytest
 
 from executive.cli import main
 from executive.journal import read_journal
-from executive.registry import load_plugins
+from executive.trees.registry import load_plugins
 
 ROOT = Path(__file__).resolve().parent.parent
 TASK = ROOT / "tasks" / "line3.yaml"
@@ -33,9 +33,9 @@ def killed_run(tmp_path: Path, tick: int) -> Path:
     script = textwrap.dedent(f"""
         import os, signal, sys
         from types import SimpleNamespace
-        from executive.job import run_job
-        from executive.registry import load_plugins
-        from executive.task import load_task
+        from executive.run.job import run_job
+        from executive.trees.registry import load_plugins
+        from executive.trees.task import load_task
 
         load_plugins()
 

@@ -8,9 +8,9 @@ import pathlib
 import numpy as np
 import pytest
 
-from executive.prepare import prepare
-from executive.registry import load_plugins
-from executive.task import load_task
+from executive.trees.prepare import prepare
+from executive.trees.registry import load_plugins
+from executive.trees.task import load_task
 from skills.sim.scene import load_scene
 
 TASKS = pathlib.Path(__file__).resolve().parents[1] / "tasks"

@@ -6,9 +6,9 @@ import py_trees
 import pytest
 from py_trees.common import Status
 
-from executive.declarations import Param, Read, Write
-from executive.leaf import Leaf
-from executive.registry import REQUIRED, Registry, load_plugins
+from executive.trees.declarations import Param, Read, Write
+from executive.trees.leaf import Leaf
+from executive.trees.registry import REQUIRED, Registry, load_plugins
 
 
 class Servo(Leaf):
@@ -63,7 +63,7 @@ class TestRegistry:
 
     def test_refuses_non_leaf_classes(self):
         """Only Leaf subclasses can be registered."""
-        with pytest.raises(TypeError, match="subclass of executive.leaf.Leaf"):
+        with pytest.raises(TypeError, match="subclass of executive.trees.leaf.Leaf"):
             Registry().add("seq", py_trees.composites.Sequence)
 
     @pytest.mark.parametrize(("attribute", "value", "message"), [

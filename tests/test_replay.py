@@ -15,12 +15,14 @@ from py_trees.common import Status
 from executive.cli import main
 from executive.faults import FaultPlan, arm_disconnects, when_running
 from executive.journal import FORMAT, Journal, file_digest, read_journal, without_time_fields
-from executive.recording import MemoryWriter, Recording, record_job
-from executive.registry import load_plugins
-from executive.replay import check_files, replay, replay_tree
-from executive.runner import Runner
+from executive.journal.recording import MemoryWriter, Recording
+from executive.run.job import record_job
+from executive.trees.registry import load_plugins
+from executive.journal.replay import check_files, replay_tree
+from executive.run.replay import replay
+from executive.trees.runner import Runner
 from executive.testing import TOY_TREE, toy_backends, toy_registry
-from executive.tree_loader import loads_tree
+from executive.trees.loader import loads_tree
 
 ROOT = Path(__file__).resolve().parents[1]
 REPLAYS = ROOT / "tests" / "replays"
@@ -343,7 +345,7 @@ class _JitterClock:
 
 def test_a_wall_clock_run_replays_from_its_recorded_clock_readings():
     """On a wall clock every now() the tree makes is journaled, and replay answers with those readings."""
-    from executive.recording import WALL_CLOCK_RECORDED
+    from executive.journal.recording import WALL_CLOCK_RECORDED
 
     text = TOY_TREE + "    - wait: settle\n      params: {seconds: 0.3}\n"
     tree = toy_tree(text)
@@ -398,7 +400,7 @@ def _perturbed_golden(tmp_path: Path, scale: float) -> tuple[Path, str, float, f
 def test_replay_tolerates_float_noise_below_the_tolerance_and_reports_it_above(tmp_path):
     """A recorded command moved by 1e-12 relative still replays; by 1e-6 it diverges, and the message
     names the argument's element, both values in full and how far apart they are; bit-exact sees 1e-12."""
-    from executive.tolerance import Tolerance
+    from executive.journal.tolerance import Tolerance
 
     load_plugins()
     below, _, _, _ = _perturbed_golden(tmp_path, 1.0 + 1e-12)

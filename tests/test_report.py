@@ -13,9 +13,9 @@ import structlog
 
 from executive.cli import main
 from executive.journal import read_journal
-from executive.recording import record_job
-from executive.registry import load_plugins
-from executive.run_data import run_data, status_at
+from executive.run.job import record_job
+from executive.trees.registry import load_plugins
+from executive.view.run_data import run_data, status_at
 
 ROOT = Path(__file__).resolve().parents[1]
 CHROMIUM = Path("/usr/bin/chromium")
@@ -206,7 +206,7 @@ class TestMcapExport:
         one image and one annotation set per frame, one residual per Table 2 row, one log per status change."""
         from mcap.reader import make_reader
 
-        from executive.mcap_export import TOPICS
+        from executive.view.mcap import TOPICS
 
         out = tmp_path / "run.mcap"
         assert main(["--export-mcap", str(out), str(lost_target_journal)]) == 0

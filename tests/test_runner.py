@@ -11,10 +11,10 @@ import py_trees
 import pytest
 from py_trees.common import Status
 
-from executive.registry import Registry
-from executive.runner import Runner, setup_tree
+from executive.trees.registry import Registry
+from executive.trees.runner import Runner, setup_tree
 from executive.testing import fake_leaf, job_fakes
-from executive.tree_loader import load_tree, loads_tree
+from executive.trees.loader import load_tree, loads_tree
 from skills.clock import SimClock
 
 DATA = Path(__file__).parent / "data" / "trees"

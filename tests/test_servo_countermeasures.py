@@ -11,9 +11,9 @@ from types import SimpleNamespace
 
 import pytest
 
-from executive.job import execute, station_results
-from executive.registry import load_plugins
-from executive.task import load_task
+from executive.run.job import execute, station_results
+from executive.trees.registry import load_plugins
+from executive.trees.task import load_task
 from skills.robot.sim_arm import SimArm
 
 ROOT = Path(__file__).resolve().parents[1]

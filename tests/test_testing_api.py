@@ -9,8 +9,8 @@ import pytest
 import structlog
 from py_trees.common import Status
 
-from executive.declarations import Write
-from executive.registry import Registry
+from executive.trees.declarations import Write
+from executive.trees.registry import Registry
 from executive.testing import ExpectationFailed, Harness, TestClock, fake_leaf, toy_backends, toy_registry
 
 TOY = """

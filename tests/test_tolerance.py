@@ -11,7 +11,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from executive.journal import encode
-from executive.tolerance import DEFAULT, Tolerance, first_difference, values_match
+from executive.journal.tolerance import DEFAULT, Tolerance, first_difference, values_match
 
 
 @dataclass(frozen=True)

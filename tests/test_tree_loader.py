@@ -9,10 +9,10 @@ import py_trees
 import pytest
 from py_trees.common import Status
 
-from executive.builtin import CheckBlackboard
-from executive.problems import TreeError
+from executive.trees.builtin import CheckBlackboard
+from executive.trees.problems import TreeError
 from executive.testing import job_fakes
-from executive.tree_loader import StandIn, find_node, load_tree, loads_tree
+from executive.trees.loader import StandIn, find_node, load_tree, loads_tree
 
 DATA = Path(__file__).parent / "data" / "trees"
 PARAMETERS = {"theta_deg": 0.1, "L_mm": 0.2}

@@ -1,14 +1,14 @@
 """The job's leaves, registered on import, and the hooks that read a task's calibration and task table.
 
-``run-tree`` imports this package (``executive.registry.load_plugins``), so every leaf below is known
+``run-tree`` imports this package (``executive.trees.registry.load_plugins``), so every leaf below is known
 to the loader and ``--check`` validates the calibration and task-table files too.
 """
 
 from __future__ import annotations
 
 from executive.leaves import calibrate, search, station, teach  # noqa: F401  (registers the leaves)
-from executive.declarations import Param
-from executive.prepare import TaskHooks, set_task_hooks
+from executive.trees.declarations import Param
+from executive.trees.prepare import TaskHooks, set_task_hooks
 from skills.vision.calibration_file import load_calibration
 from skills.vision.targets import parse_code
 from skills.vision.task_table import load_task_table

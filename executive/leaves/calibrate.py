@@ -14,7 +14,7 @@ import numpy as np
 from py_trees.common import Status
 
 from executive.leaves.common import ACC, SETTLE, SPEED, MotionLeaf, log, moved_ok
-from executive.registry import Leaf, Param, Read, Write, register
+from executive.trees.registry import Leaf, Param, Read, Write, register
 from skills.robot.arm import ArmFault
 from skills.robot.reach import ik_reach_check
 from skills.robot.safety import EnvelopeViolation

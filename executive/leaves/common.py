@@ -10,7 +10,7 @@ import structlog
 from scipy.spatial.transform import Rotation, Slerp
 from py_trees.common import Status
 
-from executive.registry import Leaf, Param, Write
+from executive.trees.registry import Leaf, Param, Write
 from skills import geometry
 from skills.robot.arm import ArmFault, MotionResult, MotionStatus, UnreachablePose
 from skills.robot.safety import EnvelopeViolation

@@ -7,7 +7,7 @@ import numpy as np
 from py_trees.common import Status
 
 from executive.leaves.common import ACC, SETTLE, SPEED, TRANSIT, MotionLeaf, log, moved_ok
-from executive.registry import Param, Write, register
+from executive.trees.registry import Param, Write, register
 from skills import geometry
 from skills.robot.views import grid_views, pan_tilt_views
 from skills.vision.frames import CameraFault

@@ -13,7 +13,7 @@ from py_trees.common import Status
 
 from executive.leaves.common import ACC, SETTLE, SPEED, TRANSIT, MotionLeaf, SingleMoveLeaf, append, log, moved_ok, standoff
 from skills.robot.arm import MotionResult
-from executive.registry import Param, Read, Write, register
+from executive.trees.registry import Param, Read, Write, register
 from skills import geometry
 from skills.robot.motion import limited_correction, next_flange_pose
 from skills.vision.alignment import M2P_from_global, average_pose, converged, point_displacement, pose_deviation, table2_row
@@ -201,10 +201,10 @@ class LocalFineServo(_CapturingLeaf):
         Param("min_dots", int, 6, "", "dots that must enter PnP for the servo to act", minimum=4, maximum=8),
         Param("max_reprojection_px", float, 0.5, "px", "largest PnP reprojection RMS the servo acts on", minimum=0.0,
               maximum=100.0),
-        Param("max_rotation_sigma_deg", float, 0.05, "deg", "largest one-sigma rotation uncertainty the servo acts on",
-              minimum=0.0, maximum=90.0),
-        Param("max_translation_sigma_mm", float, 0.1, "mm", "largest one-sigma translation uncertainty the servo acts on",
-              minimum=0.0, maximum=1000.0),
+        Param("max_rotation_sigma_deg", float, 0.0, "deg", "largest one-sigma rotation uncertainty the servo acts on "
+              "(0: theta_deg, a measurement no better than the threshold it is judged by)", minimum=0.0, maximum=90.0),
+        Param("max_translation_sigma_mm", float, 0.0, "mm", "largest one-sigma translation uncertainty the servo acts on "
+              "(0: L_mm)", minimum=0.0, maximum=1000.0),
     )
     PORTS = (
         WAYPOINTS_W, STEPS_W, FAILURE_W,
@@ -285,10 +285,12 @@ class LocalFineServo(_CapturingLeaf):
             return f"{observation.n_dots_used} dots used (at least {p['min_dots']})"
         if not observation.reprojection_rms_px <= p["max_reprojection_px"]:
             return f"reprojection RMS {observation.reprojection_rms_px:.3f} px (at most {p['max_reprojection_px']})"
-        if not observation.rotation_sigma_deg <= p["max_rotation_sigma_deg"]:
-            return f"rotation sigma {observation.rotation_sigma_deg:.4f} deg (at most {p['max_rotation_sigma_deg']})"
-        if not observation.translation_sigma_max_mm <= p["max_translation_sigma_mm"]:
-            return f"translation sigma {observation.translation_sigma_max_mm:.4f} mm (at most {p['max_translation_sigma_mm']})"
+        rotation_limit = p["max_rotation_sigma_deg"] or p["theta_deg"]
+        translation_limit = p["max_translation_sigma_mm"] or p["L_mm"]
+        if not observation.rotation_sigma_deg <= rotation_limit:
+            return f"rotation sigma {observation.rotation_sigma_deg:.4f} deg (at most {rotation_limit})"
+        if not observation.translation_sigma_max_mm <= translation_limit:
+            return f"translation sigma {observation.translation_sigma_max_mm:.4f} mm (at most {translation_limit})"
         return ""
 
     def _servo(self, M2P: np.ndarray) -> Status:

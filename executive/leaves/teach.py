@@ -10,7 +10,7 @@ from pathlib import Path
 from py_trees.common import Status
 
 from executive.leaves.common import log
-from executive.registry import Leaf, Param, Read, Write, register
+from executive.trees.registry import Leaf, Param, Read, Write, register
 from skills.vision.frames import CameraFault
 from skills.vision.task_table import TaskTable, save_task_table
 from skills.vision.teaching import entry_from_observations

@@ -17,8 +17,8 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent.parent
 sys.path.insert(0, str(ROOT))
 
-from executive.recording import record_job  # noqa: E402
-from executive.registry import load_plugins  # noqa: E402
+from executive.run.job import record_job  # noqa: E402
+from executive.trees.registry import load_plugins  # noqa: E402
 
 SCENARIOS = {
     "line3_nominal": None,

@@ -55,6 +55,42 @@ import numpy as np
 
 from skills.yamlsource import SourceError, read_bytes
 
+__all__ = [
+    "CARRIED_KEYS",
+    "FORMAT",
+    "Journal",
+    "JournalError",
+    "JournalWriter",
+    "MAX_JOURNAL_BYTES",
+    "Opaque",
+    "PROJECT_ROOT",
+    "RESULT_KEYS",
+    "RUNS_ENV",
+    "RecordedError",
+    "TIME_FIELDS",
+    "Unencodable",
+    "carried_state",
+    "code_digest",
+    "decode",
+    "decode_error",
+    "default_journal_path",
+    "dumps",
+    "encode",
+    "encode_opaque",
+    "file_digest",
+    "make_header",
+    "project_path",
+    "read_journal",
+    "resolve_path",
+    "resume_state",
+    "runs_directory",
+    "same",
+    "task_files",
+    "type_name",
+    "versions",
+    "without_time_fields",
+]
+
 FORMAT = "journal/1"
 #: The largest journal read (line3 writes about 5 MB).
 MAX_JOURNAL_BYTES = 2**30
@@ -280,7 +316,7 @@ def dumps(record: Any) -> str:
 
 # -- header ------------------------------------------------------------------------------------------
 
-PROJECT_ROOT = Path(__file__).resolve().parent.parent
+PROJECT_ROOT = Path(__file__).resolve().parents[2]
 
 
 def project_path(path: str | Path) -> str:
@@ -339,7 +375,7 @@ def task_files(prepared: Any) -> list[Path]:
 def make_header(prepared: Any, *, seed: int | None, recorded: Iterable[str], clock: str = "sim",
                 args: Mapping[str, Any] | None = None, extra_files: Iterable[str | Path] = (),
                 started: datetime | None = None) -> dict[str, Any]:
-    """The header line of a journal for a prepared task (``executive.prepare.Prepared``).
+    """The header line of a journal for a prepared task (``executive.trees.prepare.Prepared``).
 
     Args:
         seed: the run's seed.
@@ -459,7 +495,7 @@ class Journal:
     @classmethod
     def from_records(cls, header: Mapping[str, Any], records: Iterable[Mapping[str, Any]],
                      path: str | Path = "<memory>") -> Journal:
-        """A journal from records in memory (a :class:`~executive.recording.MemoryWriter`'s)."""
+        """A journal from records in memory (a :class:`~executive.journal.recording.MemoryWriter`'s)."""
         journal = cls(Path(path), dict(header))
         for record in records:
             if "tick" in record:

@@ -4,9 +4,9 @@ Each run draws its plan from its own seed: camera faults (lost or occluded targe
 or a wrong target), robot faults (protective stop, e-stop, dropped stream, stalled move, controller
 restart, stopping short), Ctrl-C, or kill -9 followed by ``--resume``; at a random tick or when a random
 node starts. Checked on every run from its journal and exit code, not from its report
-(:mod:`executive.journal_checks`): no command outside the safety envelope, no motion after a robot
+(:mod:`executive.campaign.invariants`): no command outside the safety envelope, no motion after a robot
 fault, the exit code the journal calls for with a message, no traceback, an identical replay
-(:func:`executive.replay.replay`), and after kill -9 a ``--resume`` that completes the remaining
+(:func:`executive.journal.replay.replay`), and after kill -9 a ``--resume`` that completes the remaining
 stations with a whole summary. ``bench/faults.py`` runs it and writes the figures; every violation
 carries its run's seed and plan so it can be replayed.
 
@@ -131,10 +131,10 @@ def signal_at_tick(journal: Path, tick: int, signum: int, fired: dict[str, Any])
 def check_run(task: str | Path, journal: Path, exit_code: int | None, stdout: str, stderr: str,
               killed: bool) -> dict[str, Any]:
     """The invariants of one process's run, from its journal, exit code and console."""
-    from executive.job import safety_envelope
-    from executive.journal_checks import check_journal
-    from executive.replay import replay
-    from executive.task import load_task
+    from executive.run.job import safety_envelope
+    from executive.campaign.invariants import check_journal
+    from executive.run.replay import replay
+    from executive.trees.task import load_task
 
     out: dict[str, Any] = {"exit_code": exit_code, "traceback": TRACEBACK in stderr, "problems": []}
     if not journal.exists():
@@ -172,7 +172,7 @@ def run_fault_variation(campaign: Campaign, variation: Variation, directory: Pat
 
     import structlog
 
-    from executive.registry import load_plugins
+    from executive.trees.registry import load_plugins
 
     structlog.configure(wrapper_class=structlog.make_filtering_bound_logger(logging.CRITICAL))  # replays stay quiet
     load_plugins()
@@ -259,8 +259,8 @@ def summarise(results: list[dict[str, Any]]) -> dict[str, Any]:
 
 def task_stations(task: str | Path, only: tuple[str, ...] = ()) -> list[str]:
     """The station codes a run of ``task`` covers (its task table, cut to ``only``)."""
-    from executive.prepare import prepare
-    from executive.task import load_task
+    from executive.trees.prepare import prepare
+    from executive.trees.task import load_task
 
     codes = [item["code"] for item in prepare(load_task(task)).context["stations"]]
     return [c for c in codes if c in only] if only else codes

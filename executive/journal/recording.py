@@ -188,7 +188,7 @@ class Recording:
         return out
 
     def setup_tree(self, root: py_trees.behaviour.Behaviour, **backends: Any) -> None:
-        """Like :func:`executive.runner.setup_tree`, each node with its own proxies and this recorder."""
+        """Like :func:`executive.trees.runner.setup_tree`, each node with its own proxies and this recorder."""
         self.clock = backends.get("clock", self.clock)
         for node in root.iterate():
             node.setup(**self.proxies(backends, getattr(node, "path", node.name)))
@@ -434,47 +434,3 @@ def journal_job(prepared: Any, args: Any, seed: int | None, *, directory: str | 
     return recording
 
 
-class RecordedRun:
-    """What :func:`record_job` ran: the prepared task, backends, runner, recording and final status."""
-
-    def __init__(self, prepared: Any, backends: Any, runner: Any, recording: Recording, status: Status) -> None:
-        self.prepared = prepared
-        self.backends = backends
-        self.runner = runner
-        self.recording = recording
-        self.status = status
-
-    @property
-    def journal(self) -> Any:
-        return self.recording.path
-
-
-def record_job(task: Any, *, seed: int | None = None, journal: str | Path | None = None,
-               resume: str | Path | None = None, faults: Any = None, only: Iterable[str] = (),
-               max_sim_time_s: float = 3600.0, directory: str | Path | None = None) -> RecordedRun:
-    """Run a task on its simulated cell the way ``run-tree`` does, journaling every tick (no report).
-
-    Args:
-        task: a task file or :class:`~executive.task.Task`.
-        seed: default the task's cell seed.
-        journal: the journal file (default under ``directory``).
-        resume: a previous run's journal: seed the stations it completed.
-        faults: an :class:`executive.faults.FaultPlan` (or a YAML file of one) to inject.
-        only: run only these stations (``run-tree --only``).
-        max_sim_time_s: halt the tree after this much simulated time (as the job does).
-    """
-    from types import SimpleNamespace
-
-    from executive import job
-    from executive.task import load_task
-
-    if not hasattr(task, "tree"):
-        task = load_task(task)
-    options = SimpleNamespace(seed=seed, journal=journal, resume=resume, faults=faults, only=list(only), realtime=False,
-                              save_frames=None, robot=None, max_sim_time_s=max_sim_time_s, journal_directory=directory)
-    run = job.execute(task, options)
-    if isinstance(run, int):
-        msg = f"record_job: {task.path} did not start (exit code {run})"
-        raise RuntimeError(msg)
-    prepared, backends, runner, recording = run.prepared, run.backends, run.runner, run.recording
-    return RecordedRun(prepared, backends, runner, recording, runner.root.status)

@@ -16,7 +16,7 @@ import py_trees
 import structlog
 from py_trees.common import Status
 
-log = structlog.get_logger("executive.runner")
+log = structlog.get_logger("executive.trees.runner")
 
 Hook = Callable[["Runner"], None]
 

@@ -16,10 +16,10 @@ from typing import Any
 
 from executive.faults import FaultPlan, load_faults
 from executive.journal import JournalError, read_journal, runs_directory
-from executive.prepare import Prepared
-from executive.problems import Problem, TreeError
-from executive.problems import flag as flag_where
-from executive.task import SEED, robot_address_problem
+from executive.trees.prepare import Prepared
+from executive.trees.problems import Problem, TreeError
+from executive.trees.problems import flag as flag_where
+from executive.trees.task import SEED, robot_address_problem
 from skills import yamlsource
 from skills.sim.scene import load_scene
 from skills.yamlsource import SourceError, Where

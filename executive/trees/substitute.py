@@ -12,7 +12,7 @@ import re
 from collections.abc import Mapping
 from typing import Any
 
-from executive.problems import suggest
+from executive.trees.problems import suggest
 
 _NAME = r"[A-Za-z_][A-Za-z0-9_]*(?:\.[A-Za-z0-9_]+)*"
 _WHOLE = re.compile(r"\{(" + _NAME + r")\}")

@@ -1,6 +1,6 @@
 """Behaviour trees as YAML: load, expand subtrees, check everything, then build py_trees nodes.
 
-A tree file (full reference: ``executive/TREE_FORMAT.md``)::
+A tree file (full reference: ``executive/trees/TREE_FORMAT.md``)::
 
     format: tree/1
     doc: One station, instantiated once per task-table entry.
@@ -31,7 +31,7 @@ expands to one subtree instance per item of a task-context list (e.g. the task t
 Strings anywhere (names, options, params, keys) may use ``{name}`` from the file's params and the
 task's parameters. Each node gets a stable ``path`` (``job/station[020812]/fine_servo``).
 
-Loading reports every problem at once in a :class:`~executive.problems.TreeError`, each with
+Loading reports every problem at once in a :class:`~executive.trees.problems.TreeError`, each with
 file:line:column, the node's path, what was expected and found, and the closest known name.
 """
 
@@ -45,12 +45,12 @@ from typing import Any
 import py_trees
 from py_trees.common import Status
 
-from executive.builtin import KINDS, Kind
-from executive.declarations import REQUIRED, Param, Read, Write, normalise_key
-from executive.leaf import Leaf
-from executive.problems import Problem, TreeError, dedupe, describe, in_file_order, suggest
-from executive.registry import REGISTRY, RESERVED, Registry
-from executive.substitute import SubstitutionError, placeholder_name, substitute
+from executive.trees.builtin import KINDS, Kind
+from executive.trees.declarations import REQUIRED, Param, Read, Write, normalise_key
+from executive.trees.leaf import Leaf
+from executive.trees.problems import Problem, TreeError, dedupe, describe, in_file_order, suggest
+from executive.trees.registry import REGISTRY, RESERVED, Registry
+from executive.trees.substitute import SubstitutionError, placeholder_name, substitute
 from skills import yamlsource
 from skills.yamlsource import SourceError, Where
 
@@ -748,7 +748,7 @@ def load_tree(path: str | Path, *, registry: Registry | None = None, parameters:
 
     Args:
         path: the tree file.
-        registry: leaf kinds (default: the global :data:`~executive.registry.REGISTRY`).
+        registry: leaf kinds (default: the global :data:`~executive.trees.registry.REGISTRY`).
         parameters: task-wide parameters, usable as ``{name}`` in every file.
         context: lists for ``for_each`` by name (e.g. ``{"stations": [...]}``); None means unknown
             (``for_each`` over a named list then expands to nothing, without an error).

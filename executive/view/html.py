@@ -5,8 +5,8 @@
     run-tree tasks/line3.yaml --report out.html     # run, then report (frames from the run)
     run-tree --report out.html JOURNAL              # any journal (frames re-rendered in simulation)
 
-The page (jinja2, ``executive/templates/report.html.j2``) holds the job summary, per station the
-paper's Table 2, convergence plots and a top view of the path (matplotlib, :mod:`executive.report_plots`),
+The page (jinja2, ``executive/view/templates/report.html.j2``) holds the job summary, per station the
+paper's Table 2, convergence plots and a top view of the path (matplotlib, :mod:`executive.view.plots`),
 the frames of each measurement with what was detected and reprojected (drawn by
 :mod:`skills.vision.snapshots`), and the tree with a tick scrubber over the journal.
 """
@@ -25,9 +25,9 @@ import jinja2
 import numpy as np
 
 from executive.journal import Journal, read_journal
-from executive.report_frames import camera_models, prepared_of, rerender
-from executive.report_plots import convergence_svg, top_view_svg
-from executive.run_data import RunData, run_data
+from executive.view.frames import camera_models, prepared_of, rerender
+from executive.view.plots import convergence_svg, top_view_svg
+from executive.view.run_data import RunData, run_data
 from skills.vision.snapshots import SnapshotCollector, draw_snapshot, reproject
 
 BRIEF_LIMIT = 140
@@ -130,7 +130,7 @@ def frame_figures(data: RunData, collector: SnapshotCollector | None, models: Ma
 
 def _environment() -> jinja2.Environment:
     env = jinja2.Environment(loader=jinja2.FunctionLoader(
-        lambda name: resources.files("executive").joinpath("templates", name).read_text(encoding="utf-8")),
+        lambda name: resources.files("executive.view").joinpath("templates", name).read_text(encoding="utf-8")),
         autoescape=jinja2.select_autoescape(default=True), trim_blocks=True, lstrip_blocks=True,
         undefined=jinja2.StrictUndefined)
     env.filters["num"] = lambda v, d=3: "–" if v is None else f"{round(float(v), d) + 0.0:.{d}f}"

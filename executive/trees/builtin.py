@@ -13,9 +13,9 @@ from typing import Any
 import py_trees
 from py_trees.common import OneShotPolicy, ParallelPolicy, Status
 
-from executive.clock_decorators import ClockTimeout
-from executive.declarations import REQUIRED, Param, Read
-from executive.leaf import Leaf
+from executive.trees.clock_decorators import ClockTimeout
+from executive.trees.declarations import REQUIRED, Param, Read
+from executive.trees.leaf import Leaf
 
 
 def _repeat_count(value: int) -> str | None:

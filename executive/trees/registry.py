@@ -1,4 +1,4 @@
-"""The registry of leaf kinds: YAML names mapped to :class:`~executive.leaf.Leaf` classes.
+"""The registry of leaf kinds: YAML names mapped to :class:`~executive.trees.leaf.Leaf` classes.
 
 Declare a leaf like this (``executive/leaves/`` holds the job's)::
 
@@ -21,8 +21,8 @@ import importlib
 import importlib.util
 from collections.abc import Callable, Iterator
 
-from executive.declarations import REQUIRED, Param, Read, Write, coerce, normalise_key
-from executive.leaf import Leaf
+from executive.trees.declarations import REQUIRED, Param, Read, Write, coerce, normalise_key
+from executive.trees.leaf import Leaf
 
 # Re-exported so a leaf module needs one import line.
 __all__ = ["REGISTRY", "REQUIRED", "Leaf", "Param", "Read", "Registry", "Write", "load_plugins", "register"]
@@ -36,7 +36,7 @@ class Registry:
     def __init__(self, builtins: bool = True) -> None:
         self._leaves: dict[str, type[Leaf]] = {}
         if builtins:
-            from executive.builtin import BUILTIN_LEAVES  # late: builtin imports leaf, not registry
+            from executive.trees.builtin import BUILTIN_LEAVES  # late: builtin imports leaf, not registry
 
             self._leaves.update(BUILTIN_LEAVES)
 
@@ -56,10 +56,10 @@ class Registry:
             ValueError: reserved or taken name, or bad declarations.
             TypeError: ``cls`` is not a Leaf subclass.
         """
-        from executive.builtin import KINDS
+        from executive.trees.builtin import KINDS
 
         if not isinstance(cls, type) or not issubclass(cls, Leaf):
-            msg = f"register({name!r}): expected a subclass of executive.leaf.Leaf, found {cls!r}"
+            msg = f"register({name!r}): expected a subclass of executive.trees.leaf.Leaf, found {cls!r}"
             raise TypeError(msg)
         if not name.isidentifier():
             msg = f"register({name!r}): expected a name like 'fine_servo' (letters, digits, _), found {name!r}"

@@ -20,11 +20,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from executive.declarations import Param
-from executive.problems import Problem, TreeError, describe
-from executive.registry import Registry
-from executive.task import Task, load_task
-from executive.tree_loader import StandInFactory, Tree, load_tree
+from executive.trees.declarations import Param
+from executive.trees.problems import Problem, TreeError, describe
+from executive.trees.registry import Registry
+from executive.trees.task import Task, load_task
+from executive.trees.loader import StandInFactory, Tree, load_tree
 from skills import yamlsource
 from skills.yamlsource import SourceError, Where
 

@@ -37,6 +37,33 @@ from typing import Any, TextIO
 import numpy as np
 import yaml
 
+__all__ = [
+    "Campaign",
+    "Collector",
+    "Progress",
+    "RUN_TIMEOUT_S",
+    "RunFunction",
+    "RunOutput",
+    "TRACEBACK",
+    "Variation",
+    "collect_summary",
+    "execute_variation",
+    "failed",
+    "iter_campaign",
+    "main",
+    "open_client",
+    "read_results",
+    "read_summary",
+    "run_campaign",
+    "run_environment",
+    "run_process",
+    "run_seeds",
+    "run_tree_command",
+    "run_tree_message",
+    "run_variation",
+    "seeded_variations",
+]
+
 RUN_TIMEOUT_S = 1800.0
 TRACEBACK = "Traceback (most recent call last)"
 

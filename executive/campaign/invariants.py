@@ -23,8 +23,8 @@ import numpy as np
 from executive.journal import Journal, decode, read_journal
 from skills.robot.arm import ArmFault, MotionStatus, UnreachablePose
 from skills.robot.safety import EnvelopeViolation, SafetyEnvelope
+from executive.run.exit_codes import EXIT_FAULT, EXIT_INTERRUPTED, EXIT_OK, EXIT_STATION_FAILED
 
-EXIT_OK, EXIT_STATION_FAILED, EXIT_FAULT, EXIT_INTERRUPTED = 0, 1, 3, 130
 FAULT_PREFIXES = ("arm:", "global camera:", "local camera:")
 ROBOT_FAULT_TYPES = ("ArmFault", "EmergencyStop", "ProtectiveStop", "ConnectionLost")
 

@@ -1,6 +1,6 @@
 """A journal as MCAP, for Foxglove, Lichtblick, ROS 2 bag tools and Rerun: ``run-tree --export-mcap out.mcap JOURNAL``.
 
-Topics (JSON messages, Foxglove's well-known schemas, see :mod:`executive.foxglove_schemas`):
+Topics (JSON messages, Foxglove's well-known schemas, see :mod:`executive.view.foxglove_schemas`):
 
 ======================================  ===========================  ==============================================
 ``/tf``                                 foxglove.FrameTransforms     base -> flange at every reported arm pose;
@@ -30,10 +30,10 @@ import numpy as np
 from mcap.writer import CompressionType, Writer
 from scipy.spatial.transform import Rotation
 
-from executive.foxglove_schemas import LOG_LEVEL, SCHEMAS
+from executive.view.foxglove_schemas import LOG_LEVEL, SCHEMAS
 from executive.journal import Journal, decode, read_journal
-from executive.report_frames import camera_models, prepared_of, rerender
-from executive.run_data import RunData, run_data, steps_of
+from executive.view.frames import camera_models, prepared_of, rerender
+from executive.view.run_data import RunData, run_data, steps_of
 from skills.vision.snapshots import SnapshotCollector, encode_view, reproject
 
 MM_PER_M = 1000.0

@@ -48,11 +48,43 @@ from typing import Any
 
 import numpy as np
 
-from executive.problems import Problem, TreeError, describe, in_file_order, suggest
+from executive.trees.problems import Problem, TreeError, describe, in_file_order, suggest
 from skills import yamlsource
 from skills.robot.arm import ArmFault, MotionResult, MotionStatus
 from skills.vision.frames import CameraFault
 from skills.yamlsource import SourceError, Where
+
+__all__ = [
+    "ARM_EFFECTS",
+    "ARM_FAULT_MESSAGES",
+    "CAMERAS",
+    "CAMERA_EFFECTS",
+    "FAULTS_FORMAT",
+    "Fault",
+    "FaultPlan",
+    "FaultyArm",
+    "FaultyVision",
+    "MAX_COUNT",
+    "ProxyTarget",
+    "SimTarget",
+    "WRONG_CODE",
+    "When",
+    "arm_disconnects",
+    "arm_protective_stop",
+    "arm_robot_fault",
+    "arm_stops_short",
+    "at_tick",
+    "camera_hides_code",
+    "camera_loses_target",
+    "camera_second_target",
+    "camera_timeout",
+    "camera_wrong_target",
+    "load_faults",
+    "loads_faults",
+    "parse_faults",
+    "path_pattern",
+    "when_running",
+]
 
 FAULTS_FORMAT = "faults/1"
 CAMERA_EFFECTS = ("lose_target", "timeout", "wrong_target", "second_target", "hide_code")
@@ -330,11 +362,11 @@ class FaultPlan:
         """Arm the triggers on ``runner`` and the tree's nodes (after ``recording.attach(runner)``).
 
         Args:
-            tree: a loaded :class:`~executive.tree_loader.Tree` (its ``nodes`` by path).
+            tree: a loaded :class:`~executive.trees.loader.Tree` (its ``nodes`` by path).
             backends: the backends the tree was set up with; used when there is no ``cell``
                 (they must come from :meth:`wrap`).
             cell: the simulated cell: faults flip its switches.
-            recording: the run's :class:`~executive.recording.Recording`: each fault fired is noted.
+            recording: the run's :class:`~executive.journal.recording.Recording`: each fault fired is noted.
 
         Raises:
             ValueError: a ``running`` pattern matches no node (the closest path is suggested), or

@@ -11,6 +11,7 @@ import dataclasses
 import json
 import sys
 import time
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -20,13 +21,14 @@ import py_trees
 import structlog
 from py_trees.common import Status
 
-from executive.console import SINKS, console_muted, open_log_beside
-from executive.preflight import check_run
-from executive.prepare import Prepared, TaskHooks, get_task_hooks, prepare
-from executive.problems import Problem, TreeError, flag, print_problems
-from executive.report import station_summary, station_table, summary
-from executive.runner import Runner, setup_tree, shutdown_tree
-from executive.task import Task
+from executive.run.console import SINKS, console_muted, open_log_beside
+from executive.run.preflight import check_run
+from executive.journal.recording import Recording, journal_job
+from executive.trees.prepare import Prepared, TaskHooks, get_task_hooks, prepare
+from executive.trees.problems import Problem, TreeError, flag, print_problems
+from executive.run.report import station_summary, station_table, summary
+from executive.trees.runner import Runner, setup_tree, shutdown_tree
+from executive.trees.task import Task, load_task
 from skills.robot.arm import ArmFault
 from skills.robot.ur_kinematics import DHParameters
 from skills.robot.safety import SafetyEnvelope
@@ -36,12 +38,10 @@ from skills.sim.cell import SimCell, build_sim_cell
 from skills.sim.fixture import SimFixture
 from skills.vision.drawing import FrameSaver
 from skills.vision.service import VisionService
-from skills.vision.snapshots import SnapshotCollector
+from executive.run.exit_codes import EXIT_BAD_INPUT, EXIT_FAULT, EXIT_INTERRUPTED, EXIT_OK, EXIT_STATION_FAILED
 
-log = structlog.get_logger("executive.job")
+log = structlog.get_logger("executive.run.job")
 
-EXIT_OK, EXIT_STATION_FAILED, EXIT_BAD_INPUT, EXIT_FAULT = 0, 1, 2, 3
-EXIT_INTERRUPTED = 130  # Ctrl-C: the shells' 128 + SIGINT
 FAULT_PREFIXES = ("arm:", "global camera:", "local camera:")
 MAX_SIM_TIME_S = 3600.0
 
@@ -307,7 +307,6 @@ def execute(task: Task, args: Any, *, tick_hooks: tuple = (), journal: bool = Tr
     ``tick_hooks`` are called as ``hook(runner, backends)`` before every tick (tests, fault injection).
     ``frame_sink(frame, detections)`` sees every captured frame (the run report keeps snapshots).
     """
-    from executive.recording import journal_job
 
     try:
         prepared = prepare(task, hooks=only_stations(getattr(args, "only", None) or []))
@@ -383,27 +382,25 @@ def _add_frame_sink(vision: VisionService, sink: Any) -> None:
     vision.frame_sink = both
 
 
-def run_job(task: Task, args: Any, *, tick_hooks: tuple = ()) -> int:
+def run_job(task: Task, args: Any, *, tick_hooks: tuple = (), frame_sink: Any = None,
+            after_journal: Callable[[Path], None] | None = None) -> int:
     """Run ``task`` as the CLI asked (``args``: seed, realtime, summary_json, save_frames, journal, only,
-    robot, resume, faults) and report; returns the exit code."""
-    collector = None
-    if getattr(args, "report", None) or getattr(args, "export_mcap", None):
-        collector = SnapshotCollector()  # the report's pictures, kept as the frames come
-    run = execute(task, args, tick_hooks=tick_hooks, frame_sink=collector)
+    robot, resume, faults) and report; returns the exit code.
+
+    Args:
+        frame_sink: sees every captured frame (see :func:`execute`).
+        after_journal: called with the journal's path once the run is over, before the console report
+            (the command line writes the run report and the MCAP export there).
+    """
+    run = execute(task, args, tick_hooks=tick_hooks, frame_sink=frame_sink)
     if isinstance(run, int):
         return run
     prepared, backends, runner = run.prepared, run.backends, run.runner
     if run.recording:
         log_file = SINKS.file_path
         print(f"journal: {run.recording.path}" + (f" (log: {log_file})" if log_file else ""))
-    if collector is not None and run.recording and getattr(args, "report", None):
-        from executive.report_html import write_report
-
-        write_report(run.recording.path, args.report, collector)
-    if collector is not None and run.recording and getattr(args, "export_mcap", None):
-        from executive.mcap_export import export_mcap
-
-        export_mcap(run.recording.path, args.export_mcap, collector)
+        if after_journal is not None:
+            after_journal(run.recording.path)
     if "stations" not in prepared.context:
         return report_other_job(prepared, runner, prepared.tree.root, backends, run.wall_s)
     results = station_results(prepared)
@@ -428,3 +425,48 @@ def run_job(task: Task, args: Any, *, tick_hooks: tuple = ()) -> int:
     if runner.halted:
         return EXIT_FAULT if runner.halt_reason != "SIGINT" else EXIT_INTERRUPTED
     return exit_code(results)
+
+
+class RecordedRun:
+    """What :func:`record_job` ran: the prepared task, backends, runner, recording and final status."""
+
+    def __init__(self, prepared: Any, backends: Any, runner: Any, recording: Recording, status: Status) -> None:
+        self.prepared = prepared
+        self.backends = backends
+        self.runner = runner
+        self.recording = recording
+        self.status = status
+
+    @property
+    def journal(self) -> Any:
+        return self.recording.path
+
+
+def record_job(task: Any, *, seed: int | None = None, journal: str | Path | None = None,
+               resume: str | Path | None = None, faults: Any = None, only: Iterable[str] = (),
+               max_sim_time_s: float = 3600.0, directory: str | Path | None = None) -> RecordedRun:
+    """Run a task on its simulated cell the way ``run-tree`` does, journaling every tick (no report).
+
+    Args:
+        task: a task file or :class:`~executive.trees.task.Task`.
+        seed: default the task's cell seed.
+        journal: the journal file (default under ``directory``).
+        resume: a previous run's journal: seed the stations it completed.
+        faults: an :class:`executive.faults.FaultPlan` (or a YAML file of one) to inject.
+        only: run only these stations (``run-tree --only``).
+        max_sim_time_s: halt the tree after this much simulated time (as the job does).
+    """
+    from types import SimpleNamespace
+
+
+    if not hasattr(task, "tree"):
+        task = load_task(task)
+    options = SimpleNamespace(seed=seed, journal=journal, resume=resume, faults=faults, only=list(only), realtime=False,
+                              save_frames=None, robot=None, max_sim_time_s=max_sim_time_s, journal_directory=directory)
+    run = execute(task, options)
+    if isinstance(run, int):
+        msg = f"record_job: {task.path} did not start (exit code {run})"
+        raise RuntimeError(msg)
+    prepared, backends, runner, recording = run.prepared, run.backends, run.runner, run.recording
+    return RecordedRun(prepared, backends, runner, recording, runner.root.status)
+

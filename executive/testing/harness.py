@@ -26,15 +26,29 @@ import numpy as np
 import py_trees
 from py_trees.common import Status
 
-from executive.declarations import Param, Read, Write
-from executive.leaf import Leaf
-from executive.problems import suggest
-from executive.recording import MemoryWriter
-from executive.registry import Registry
-from executive.runner import Runner
-from executive.tree_loader import Tree, load_tree, loads_tree
+from executive.trees.declarations import Param, Read, Write
+from executive.trees.leaf import Leaf
+from executive.trees.problems import suggest
+from executive.journal.recording import MemoryWriter
+from executive.trees.registry import Registry
+from executive.trees.runner import Runner
+from executive.trees.loader import Tree, load_tree, loads_tree
 from skills.clock import SimClock
 
+
+__all__ = [
+    "ExpectationFailed",
+    "Harness",
+    "TOY_TREE",
+    "TestClock",
+    "ToyArm",
+    "ToyMotion",
+    "ToyVision",
+    "fake_leaf",
+    "job_fakes",
+    "toy_backends",
+    "toy_registry",
+]
 
 def fake_leaf(params: Iterable[Param] = (), ports: Iterable[Read | Write] = (),
               script: Iterable[Status] = (Status.SUCCESS,), values: Mapping[str, Any] | None = None,
@@ -135,7 +149,7 @@ class Harness:
     can assert on the commands the tree sent (:meth:`calls`).
 
     Args:
-        tree: a loaded :class:`~executive.tree_loader.Tree` (not set up yet).
+        tree: a loaded :class:`~executive.trees.loader.Tree` (not set up yet).
         backends: what every node's ``setup()`` receives; ``clock`` defaults to :attr:`clock`.
         clock: default a new :class:`TestClock` (or the ``clock`` backend when one is given).
         tick_period_s: the runner's period.
@@ -154,7 +168,7 @@ class Harness:
                  tick_period_s: float = 0.02, auto_advance: bool = True,
                  blackboard: Mapping[str, Any] | None = None, faults: Any = None, cell: Any = None) -> None:
         from executive.faults import FaultPlan, load_faults
-        from executive.recording import Recording
+        from executive.journal.recording import Recording
 
         backends = dict(backends or {})
         self.clock = clock or backends.get("clock") or TestClock()
@@ -225,10 +239,10 @@ class Harness:
             only: run only these stations (``run-tree --only``).
             stand_ins: replace registered leaves by stand-ins (see ``load_tree``).
         """
-        from executive.prepare import prepare
-        from executive.registry import load_plugins
-        from executive.replay import JobAdapter
-        from executive.task import load_task
+        from executive.trees.prepare import prepare
+        from executive.trees.registry import load_plugins
+        from executive.run.replay import JobAdapter
+        from executive.trees.task import load_task
 
         load_plugins()
         if not hasattr(task, "tree"):
@@ -242,7 +256,7 @@ class Harness:
         options.setdefault("blackboard", dict(task.blackboard))
         if backends == "sim":
             if job is None:
-                msg = "Harness.from_task(backends='sim'): no executive.job to build the simulated cell"
+                msg = "Harness.from_task(backends='sim'): no executive.run.job to build the simulated cell"
                 raise ValueError(msg)
             built = job.build_backends(prepared, seed if seed is not None else (task.cell.seed or 0))
             harness = cls(prepared.tree, built.values, cell=built.cell, **options)
@@ -472,9 +486,9 @@ def _job() -> Any:
     import importlib
     import importlib.util
 
-    if importlib.util.find_spec("executive.job") is None:
+    if importlib.util.find_spec("executive.run.job") is None:
         return None
-    return importlib.import_module("executive.job")
+    return importlib.import_module("executive.run.job")
 
 
 # -- stand-in backends and a toy job ---------------------------------------------------------------

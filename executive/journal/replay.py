@@ -16,11 +16,9 @@ Two modes:
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import py_trees
@@ -36,12 +34,11 @@ from executive.journal import (
     dumps,
     encode_opaque,
     file_digest,
-    read_journal,
     resolve_path,
 )
-from executive.recording import _Proxy, encode_argument
-from executive.runner import Runner
-from executive.tolerance import DEFAULT, Difference, Tolerance, first_difference
+from executive.journal.recording import _Proxy, encode_argument
+from executive.trees.runner import Runner
+from executive.journal.tolerance import DEFAULT, Difference, Tolerance, first_difference
 
 class Divergence(BaseException):
     """The replay differs from the journal (a BaseException, so a leaf's ``except Exception`` cannot hide it).
@@ -111,7 +108,7 @@ class ReplaySource:
     Args:
         journal: the journal.
         exact: tick by tick (True) or one stream of calls (what-if).
-        tolerance: how far a replayed float may be from the recorded one (see :mod:`executive.tolerance`).
+        tolerance: how far a replayed float may be from the recorded one (see :mod:`executive.journal.tolerance`).
     """
 
     def __init__(self, journal: Journal, exact: bool = True, tolerance: Tolerance = DEFAULT) -> None:
@@ -381,7 +378,7 @@ def replay_tree(journal: Journal, tree: Any, static_backends: Mapping[str, Any] 
 
     Args:
         journal: the journal read back.
-        tree: an :class:`executive.tree_loader.Tree` (``root`` and ``nodes``).
+        tree: an :class:`executive.trees.loader.Tree` (``root`` and ``nodes``).
         static_backends: the backends that are not recorded (calibration, task_table, safety...).
         exact: compare tick by tick (the journal's tree) or run what-if (an edited tree).
         fast_forward: exact mode: do not re-execute a tick whose record repeats the previous tick's
@@ -568,135 +565,4 @@ def _run_what_if(journal: Journal, records: list, runner: Runner, source: Replay
 
 # -- from a journal file -------------------------------------------------------------------------------
 
-def default_static_backends(prepared: Any) -> dict[str, Any]:
-    """The backends a job gives its leaves that are configuration, not observations."""
-    return {"calibration": prepared.calibration, "task_table": prepared.task_table,
-            "safety": prepared.task.safety}
 
-
-class JobAdapter:
-    """How replay rebuilds what the job built around the tree (the parts a journal does not record).
-
-    The defaults use ``executive.job`` when it offers them: ``only_stations(codes)`` (task hooks for
-    ``--only``) and ``safety_envelope(task)`` (the safety backend); else plain ``prepare`` and the
-    task's safety block.
-    """
-
-    def prepare(self, task: Any, header: Mapping[str, Any], registry: Any = None) -> Any:
-        from executive.prepare import prepare
-
-        only = (header.get("args") or {}).get("only") or []
-        hooks = None
-        job = _job_module()
-        if only and job is not None and hasattr(job, "only_stations"):
-            hooks = job.only_stations(list(only))
-        return prepare(task, hooks, registry=registry, extra_seeded_keys=_header_seeded(header))
-
-    def static_backends(self, prepared: Any, header: Mapping[str, Any]) -> dict[str, Any]:
-        out = default_static_backends(prepared)
-        out["task"] = prepared.task
-        out["seed"] = header.get("seed")
-        job = _job_module()
-        if job is not None and hasattr(job, "safety_envelope"):
-            out["safety"] = job.safety_envelope(prepared.task)
-        return out
-
-
-def _job_module() -> Any:
-    import importlib
-    import importlib.util
-
-    if importlib.util.find_spec("executive.job") is None:
-        return None
-    return importlib.import_module("executive.job")
-
-
-def _header_seeded(header: Mapping[str, Any]) -> list[str]:
-    return list(header.get("seeded_keys", ()))
-
-
-def replay(journal_path: str | Path, *, tree: str | Path | None = None, registry: Any = None,
-           adapter: JobAdapter | None = None, fast_forward: bool = True,
-           tolerance: Tolerance = DEFAULT) -> ReplayResult:
-    """Replay a journal file: rebuild its task's tree (or ``tree``) and re-execute it.
-
-    Args:
-        journal_path: the journal.
-        tree: an edited tree file for a what-if replay (default: the task's own tree, exact replay).
-        registry: leaf kinds (default: the global registry; the caller loads the job's plugins).
-        adapter: how the job's tree and static backends are rebuilt (default :class:`JobAdapter`).
-        fast_forward, tolerance: see :func:`replay_tree`.
-
-    Raises:
-        JournalError: an unreadable journal. TreeError: the task or tree no longer loads.
-        OSError: the journal or the task file cannot be read.
-    """
-    from executive.task import load_task
-
-    adapter = adapter or JobAdapter()
-    journal = read_journal(journal_path)
-    warnings = []
-    if journal.repaired:
-        warnings.append(f"{journal_path}: {journal.repaired}")
-    warnings += check_files(journal)
-    header = journal.header
-    task = load_task(resolve_path(header["task"]))
-    if "parameters" in header:  # the run's parameters, --set overrides included
-        task = dataclasses.replace(task, parameters=decode(header["parameters"]))
-    if tree is not None:
-        task = dataclasses.replace(task, tree=Path(tree).resolve())
-    header = dict(header, seeded_keys=_seeded_keys(journal))
-    prepared = adapter.prepare(task, header, registry)
-    static = adapter.static_backends(prepared, header)
-    result = replay_tree(journal, prepared.tree, static, exact=tree is None, fast_forward=fast_forward,
-                         tolerance=tolerance)
-    result.warnings = warnings + result.warnings
-    return result
-
-
-def _seeded_keys(journal: Journal) -> list[str]:
-    setup = next((r for r in journal.ticks if r["tick"] == 0), {})
-    return [key for path, key, _ in setup.get("writes", ()) if path == ""]
-
-
-
-
-def main(journal_path: str | Path, *, tree: str | Path | None = None, every_tick: bool = False,
-         tolerance: Tolerance = DEFAULT, out: Any = None, err: Any = None) -> int:
-    """``run-tree --replay JOURNAL [--tree FILE] [--every-tick] [--rtol R --atol A | --bit-exact]``: print
-    the outcome, return the exit code.
-
-    Returns:
-        0 identical (or, what-if, the edited tree ran on recorded observations only), 1 diverged
-        (or left the recorded run), 2 an unreadable journal or a task or tree that no longer loads.
-    """
-    import sys
-
-    from executive.journal import JournalError
-    from executive.problems import TreeError
-
-    out = out or sys.stdout
-    err = err or sys.stderr
-    what = f"what-if replay of {journal_path} against {tree}" if tree else f"replay of {journal_path}"
-    try:
-        result = replay(journal_path, tree=tree, fast_forward=not every_tick, tolerance=tolerance)
-    except TreeError as error:
-        count = len(error.problems)
-        print(f"run-tree: {what}: the tree no longer loads ({count} problem{'s' if count != 1 else ''})", file=err)
-        for problem in error.problems:
-            print(f"  {problem}", file=err)
-        return 2
-    except (JournalError, OSError, KeyError) as error:
-        print(f"run-tree: {what}: {error}", file=err)
-        return 2
-    for warning in result.warnings:
-        print(f"run-tree: warning: {warning}", file=err)
-    if result.identical:
-        detail = f"{result.ticks - result.skipped} re-executed, {result.skipped} repeated waits fast-forwarded; " \
-            if result.skipped else ""
-        floats = "bit-exact" if tolerance.is_exact else f"floats within {tolerance.describe()}"
-        print(f"run-tree: {what}: {result.summary()} ({detail}{floats}; {result.wall_s:.2f} s, "
-              f"root {result.status.value})", file=out)
-        return 0
-    print(f"run-tree: {what}: {result.summary()}", file=out)
-    return 1

@@ -19,15 +19,15 @@ from typing import Any
 import structlog
 
 from executive.journal import Journal, decode, resolve_path
-from executive.run_data import RunData, run_data
+from executive.view.run_data import RunData, run_data
 from skills.vision.snapshots import SnapshotCollector, saved_snapshots
 
-log = structlog.get_logger("executive.report")
+log = structlog.get_logger("executive.run.report")
 
 
 def load_task_of(journal: Journal) -> Any:
     """The journal's task, with the run's parameters (its --set overrides included)."""
-    from executive.task import load_task
+    from executive.trees.task import load_task
 
     task = load_task(resolve_path(journal.header["task"]))
     if "parameters" in journal.header:
@@ -41,7 +41,7 @@ TASK_ERRORS = (OSError, ValueError, KeyError)
 
 def prepared_of(journal: Journal) -> tuple[Any, str]:
     """The journal's task prepared again (its tree, calibration, task table), or (None, why not)."""
-    from executive.replay import JobAdapter
+    from executive.run.replay import JobAdapter
 
     try:
         return JobAdapter().prepare(load_task_of(journal), dict(journal.header)), ""
@@ -88,7 +88,7 @@ def rerender(journal: Journal, data: RunData) -> tuple[SnapshotCollector | None,
         (the collector, a sentence saying where the frames come from); (None, why not) when the run
         was not simulated or its task no longer loads.
     """
-    from executive import job
+    from executive.run import job
 
     if journal.header.get("clock") != "sim" or (journal.header.get("args") or {}).get("robot"):
         return None, "no frames: the run was not simulated and saved none"

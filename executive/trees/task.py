@@ -5,7 +5,7 @@
     format: task/1
     name: line3
     tree: ../trees/job.yaml                 # paths are relative to this file
-    calibration: rig.calibration.yaml       # optional; validated by a hook (see executive.prepare)
+    calibration: rig.calibration.yaml       # optional; validated by a hook (see executive.trees.prepare)
     task_table: line3.tasktable.yaml        # optional; gives the for_each lists (e.g. stations)
     cell: {kind: sim, scene: line3.scene.yaml, seed: 3}    # or {kind: robot, robot: "ur://HOST"}
     tick_hz: 50                             # optional, default 50
@@ -25,8 +25,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from executive.declarations import REQUIRED, Param, normalise_key
-from executive.problems import Problem, TreeError, describe, in_file_order, suggest
+from executive.trees.declarations import REQUIRED, Param, normalise_key
+from executive.trees.problems import Problem, TreeError, describe, in_file_order, suggest
 from skills import yamlsource
 from skills.yamlsource import SourceError, Where
 

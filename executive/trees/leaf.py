@@ -13,7 +13,7 @@ from typing import Any, ClassVar, Protocol
 
 import py_trees
 
-from executive.declarations import REQUIRED, Param, Read, Write, normalise_key
+from executive.trees.declarations import REQUIRED, Param, Read, Write, normalise_key
 
 _MISSING: Any = object()
 

@@ -1,0 +1,128 @@
+"""Replay a job's journal file: rebuild its task, tree and static backends the way the job built them, and
+re-execute it with :func:`executive.journal.replay.replay_tree` (``run-tree --replay JOURNAL``)."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from executive.journal import Journal, decode, read_journal, resolve_path
+from executive.journal.replay import ReplayResult, check_files, replay_tree
+from executive.journal.tolerance import DEFAULT, Tolerance
+from executive.run import job
+from executive.trees.prepare import prepare
+from executive.trees.task import load_task
+
+
+def default_static_backends(prepared: Any) -> dict[str, Any]:
+    """The backends a job gives its leaves that are configuration, not observations."""
+    return {"calibration": prepared.calibration, "task_table": prepared.task_table,
+            "safety": prepared.task.safety}
+
+
+class JobAdapter:
+    """How replay rebuilds what the job built around the tree (the parts a journal does not record): the
+    task hooks of ``--only`` and the job's safety envelope (:mod:`executive.run.job`). A job of another
+    kind subclasses it."""
+
+    def prepare(self, task: Any, header: Mapping[str, Any], registry: Any = None) -> Any:
+        only = (header.get("args") or {}).get("only") or []
+        hooks = job.only_stations(list(only)) if only else None
+        return prepare(task, hooks, registry=registry, extra_seeded_keys=_header_seeded(header))
+
+    def static_backends(self, prepared: Any, header: Mapping[str, Any]) -> dict[str, Any]:
+        out = default_static_backends(prepared)
+        out["task"] = prepared.task
+        out["seed"] = header.get("seed")
+        out["safety"] = job.safety_envelope(prepared.task)
+        return out
+
+
+def _header_seeded(header: Mapping[str, Any]) -> list[str]:
+    return list(header.get("seeded_keys", ()))
+
+
+def replay(journal_path: str | Path, *, tree: str | Path | None = None, registry: Any = None,
+           adapter: JobAdapter | None = None, fast_forward: bool = True,
+           tolerance: Tolerance = DEFAULT) -> ReplayResult:
+    """Replay a journal file: rebuild its task's tree (or ``tree``) and re-execute it.
+
+    Args:
+        journal_path: the journal.
+        tree: an edited tree file for a what-if replay (default: the task's own tree, exact replay).
+        registry: leaf kinds (default: the global registry; the caller loads the job's plugins).
+        adapter: how the job's tree and static backends are rebuilt (default :class:`JobAdapter`).
+        fast_forward, tolerance: see :func:`replay_tree`.
+
+    Raises:
+        JournalError: an unreadable journal. TreeError: the task or tree no longer loads.
+        OSError: the journal or the task file cannot be read.
+    """
+    adapter = adapter or JobAdapter()
+    journal = read_journal(journal_path)
+    warnings = []
+    if journal.repaired:
+        warnings.append(f"{journal_path}: {journal.repaired}")
+    warnings += check_files(journal)
+    header = journal.header
+    task = load_task(resolve_path(header["task"]))
+    if "parameters" in header:  # the run's parameters, --set overrides included
+        task = dataclasses.replace(task, parameters=decode(header["parameters"]))
+    if tree is not None:
+        task = dataclasses.replace(task, tree=Path(tree).resolve())
+    header = dict(header, seeded_keys=_seeded_keys(journal))
+    prepared = adapter.prepare(task, header, registry)
+    static = adapter.static_backends(prepared, header)
+    result = replay_tree(journal, prepared.tree, static, exact=tree is None, fast_forward=fast_forward,
+                         tolerance=tolerance)
+    result.warnings = warnings + result.warnings
+    return result
+
+
+def _seeded_keys(journal: Journal) -> list[str]:
+    setup = next((r for r in journal.ticks if r["tick"] == 0), {})
+    return [key for path, key, _ in setup.get("writes", ()) if path == ""]
+
+
+def main(journal_path: str | Path, *, tree: str | Path | None = None, every_tick: bool = False,
+         tolerance: Tolerance = DEFAULT, out: Any = None, err: Any = None) -> int:
+    """``run-tree --replay JOURNAL [--tree FILE] [--every-tick] [--rtol R --atol A | --bit-exact]``: print
+    the outcome, return the exit code.
+
+    Returns:
+        0 identical (or, what-if, the edited tree ran on recorded observations only), 1 diverged
+        (or left the recorded run), 2 an unreadable journal or a task or tree that no longer loads.
+    """
+    import sys
+
+    from executive.journal import JournalError
+    from executive.trees.problems import TreeError
+
+    out = out or sys.stdout
+    err = err or sys.stderr
+    what = f"what-if replay of {journal_path} against {tree}" if tree else f"replay of {journal_path}"
+    try:
+        result = replay(journal_path, tree=tree, fast_forward=not every_tick, tolerance=tolerance)
+    except TreeError as error:
+        count = len(error.problems)
+        print(f"run-tree: {what}: the tree no longer loads ({count} problem{'s' if count != 1 else ''})", file=err)
+        for problem in error.problems:
+            print(f"  {problem}", file=err)
+        return 2
+    except (JournalError, OSError, KeyError) as error:
+        print(f"run-tree: {what}: {error}", file=err)
+        return 2
+    for warning in result.warnings:
+        print(f"run-tree: warning: {warning}", file=err)
+    if result.identical:
+        detail = f"{result.ticks - result.skipped} re-executed, {result.skipped} repeated waits fast-forwarded; " \
+            if result.skipped else ""
+        floats = "bit-exact" if tolerance.is_exact else f"floats within {tolerance.describe()}"
+        print(f"run-tree: {what}: {result.summary()} ({detail}{floats}; {result.wall_s:.2f} s, "
+              f"root {result.status.value})", file=out)
+        return 0
+    print(f"run-tree: {what}: {result.summary()}", file=out)
+    return 1
+

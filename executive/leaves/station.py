@@ -201,10 +201,12 @@ class LocalFineServo(_CapturingLeaf):
         Param("min_dots", int, 6, "", "dots that must enter PnP for the servo to act", minimum=4, maximum=8),
         Param("max_reprojection_px", float, 0.5, "px", "largest PnP reprojection RMS the servo acts on", minimum=0.0,
               maximum=100.0),
-        Param("max_rotation_sigma_deg", float, 0.0, "deg", "largest one-sigma rotation uncertainty the servo acts on "
-              "(0: theta_deg, a measurement no better than the threshold it is judged by)", minimum=0.0, maximum=90.0),
-        Param("max_translation_sigma_mm", float, 0.0, "mm", "largest one-sigma translation uncertainty the servo acts on "
-              "(0: L_mm)", minimum=0.0, maximum=1000.0),
+        # The gate is the larger of this and theta_deg / L_mm: a measurement noisier than the threshold it is
+        # judged by is refused, but tight thresholds do not refuse the local camera's ordinary 1-sigma.
+        Param("max_rotation_sigma_deg", float, 0.05, "deg", "one-sigma rotation uncertainty the servo acts on, at "
+              "least (the gate is the larger of this and theta_deg)", minimum=0.0, maximum=90.0),
+        Param("max_translation_sigma_mm", float, 0.1, "mm", "one-sigma translation uncertainty the servo acts on, at "
+              "least (the gate is the larger of this and L_mm)", minimum=0.0, maximum=1000.0),
     )
     PORTS = (
         WAYPOINTS_W, STEPS_W, FAILURE_W,
@@ -285,8 +287,8 @@ class LocalFineServo(_CapturingLeaf):
             return f"{observation.n_dots_used} dots used (at least {p['min_dots']})"
         if not observation.reprojection_rms_px <= p["max_reprojection_px"]:
             return f"reprojection RMS {observation.reprojection_rms_px:.3f} px (at most {p['max_reprojection_px']})"
-        rotation_limit = p["max_rotation_sigma_deg"] or p["theta_deg"]
-        translation_limit = p["max_translation_sigma_mm"] or p["L_mm"]
+        rotation_limit = max(p["max_rotation_sigma_deg"], p["theta_deg"])
+        translation_limit = max(p["max_translation_sigma_mm"], p["L_mm"])
         if not observation.rotation_sigma_deg <= rotation_limit:
             return f"rotation sigma {observation.rotation_sigma_deg:.4f} deg (at most {rotation_limit})"
         if not observation.translation_sigma_max_mm <= translation_limit:

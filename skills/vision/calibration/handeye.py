@@ -80,16 +80,25 @@ def check_rotation_spread(
         raise DegeneratePoseSet(msg)
 
 
+def checked_pose_pairs(method: str, methods: dict[str, int], what: str, first: Sequence[np.ndarray], first_name: str,
+                       second: Sequence[np.ndarray], second_name: str, expected: str, first_kind: str,
+                       second_kind: str) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """The two pose lists of a closed-form solver, checked: a known method, one pose of each per view,
+    every pose a 4x4 transform (its index named when it is not)."""
+    if method not in methods:
+        msg = f"{what} method: expected one of {', '.join(methods)}, got {method!r}"
+        raise ValueError(msg)
+    if len(first) != len(second):
+        msg = f"{what}: expected {expected}, got {len(first)} {first_kind} and {len(second)} {second_kind} poses"
+        raise ValueError(msg)
+    return ([geometry.check_transform(T, f"{first_name}[{i}]") for i, T in enumerate(first)],
+            [geometry.check_transform(T, f"{second_name}[{i}]") for i, T in enumerate(second)])
+
+
 def solve_ax_xb(F2B: Sequence[np.ndarray], board2P: Sequence[np.ndarray], method: str = "TSAI") -> np.ndarray:
     """Closed-form ``F2P`` from flange poses and board-in-camera poses (OpenCV ``calibrateHandEye``)."""
-    if method not in HAND_EYE_METHODS:
-        msg = f"hand-eye method: expected one of {', '.join(HAND_EYE_METHODS)}, got {method!r}"
-        raise ValueError(msg)
-    if len(F2B) != len(board2P):
-        msg = f"hand-eye: expected one board pose per flange pose, got {len(F2B)} flange and {len(board2P)} board poses"
-        raise ValueError(msg)
-    F2B = [geometry.check_transform(T, f"F2B[{i}]") for i, T in enumerate(F2B)]
-    board2P = [geometry.check_transform(T, f"board2P[{i}]") for i, T in enumerate(board2P)]
+    F2B, board2P = checked_pose_pairs(method, HAND_EYE_METHODS, "hand-eye", F2B, "F2B", board2P, "board2P",
+                                      "one board pose per flange pose", "flange", "board")
     check_rotation_spread(F2B, "hand-eye F2P", "the first flange frame")
     R, t = cv2.calibrateHandEye(
         [T[:3, :3] for T in F2B], [T[:3, 3].reshape(3, 1) for T in F2B],

@@ -21,7 +21,7 @@ import numpy as np
 
 from skills import geometry
 from skills.vision.calibration.board import DotBoard, solve_board_pose
-from skills.vision.calibration.handeye import nearest_rotation, check_rotation_spread
+from skills.vision.calibration.handeye import check_rotation_spread, checked_pose_pairs, nearest_rotation
 from skills.vision.calibration.refine import TransformStd, project_dots, refine_robot_world
 from skills.vision.camera import CameraModel
 
@@ -33,14 +33,8 @@ ROBOT_WORLD_METHODS: dict[str, int] = {
 
 def solve_ax_zb(boardP2P: Sequence[np.ndarray], boardG2G: Sequence[np.ndarray], method: str = "LI") -> tuple[np.ndarray, np.ndarray]:
     """Closed-form ``(G2P, boardG2boardP)`` from per-pose board poses in each camera."""
-    if method not in ROBOT_WORLD_METHODS:
-        msg = f"robot-world method: expected one of {', '.join(ROBOT_WORLD_METHODS)}, got {method!r}"
-        raise ValueError(msg)
-    if len(boardP2P) != len(boardG2G):
-        msg = f"robot-world G2P: expected one global-board pose per local-board pose, got {len(boardP2P)} local and {len(boardG2G)} global"
-        raise ValueError(msg)
-    A = [geometry.check_transform(T, f"boardP2P[{i}]") for i, T in enumerate(boardP2P)]
-    B = [geometry.check_transform(T, f"boardG2G[{i}]") for i, T in enumerate(boardG2G)]
+    A, B = checked_pose_pairs(method, ROBOT_WORLD_METHODS, "robot-world G2P", boardP2P, "boardP2P", boardG2G, "boardG2G",
+                              "one global-board pose per local-board pose", "local", "global")
     check_rotation_spread([geometry.invert(T) for T in A], "two-camera extrinsic G2P", "the first local-camera frame")
     R_world, t_world, R_cam, t_cam = cv2.calibrateRobotWorldHandEye(
         [T[:3, :3] for T in A], [T[:3, 3].reshape(3, 1) for T in A],

@@ -16,6 +16,19 @@ from skills.geometry import check_transform
 #: Fractions of a move at which the tool point is checked (it follows a curve when the flange turns).
 _TOOL_PATH_FRACTIONS = np.linspace(0.0, 1.0, 9)[1:]
 _AXES = "xyz"
+
+
+def _box_corners(box, context: str) -> tuple[np.ndarray, np.ndarray]:
+    """An axis-aligned box's ``min`` and ``max`` corners (mm), checked ``min < max`` on every axis."""
+    low = yamlsource.vector(box, "min", 3, context=context)
+    high = yamlsource.vector(box, "max", 3, context=context)
+    if np.any(low >= high):
+        axis = int(np.argmax(low >= high))
+        msg = f"{context}: expected min < max on every axis, found {_AXES[axis]}: min {low[axis]} >= max {high[axis]}"
+        raise yamlsource.SourceError(yamlsource.where_of(box), msg)
+    return low, high
+
+
 _KEYS = ("workspace_mm", "max_step_mm", "max_step_deg", "max_speed_mm_s", "max_acc_mm_s2", "tool_point_mm", "keep_out_mm")
 
 
@@ -179,12 +192,7 @@ class SafetyEnvelope:
         box = mapping["workspace_mm"]
         box_context = f"{context}.workspace_mm"
         yamlsource.reject_unknown_keys(box, ("min", "max"), box_context)
-        low = yamlsource.vector(box, "min", 3, context=box_context)
-        high = yamlsource.vector(box, "max", 3, context=box_context)
-        if np.any(low >= high):
-            axis = int(np.argmax(low >= high))
-            msg = f"{box_context}: expected min < max on every axis, found {_AXES[axis]}: min {low[axis]} >= max {high[axis]}"
-            raise yamlsource.SourceError(yamlsource.where_of(box), msg)
+        low, high = _box_corners(box, box_context)
         numbers = {}
         for key in ("max_step_mm", "max_step_deg", "max_speed_mm_s", "max_acc_mm_s2"):
             value = yamlsource.field(mapping, key, float, context=context)
@@ -221,12 +229,7 @@ def keep_out_boxes(boxes: Any, context: str = "safety.keep_out_mm", where: Any =
         if not isinstance(entry, dict):
             raise yamlsource.SourceError(yamlsource.where_of(boxes), f"{entry_context}: expected a mapping {{name, min, max}}, found {entry!r}")
         yamlsource.reject_unknown_keys(entry, ("name", "min", "max"), entry_context)
-        low = yamlsource.vector(entry, "min", 3, context=entry_context)
-        high = yamlsource.vector(entry, "max", 3, context=entry_context)
-        if np.any(low >= high):
-            axis = int(np.argmax(low >= high))
-            msg = f"{entry_context}: expected min < max on every axis, found {_AXES[axis]}: min {low[axis]} >= max {high[axis]}"
-            raise yamlsource.SourceError(yamlsource.where_of(entry), msg)
+        low, high = _box_corners(entry, entry_context)
         out.append(KeepOutBox(str(entry.get("name", f"keep_out_{index}")), low, high))
     return out
 

@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 from executive.cli import main
-from executive.run.console import Console, log_file_for, wants_progress
+from executive.run.console import CI_VARIABLES, Console, log_file_for, wants_progress
 from executive.journal import RUNS_ENV
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -50,8 +50,10 @@ class TestLine3Console:
 
 
 class TestProgress:
-    def test_progress_shows_n_of_total_with_eta_on_a_terminal(self):
+    def test_progress_shows_n_of_total_with_eta_on_a_terminal(self, monkeypatch):
         """On a TTY: 'search: 2 of 4, 10 s, ETA 10 s' in place; a stage line clears it first."""
+        for name in CI_VARIABLES:  # this test may itself run in CI
+            monkeypatch.delenv(name, raising=False)
         times = iter([0.0, 10.0])
         out, err = io.StringIO(), _Terminal()
         console = Console(out, err, clock=lambda: next(times))

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from skills.geometry import from_rotvec, invert
-from skills.robot.arm import MotionStatus, UnreachablePose
+from skills.robot.arm import ArmFault, MotionStatus, UnreachablePose
 from skills.robot.ur_rtde_arm import (
     ControllerBusy,
     ControllerUnreachable,
@@ -69,8 +69,12 @@ def healthy(arm, sim):
     yield arm
     sim.clear_faults()
     sim.release_emergency_stop()
+    settle(sim, arm)
+    try:  # a test may leave the controller stopped or powered off without the backend having polled it yet
+        arm.check()
+    except ArmFault:
+        pass
     if arm.fault is not None:
-        settle(sim, arm)
         reset_when_allowed(arm)
 
 

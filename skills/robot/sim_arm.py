@@ -272,19 +272,7 @@ class SimArm:
             UnreachablePose: the target or the path to it is unreachable; nothing moved.
             RuntimeError: another move is still under way.
         """
-        target = check_transform(F2B_target, "move_linear F2B_target")
-        for name, value in (("speed_mm_s", speed_mm_s), ("acc_mm_s2", acc_mm_s2)):
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) or not (math.isfinite(value) and value > 0):
-                msg = f"move_linear: expected a positive finite {name}, got {value!r}"
-                raise ValueError(msg)
-        self._raise_if_faulted()
-        self._settle()
-        if self._move is not None:
-            msg = (
-                f"move_linear: a move is still under way (ends at t = {self._move.profile.end_time:.3f} s, "
-                f"now {self._clock.now():.3f} s); wait for done() or cancel() it first"
-            )
-            raise RuntimeError(msg)
+        target = self._begin_move("move_linear", F2B_target, speed_mm_s, acc_mm_s2)
         start = forward(self.dh_nominal, self._q)
         fraction = self._stop_short_fraction
         end_status = MotionStatus.REACHED if fraction is None else MotionStatus.STOPPED_SHORT
@@ -324,16 +312,7 @@ class SimArm:
         """Start a joint-space move (UR ``movej``); returns at once. The joints interpolate linearly to
         the inverse kinematics nearest the current joints; the flange never exceeds the speed and
         acceleration. Raises like :meth:`move_linear` (UnreachablePose also for self-collision)."""
-        target = check_transform(F2B_target, "move_joint F2B_target")
-        for name, value in (("speed_mm_s", speed_mm_s), ("acc_mm_s2", acc_mm_s2)):
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) or not (math.isfinite(value) and value > 0):
-                msg = f"move_joint: expected a positive finite {name}, got {value!r}"
-                raise ValueError(msg)
-        self._raise_if_faulted()
-        self._settle()
-        if self._move is not None:
-            msg = f"move_joint: a move is still under way (ends at t = {self._move.profile.end_time:.3f} s); wait for done() or cancel() it first"
-            raise RuntimeError(msg)
+        target = self._begin_move("move_joint", F2B_target, speed_mm_s, acc_mm_s2)
         joint_path = plan_joint_path(self.dh_nominal, self._q, target, self.joint_limits, q_near=self.reference_joints)
         return self.start_joint_path(joint_path, *joint_path.rates(speed_mm_s, acc_mm_s2))
 
@@ -472,6 +451,24 @@ class SimArm:
         direction = self._rng.normal(size=3)
         axis = self._rng.normal(size=3)
         self._vibration = (profile.end_time, amplitude, direction / np.linalg.norm(direction), axis / np.linalg.norm(axis))
+
+    def _begin_move(self, command: str, F2B_target: ArrayLike, speed_mm_s: float, acc_mm_s2: float) -> np.ndarray:
+        """What every move checks before it starts: the target, positive finite limits, no fault, no move
+        under way. Returns the checked target."""
+        target = check_transform(F2B_target, f"{command} F2B_target")
+        for name, value in (("speed_mm_s", speed_mm_s), ("acc_mm_s2", acc_mm_s2)):
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) or not (math.isfinite(value) and value > 0):
+                msg = f"{command}: expected a positive finite {name}, got {value!r}"
+                raise ValueError(msg)
+        self._raise_if_faulted()
+        self._settle()
+        if self._move is not None:
+            msg = (
+                f"{command}: a move is still under way (ends at t = {self._move.profile.end_time:.3f} s, "
+                f"now {self._clock.now():.3f} s); wait for done() or cancel() it first"
+            )
+            raise RuntimeError(msg)
+        return target
 
     def _plan_path(self, path: StraightPath, target: np.ndarray) -> np.ndarray:
         """Joints at evenly spaced fractions of the path; raises UnreachablePose if any is unreachable."""

@@ -503,6 +503,20 @@ class URRTDEArm:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
+    def _begin_move(self, command: str, F2B_target: ArrayLike, speed_mm_s: float, acc_mm_s2: float) -> np.ndarray:
+        """What every move checks before it is commanded: the target, limits within the backend's, no fault
+        (confirmed with the controller), no move under way. Returns the checked target."""
+        target = check_transform(F2B_target, f"{command} F2B_target")
+        for name, value, limit in (("speed_mm_s", speed_mm_s, self.max_speed_mm_s), ("acc_mm_s2", acc_mm_s2, self.max_acc_mm_s2)):
+            if not (math.isfinite(value) and 0 < value <= limit):
+                msg = f"{command}: expected {name} in (0, {limit:g}], got {value!r}"
+                raise ValueError(msg)
+        self._poll_faults(confirm=True)
+        if self._active is not None and not self._active.done():
+            msg = f"{command}: a move to {_describe(self._active.F2B_target)} is still under way; wait for done() or cancel() it"
+            raise RuntimeError(msg)
+        return target
+
     # --- the Arm protocol ------------------------------------------------------------------------
     def move_linear(self, F2B_target: ArrayLike, speed_mm_s: float, acc_mm_s2: float) -> URMotionHandle:
         """Start a straight-line move (``moveL``, asynchronous); returns at once with a handle.
@@ -513,15 +527,7 @@ class URRTDEArm:
             ArmFault: the arm is faulted (see the subclasses), until :meth:`reset`.
             RuntimeError: another move is still under way.
         """
-        target = check_transform(F2B_target, "move_linear F2B_target")
-        for name, value, limit in (("speed_mm_s", speed_mm_s, self.max_speed_mm_s), ("acc_mm_s2", acc_mm_s2, self.max_acc_mm_s2)):
-            if not (math.isfinite(value) and 0 < value <= limit):
-                msg = f"move_linear: expected {name} in (0, {limit:g}], got {value!r}"
-                raise ValueError(msg)
-        self._poll_faults(confirm=True)
-        if self._active is not None and not self._active.done():
-            msg = f"move_linear: a move to {_describe(self._active.F2B_target)} is still under way; wait for done() or cancel() it"
-            raise RuntimeError(msg)
+        target = self._begin_move("move_linear", F2B_target, speed_mm_s, acc_mm_s2)
         pose = transform_to_tcp_pose(target @ self.TCP2F)
         self._check_reach(target, pose, "move_linear")
         start = self.F2B()
@@ -585,15 +591,7 @@ class URRTDEArm:
         own inverse kinematics on PolyScope >= 5.10 / 3.15, the leading joint's speed chosen so that the
         flange stays within
         ``speed_mm_s`` / ``acc_mm_s2``; returns at once with a handle. Raises like :meth:`move_linear`."""
-        target = check_transform(F2B_target, "move_joint F2B_target")
-        for name, value, limit in (("speed_mm_s", speed_mm_s, self.max_speed_mm_s), ("acc_mm_s2", acc_mm_s2, self.max_acc_mm_s2)):
-            if not (math.isfinite(value) and 0 < value <= limit):
-                msg = f"move_joint: expected {name} in (0, {limit:g}], got {value!r}"
-                raise ValueError(msg)
-        self._poll_faults(confirm=True)
-        if self._active is not None and not self._active.done():
-            msg = f"move_joint: a move to {_describe(self._active.F2B_target)} is still under way; wait for done() or cancel() it"
-            raise RuntimeError(msg)
+        target = self._begin_move("move_joint", F2B_target, speed_mm_s, acc_mm_s2)
         path = self._plan_joint(target)
         rate, rate_acc = path.rates(speed_mm_s, acc_mm_s2)
         span = path.span_rad

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import difflib
 import importlib
 import importlib.util
 import sys
@@ -103,7 +102,8 @@ def with_overrides(task, overrides: Sequence[str]):
 
     A value is read as YAML (``0.02``, ``2e-2``, ``[0, 0, 70]``, ``pan``); loading the task's trees
     then checks it against the declaration of every parameter it feeds, and a problem names the
-    ``--set`` that gave it.
+    ``--set`` that gave it. A name the task file does not list may set a parameter a tree declares
+    (its default then gives way); a name no tree uses is a problem.
     """
     parameters = dict(task.parameters)
     sources = dict(task.parameter_sources)
@@ -114,12 +114,12 @@ def with_overrides(task, overrides: Sequence[str]):
         if not sep or not name:
             problems.append(Problem(origin, "", "bad --set", expected="NAME=VALUE", found=repr(item)))
             continue
-        if name not in parameters:
-            close = difflib.get_close_matches(name, list(parameters), n=1)
-            problems.append(Problem(origin, "", f"unknown task parameter {name!r}",
-                                    expected="one of " + ", ".join(sorted(parameters)), found=name,
-                                    suggestion=close[0] if close else None))
+        if not name.isidentifier():
+            problems.append(Problem(origin, "", "bad --set name", expected="a parameter name (an identifier)",
+                                    found=repr(name)))
             continue
+        # A name the task file does not list is added: loading the trees then checks that a tree uses it
+        # (a tree parameter such as the station tree's `attempts`), and names the closest one if not.
         try:
             parameters[name] = plain_data(yamlsource.loads(text, "--set")) if text.strip() else None
         except SourceError as error:

@@ -37,7 +37,7 @@ def hooks(monkeypatch):
     """Default hooks and a test leaf in the global registry, whatever the job's plugins install."""
     load_plugins()
     monkeypatch.setattr(prepare_module, "_hooks", TaskHooks())
-    REGISTRY.add("cli_test_align", fake_leaf((Param("theta_deg", float, 0.1, "deg"),),
+    REGISTRY.add("cli_test_align", fake_leaf((Param("theta_deg", float, 0.1, "deg"), Param("L_mm", float, 0.2, "mm")),
                                              (Write("aligned", "aligned"),), (Status.SUCCESS,), name="CliTestAlign"))
     yield
     REGISTRY.remove("cli_test_align")
@@ -64,7 +64,7 @@ def task(tmp_path, hooks) -> Path:
           sequence: "station[{code}]"
           children:
             - cli_test_align: align
-              params: {theta_deg: "{theta_deg}"}
+              params: {theta_deg: "{theta_deg}", L_mm: "{L_mm}"}
               ports: {aligned: "station/{code}/aligned"}
         """)
     write(tmp_path / "tasks" / "rig.calibration.yaml", "G2P: identity\n")
@@ -216,3 +216,35 @@ def test_ctrl_c_while_loading_exits_130_without_a_traceback(monkeypatch, capsys)
     monkeypatch.setattr(cli, "prepare", interrupted)
     assert cli.main(["--check", str(Path(__file__).resolve().parent.parent / "tasks" / "line3.yaml")]) == 130
     assert capsys.readouterr().err.strip().endswith("run-tree: interrupted")
+
+
+class TestSetReachesTheTrees:
+    """--set NAME=VALUE on the real line-3 task: a tree parameter's default gives way, a typo is refused."""
+
+    LINE3 = Path(__file__).resolve().parent.parent / "tasks" / "line3.yaml"
+
+    def leaf_params(self, *overrides):
+        prepared = prepare(cli.with_overrides(load_task(self.LINE3), list(overrides)))
+        return {path: node.params for path, node in prepared.tree.nodes.items() if hasattr(node, "params")}
+
+    def test_transit_reaches_the_search_and_every_start_move(self):
+        """`transit` is not in line3.yaml: --set transit=linear still reaches every leaf that takes it."""
+        default = self.leaf_params()
+        linear = self.leaf_params("transit=linear")
+        takers = [path for path, params in default.items() if "transit" in params]
+        assert any(path.endswith("/search") for path in takers) and sum(p.endswith("/to_start") for p in takers) == 3
+        assert {default[path]["transit"] for path in takers} == {"joint"}
+        assert {linear[path]["transit"] for path in takers} == {"linear"}
+
+    def test_station_attempts_from_the_command_line(self):
+        """The station tree's `attempts` (default 3) is settable without editing the task file."""
+        prepared = prepare(cli.with_overrides(load_task(self.LINE3), ["attempts=5"]))
+        retries = [node for path, node in prepared.tree.nodes.items() if path.endswith("/relocalise")]
+        assert len(retries) == 3 and {node.num_failures for node in retries} == {5}
+
+    def test_a_name_no_tree_takes_exits_2_with_a_suggestion(self, capsys):
+        """A misspelt --set would change nothing: exit 2, the --set named, the closest name suggested."""
+        assert cli.main(["--check", str(self.LINE3), "--set", "theta_dge=0.02"]) == 2
+        err = capsys.readouterr().err
+        assert "--set theta_dge=0.02: task parameter 'theta_dge' is used by no tree" in err
+        assert "(did you mean 'theta_deg'?)" in err

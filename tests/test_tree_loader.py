@@ -13,6 +13,7 @@ from executive.trees.builtin import CheckBlackboard
 from executive.trees.problems import TreeError
 from executive.testing import job_fakes
 from executive.trees.loader import StandIn, find_node, load_tree, loads_tree
+from skills.yamlsource import Where
 
 DATA = Path(__file__).parent / "data" / "trees"
 PARAMETERS = {"theta_deg": 0.1, "L_mm": 0.2}
@@ -449,3 +450,67 @@ def test_for_each_inline_list_and_name_template(tmp_path, registry):
         """), base_dir=tmp_path, registry=registry, seeded_keys=["flags/x", "flags/y"])
     assert [c.path for c in tree.root.children] == ["all/flag[x]", "all/flag[y]"]
     assert tree.find("all/flag[y]").keys == {"key": "/flags/y"}
+
+
+class TestTaskParameters:
+    """Task parameters against tree parameters: who wins, and a name nothing takes."""
+
+    def subtree_with_default(self, tmp_path):
+        write(tmp_path, "s.yaml", """
+            format: tree/1
+            params:
+              code: {type: str}
+              attempts: {type: int, default: 3}
+            root:
+              retry: "station[{code}]"
+              n: "{attempts}"
+              child: success
+            """)
+        return write(tmp_path, "t.yaml", """
+            format: tree/1
+            root:
+              sequence: job
+              children:
+                - subtree: s.yaml
+                  params: {code: A}
+                - subtree: s.yaml
+                  name: second
+                  params: {code: B, attempts: 7}
+            """)
+
+    def test_task_parameter_wins_over_tree_default_but_not_over_an_argument(self, tmp_path, registry):
+        """A task parameter named like a tree parameter replaces its default; an explicit argument still wins."""
+        path = self.subtree_with_default(tmp_path)
+        default = load_tree(path, registry=registry)
+        assert default.find("job/station[A]").num_failures == 3
+        tree = load_tree(path, registry=registry, parameters={"attempts": 5}, read_by_task=())
+        assert tree.find("job/station[A]").num_failures == 5
+        assert tree.find("job/second").num_failures == 7
+
+    def test_task_parameter_checked_against_the_tree_declaration(self, tmp_path, registry):
+        """A task value that the tree parameter's type refuses is reported at the task's own line."""
+        path = self.subtree_with_default(tmp_path)
+        where = Where("task.yaml", 12, 3)
+        (problem,) = problems_of(path, registry, parameters={"attempts": "many"}, parameter_sources={"attempts": where})
+        assert problem.where == where
+        assert "bad task parameter 'attempts' (parameter of s.yaml)" in str(problem)
+        assert "found 'many'" in str(problem)
+
+    def test_a_parameter_no_tree_takes_is_a_problem(self, tmp_path, registry):
+        """A misspelt task parameter would be ignored silently: it is reported where it was written."""
+        path = self.subtree_with_default(tmp_path)
+        where = Where("task.yaml", 9, 3)
+        (problem,) = problems_of(path, registry, parameters={"atempts": 5}, parameter_sources={"atempts": where},
+                                 read_by_task=("payload_kg",))
+        assert problem.where == where
+        assert "task parameter 'atempts' is used by no tree" in str(problem)
+        assert problem.suggestion == "attempts"
+        # read by the job itself, or no check asked for: fine
+        load_tree(path, registry=registry, parameters={"payload_kg": 1.0}, read_by_task=("payload_kg",))
+        load_tree(path, registry=registry, parameters={"atempts": 5})
+
+    def test_a_tree_parameter_always_given_explicitly_does_not_count_as_used(self, tmp_path, registry):
+        """``code`` is passed at every call, so a task parameter ``code`` would reach nothing."""
+        path = self.subtree_with_default(tmp_path)
+        (problem,) = problems_of(path, registry, parameters={"code": "Z"}, read_by_task=())
+        assert "task parameter 'code' is used by no tree" in str(problem)

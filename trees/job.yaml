@@ -3,6 +3,8 @@ doc: >
   The multi-station alignment job (paper section 4): search the start poses with the global camera
   once, then align every station of the task table in turn. A station that fails is recorded and the
   job goes on with the next one (see station.yaml to make a failure stop the job instead).
+params:
+  transit: {type: str, default: joint, doc: "moves to known poses: joint (movej, the path checked) or linear"}
 root:
   sequence: job
   memory: true
@@ -13,8 +15,8 @@ root:
         - check_blackboard: start_poses_known      # a resumed job keeps the start poses it found
           ports: {key: start_poses}
         - search_start_poses: search
-          params: {strategy: "{search_strategy}"}
+          params: {strategy: "{search_strategy}", transit: "{transit}"}
     - for_each: stations
       as: station
       subtree: station.yaml
-      params: {code: "{station.code}"}
+      params: {code: "{station.code}", transit: "{transit}"}

@@ -7,6 +7,7 @@ doc: >
 params:
   code: {type: str, doc: the station's target code (a task-table entry)}
   attempts: {type: int, default: 3, doc: fine-servo attempts with a retreat in between}
+  transit: {type: str, default: joint, doc: "moves to the start pose: joint (movej) or linear"}
 root:
   sequence: "station[{code}]"
   memory: true
@@ -21,7 +22,7 @@ root:
           memory: true
           children:
             - move_to_start_pose: to_start
-              params: {code: "{code}"}
+              params: {code: "{code}", transit: "{transit}"}
             - retry: relocalise
               n: "{attempts}"
               child:

@@ -30,7 +30,9 @@ class JobAdapter:
     def prepare(self, task: Any, header: Mapping[str, Any], registry: Any = None) -> Any:
         only = (header.get("args") or {}).get("only") or []
         hooks = job.only_stations(list(only)) if only else None
-        return prepare(task, hooks, registry=registry, extra_seeded_keys=_header_seeded(header))
+        # A what-if tree may hard-code what the journal's parameters gave: unused ones are no problem here.
+        return prepare(task, hooks, registry=registry, extra_seeded_keys=_header_seeded(header),
+                       unused_parameters_ok=True)
 
     def static_backends(self, prepared: Any, header: Mapping[str, Any]) -> dict[str, Any]:
         out = default_static_backends(prepared)

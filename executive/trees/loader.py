@@ -50,7 +50,7 @@ from executive.trees.declarations import REQUIRED, Param, Read, Write, normalise
 from executive.trees.leaf import Leaf
 from executive.trees.problems import Problem, TreeError, dedupe, describe, in_file_order, suggest
 from executive.trees.registry import REGISTRY, RESERVED, Registry
-from executive.trees.substitute import SubstitutionError, placeholder_name, substitute
+from executive.trees.substitute import SubstitutionError, placeholder_name, placeholder_names, substitute
 from skills import yamlsource
 from skills.yamlsource import SourceError, Where
 
@@ -195,6 +195,8 @@ class _Loader:
         self.problems: list[Problem] = []
         self.cache: dict[Path, _TreeFile | None] = {}
         self.stack: list[Path] = []
+        self.expanded: set[Path] = set()  # tree files instantiated at least once
+        self.used: set[str] = set()  # task parameters something took its value from
 
     # -- helpers ---------------------------------------------------------------------------------
 
@@ -203,6 +205,9 @@ class _Loader:
         self.problems.append(Problem(where, path, message, expected, found, suggestion))
 
     def subst(self, value: Any, scope: Mapping[str, Any], where: Where, path: str, what: str) -> tuple[bool, Any]:
+        for name in placeholder_names(value):
+            if name in self.parameters and scope.get(name) is self.parameters[name]:
+                self.used.add(name)
         try:
             return True, substitute(value, scope)
         except SubstitutionError as error:
@@ -316,6 +321,7 @@ class _Loader:
         scope = self.bind(tree, args, args_raw, where, err_path, arg_scope)
         if scope is None:
             return None
+        self.expanded.add(target)
         self.stack.append(target)
         try:
             specs = self.node(tree.root, tree.root_where, scope, parent, tree, False, name)
@@ -348,6 +354,16 @@ class _Loader:
                     self.problem(source, path, message, expected, describe(args[name]))
                     ok = False
                 scope[name] = value
+            elif name in self.parameters:
+                # A task parameter of the same name wins over the tree's default (and is checked here).
+                expected, value = param.check(self.parameters[name])
+                if expected:
+                    source = self.parameter_sources.get(name, where)
+                    self.problem(source, path, f"bad task parameter {name!r} (parameter of {tree.path.name})",
+                                 expected, describe(self.parameters[name]))
+                    ok = False
+                scope[name] = value
+                self.used.add(name)
             elif param.required:
                 self.problem(where, path, f"missing parameter {name!r} of {tree.path.name}",
                              f"a value ({param.expected()})", "none given")
@@ -355,6 +371,25 @@ class _Loader:
             else:
                 scope[name] = param.default
         return scope if ok else None
+
+    def unused_parameters(self, read_by_task: Iterable[str]) -> None:
+        """A task parameter that no tree takes a value from and the job does not read itself would be
+        ignored silently: most often a typo, or a name only a leaf's own default knows (a tree must
+        pass it: ``params: {transit: "{transit}"}``)."""
+        used = self.used | set(read_by_task)
+        settable = set(read_by_task)
+        for path, tree in self.cache.items():
+            if tree is None:
+                continue
+            names = set(placeholder_names(tree.root)) | set(tree.params)
+            settable |= names
+            if path not in self.expanded:  # a for_each over no items: its file's names count as used
+                used |= names
+        for name in sorted(set(self.parameters) - used):
+            where = self.parameter_sources.get(name, Where("<task>", 0, 0))
+            self.problem(where, "", f"task parameter {name!r} is used by no tree",
+                         "a name the trees take as {NAME} or as a tree parameter (" + ", ".join(sorted(settable)) + ")",
+                         repr(name), suggest(name, settable - {name}))
 
     # -- nodes -----------------------------------------------------------------------------------
 
@@ -710,7 +745,7 @@ def _build(spec: _Spec, stand_ins: bool | StandInFactory) -> py_trees.behaviour.
 def _load(entry: Path, registry: Registry | None, parameters: Mapping[str, Any] | None,
           context: Mapping[str, Any] | None, seeded_keys: Iterable[str], stand_ins: bool | StandInFactory,
           preloaded: Mapping[Path, Any] | None = None, parameter_sources: Mapping[str, Where] | None = None,
-          others_failed: bool = False) -> Tree:
+          others_failed: bool = False, read_by_task: Iterable[str] | None = None) -> Tree:
     loader = _Loader(registry or REGISTRY, parameters or {}, context, seeded_keys, preloaded, parameter_sources,
                      others_failed)
     if not entry.is_file() and entry not in loader.preloaded:
@@ -724,6 +759,8 @@ def _load(entry: Path, registry: Registry | None, parameters: Mapping[str, Any] 
     writes: dict[str, list[str]] = {}
     if spec is not None:
         reads, writes = loader.check_data_flow(spec)
+    if read_by_task is not None and not loader.problems and not others_failed:
+        loader.unused_parameters(read_by_task)  # a broken tree cannot tell what it would have used
     if loader.problems or spec is None:
         problems = in_file_order(dedupe(loader.problems)) or [Problem(Where(_display(entry), 1, 1), "", "empty tree",
                                                        "a root node", "nothing")]
@@ -743,7 +780,7 @@ def _depth_first(node: py_trees.behaviour.Behaviour) -> Iterable[py_trees.behavi
 def load_tree(path: str | Path, *, registry: Registry | None = None, parameters: Mapping[str, Any] | None = None,
               context: Mapping[str, Any] | None = None, seeded_keys: Iterable[str] = (),
               stand_ins: bool | StandInFactory = False, parameter_sources: Mapping[str, Where] | None = None,
-              others_failed: bool = False) -> Tree:
+              others_failed: bool = False, read_by_task: Iterable[str] | None = None) -> Tree:
     """Load, expand and check a tree file, then build it.
 
     Args:
@@ -757,12 +794,14 @@ def load_tree(path: str | Path, *, registry: Registry | None = None, parameters:
             with the same ports; a callable ``(path, cls, params, ports) -> Behaviour`` picks its own.
         parameter_sources: where each task parameter was written; a bad one is reported there.
         others_failed: the task's other files had problems: a key nothing writes is a follow-on one.
+        read_by_task: the task parameters the job reads itself; given, every other task parameter must
+            be used by a tree file (as ``{name}`` or a declared tree parameter), else it is a problem.
 
     Raises:
         TreeError: listing every problem found.
     """
     return _load(Path(path).resolve(), registry, parameters, context, seeded_keys, stand_ins,
-                 parameter_sources=parameter_sources, others_failed=others_failed)
+                 parameter_sources=parameter_sources, others_failed=others_failed, read_by_task=read_by_task)
 
 
 def loads_tree(text: str, *, base_dir: str | Path = ".", file: str = "<tree>.yaml",

@@ -112,8 +112,12 @@ def check_task_parameters(task: Task, declared: Iterable[Param]) -> list[Problem
 
 
 def prepare(task: Task | str | Path, hooks: TaskHooks | None = None, *, registry: Registry | None = None,
-            stand_ins: bool | StandInFactory = False, extra_seeded_keys: Iterable[str] = ()) -> Prepared:
+            stand_ins: bool | StandInFactory = False, extra_seeded_keys: Iterable[str] = (),
+            unused_parameters_ok: bool = False) -> Prepared:
     """Validate everything a task refers to and load its tree.
+
+    A task parameter that no tree takes and the job does not read is a problem (a typo would otherwise
+    be ignored), unless ``unused_parameters_ok`` (a what-if replay against an edited tree).
 
     Raises:
         TreeError: every problem in the task file, calibration, task table and trees.
@@ -150,7 +154,7 @@ def prepare(task: Task | str | Path, hooks: TaskHooks | None = None, *, registry
         # for_each then expands to nothing), and everything else in the trees is still checked.
         tree = load_tree(task.tree, registry=registry, parameters=task.parameters, context=context,
                          seeded_keys=seeded, stand_ins=stand_ins, parameter_sources=task.parameter_sources,
-                         others_failed=bool(problems))
+                         others_failed=bool(problems), read_by_task=None if unused_parameters_ok else [p.name for p in hooks.parameters])
     except TreeError as error:
         problems.extend(error.problems)
     if problems:

@@ -9,7 +9,7 @@ substituted item by item (mapping keys are left alone).
 from __future__ import annotations
 
 import re
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from typing import Any
 
 from executive.trees.problems import suggest
@@ -55,6 +55,21 @@ def placeholder_name(value: Any) -> str | None:
     """The name of a value that is exactly one placeholder (``"{theta_deg}"`` -> ``theta_deg``), else None."""
     match = _WHOLE.fullmatch(value) if isinstance(value, str) else None
     return match.group(1) if match else None
+
+
+def placeholder_names(value: Any) -> Iterator[str]:
+    """The name (before any ``.field``) of every placeholder in ``value``, its lists and mappings."""
+    if isinstance(value, str):
+        for match in _TOKEN.finditer(value):
+            inner = match.group(1)
+            if inner is not None and _VALID.fullmatch(inner.strip()):
+                yield inner.strip().split(".")[0]
+    elif isinstance(value, Mapping):
+        for item in value.values():
+            yield from placeholder_names(item)
+    elif isinstance(value, (list, tuple)):
+        for item in value:
+            yield from placeholder_names(item)
 
 
 def substitute(value: Any, scope: Mapping[str, Any]) -> Any:

@@ -44,6 +44,7 @@ from executive.journal import (
     resume_state,
     type_name,
 )
+from executive.journal.status_watch import StatusWatch
 
 RECORDED = ("arm", "vision", "rng", "truth", "fixture")
 WALL_CLOCK_RECORDED = (*RECORDED, "clock")  # on a wall clock every now() is an observation too
@@ -147,7 +148,8 @@ class Recording:
 
     Args:
         writer: a :class:`~executive.journal.JournalWriter` (or :class:`MemoryWriter`).
-        nodes: the tree's nodes by stable path (``Tree.nodes``), scanned after every tick.
+        nodes: the tree's nodes by stable path (``Tree.nodes``); their status changes are followed by a
+            :class:`~executive.journal.status_watch.StatusWatch` (only the nodes a tick touched are looked at).
         recorded: backend names to record (those present in ``setup_tree``'s backends).
 
     Attributes:
@@ -160,7 +162,7 @@ class Recording:
         self.writer = writer
         self.nodes = list(nodes.items())
         self.recorded = tuple(recorded)
-        self._last = {path: node.status for path, node in self.nodes}
+        self._watch = StatusWatch(nodes)
         self._counters: dict[str, int] = {}
         self.clock: Any = None
         self.tick = 0
@@ -289,14 +291,10 @@ class Recording:
     def _scan(self) -> dict[str, str]:
         """Nodes whose status changed since the last scan (path -> status name), in tree order."""
         changed = {}
-        last = self._last
-        for path, node in self.nodes:
-            status = node.status
-            if status is not last[path]:
-                changed[path] = status.value
-                for listener in self.listeners:
-                    listener(self.tick, path, last[path], status)
-                last[path] = status
+        for path, old, new in self._watch.changes():
+            changed[path] = new.value
+            for listener in self.listeners:
+                listener(self.tick, path, old, new)
         return changed
 
     def _write_record(self) -> None:

@@ -37,6 +37,7 @@ from executive.journal import (
     resolve_path,
 )
 from executive.journal.recording import _Proxy, encode_argument
+from executive.journal.status_watch import StatusWatch
 from executive.trees.runner import Runner
 from executive.journal.tolerance import DEFAULT, Difference, Tolerance, first_difference
 
@@ -321,19 +322,14 @@ class _Checker:
 
     def __init__(self, nodes: Mapping[str, py_trees.behaviour.Behaviour]) -> None:
         self.nodes = list(nodes.items())
-        self.last = {path: node.status for path, node in self.nodes}
+        self.watch = StatusWatch(nodes)
         self.writes: list[list[Any]] = []
 
     def on_write(self, path: str, key: str, value: Any) -> None:
         self.writes.append([path, key, encode_opaque(value)])
 
     def scan(self) -> dict[str, str]:
-        changed = {}
-        for path, node in self.nodes:
-            if node.status is not self.last[path]:
-                changed[path] = node.status.value
-                self.last[path] = node.status
-        return changed
+        return {path: new.value for path, _, new in self.watch.changes()}
 
 
 def _compare_statuses(tick: int, t: float | None, recorded: Mapping[str, str], replayed: Mapping[str, str],

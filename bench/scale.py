@@ -16,7 +16,10 @@ floor is the time the commanded path takes at the task's speed and acceleration 
 angular limits), rest to rest per move. ``cycle_over_motion_floor`` is the line's time over that floor.
 
 ``campaign_speedup_2_workers``: the same campaign of one-station runs on a LocalCluster of 1 and of 2
-worker processes, one after the other in this run (cluster start-up excluded; absolute times printed).
+worker processes, side by side in this run: both clusters started and warmed up first, then the timed
+campaigns alternate (1, 2, 1, 2: ``--campaign-repeats``), the ratio of the median walls (absolute times
+and the load average printed). Re-measure it alone on a quiet machine with
+``python bench/scale.py --json FILE --counts 3 --campaign-runs 8 --campaign-repeats 3``.
 """
 
 from __future__ import annotations
@@ -165,24 +168,56 @@ def cycle_breakdown(journal_path: Path, task) -> dict:
 
 # -- the campaign speed-up ------------------------------------------------------------------------------
 
-def campaign_speedup(runs: int, scratch: Path) -> dict:
+def campaign_speedup(runs: int, scratch: Path, repeats: int = 2) -> dict:
+    """The same campaign on a LocalCluster of 1 and of 2 worker processes, side by side.
+
+    Both clusters are started first and warmed up (each worker imports the runner and runs one run
+    of its own, not timed), then the timed campaigns alternate 1, 2, 1, 2 ... ``repeats`` times, so a
+    change in the machine's load falls on both alike; the figure is the ratio of the medians. Each
+    run is a ``run-tree`` process of one station of line 3 with one thread per library pool
+    (``executive.campaign.runner.ONE_THREAD``).
+    """
+    import os
+    import statistics
+
     from distributed import Client, LocalCluster
 
-    from executive.campaign import Campaign, run_campaign, seeded_variations
+    from executive.campaign import Campaign, Variation, run_campaign, seeded_variations
 
     task = ROOT / "tasks" / "line3.yaml"
-    out = {}
-    for workers in (1, 2):
-        campaign = Campaign(task, seeded_variations(9, runs, only=["020812"]), summary_json=False)
-        with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                          silence_logs=40) as cluster, Client(cluster) as client:
-            path = scratch / f"campaign_{workers}.jsonl"
+    variations = seeded_variations(9, runs, only=["020812"])
+    walls: dict[int, list[float]] = {1: [], 2: []}
+    out: dict = {"runs": runs, "repeats": repeats, "load_before": os.getloadavg()}
+    clusters = {w: LocalCluster(n_workers=w, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=40)
+                for w in (1, 2)}
+    clients = {w: Client(c) for w, c in clusters.items()}
+    try:
+        for workers, client in clients.items():  # warm-up: imports, the file cache, a first run per worker
+            client.wait_for_workers(workers)
+            warm = Campaign(task, [Variation(f"warm-{k}", 1000 + k, only=("020812",)) for k in range(workers)],
+                            summary_json=False)
+            path = scratch / f"campaign_warm_{workers}.jsonl"
             path.unlink(missing_ok=True)
-            started = time.perf_counter()
-            results = run_campaign(campaign, path, client=client, progress=None)
-            out[f"wall_s_{workers}_workers"] = time.perf_counter() - started
-            out[f"ok_{workers}_workers"] = sum(r.get("exit_code") == 0 for r in results)
-    out["runs"] = runs
+            run_campaign(warm, path, client=client, progress=None)
+        for repeat in range(repeats):
+            for workers, client in clients.items():
+                path = scratch / f"campaign_{workers}_{repeat}.jsonl"
+                path.unlink(missing_ok=True)
+                started = time.perf_counter()
+                results = run_campaign(Campaign(task, variations, summary_json=False), path, client=client, progress=None)
+                walls[workers].append(time.perf_counter() - started)
+                out[f"ok_{workers}_workers"] = sum(r.get("exit_code") == 0 for r in results)
+                out.setdefault(f"run_wall_s_{workers}_workers", []).extend(float(r["worker_wall_s"]) for r in results)
+    finally:
+        for client in clients.values():
+            client.close()
+        for cluster in clusters.values():
+            cluster.close()
+    for workers in (1, 2):
+        out[f"wall_s_{workers}_workers"] = statistics.median(walls[workers])
+        out[f"walls_s_{workers}_workers"] = walls[workers]
+        out[f"run_wall_s_{workers}_workers"] = statistics.median(out[f"run_wall_s_{workers}_workers"])
+    out["load_after"] = os.getloadavg()
     out["campaign_speedup_2_workers"] = out["wall_s_1_workers"] / out["wall_s_2_workers"]
     return out
 
@@ -192,7 +227,8 @@ def main() -> int:
     parser.add_argument("--json", required=True, help="write the results here")
     parser.add_argument("--counts", default="3,10,30,100", help="station counts (default 3,10,30,100)")
     parser.add_argument("--seed", type=int, default=3)
-    parser.add_argument("--campaign-runs", type=int, default=6, help="one-station runs per campaign (default 6)")
+    parser.add_argument("--campaign-runs", type=int, default=8, help="one-station runs per campaign (default 8)")
+    parser.add_argument("--campaign-repeats", type=int, default=2, help="timed campaigns per worker count (default 2)")
     parser.add_argument("--reuse", action="store_true",
                         help="reuse the per-count measurements a previous run left beside FILE (same seed)")
     parser.add_argument("--one", type=int, help=argparse.SUPPRESS)  # internal: measure one count, print JSON
@@ -218,7 +254,7 @@ def main() -> int:
         rows[count] = json.loads(done.stdout.strip().splitlines()[-1])
         cached.write_text(json.dumps(rows[count], default=float) + "\n")
         print(f"{count} stations: {rows[count]['aligned']} aligned, {rows[count]['wall_s']:.0f} s wall", file=sys.stderr)
-    speed = campaign_speedup(args.campaign_runs, scratch) if args.campaign_runs > 0 else \
+    speed = campaign_speedup(args.campaign_runs, scratch, args.campaign_repeats) if args.campaign_runs > 0 else \
         {"campaign_speedup_2_workers": None, "runs": 0, "wall_s_1_workers": float("nan"), "wall_s_2_workers": float("nan")}
     first, last = min(rows), max(rows)
     document = {
@@ -244,7 +280,9 @@ def main() -> int:
         print(f"{key:<36}" + (f"{document[key]:10.3f}" if document[key] is not None else f"{'-':>10}"))
     share = rows[last]["cycle"]["share"]
     print("cycle shares: " + ", ".join(f"{k} {v:.0%}" for k, v in share.items()))
-    print(f"campaign: {speed['runs']} runs, {speed['wall_s_1_workers']:.1f} s on 1 worker, {speed['wall_s_2_workers']:.1f} s on 2")
+    print(f"campaign: {speed['runs']} runs, median {speed['wall_s_1_workers']:.1f} s on 1 worker, "
+          f"{speed['wall_s_2_workers']:.1f} s on 2 (each: {speed.get('walls_s_1_workers')}, {speed.get('walls_s_2_workers')}); "
+          f"load average {speed.get('load_before')} before, {speed.get('load_after')} after")
     Path(args.json).write_text(json.dumps(document, indent=2, default=float) + "\n")
     return 0
 

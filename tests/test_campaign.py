@@ -73,3 +73,15 @@ class TestVariations:
         """Results are keyed by variation: two with one key cannot both be kept."""
         with pytest.raises(ValueError, match="unique variation keys.*'a'"):
             Campaign(TASK, [Variation("a", 1), Variation("a", 2)])
+
+
+def test_run_processes_get_one_thread_per_library_pool(monkeypatch):
+    """A run's OpenCV / OpenMP / BLAS pools are held to one thread (the campaign's parallelism is its
+    runs), unless the caller's environment sets them."""
+    from executive.campaign.runner import ONE_THREAD, run_environment
+
+    monkeypatch.delenv("OPENCV_FOR_THREADS_NUM", raising=False)
+    monkeypatch.setenv("OMP_NUM_THREADS", "3")
+    env = run_environment()
+    assert env["OPENCV_FOR_THREADS_NUM"] == "1" and set(ONE_THREAD) <= set(env)
+    assert env["OMP_NUM_THREADS"] == "3"

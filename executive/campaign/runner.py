@@ -41,6 +41,7 @@ __all__ = [
     "Campaign",
     "Collector",
     "Progress",
+    "ONE_THREAD",
     "RUN_TIMEOUT_S",
     "RunFunction",
     "RunOutput",
@@ -230,12 +231,22 @@ def run_process(command: Sequence[str], directory: Path, timeout_s: float = RUN_
     return code, (directory / "stdout.txt").read_text(), (directory / "stderr.txt").read_text(), wall
 
 
+#: Thread pools of the libraries a run uses (OpenCV's parallel_for, OpenMP, the BLAS), held to one thread
+#: per run: a campaign's parallelism is its runs, one per core. A run left to its defaults spreads its
+#: image work over every core, so one worker already keeps two cores partly busy and a second worker
+#: only contends with it (threads spinning on each other: system time, not work).
+ONE_THREAD = {"OPENCV_FOR_THREADS_NUM": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
 def run_environment() -> dict[str, str]:
     """The environment of a run process: this one's, with this package's root first on PYTHONPATH,
-    so the run executes the same code as the worker that starts it (a checkout, not another install)."""
+    so the run executes the same code as the worker that starts it (a checkout, not another install),
+    and one thread per library pool (:data:`ONE_THREAD`) unless the caller's environment sets them."""
     env = dict(os.environ)
     root = str(Path(__file__).resolve().parents[1])
     env["PYTHONPATH"] = os.pathsep.join([root, *[p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]])
+    for name, value in ONE_THREAD.items():
+        env.setdefault(name, value)
     return env
 
 

@@ -131,7 +131,7 @@ class MotionLeaf(Leaf):
     def _route_step(self) -> str | None:
         target, trail = self._route
         reason = self.start_move(target, segmented=True, joint=self.params.get("transit") == "joint")
-        while reason is not None and _is_path_refusal(reason) and trail:
+        while reason is not None and is_path_refusal(reason) and trail:
             log.info("route_back_along_trail", path=self.path, reason=reason, steps_left=len(trail))
             reason = self.start_move(trail.pop(), segmented=True)
             if reason is None:
@@ -220,7 +220,7 @@ class SingleMoveLeaf(MotionLeaf):
         return self.fail(f"{self.WHAT} ended {result.status.value}: {result.message}")
 
 
-def _is_path_refusal(reason: str) -> bool:
+def is_path_refusal(reason: str) -> bool:
     """The arm refused a straight path it cannot follow (not a fault, not the envelope)."""
     return reason.startswith("arm:") and ("unreachable" in reason or "singularit" in reason)
 

@@ -11,7 +11,9 @@ from __future__ import annotations
 import numpy as np
 from py_trees.common import Status
 
-from executive.leaves.common import ACC, SETTLE, SPEED, TRANSIT, MotionLeaf, SingleMoveLeaf, append, log, moved_ok, standoff
+from executive.leaves.common import (
+    ACC, SETTLE, SPEED, TRANSIT, MotionLeaf, SingleMoveLeaf, is_path_refusal, append, log, moved_ok, standoff,
+)
 from skills.robot.arm import MotionResult
 from executive.trees.registry import Param, Read, Write, register
 from skills import geometry
@@ -102,7 +104,9 @@ class GlobalCoarseMove(_CapturingLeaf):
         Param("standoff_mm", float, 15.0, "mm", "stop this far short of the expected pose along the pin axis", minimum=0.0, maximum=500.0),
         Param("skip_if_local_waypoint", bool, False, "", "succeed at once when a local-camera waypoint exists "
               "(a retry re-localises locally instead)"),
-        CAPTURE_RETRIES, SPEED, ACC, SETTLE,
+        Param("detour_mm", float, 150.0, "mm", "when the straight path is refused (a singularity on the way): a "
+              "transit joint move to this far back along the pin axis, then straight in", minimum=0.0, maximum=500.0),
+        CAPTURE_RETRIES, SPEED, ACC, SETTLE, TRANSIT,
     )
     PORTS = (WAYPOINTS_W, STEPS_W, FAILURE_W)
 
@@ -146,6 +150,15 @@ class GlobalCoarseMove(_CapturingLeaf):
         target = next_flange_pose(self.backend("arm").F2B(), F2P, goal)   # eq. 4
         log.info("coarse_move", path=self.path, dT=_dT_row(dT))
         reason = self.start_move(target)
+        if reason is not None and is_path_refusal(reason) and self.params["transit"] == "joint":
+            # The straight line from the start pose passes a singularity (the arm's model says so): go
+            # round it as a transit, a joint move to a point behind the goal on the pin axis, then the
+            # short straight approach (a station is laid out clear of singularities along its axis).
+            log.info("coarse_detour", path=self.path, reason=reason)
+            detour = target @ geometry.from_rotvec((0.0, 0.0, 0.0), (0.0, 0.0, -self.params["detour_mm"]))
+            reason = self.start_move(detour, joint=True)
+            if reason is None:
+                self._segments.append(target)
         if reason is not None:
             return self.fail(reason)
         self._state = "moving"

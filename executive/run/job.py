@@ -336,6 +336,13 @@ def execute(task: Task, args: Any, *, tick_hooks: tuple = (), journal: bool = Tr
     recording = journal_job(prepared, args, seed, directory=getattr(args, "journal_directory", None)) if journal else None
     if recording:
         open_log_beside(recording.path)
+    for key, value in task.blackboard.items():  # the task's ``blackboard:``, written before the first tick
+        if py_trees.blackboard.Blackboard.exists(key if key.startswith("/") else "/" + key):
+            continue  # a resumed run's carried-over value wins
+        if recording:
+            recording.seed_blackboard(key, value)
+        else:
+            py_trees.blackboard.Blackboard.set(key if key.startswith("/") else "/" + key, value)
     (recording.setup_tree if recording else setup_tree)(root, **backends.values)
     realtime = bool(getattr(args, "realtime", False)) or not hasattr(backends.values["clock"], "advance")
     runner = Runner(root, backends.values["clock"], task.tick_period_s, realtime=realtime)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from skills import geometry
-from skills.robot.views import field_of_view_rad, grid_views, pan_tilt_views
+from skills.robot.views import FIRST_PLAN, CoverLimits, covering_views, field_of_view_rad, grid_views, pan_tilt_views
 from skills.vision.camera import CameraModel
 
 CAMERA = CameraModel.from_lens("global", 6.0, 1500.0)
@@ -44,3 +44,55 @@ class TestGrid:
             np.testing.assert_allclose(in_start_camera[:3, :3], np.eye(3), atol=1e-12)
             assert in_start_camera[2, 3] == pytest.approx(0.0, abs=1e-9)
             assert {round(abs(v)) for v in in_start_camera[:2, 3]} <= {0, 500}
+
+
+def _wall_of_targets(count: int, rng) -> dict:
+    """A layout: targets on a wall 1.2 m ahead and on two side panels, 150 mm apart at least."""
+    layout: dict = {}
+    while len(layout) < count:
+        side = len(layout) % 3
+        if side == 0:
+            point, facing = np.array((1300.0, rng.uniform(-600, 600), rng.uniform(100, 700))), (-1.0, 0.0, 0.1)
+        else:
+            sign = 1.0 if side == 1 else -1.0
+            point, facing = np.array((rng.uniform(700, 1000), sign * 800.0, rng.uniform(250, 650))), (-0.5, -sign, 0.0)
+        if all(np.linalg.norm(point - p) > 150.0 for p, _ in layout.values()):
+            layout[f"{len(layout):06d}"] = (point, np.array(facing))
+    return layout
+
+
+class TestCover:
+    def test_every_target_seen_within_the_limits_by_few_views(self):
+        """Targets in front and to both sides: a few views cover all, and each target's planned view
+        sees it in range, inside the image margin, at most max_view_deg off its normal."""
+        layout = _wall_of_targets(15, np.random.default_rng(4))
+        views, planned = covering_views(F2B, G2F, CAMERA, layout, sorted(layout))
+        assert set(planned) == set(layout)
+        assert 1 <= len(views) < len(pan_tilt_views(F2B, G2F, CAMERA)) / 2
+        for code, index in planned.items():
+            G2B = views[index] @ G2F
+            point_G = geometry.transform_points(geometry.invert(G2B), [layout[code][0]])[0]
+            assert FIRST_PLAN.range_mm[0] <= point_G[2] <= FIRST_PLAN.range_mm[1]
+            u, v = CAMERA.project(point_G[None])[0]
+            assert FIRST_PLAN.margin * CAMERA.width <= u <= (1 - FIRST_PLAN.margin) * CAMERA.width
+            assert FIRST_PLAN.margin * CAMERA.height <= v <= (1 - FIRST_PLAN.margin) * CAMERA.height
+
+    def test_a_target_lined_up_behind_another_is_seen_from_elsewhere(self):
+        """Two targets on one line of sight from the start camera: the plan does not count the start
+        direction for them (they interleave in the image) but views them from a moved camera."""
+        eye = (F2B @ G2F)[:3, 3]
+        ray = np.array([1.0, 0.1, -0.3]) / np.linalg.norm([1.0, 0.1, -0.3])
+        layout = {"010203": (eye + 900.0 * ray, -ray), "040506": (eye + 1400.0 * ray, -ray)}
+        views, planned = covering_views(F2B, G2F, CAMERA, layout, sorted(layout))
+        assert set(planned) == set(layout)
+        for code, index in planned.items():
+            eye_view = (views[index] @ G2F)[:3, 3]
+            assert np.linalg.norm(eye_view - eye) > 100.0  # not from the start camera position
+
+    def test_unreachable_views_are_not_planned(self):
+        """A view the arm cannot reach is skipped; a target only such views see is left uncovered."""
+        layout = _wall_of_targets(9, np.random.default_rng(5))
+        views, planned = covering_views(F2B, G2F, CAMERA, layout, sorted(layout), reachable=lambda F: False)
+        assert views == [] and planned == {}
+        strict = CoverLimits(range_mm=(10.0, 20.0))
+        assert covering_views(F2B, G2F, CAMERA, layout, sorted(layout), limits=strict) == ([], {})

@@ -1,5 +1,11 @@
 """``search_start_poses``: sweep the global camera from the start pose and record, for every task code,
-the arm pose from which it was seen best (the start pose T_s of the paper's first stage)."""
+the arm pose from which it was seen best (the start pose T_s of the paper's first stage).
+
+With the cell's drawing on the blackboard (``station_layout``: code -> nominal target middle and
+surface normal, the task's ``blackboard:``), strategy ``cover`` visits a few views planned to see
+every task code (:func:`skills.robot.views.covering_views`) and sweeps (``pan``) only for codes they
+missed. The drawing only plans where to look: every start pose is still a pose from which the
+camera decoded the code."""
 
 from __future__ import annotations
 
@@ -7,9 +13,10 @@ import numpy as np
 from py_trees.common import Status
 
 from executive.leaves.common import ACC, SETTLE, SPEED, TRANSIT, MotionLeaf, log, moved_ok
-from executive.trees.registry import Param, Write, register
+from executive.trees.registry import Param, Read, Write, register
 from skills import geometry
-from skills.robot.views import grid_views, pan_tilt_views
+from skills.robot.reach import ik_reach_check
+from skills.robot.views import FIRST_PLAN, SECOND_PLAN, covering_views, grid_views, pan_tilt_views
 from skills.vision.frames import CameraFault
 
 
@@ -19,7 +26,8 @@ class SearchStartPoses(MotionLeaf):
 
     PARAMS = (
         Param("strategy", str, "pan", "", "pan: turn the camera about its centre, ring by ring (ours); "
-              "grid: translate on the paper's fixed grid", choices=("pan", "grid")),
+              "grid: translate on the paper's fixed grid; cover: views planned from the cell's drawing "
+              "(station_layout) to see every code, then pan for any missed (ours)", choices=("pan", "grid", "cover")),
         Param("overlap", float, 0.15, "", "pan: fraction of the field of view neighbouring views share", minimum=0.0, maximum=0.9),
         Param("max_pan_deg", float, 100.0, "deg", "pan: how far to turn left and right", minimum=0.0, maximum=180.0),
         Param("max_tilt_deg", float, 60.0, "deg", "pan: how far to turn up and down", minimum=0.0, maximum=90.0),
@@ -27,9 +35,13 @@ class SearchStartPoses(MotionLeaf):
         Param("grid_columns", int, 3, "", "grid: views across", minimum=1, maximum=100),
         Param("grid_rows", int, 3, "", "grid: views down", minimum=1, maximum=100),
         Param("stop_when_all_found", bool, True, "", "stop as soon as every task code has been seen"),
+        Param("min_axis_distance_mm", float, 300.0, "mm", "cover: planned views keep the flange this far from the "
+              "base's vertical axis (the shoulder singularity)", minimum=0.0, maximum=2000.0),
         SPEED, ACC, SETTLE, TRANSIT,
     )
     PORTS = (
+        Read("layout", "station_layout", "code -> {target_mm, facing}: the cell's drawing (nominal, base frame)",
+             optional=True),
         Write("start_poses", "start_poses", "code -> flange pose F2B (4x4) from which the global camera saw it"),
         Write("start_trails", "start_trails", "code -> the views passed through from the search's start to its start pose"),
         Write("search", "search", "summary: strategy, views used, views planned, codes seen"),
@@ -40,13 +52,24 @@ class SearchStartPoses(MotionLeaf):
         arm, calibration = self.backend("arm"), self.backend("calibration")
         G2F = geometry.invert(calibration.F2P.matrix) @ calibration.G2P.matrix
         start = arm.F2B()
-        if self.params["strategy"] == "pan":
-            camera = calibration.cameras["global"].camera_model()
+        self._wanted = set(self.backend("task_table").codes)
+        self._planned = 0
+        camera = calibration.cameras["global"].camera_model()
+        if self.params["strategy"] == "grid":
+            self._views = grid_views(start, G2F, self.params["grid_step_mm"], self.params["grid_columns"], self.params["grid_rows"])
+        else:
             self._views = pan_tilt_views(start, G2F, camera, self.params["overlap"],
                                          np.radians(self.params["max_pan_deg"]), np.radians(self.params["max_tilt_deg"]))
-        else:
-            self._views = grid_views(start, G2F, self.params["grid_step_mm"], self.params["grid_columns"], self.params["grid_rows"])
-        self._wanted = set(self.backend("task_table").codes)
+        layout = self.read("layout", None) if self.params["strategy"] == "cover" else None
+        self._layout = layout
+        self._replanned = False
+        if layout:
+            planned = self._plan(start, G2F, camera, sorted(self._wanted), FIRST_PLAN)
+            # The planned views first (from the start pose, which is not captured unless the sweep needs it),
+            # then a second plan for the codes they missed, then the sweep for whatever is left.
+            self._views = [start, *planned, *self._views]
+            self._planned = len(planned)
+            self._rig = (G2F, camera)
         self._index = 0
         self._used = 0
         self._best: dict[str, tuple[float, np.ndarray, list]] = {}
@@ -54,8 +77,42 @@ class SearchStartPoses(MotionLeaf):
         self._seen: list[str] = []
         self._state = "capture"  # the first view is where the arm already is
         self.start_settle()
+        if self._planned:
+            self._trail.append(start)
+            self._state = "plan"  # leave the start pose for the first planned view on the first tick
+
+    def _plan(self, start: np.ndarray, G2F: np.ndarray, camera, codes: list[str], limits) -> list[np.ndarray]:
+        """The covering views of the drawing's targets that the arm's model and the envelope allow."""
+        reach = ik_reach_check(self.backend("arm"))
+        safety = self.backend("safety")
+
+        def reachable(F2B: np.ndarray) -> bool:
+            inside = bool(np.all(F2B[:3, 3] >= safety.workspace_min_mm) and np.all(F2B[:3, 3] <= safety.workspace_max_mm))
+            # A view is also a start pose: one near the base axis (the shoulder singularity) leaves the
+            # arm no straight way out to its stations.
+            clear = float(np.hypot(F2B[0, 3], F2B[1, 3])) >= self.params["min_axis_distance_mm"]
+            return inside and clear and (reach is None or reach(F2B) is True)
+
+        entries = {code: (np.asarray(item["target_mm"], float), np.asarray(item["facing"], float))
+                   for code, item in self._layout.items()}
+        views, planned = covering_views(start, G2F, camera, entries, codes, reachable, limits)
+        log.info("search_plan", path=self.path, views=len(views), covered=len(planned), wanted=len(codes))
+        return views
+
+    def _replan(self) -> None:
+        """After the first plan's views: plan comfortable views for the codes they did not find."""
+        self._replanned = True
+        missing = sorted(self._wanted - set(self._best))
+        if not missing:
+            return
+        G2F, camera = self._rig
+        views = self._plan(self._views[0], G2F, camera, missing, SECOND_PLAN)
+        self._views[self._index:self._index] = views
+        self._planned += len(views)
 
     def update(self) -> Status:
+        if self._state == "plan":
+            return self._next_view()
         if self._state == "returning":
             result = self.poll_move()
             if result is None:
@@ -103,6 +160,8 @@ class SearchStartPoses(MotionLeaf):
     def _next_view(self) -> Status:
         while True:
             self._index += 1
+            if self._layout and not self._replanned and self._index == self._planned + 1:
+                self._replan()
             if self._index >= len(self._views):
                 return self._finish()
             reason = self.start_move(self._views[self._index], segmented=True, joint=self.params["transit"] == "joint")
@@ -118,13 +177,16 @@ class SearchStartPoses(MotionLeaf):
         missing = sorted(self._wanted - set(start_poses))
         self.write("start_poses", start_poses)
         self.write("start_trails", {code: self._best[code][2] for code in sorted(self._best)})
-        self.write("search", {
+        search = {
             "strategy": self.params["strategy"],
             "poses": self._used,
             "views_planned": len(self._views),
             "codes_seen": list(self._seen),
             "missing": missing,
-        })
+        }
+        if self._layout:
+            search["views_from_layout"] = self._planned
+        self.write("search", search)
         log.info("search_done", path=self.path, poses=self._used, found=sorted(start_poses), missing=missing)
         if not start_poses:
             return self.fail(f"the global camera saw none of the task codes {sorted(self._wanted)} in {self._used} views")

@@ -7,9 +7,15 @@ Two strategies, both pure functions of the start pose and the rig:
   spent on travel; the search leaf stops as soon as every task code has been seen.
 - :func:`grid_views` (the paper's baseline): the camera translates on a grid of fixed steps (0.5 m for
   a 2 x 1.6 m field) in its image plane, centred on the start.
+- :func:`covering_views` (ours, when the cell's drawing is known): a greedy set cover of the
+  targets' nominal positions by candidate views, each checked for range, image margin, viewing
+  angle and a clear line of sight (no other target interleaved in the image), then toured.
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -82,3 +88,146 @@ def grid_views(F2B_start: np.ndarray, G2F: np.ndarray, step_mm: float = 500.0, c
         cells += [(c - (columns - 1) / 2.0, r - (rows - 1) / 2.0) for c in cols]
     cells.sort(key=lambda cr: cr != (0.0, 0.0))
     return [G2B_start @ geometry.from_rotvec((0, 0, 0), (c * step_mm, r * step_mm, 0.0)) @ F2G for c, r in cells]
+
+
+@dataclass(frozen=True)
+class CoverLimits:
+    """When a view of the global camera counts as seeing a target well enough to decode it.
+
+    Attributes:
+        range_mm: nearest and farthest target distance (the global camera focuses at ~1.5 m).
+        margin: fraction of the image width and height kept clear at each border (the plan is from
+            the drawing, not the part: the target may sit a little off).
+        max_view_deg: largest angle between the target's normal and the line of sight.
+        clearance_mm: another target nearer than this (at the target's distance, in the image) hides
+            it: two targets whose dots interleave are decoded as neither.
+    """
+
+    range_mm: tuple[float, float] = (500.0, 2000.0)
+    margin: float = 0.03
+    max_view_deg: float = 60.0
+    clearance_mm: float = 60.0
+
+
+#: The first plan counts what the camera can just decode (few views); the second, for the codes the first
+#: missed, only comfortable views: nearer the image middle, more face-on, further from other targets.
+FIRST_PLAN = CoverLimits()
+SECOND_PLAN = CoverLimits(range_mm=(600.0, 1800.0), margin=0.12, max_view_deg=50.0, clearance_mm=90.0)
+#: Camera positions tried, (back along the start view's axis, up), mm from the start camera: moving back
+#: and up widens what a view takes in; moving changes which targets line up behind one another.
+BACK_OFFS_MM = tuple((back, up) for back in (0.0, 300.0, 450.0) for up in (-250.0, 0.0, 250.0, 500.0))
+
+
+def covering_views(
+    F2B_start: np.ndarray,
+    G2F: np.ndarray,
+    camera: CameraModel,
+    layout: Mapping[str, tuple[np.ndarray, np.ndarray]],
+    wanted: Iterable[str],
+    reachable: Callable[[np.ndarray], bool] = lambda F2B: True,
+    limits: CoverLimits = FIRST_PLAN,
+    back_offs_mm: Sequence[tuple[float, float]] = BACK_OFFS_MM,
+) -> tuple[list[np.ndarray], dict[str, int]]:
+    """Few global-camera views that together see every wanted target of a layout (greedy set cover).
+
+    The layout is the cell's drawing: for each code the nominal middle of its target and the
+    surface's outward normal, in the base frame (mm). Candidate views look at each target and at a
+    pan/tilt grid, from the start camera position and from a few positions backed off (along the
+    start view's axis) and raised; a view covers a target it sees within :class:`CoverLimits`. The
+    greedy pick takes, each time, the reachable view that covers most targets not yet covered (ties:
+    the least turn from the start view); the views are then ordered as a nearest-neighbour tour
+    from the start. Targets no view covers are left to the caller (a sweep).
+
+    Args:
+        F2B_start: (4, 4) flange pose at the start of the search.
+        G2F: (4, 4) global camera in the flange frame.
+        camera: the global camera.
+        layout: code -> (target middle (3,), outward normal (3,)) in the base frame.
+        wanted: the codes to cover (codes without a layout entry are ignored).
+        reachable: ``reachable(F2B) -> bool``: the arm can go there (its model, the envelope).
+        back_offs_mm: (back, up) camera positions relative to the start camera.
+
+    Returns:
+        (flange poses in visiting order, code -> index of the view planned to see it).
+    """
+    codes = [c for c in wanted if c in layout]
+    if not codes:
+        return [], {}
+    points = np.array([np.asarray(layout[c][0], float) for c in codes])
+    normals = np.array([np.asarray(layout[c][1], float) / np.linalg.norm(layout[c][1]) for c in codes])
+    G2B_start = F2B_start @ G2F
+    F2G = geometry.invert(G2F)
+    eye0, axis0, up0 = G2B_start[:3, 3], G2B_start[:3, 2], -G2B_start[:3, 1]
+    fov_h, fov_v = field_of_view_rad(camera)
+    candidates = []
+    for back, up in back_offs_mm:
+        eye = eye0 - back * axis0 + up * np.array([0.0, 0.0, 1.0])
+        aims = list(points)
+        for pan in np.arange(-2, 3) * fov_h * 0.5:
+            for tilt in np.arange(-3, 3) * fov_v * 0.5:
+                turn = Rotation.from_euler("yx", (pan, -tilt)).as_matrix()
+                aims.append(eye + G2B_start[:3, :3] @ turn @ np.array([0.0, 0.0, 1000.0]))
+        for aim in aims:
+            try:
+                candidates.append(geometry.look_at(eye, aim, up0))
+            except ValueError:
+                continue
+    covers = np.array([_covered(G2B, camera, points, normals, limits) for G2B in candidates])
+    start_turn = np.array([geometry.rotation_angle(geometry.invert(G2B_start) @ G2B) for G2B in candidates])
+    uncovered = covers.any(axis=0)
+    chosen: list[int] = []
+    planned: dict[str, int] = {}
+    usable = np.ones(len(candidates), dtype=bool)
+    while uncovered.any():
+        gain = (covers & uncovered).sum(axis=1) * usable
+        if gain.max() == 0:
+            break
+        best = int(np.lexsort((start_turn, -gain))[0])
+        if not reachable(candidates[best] @ F2G):
+            usable[best] = False
+            continue
+        chosen.append(best)
+        uncovered &= ~covers[best]
+    order, here = [], G2B_start
+    left = list(chosen)
+    while left:  # nearest-neighbour tour from the start view
+        nxt = min(left, key=lambda k: _view_distance(here, candidates[k]))
+        order.append(nxt)
+        left.remove(nxt)
+        here = candidates[nxt]
+    for position, k in enumerate(order):
+        for code in np.array(codes)[covers[k]]:
+            planned.setdefault(str(code), position)
+    return [candidates[k] @ F2G for k in order], planned
+
+
+def _covered(G2B: np.ndarray, camera: CameraModel, points: np.ndarray, normals: np.ndarray, limits: CoverLimits) -> np.ndarray:
+    """Which targets (middles ``points``, normals ``normals``) the camera at ``G2B`` sees well."""
+    B2G = geometry.invert(G2B)
+    in_camera = geometry.transform_points(B2G, points)
+    z = in_camera[:, 2]
+    ok = (z >= limits.range_mm[0]) & (z <= limits.range_mm[1])
+    front = z > 1.0
+    uv = np.full((len(points), 2), np.nan)
+    if front.any():
+        uv[front] = camera.project(in_camera[front])
+    mx, my = limits.margin * camera.width, limits.margin * camera.height
+    with np.errstate(invalid="ignore"):
+        ok &= (uv[:, 0] >= mx) & (uv[:, 0] <= camera.width - mx) & (uv[:, 1] >= my) & (uv[:, 1] <= camera.height - my)
+    sight = G2B[:3, 3][None, :] - points
+    sight /= np.linalg.norm(sight, axis=1, keepdims=True)
+    ok &= np.einsum("ij,ij->i", sight, normals) >= np.cos(np.radians(limits.max_view_deg))
+    # Another target too near in the image (in front of the camera) hides this one.
+    gap = np.linalg.norm(uv[:, None, :] - uv[None, :, :], axis=2)
+    np.fill_diagonal(gap, np.inf)
+    need = camera.K[0, 0] * limits.clearance_mm / np.maximum(z, 1.0)
+    with np.errstate(invalid="ignore"):
+        hidden = np.nan_to_num(gap, nan=np.inf) < need[:, None]
+    ok &= ~hidden.any(axis=1)
+    return ok
+
+
+def _view_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """How far apart two camera poses are: translation (mm) plus turn at 500 mm per radian."""
+    relative = geometry.invert(a) @ b
+    return geometry.translation_norm(relative) + 500.0 * geometry.rotation_angle(relative)

@@ -6,9 +6,11 @@
 The stations lie on six surfaces (a front wall, a table, two side panels, a far upper wall, a far low shelf), some in
 tight clusters (110-130 mm apart, so the local camera sees neighbours' targets), some only far from the
 start pose (up to ~1.8 m from the global camera). A candidate is kept only when the nominal UR10 reaches
-the aligned pose and the backed-off poses along the pin axis, the hole faces the start pose within
-55 deg and the flange stays inside the task's safety box. This is scene design, on the simulator's side:
-nothing here is read by a leaf.
+the aligned pose and the backed-off poses along the pin axis with its wrist and elbow at least 15 deg
+from straight (an integrator does not put a station where the arm works at a singularity: straight-line
+moves near it flip joints), the hole faces the start pose within 55 deg, the flange stays inside the
+task's safety box, and its target lies clear of every other station's target and hole (no two printed
+targets overlap). This is scene design, on the simulator's side: nothing here is read by a leaf.
 """
 
 from __future__ import annotations
@@ -23,10 +25,11 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from skills import geometry  # noqa: E402
+from skills.robot.reach import MIN_SINGULARITY_DEG  # noqa: E402
 from skills.robot.ur_kinematics import DHParameters, UnreachablePose, inverse  # noqa: E402
 from skills.sim.cell import ELBOW_UP_SEED  # noqa: E402
 from skills.sim.rig import GLOBAL_ORIGIN_F_MM, PIN_LENGTH_MM  # noqa: E402
-from skills.sim.world import surface_frame  # noqa: E402
+from skills.sim.world import surface_frame, target_mount  # noqa: E402
 from skills.vision.targets import all_codes  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
@@ -36,6 +39,13 @@ BACK_OFF_MM = (0.0, 15.0, 60.0, 150.0)  # aligned, the coarse move's stop, the l
 MAX_FACING_DEG = 55.0
 FAULT_CODES = {"040911"}  # the fault library's wrong / second target (executive.faults.WRONG_CODE)
 PAPER_CODES = ("020812", "010812", "031012", "061015", "030912")
+TARGET_OFFSET_MM = (62.0, -20.0)  # the target's origin beside its hole, in the hole frame
+TARGET_MIDDLE_MM = (18.25, 18.25, 0.0)  # the middle of the target's dots (O to D), in its frame
+TARGET_CLEARANCE_MM = 90.0  # between two targets' middles: a target spans ~60 mm with its code dots
+HOLE_CLEARANCE_MM = 45.0  # from a target's middle to another station's hole
+# As built against the drawing: ISO 2768-1 general tolerances, class c (coarse), nominal lengths
+# 1000-2000 mm: +/-3 mm. The job's station_layout is the drawing; the scene is the cell as built.
+BUILD_TOLERANCE_MM = 3.0
 
 # Surfaces: a centre point, the outward normal, two in-plane half extents (mm), stations wanted, spacing.
 SURFACES = (
@@ -52,16 +62,26 @@ CLUSTERS = (  # tight groups: (surface index, stations, spacing mm)
 
 
 def flange_ok(H2B: np.ndarray, T2F: np.ndarray, dh: DHParameters, q_start: np.ndarray) -> bool:
-    """The nominal arm reaches the aligned flange pose and the poses backed off along the pin axis."""
+    """The nominal arm reaches the aligned flange pose and the poses backed off along the pin axis,
+    with the wrist (joint 5) and the elbow (joint 3) clear of straight (their singularities)."""
+    margin = np.sin(np.radians(MIN_SINGULARITY_DEG))
     for back in BACK_OFF_MM:
         F2B = H2B @ geometry.make_transform(np.eye(3), (0.0, 0.0, -back)) @ geometry.invert(T2F)
         if np.any(F2B[:3, 3] < np.array(WORKSPACE["min"]) + 50) or np.any(F2B[:3, 3] > np.array(WORKSPACE["max"]) - 50):
             return False
         try:
-            inverse(dh, F2B, q_start)
+            q = inverse(dh, F2B, q_start)
         except UnreachablePose:
             return False
+        if abs(np.sin(q[4])) < margin or abs(np.sin(q[2])) < margin:
+            return False
     return True
+
+
+def target_middle(H2B: np.ndarray, spin_deg: float, tilt_deg: float) -> np.ndarray:
+    """Where the middle of a station's target is (mm, base frame)."""
+    M2B = H2B @ target_mount(TARGET_OFFSET_MM, spin_deg, tilt_deg)
+    return geometry.transform_points(M2B, [TARGET_MIDDLE_MM])[0]
 
 
 def in_plane_axes(facing: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -89,10 +109,17 @@ def generate(seed: int, total: int) -> list[dict]:
             return False
         if any(np.linalg.norm(position - p["_position"]) < spacing for p in placed):
             return False
-        if not flange_ok(surface_frame(position, facing), T2F, dh, q_start):
+        H2B = surface_frame(position, facing)
+        spin, tilt = round(float(rng.uniform(-40, 40)), 1), round(float(rng.uniform(1, 4)), 1)
+        middle = target_middle(H2B, spin, tilt)
+        if any(np.linalg.norm(middle - p["_middle"]) < TARGET_CLEARANCE_MM
+               or np.linalg.norm(middle - p["_position"]) < HOLE_CLEARANCE_MM
+               or np.linalg.norm(p["_middle"] - position) < HOLE_CLEARANCE_MM for p in placed):
+            return False
+        if not flange_ok(H2B, T2F, dh, q_start):
             return False
         placed.append({"_position": position, "_facing": facing, "_distance": distance, "_group": group,
-                       "_surface": surface["name"]})
+                       "_surface": surface["name"], "_middle": middle, "_spin": spin, "_tilt": tilt})
         return True
 
     def sample(surface: dict) -> np.ndarray:
@@ -129,11 +156,11 @@ def generate(seed: int, total: int) -> list[dict]:
     placed = placed[:total]
     for item, code in zip(placed, codes):
         item["code"] = code
-        item["hole"] = {"position_mm": [round(float(x), 1) for x in item["_position"]],
+        built = item["_position"] + rng.uniform(-BUILD_TOLERANCE_MM, BUILD_TOLERANCE_MM, 3)
+        item["hole"] = {"position_mm": [round(float(x), 1) for x in built],
                         "facing": [round(float(x), 3) for x in item["_facing"]],
                         "diameter_mm": round(float(rng.choice([10.04, 10.20, 10.98])), 2)}
-        item["target"] = {"offset_mm": [62, -20], "spin_deg": round(float(rng.uniform(-40, 40)), 1),
-                          "tilt_deg": round(float(rng.uniform(1, 4)), 1)}
+        item["target"] = {"offset_mm": [int(v) for v in TARGET_OFFSET_MM], "spin_deg": item["_spin"], "tilt_deg": item["_tilt"]}
         item["blobs"] = 1  # a stray blob per station: 100 over the cell (line 3 has 18 over 3 stations)
     return placed
 
@@ -183,6 +210,20 @@ parameters:
 """
 
 
+def job_text(stations: list[dict]) -> str:
+    """The job's task file, with the drawing of the cell (nominal target middles and surface normals)."""
+    layout = "\n".join(
+        f'    "{s["code"]}": {{target_mm: {[round(float(x)) for x in s["_middle"]]}, '
+        f'facing: {[round(float(x), 2) for x in s["_facing"]]}}}' for s in stations)
+    return JOB + f"""# The cell's drawing (nominal, base frame, mm): where each station's target is designed to be and
+# which way its surface faces. The start-pose search plans its views from it (search_strategy: cover);
+# the stations as built differ from it (ISO 2768-c), and only what the cameras measure moves the pin.
+blackboard:
+  station_layout:
+{layout}
+"""
+
+
 JOB = f"""# Line 100: 100 stations on six surfaces around the UR10 (tasks/make_line100.py generates the scene).
 # Run it with `run-tree tasks/line100.yaml`; teach it with `run-tree tasks/teach_line100.yaml`.
 format: task/1
@@ -202,7 +243,7 @@ parameters:
   theta_deg: 0.1           # eq. 5 rotation threshold (paper: 0.1 deg)
   L_mm: 0.2                # eq. 5 translation threshold (paper: 0.2 mm)
   criterion: tool          # L bounds the pin tip's residual (ours); camera = dT's translation (the paper)
-  search_strategy: pan     # pan (ours) or grid (the paper's 0.5 m sweep)
+  search_strategy: cover   # cover: views planned from the drawing below (ours); pan (ours) or grid (the paper's 0.5 m sweep)
   # The fine servo against the errors of a real cell (measured in bench/error_budget.py's table):
   settle_s: 0.2            # wait after a fine move before capturing
   settle_tolerance_mm: 0   # then capture until two frames agree this well (0: trust the wait; no gain measured)
@@ -223,7 +264,7 @@ def main() -> int:
     stations = generate(args.seed, args.stations)
     (HERE / "line100.scene.yaml").write_text(scene_text(stations, args.seed))
     (HERE / "teach_line100.yaml").write_text(teach_text(stations))
-    (HERE / "line100.yaml").write_text(JOB)
+    (HERE / "line100.yaml").write_text(job_text(stations))
     groups: dict[str, int] = {}
     for s in stations:
         groups[s["_group"]] = groups.get(s["_group"], 0) + 1

@@ -39,3 +39,30 @@ def test_the_generator_reproduces_the_committed_scene(tmp_path, monkeypatch):
     spec.loader.exec_module(module)
     text = module.scene_text(module.generate(100, 100), 100)
     assert text == (TASKS / "line100.scene.yaml").read_text()
+
+
+def test_line100_stations_are_laid_out_clear_of_singularities_and_of_each_other():
+    """Every aligned pose (and its approach along the pin axis) keeps the UR10's wrist and elbow 15 deg
+    from straight, and no station's target overlaps another's target or hole (the generator's rules)."""
+    from skills.robot.reach import MIN_SINGULARITY_DEG
+    from skills.robot.ur_kinematics import DHParameters, inverse
+    from skills.sim.cell import ELBOW_UP_SEED
+    from skills import geometry
+    from skills.sim.rig import PIN_LENGTH_MM
+
+    world = load_scene(TASKS / "line100.scene.yaml")
+    dh = DHParameters.ur10()
+    q_start = inverse(dh, world.start_F2B, ELBOW_UP_SEED)
+    F2T = geometry.invert(geometry.make_transform(np.eye(3), (0.0, 0.0, PIN_LENGTH_MM)))
+    bends = []
+    for station in world.stations:
+        for back in (0.0, 150.0):
+            q = inverse(dh, station.H2B @ geometry.make_transform(np.eye(3), (0.0, 0.0, -back)) @ F2T, q_start)
+            bends.append(min(abs(np.sin(q[4])), abs(np.sin(q[2]))))
+    assert np.degrees(np.arcsin(min(bends))) >= MIN_SINGULARITY_DEG - 1.0
+    middles = np.array([geometry.transform_points(s.M2B, [(18.25, 18.25, 0.0)])[0] for s in world.stations])
+    holes = np.array([s.H2B[:3, 3] for s in world.stations])
+    between = np.linalg.norm(middles[:, None] - middles[None], axis=2) + np.eye(len(middles)) * 1e6
+    assert between.min() > 80.0  # a target spans ~60 mm: none overlaps another
+    to_holes = np.linalg.norm(middles[:, None] - holes[None], axis=2) + np.eye(len(middles)) * 1e6
+    assert to_holes.min() > 40.0

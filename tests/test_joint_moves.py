@@ -206,3 +206,33 @@ class TestTaskFileKeepOut:
         path.write_text(path.read_text().replace("max: [100, 100, 200]", "max: [100, 100, -400]"))
         with pytest.raises(Exception, match=r"bad safety.keep_out_mm.*expected min < max on every axis, found z"):
             load_task(path)
+
+    def test_a_coarse_move_refused_for_a_singularity_goes_round_it(self, monkeypatch):
+        """When the arm's model refuses the coarse move's straight line (a singularity on the way), the
+        coarse leaf makes a joint move to a point behind the goal on the pin axis, then goes straight in,
+        and the station still aligns."""
+        from executive.testing import Harness
+        from skills import geometry
+
+        straight = SimArm.move_linear
+        refused = []
+
+        def refuse_long_lines(self, F2B_target, speed_mm_s, acc_mm_s2):
+            if np.linalg.norm(np.asarray(F2B_target)[:3, 3] - self.F2B()[:3, 3]) > 300.0:
+                refused.append(np.asarray(F2B_target))
+                raise UnreachablePose("move_linear target: the straight path passes a singularity near 90% (test)")
+            return straight(self, F2B_target, speed_mm_s, acc_mm_s2)
+
+        monkeypatch.setattr(SimArm, "move_linear", refuse_long_lines)
+        h = Harness.from_task("tasks/line3.yaml", only=["010812"])
+        h.run()
+        h.expect_blackboard("station/010812/aligned", True)
+        coarse = [e for e in h.expect_called("arm.move_joint") if e["n"].endswith("/coarse")]
+        assert len(coarse) == 1 and refused
+        from executive.journal import decode
+
+        detour = np.asarray(decode(coarse[0]["a"][0]), float)
+        behind = geometry.invert(refused[0]) @ detour  # the detour in the refused goal's frame
+        np.testing.assert_allclose(behind[:3, 3], (0.0, 0.0, -150.0), atol=1e-6)
+        linear_after = [e for e in h.expect_called("arm.move_linear") if e["n"].endswith("/coarse")]
+        np.testing.assert_allclose(np.asarray(decode(linear_after[-1]["a"][0]), float), refused[0], atol=1e-9)

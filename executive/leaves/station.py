@@ -220,6 +220,9 @@ class LocalFineServo(_CapturingLeaf):
               "least (the gate is the larger of this and theta_deg)", minimum=0.0, maximum=90.0),
         Param("max_translation_sigma_mm", float, 0.1, "mm", "one-sigma translation uncertainty the servo acts on, at "
               "least (the gate is the larger of this and L_mm)", minimum=0.0, maximum=1000.0),
+        Param("noisy_frames_max", int, 4, "", "a clean measurement refused only for its uncertainty: average up to this "
+              "many frames at the pose, enough for the mean's sigma (sigma / sqrt(N)) to pass the gate (1: refuse it)",
+              minimum=1, maximum=100),
     )
     PORTS = (
         WAYPOINTS_W, STEPS_W, FAILURE_W,
@@ -237,6 +240,7 @@ class LocalFineServo(_CapturingLeaf):
         # The count carries over a retreat: the budget is the station's, not the attempt's.
         self._steps = int(self.read("fine_steps", 0))
         self._frames: list[np.ndarray] = []   # measurements at the current pose
+        self._noisy: list[np.ndarray] = []    # clean but too uncertain ones at the current pose, to average
         self.write("lost", False)
         # Where the target should appear: the expected pose, held off by the stand-off until the servo closes it.
         entry = self.backend("task_table").entry(self.params["code"])
@@ -252,6 +256,7 @@ class LocalFineServo(_CapturingLeaf):
                 return self.fail(f"fine move ended {result.status.value}: {result.message}")
             self._state = "capture"
             self._frames = []
+            self._noisy = []
             self.start_settle()
         if not self.settled():
             return Status.RUNNING
@@ -262,6 +267,18 @@ class LocalFineServo(_CapturingLeaf):
         if observation is None:
             return Status.RUNNING
         problem = self._quality_problem(observation) if observation.found else ""
+        needed = self._frames_to_average(observation) if problem else 0
+        if needed:
+            # Clean dots, only too uncertain: the pixel noise of one frame. The mean of enough frames at
+            # this pose passes the gate (each frame's noise is its own), so measure on that mean.
+            self._noisy.append(observation.M2C)
+            if len(self._noisy) < needed:
+                return Status.RUNNING  # another frame at this pose next tick
+            self._misses = 0
+            log.info("measurement_averaged", path=self.path, frames=len(self._noisy), reason=problem)
+            self._frames.append(average_pose(self._noisy[-needed:]))
+            self._noisy = []
+            return self._servo(self._frames[-1])
         if problem:
             log.warning("measurement_refused", path=self.path, reason=problem)
         if not observation.found or problem:
@@ -307,6 +324,20 @@ class LocalFineServo(_CapturingLeaf):
         if not observation.translation_sigma_max_mm <= translation_limit:
             return f"translation sigma {observation.translation_sigma_max_mm:.4f} mm (at most {translation_limit})"
         return ""
+
+    def _frames_to_average(self, observation) -> int:
+        """Frames whose mean passes the uncertainty gate when one frame fails it only for its sigma
+        (enough dots, a good fit); 0 when averaging cannot help or is off."""
+        p = self.params
+        if p["noisy_frames_max"] <= 1 or observation.n_dots_used < p["min_dots"] or \
+                not observation.reprojection_rms_px <= p["max_reprojection_px"]:
+            return 0
+        ratio = max(observation.rotation_sigma_deg / max(p["max_rotation_sigma_deg"], p["theta_deg"]),
+                    observation.translation_sigma_max_mm / max(p["max_translation_sigma_mm"], p["L_mm"]))
+        if not np.isfinite(ratio):
+            return 0
+        needed = int(np.ceil(ratio * ratio))
+        return needed if 1 < needed <= p["noisy_frames_max"] else 0
 
     def _servo(self, M2P: np.ndarray) -> Status:
         entry = self.backend("task_table").entry(self.params["code"])

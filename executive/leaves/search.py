@@ -3,8 +3,8 @@ the arm pose from which it was seen best (the start pose T_s of the paper's firs
 
 With the cell's drawing on the blackboard (``station_layout``: code -> nominal target middle and
 surface normal, the task's ``blackboard:``), strategy ``cover`` visits a few views planned to see
-every task code (:func:`skills.robot.views.covering_views`) and sweeps (``pan``) only for codes they
-missed. The drawing only plans where to look: every start pose is still a pose from which the
+every task code (:func:`skills.robot.views.covering_views`), then a second, stricter plan for the codes
+they missed (and, with ``sweep_after_plan``, the ``pan`` sweep). The drawing only plans where to look: every start pose is still a pose from which the
 camera decoded the code."""
 
 from __future__ import annotations
@@ -35,6 +35,7 @@ class SearchStartPoses(MotionLeaf):
         Param("grid_columns", int, 3, "", "grid: views across", minimum=1, maximum=100),
         Param("grid_rows", int, 3, "", "grid: views down", minimum=1, maximum=100),
         Param("stop_when_all_found", bool, True, "", "stop as soon as every task code has been seen"),
+        Param("sweep_after_plan", bool, False, "", "cover: sweep (pan) for the codes both plans missed"),
         Param("min_axis_distance_mm", float, 300.0, "mm", "cover: planned views keep the flange this far from the "
               "base's vertical axis (the shoulder singularity)", minimum=0.0, maximum=2000.0),
         SPEED, ACC, SETTLE, TRANSIT,
@@ -65,9 +66,10 @@ class SearchStartPoses(MotionLeaf):
         self._replanned = False
         if layout:
             planned = self._plan(start, G2F, camera, sorted(self._wanted), FIRST_PLAN)
-            # The planned views first (from the start pose, which is not captured unless the sweep needs it),
-            # then a second plan for the codes they missed, then the sweep for whatever is left.
-            self._views = [start, *planned, *self._views]
+            # The planned views (from the start pose, which is not captured), then a second plan for the
+            # codes they missed; a sweep after them is optional (measured on line 100: 9 more views for 1
+            # code, since the sweep turns about the same centre, it sees the same lined-up targets).
+            self._views = [start, *planned, *(self._views if self.params["sweep_after_plan"] else [])]
             self._planned = len(planned)
             self._rig = (G2F, camera)
         self._index = 0

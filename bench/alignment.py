@@ -4,6 +4,10 @@ Table 3 experiment: one mounting of the target, so std_* is the alignment's own 
 the paper's thresholds and with tight ones. The line3 runs re-mount the targets every run.
 
     python bench/alignment.py --json FILE [--runs N] [--repeats N] [--profile realistic|ideal] [--criterion tool|camera]
+                              [--workers N | --scheduler tcp://HOST:PORT] [--results FILE.jsonl]
+
+The runs go to the campaign runner (2 worker processes by default) and stream to ``--results``
+(default beside --json); started again on the same file, the bench resumes where it stopped.
 
 Accuracy is the TRUE pin-to-hole error from the simulator (lateral offset of the pin tip from the
 hole axis, tilt between pin and hole axes), beside the measured residual the paper reports. A station
@@ -23,21 +27,23 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
-from sim_runs import quiet, run_job, scene_variant, statistics, taught_run, teach  # noqa: E402
+from sim_runs import add_campaign_arguments, quiet, run_rows, scene_variant, statistics, teach, variation  # noqa: E402
 
 THRESHOLDS = {"paper": {"theta_deg": 0.1, "L_mm": 0.2}, "tight": {"theta_deg": 0.02, "L_mm": 0.05}}
 FIRST_STATION = "020812"
 
 
-def campaign(scene: Path, repeat_scene: Path, thresholds: dict, runs: int, repeats: int, scratch: Path) -> dict:
-    stations = []
-    for seed in range(1, runs + 1):
-        stations += taught_run(scene, scratch, 1000 + seed, thresholds)
+def variations(name: str, scene: Path, repeat_scene: Path, table: Path, thresholds: dict, runs: int, repeats: int) -> list:
+    """The runs of one threshold set: line3 taught and run per seed on ``scene``, and station 1
+    repeated on ``table`` on ``repeat_scene`` (one mounting of the target on the hole)."""
+    line3 = [variation(f"{name}-line3", 1000 + seed, scene, thresholds) for seed in range(1, runs + 1)]
     # Table 3: one taught table, one mounting of the target on the hole, the alignment repeated.
-    table = teach(repeat_scene, 4999, scratch / "station1.tasktable.yaml")
-    singles = []
-    for k in range(repeats):
-        singles += run_job(repeat_scene, table, 5000 + k, thresholds, [FIRST_STATION])
+    singles = [variation(f"{name}-station1", 5000 + k, repeat_scene, thresholds, [FIRST_STATION], table)
+               for k in range(repeats)]
+    return line3 + singles
+
+
+def figures(stations: list[dict], singles: list[dict], runs: int, repeats: int) -> dict:
     every = statistics(stations + singles)
     single = statistics(singles)
     return {
@@ -70,6 +76,7 @@ def main() -> int:
                         help="where L applies: the pin tip (ours, default) or dT's translation (the paper's eq. 5)")
     parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                         help="another task parameter for every run (e.g. settle_s=0.3); numbers are read as numbers")
+    add_campaign_arguments(parser)
     args = parser.parse_args()
     quiet()
     scratch = Path(args.json).resolve().parent / ".alignment-bench"
@@ -80,10 +87,14 @@ def main() -> int:
         extra[name] = json.loads(value) if value[:1].isdigit() or value in ("true", "false") else value
     scene = scene_variant({"profile": args.profile}, scratch, args.profile)
     repeat_scene = scene_variant({"profile": args.profile, "fixture_registration": {"station_mounting": 1}}
-                                 if args.profile == "realistic" else {"profile": args.profile}, scratch, f"{args.profile}-repeats")
+                                 if args.profile == "realistic" else {"profile": args.profile}, scratch, "repeats")
     started = time.perf_counter()
-    results = {name: campaign(scene, repeat_scene, {**thresholds, "criterion": args.criterion, **extra}, args.runs, args.repeats, scratch)
-               for name, thresholds in THRESHOLDS.items()}
+    table = teach(repeat_scene, 4999, scratch / "station1.tasktable.yaml")
+    sets = {name: {**thresholds, "criterion": args.criterion, **extra} for name, thresholds in THRESHOLDS.items()}
+    runs = [v for name, parameters in sets.items() for v in variations(name, scene, repeat_scene, table, parameters, args.runs, args.repeats)]
+    rows = run_rows(runs, Path(args.results or Path(args.json).with_suffix(".runs.jsonl")), args.workers, args.scheduler)
+    results = {name: figures(rows.get(f"{name}-line3", []), rows.get(f"{name}-station1", []), args.runs, args.repeats)
+               for name in THRESHOLDS}
     results["profile"] = args.profile
     results["criterion"] = args.criterion
     results["parameters"] = extra

@@ -2,6 +2,7 @@
 source alone, and with all of them, on the paper's thresholds (0.1 deg, 0.2 mm), by Monte Carlo.
 
     python bench/error_budget.py --json FILE [--png FILE] [--runs N] [--only CODE ...] [--countermeasures]
+                                 [--workers N | --scheduler tcp://HOST:PORT] [--results FILE.jsonl]
 
 Each run teaches the task table and runs line3 on cells under that error model (see bench/sim_runs.py);
 S = lateral_mm_median, lateral_mm_p95, tilt_deg_median, tilt_deg_p95, success_rate, runs (stations),
@@ -10,6 +11,8 @@ Independent sources add in quadrature, so the 'all' median is compared with the 
 of each source's median excess over 'none' ("rss" in the JSON). The rows use the fine servo's
 countermeasures as tasks/line3.yaml sets them; ``--countermeasures`` adds, on the realistic cell,
 a row with every countermeasure off and one per countermeasure alone ("countermeasures" in the JSON).
+The runs go to the campaign runner (2 worker processes by default) and stream to ``--results``
+(default beside --json); started again on the same file, the bench resumes where it stopped.
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
-from sim_runs import quiet, scene_variant, statistics, taught_run  # noqa: E402
+from sim_runs import add_campaign_arguments, quiet, run_rows, scene_variant, statistics, variation  # noqa: E402
 
 from skills.sim.error_model import SOURCES  # noqa: E402
 
@@ -41,12 +44,10 @@ COUNTERMEASURES = {
 COUNTERMEASURES_OFF = {"aim_fraction": 1.0, "approach_mm": 0.0, "average_frames": 1, "settle_tolerance_mm": 0.0}
 
 
-def campaign(error_model: dict, name: str, runs: int, only: list[str], scratch: Path, parameters: dict) -> dict:
+def row_runs(name: str, error_model: dict, runs: int, only: list[str], scratch: Path, parameters: dict) -> list:
+    """A row's runs: ``runs`` teach-and-run seeds on a cell under ``error_model``."""
     scene = scene_variant(error_model, scratch, name)
-    stations = []
-    for k in range(runs):
-        stations += taught_run(scene, scratch, 2000 + k, parameters, only)
-    return statistics(stations)
+    return [variation(name, 2000 + k, scene, parameters, only) for k in range(runs)]
 
 
 def rss_excess(none: dict, sources: dict, key: str) -> float:
@@ -87,24 +88,25 @@ def main() -> int:
     parser.add_argument("--only", nargs="*", default=[], help="stations to run (default all three)")
     parser.add_argument("--sources", nargs="*", default=list(SOURCES), help="sources to run alone (default all)")
     parser.add_argument("--countermeasures", action="store_true", help="also run the realistic cell with each countermeasure alone and none")
+    add_campaign_arguments(parser)
     args = parser.parse_args()
     quiet()
     scratch = Path(args.json).resolve().parent / ".error-budget-bench"
     scratch.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
-    results = {"none": campaign({"profile": "ideal"}, "none", args.runs, args.only, scratch, PAPER)}
-    results["sources"] = {}
-    for name in args.sources:
-        results["sources"][name] = campaign({"profile": "ideal", name: True}, name, args.runs, args.only, scratch, PAPER)
-        print(f"  {name}: {results['sources'][name]['lateral_mm_median']:.4f} mm", file=sys.stderr, flush=True)
-    results["all"] = campaign({"profile": "realistic"}, "all", args.runs, args.only, scratch, PAPER)
+    plan = {"none": ({"profile": "ideal"}, PAPER)}
+    plan |= {name: ({"profile": "ideal", name: True}, PAPER) for name in args.sources}
+    plan["all"] = ({"profile": "realistic"}, PAPER)
     if args.countermeasures:
-        results["countermeasures"] = {"off": campaign({"profile": "realistic"}, "all", args.runs, args.only, scratch,
-                                                      {**PAPER, **COUNTERMEASURES_OFF})}
-        for name, on in COUNTERMEASURES.items():
-            results["countermeasures"][name] = campaign({"profile": "realistic"}, "all", args.runs, args.only, scratch,
-                                                        {**PAPER, **COUNTERMEASURES_OFF, **on})
-            print(f"  countermeasure {name}: {results['countermeasures'][name]['lateral_mm_median']:.4f} mm", file=sys.stderr, flush=True)
+        plan["countermeasure-off"] = ({"profile": "realistic"}, {**PAPER, **COUNTERMEASURES_OFF})
+        plan |= {f"countermeasure-{name}": ({"profile": "realistic"}, {**PAPER, **COUNTERMEASURES_OFF, **on})
+                 for name, on in COUNTERMEASURES.items()}
+    runs = [v for name, (model, parameters) in plan.items() for v in row_runs(name, model, args.runs, args.only, scratch, parameters)]
+    rows = {name: statistics(stations) for name, stations in
+            run_rows(runs, Path(args.results or Path(args.json).with_suffix(".runs.jsonl")), args.workers, args.scheduler).items()}
+    results = {"none": rows["none"], "sources": {name: rows[name] for name in args.sources}, "all": rows["all"]}
+    if args.countermeasures:
+        results["countermeasures"] = {"off": rows["countermeasure-off"]} | {name: rows[f"countermeasure-{name}"] for name in COUNTERMEASURES}
     results["rss"] = {key: rss_excess(results["none"], results["sources"], key) for key in ("lateral_mm_median", "tilt_deg_median")}
     results["runs_per_source"] = args.runs
     results["thresholds"] = PAPER

@@ -5,13 +5,21 @@ A run teaches the task table on a cell with the same error model (a fresh teachi
 run: the teaching fixture's registration error, the pin's sag at the teaching pose and the camera's
 warm-up state vary from run to run as they would between two teachings), then runs the job on a cell
 with another seed. The rig calibration is the committed file (made on the realistic cell).
+
+The benches run their runs on the campaign runner (:mod:`executive.campaign`): one :class:`Variation`
+per run (``variation`` below), executed in a Dask worker process by :func:`run_on_worker` (teaching and the
+job run inside the worker, as they did in the bench's own process), and streamed to a JSON-lines file; a bench started again on the same file skips the runs it already holds. A variation's
+key carries a digest of its scene, table and parameters, so a changed setting never resumes a stale run.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import io
+import json
 import logging
+import os
 from contextlib import redirect_stderr, redirect_stdout
 from pathlib import Path
 from types import SimpleNamespace
@@ -20,6 +28,7 @@ import numpy as np
 import structlog
 import yaml
 
+from executive.campaign import Campaign, Variation, run_campaign
 from executive.run.job import execute, station_results
 from executive.trees.registry import load_plugins
 from executive.trees.task import load_task
@@ -78,6 +87,57 @@ def taught_run(scene: Path, scratch: Path, seed: int, parameters: dict, only: li
     """Teach (seed 100000 + seed), then run the job (seed), on cells of ``scene``."""
     table = teach(scene, 100_000 + seed, scratch / f"{scene.stem}.{seed}.tasktable.yaml")
     return run_job(scene, table, seed, parameters, only)
+
+
+def variation(row: str, seed: int, scene: Path, parameters: dict, only: list[str] | None = None,
+              table: Path | None = None) -> Variation:
+    """One run of a bench row: teach then run on ``scene`` (seed ``seed``), or, with ``table``, run the
+    job on that taught table. The key is the row, the seed and a digest of what the run depends on."""
+    content = {"scene": Path(scene).read_text(), "table": Path(table).read_text() if table else None,
+               "parameters": parameters, "only": list(only or [])}
+    digest = hashlib.sha1(json.dumps(content, sort_keys=True, default=str).encode()).hexdigest()[:10]
+    return Variation(f"{row}-{seed}-{digest}", seed, dict(parameters), tuple(only or ()),
+                     tags={"row": row, "scene": str(Path(scene).resolve()),
+                           "table": str(Path(table).resolve()) if table else None})
+
+
+def run_on_worker(campaign: Campaign, variation: Variation, directory: Path) -> dict:
+    """The campaign's run function (in a worker process): the variation's stations' results."""
+    quiet()
+    scene, table = Path(variation.tags["scene"]), variation.tags["table"]
+    if table:
+        stations = run_job(scene, Path(table), variation.seed, dict(variation.overrides), list(variation.only))
+    else:
+        directory.mkdir(parents=True, exist_ok=True)
+        stations = taught_run(scene, directory, variation.seed, dict(variation.overrides), list(variation.only))
+    return {"stations": stations}
+
+
+def run_rows(variations: list[Variation], results: Path, workers: int | None = 2, scheduler: str | None = None) -> dict[str, list[dict]]:
+    """Run the variations on the campaign runner (``workers`` local processes, or a Dask ``scheduler``;
+    resumed from ``results``) and return every row's stations, in variation order. A run that raised
+    ends the bench with its traceback: a bench figure must not silently drop runs."""
+    # The workers unpickle run_on_worker from this module: put bench/ and the checkout on their path.
+    os.environ["PYTHONPATH"] = os.pathsep.join([str(ROOT), str(ROOT / "bench"),
+                                                *[p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]])
+    campaign = Campaign(JOB_TASK, variations, run=run_on_worker, summary_json=False)
+    done = run_campaign(campaign, results, workers=workers, scheduler=scheduler)
+    broken = [r for r in done if r.get("error")]
+    if broken:
+        msg = f"{len(broken)} bench run(s) raised; first, {broken[0]['key']}:\n{broken[0]['error']}"
+        raise RuntimeError(msg)
+    rows: dict[str, list[dict]] = {}
+    for result in done:
+        rows.setdefault(result["tags"]["row"], []).extend(result["stations"])
+    return rows
+
+
+def add_campaign_arguments(parser) -> None:
+    """--workers / --scheduler / --results, as bench/faults.py has them."""
+    parser.add_argument("--results", help="the per-run JSON-lines file (default: beside --json); resumed if present")
+    cluster = parser.add_mutually_exclusive_group()
+    cluster.add_argument("--workers", type=int, default=2, help="LocalCluster processes (default 2)")
+    cluster.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run on an existing Dask cluster (shared paths)")
 
 
 def _percentile(values: list[float], q: float) -> float | None:

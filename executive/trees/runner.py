@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import signal
+import threading
 import time
 from collections.abc import Callable, Iterator
 from typing import Any
@@ -163,8 +164,13 @@ class Runner:
         """Within the block, Ctrl-C requests a safe halt at the next tick boundary.
 
         A second Ctrl-C before that boundary raises KeyboardInterrupt (the tick then halts the tree
-        on its way out). The previous handler is restored on exit.
+        on its way out). The previous handler is restored on exit. Signals reach only the main
+        thread: run in another one (a Dask worker's task thread), the block installs nothing.
         """
+        if threading.current_thread() is not threading.main_thread():
+            yield self
+            return
+
         def handler(signum: int, frame: Any) -> None:
             if self.halt_requested:
                 raise KeyboardInterrupt

@@ -12,6 +12,8 @@ from skills.clock import SimClock
 from skills.robot.sim_arm import ArmErrors, SimArm
 from skills.sim.cell import build_sim_cell
 from skills.sim.error_model import SOURCES, ErrorModel, error_model_from_data, ideal, realistic
+from skills.sim.render import Disc, RenderSettings, render
+from skills.vision.camera import CameraModel
 from skills.sim.scene import load_scene
 from skills.yamlsource import SourceError, loads
 
@@ -19,7 +21,7 @@ SCENE = "tasks/line3.scene.yaml"
 Q_START = np.array([0.0, -1.6, 1.6, -1.57, -1.57, 0.0])
 ISSUE_SOURCES = {"arm_repeatability", "arm_backlash", "arm_settle", "arm_thermal", "arm_compliance", "tool_sag",
                  "bracket_flex", "target_print", "fixture_registration", "retro_view_angle", "camera_sensor",
-                 "lens_model_mismatch", "camera_thermal", "board_manufacturing"}
+                 "lens_model_mismatch", "camera_thermal", "board_manufacturing", "motion_blur", "sensor_saturation"}
 
 
 def settle(arm: SimArm, clock: SimClock, handle) -> None:
@@ -180,3 +182,57 @@ class TestCellSources:
         np.testing.assert_allclose(cells[0].arm.true_F2B(), cells[1].arm.true_F2B())
         C2B = [c.true_C2B("local") for c in cells]
         assert 1e-6 < geometry.rotation_angle(geometry.invert(C2B[0]) @ C2B[1]) < np.radians(0.05)
+
+
+class TestFrameSources:
+    @staticmethod
+    def moving_cell(model):
+        """A cell whose arm is halfway through a 100 mm move at 200 mm/s."""
+        cell = build_sim_cell(SCENE, seed=6, error_model=model)
+        target = cell.arm.F2B()
+        target[1, 3] += 100.0
+        handle = cell.arm.move_linear(target, 200.0, 1000.0)
+        cell.clock.advance(0.3)
+        return cell, handle
+
+    def test_frame_taken_while_moving_is_blurred_over_its_exposure(self):
+        """motion_blur: a frame during a move integrates the dots over the 5 ms exposure (the pose's path
+        sampled by the cell), one at rest is the same frame as without the source; the arm (reported and
+        true) is the same either way."""
+        sharp, handle_a = self.moving_cell(ideal())
+        blurred, handle_b = self.moving_cell(realistic().only("motion_blur"))
+        W2C = geometry.invert(blurred.true_C2B("global"))
+        path = blurred.exposure_path("global", W2C, blurred.discs())
+        assert 3 <= len(path) <= 16
+        # 200 mm/s over 5 ms: the last pose of the exposure is 1 mm further along the move.
+        travelled = geometry.invert(path[-1])[:3, 3] - geometry.invert(path[0])[:3, 3]
+        assert 0.9 < np.linalg.norm(travelled) < 1.1
+        assert sharp.exposure_path("global", W2C, sharp.discs()) == []
+        frames = [c.cameras["global"].capture().image.astype(int) for c in (sharp, blurred)]
+        changed = np.abs(frames[0] - frames[1]) > 20
+        assert changed.sum() > 50
+        np.testing.assert_allclose(sharp.arm.F2B(), blurred.arm.F2B())
+        np.testing.assert_allclose(sharp.arm.true_F2B(), blurred.arm.true_F2B())
+        for cell, handle in ((sharp, handle_a), (blurred, handle_b)):
+            settle(cell.arm, cell.clock, handle)
+            cell.clock.advance(3.0)
+        still = geometry.invert(blurred.true_C2B("global"))
+        assert blurred.exposure_path("global", still, blurred.discs()) == []
+        assert sharp.cameras["global"].capture().digest == blurred.cameras["global"].capture().digest
+
+    def test_bright_dots_clip_at_the_full_well_before_the_read_noise(self):
+        """sensor_saturation: a dot brighter than the full well reads flat at it (plus read noise), under 255;
+        a frame far from the full well is the frame without it; the cell's full well is the IMX250's
+        10.7 ke- at the renderer's conversion gain (535 grey levels at 0.05 DN/e-, so the scene's dots,
+        about 210, never reach it: there the 8-bit clip comes first)."""
+        camera = CameraModel("local", 320, 240, np.array([[800.0, 0, 160], [0, 800.0, 120], [0, 0, 1]]), np.zeros(5), focus_distance_mm=500.0)
+        disc = [Disc(np.array([0.0, 0.0, 500.0]), np.array([0.0, 0.0, -1.0]), 10.0)]
+        frames = {well: render(camera, np.eye(4), disc, np.random.default_rng(1), RenderSettings(full_well_dn=well))
+                  for well in (0.0, 150.0, 5000.0)}
+        assert frames[0.0].max() > 190
+        centre = frames[150.0][110:130, 150:170]
+        assert 140 <= centre.max() <= 160 and abs(float(centre.mean()) - 150.0) < 2.0
+        np.testing.assert_array_equal(frames[5000.0], frames[0.0])
+        cell = build_sim_cell(SCENE, seed=6, error_model=realistic().only("sensor_saturation"))
+        assert cell.render_settings("local").full_well_dn == pytest.approx(10700.0 * 0.05)
+        assert build_sim_cell(SCENE, seed=6, error_model=ideal()).render_settings("local").full_well_dn == 0.0

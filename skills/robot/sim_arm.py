@@ -372,16 +372,34 @@ class SimArm:
         errors = self.errors
         if not (errors.backlash_rad or errors.thermal_drift_rad or errors.stiffness_nm_rad or self._vibration):
             return self._state("true_F2B").copy()
-        q = self._state("q")
+        return self._true_F2B(self._state("q"), self._clock.now())
+
+    def true_F2B_at(self, t: float) -> np.ndarray:
+        """Evaluation only: where the flange really is at time ``t`` from now on (within a camera's
+        exposure, say), the clock left as it is: a move under way goes on along its profile (without
+        its landing noise, which it gets when it ends), the vibration after the last move decays on."""
+        self._settle()
+        if t <= self._clock.now():
+            return self.true_F2B()
+        move = self._move
+        if move is None:
+            q = self._q
+        else:
+            s = move.profile.position(t)
+            q = move.path_joints[0] if s == 0.0 else self._joints_at(move, s)
+        return self._true_F2B(q, t)
+
+    def _true_F2B(self, q: np.ndarray, t: float) -> np.ndarray:
+        errors = self.errors
         hidden = -0.5 * errors.backlash_rad * self._direction
         if errors.thermal_drift_rad is not None:
-            t = self._clock.now() + errors.thermal_start_s
-            hidden = hidden + np.asarray(errors.thermal_drift_rad) * (1.0 - math.exp(-max(t, 0.0) / errors.thermal_time_constant_s))
+            warm = t + errors.thermal_start_s
+            hidden = hidden + np.asarray(errors.thermal_drift_rad) * (1.0 - math.exp(-max(warm, 0.0) / errors.thermal_time_constant_s))
         if errors.stiffness_nm_rad is not None:
             hidden = hidden + self._deflection(q)
         F2B = forward(self.dh_true, q + hidden)
         if self._vibration is not None and self._move is None:
-            F2B = self._vibrating(F2B)
+            F2B = self._vibrating(F2B, t)
         return F2B
 
     def reset(self) -> None:
@@ -423,12 +441,12 @@ class SimArm:
         self._compliance_cache = (key, deflection)
         return deflection
 
-    def _vibrating(self, F2B: np.ndarray) -> np.ndarray:
-        """The flange displaced by the decaying vibration excited by the last move."""
+    def _vibrating(self, F2B: np.ndarray, t: float) -> np.ndarray:
+        """The flange displaced, at time ``t``, by the decaying vibration excited by the last move."""
         t_end, amplitude, direction, axis = self._vibration
         errors = self.errors
         omega = 2.0 * math.pi * errors.settle_frequency_hz
-        dt = self._clock.now() - t_end
+        dt = t - t_end
         zeta = errors.settle_damping_ratio
         envelope = amplitude * math.exp(-zeta * omega * dt) * math.cos(omega * math.sqrt(max(1.0 - zeta * zeta, 0.0)) * dt)
         if abs(envelope) < 1e-7:

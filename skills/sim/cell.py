@@ -11,8 +11,9 @@ reads it.
 The cell's error model (:mod:`skills.sim.error_model`, the scene's ``error_model:`` or the
 ``error_model`` argument) acts here and in the simulated arm: the pin sags and the camera brackets
 flex with the orientation, the cameras drift as they warm up, the lens has a term the calibration
-model lacks, the sensor has a fixed pattern, retro-reflective dots shift with the viewing angle, and
-each target mounting (on the tool for teaching, on each hole) has its own registration error.
+model lacks, the sensor has a fixed pattern and a full well, retro-reflective dots shift with the viewing
+angle, a frame taken while the tool still moves is blurred over its exposure, and each target mounting
+(on the tool for teaching, on each hole) has its own registration error.
 """
 
 from __future__ import annotations
@@ -37,6 +38,13 @@ from skills.sim.scene import load_scene
 from skills.sim.sensor import sensor_pattern
 from skills.sim.world import PinError, World, pin_error
 from skills.vision.frames import CameraFault, Frame
+
+#: Image motion during an exposure below which a frame is rendered still (px; the blur would shift a
+#: dot's centre by half of it, under the 0.02-0.05 px centring noise of real dots); above it, renders
+#: BLUR_STEP_PX of motion apart (at most BLUR_MAX_SAMPLES) are averaged.
+BLUR_MIN_PX = 0.05
+BLUR_STEP_PX = 0.5
+BLUR_MAX_SAMPLES = 16
 
 # A usual UR working configuration (shoulder left, elbow up, wrist down), to pick IK branches.
 ELBOW_UP_SEED = np.radians([0.0, -100.0, 100.0, -90.0, -90.0, 0.0])
@@ -88,9 +96,10 @@ class SimCamera:
         if cell.calibration_scene is not None and cell.held_code is None:
             discs = discs + cell.calibration_scene.discs_seen_from(C2B)
         W2C = geometry.invert(C2B)
+        exposure = cell.exposure_path(self.name, W2C, discs)
         discs = cell.lens_shifted(discs, W2C)
-        image = render(self.model, W2C, discs, cell.frame_rng(), cell.settings[self.name], cell.sensors.get(self.name),
-                       panels=cell.panels())
+        image = render(self.model, W2C, discs, cell.frame_rng(), cell.render_settings(self.name), cell.sensors.get(self.name),
+                       panels=cell.panels(), W2C_exposure=exposure)
         self.frames_captured += 1
         return Frame(image, self.name, self._cell.clock.now(), Frame.digest_of(image))
 
@@ -207,9 +216,10 @@ class SimCell:
             return F2B @ self.rig.T2F
         return F2B @ error_effects.sagging_T2F(self.rig.T2F, F2B, self.rig.pin_diameter_mm, self.errors.tool_sag)
 
-    def true_C2B(self, name: str) -> np.ndarray:
-        """Where camera ``name`` really is: its bracket bent by its weight, its optics drifted by warm-up."""
-        F2B = self.pose_source.true_F2B()
+    def true_C2B(self, name: str, F2B: np.ndarray | None = None) -> np.ndarray:
+        """Where camera ``name`` really is (on the true flange ``F2B``, default now's): its bracket bent
+        by its weight, its optics drifted by warm-up."""
+        F2B = self.pose_source.true_F2B() if F2B is None else F2B
         C2F = self.rig.C2F(name)
         errors = self.errors
         if errors.on("bracket_flex"):
@@ -222,6 +232,37 @@ class SimCell:
             # A turn about the camera's x/y axes shifts the image like a principal point drift.
             C2F = C2F @ geometry.from_rotvec((-direction[1] * angle, direction[0] * angle, 0.0), (0.0, 0.0, 0.0))
         return F2B @ C2F
+
+    def render_settings(self, name: str) -> RenderSettings:
+        """Camera ``name``'s render settings, with its full well (sensor_saturation) in grey levels."""
+        settings = self.settings[name]
+        if self.errors.on("sensor_saturation") and settings.photon_gain > 0:
+            settings = dataclasses.replace(settings, full_well_dn=self.errors.sensor_saturation.full_well_e * settings.photon_gain)
+        return settings
+
+    def exposure_path(self, name: str, W2C: np.ndarray, discs: list[Disc]) -> list[np.ndarray]:
+        """Camera ``name``'s poses (W2C) over the exposure that starts now, when the discs' images move
+        by more than BLUR_MIN_PX during it (motion_blur: a move under way, the settle vibration); else
+        empty. A target held on the tool rides with the camera, so teaching frames are not blurred."""
+        blur = self.errors.motion_blur
+        true_at = getattr(self.pose_source, "true_F2B_at", None)
+        if not blur.enabled or true_at is None or self.held_code is not None or not discs:
+            return []
+        now = self.clock.now()
+        camera = self.rig.camera(name)
+        centres = np.array([d.centre_W for d in discs])
+
+        def image(W2C_k: np.ndarray) -> np.ndarray:
+            points = geometry.transform_points(W2C_k, centres)
+            ahead = np.maximum(points[:, 2:3], 1.0)
+            return points[:, :2] / ahead * camera.focal_px
+
+        W2C_end = geometry.invert(self.true_C2B(name, true_at(now + blur.exposure_s)))
+        motion = float(np.max(np.linalg.norm(image(W2C_end) - image(W2C), axis=1)))
+        if motion < BLUR_MIN_PX:
+            return []
+        count = min(BLUR_MAX_SAMPLES, 2 + int(motion / BLUR_STEP_PX))
+        return [geometry.invert(self.true_C2B(name, true_at(now + blur.exposure_s * k / (count - 1)))) for k in range(count)]
 
     def retro_shifted(self, discs: list[Disc], C2B: np.ndarray) -> list[Disc]:
         """Target dots where a camera at ``C2B`` sees them (their bead layer under the surface)."""

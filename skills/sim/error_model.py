@@ -167,6 +167,29 @@ class CameraSensor:
 
 
 @dataclass(frozen=True)
+class MotionBlur:
+    """A frame integrates the light over its exposure: a tool still moving (a move under way, the settle
+    vibration after one) smears each dot along its image motion."""
+
+    enabled: bool = True
+    # Daheng MER-502-79U3M datasheet: exposure 20 us to 1 s, 79 fps at full frame (a 12.7 ms frame period);
+    # a ring-lit retro-reflective target is exposed for a few milliseconds: 5 ms.
+    exposure_s: float = 0.005
+
+
+@dataclass(frozen=True)
+class SensorSaturation:
+    """A pixel holds at most its full-well charge: a bright dot clips in electrons, before the read
+    noise and the 8-bit quantisation (which clips at 255 after them)."""
+
+    enabled: bool = True
+    # Sony IMX250 (the MER-502-79U3M's sensor): full well 10.7 ke- (Teledyne DALSA Genie Nano manual, M2450
+    # with the IMX250, standard design). In grey levels it is this times the renderer's conversion gain
+    # (photon_gain, DN per electron: shot-noise variance per grey level).
+    full_well_e: float = 10700.0
+
+
+@dataclass(frozen=True)
 class LensModelMismatch:
     """The true lens has a thin-prism term the calibration model (k1, k2, p1, p2, k3) lacks."""
 
@@ -214,6 +237,8 @@ SOURCE_TYPES = {
     "fixture_registration": FixtureRegistration,
     "retro_view_angle": RetroViewAngle,
     "camera_sensor": CameraSensor,
+    "sensor_saturation": SensorSaturation,
+    "motion_blur": MotionBlur,
     "lens_model_mismatch": LensModelMismatch,
     "camera_thermal": CameraThermal,
     "board_manufacturing": BoardManufacturing,
@@ -238,6 +263,8 @@ class ErrorModel:
     fixture_registration: FixtureRegistration = FixtureRegistration()
     retro_view_angle: RetroViewAngle = RetroViewAngle()
     camera_sensor: CameraSensor = CameraSensor()
+    sensor_saturation: SensorSaturation = SensorSaturation()
+    motion_blur: MotionBlur = MotionBlur()
     lens_model_mismatch: LensModelMismatch = LensModelMismatch()
     camera_thermal: CameraThermal = CameraThermal()
     board_manufacturing: BoardManufacturing = BoardManufacturing()

@@ -94,6 +94,8 @@ class RenderSettings:
         defocus: apply the thin-lens blur of each disc's depth.
         blur_floor_px: diameter of the in-focus spot (diffraction at f/4 is about 1.5 px on 3.45 um
             pixels), combined in quadrature with the defocus diameter; 0 gives ideal sharp edges.
+        full_well_dn: a pixel's full-well charge in grey levels (source ``sensor_saturation``): the
+            light and its shot noise clip there, before the read noise and the 8-bit clip; 0: no full well.
     """
 
     background: float = 12.0
@@ -105,12 +107,13 @@ class RenderSettings:
     supersample: int = 4
     defocus: bool = True
     blur_floor_px: float = 1.0
+    full_well_dn: float = 0.0
 
     def __post_init__(self) -> None:
         if int(self.supersample) != self.supersample or self.supersample < 1:
             msg = f"render settings: expected supersample to be an integer >= 1, got {self.supersample}"
             raise ValueError(msg)
-        for name in ("read_noise", "photon_gain", "exposure", "blur_floor_px"):
+        for name in ("read_noise", "photon_gain", "exposure", "blur_floor_px", "full_well_dn"):
             if not getattr(self, name) >= 0:
                 msg = f"render settings: expected {name} >= 0, got {getattr(self, name)}"
                 raise ValueError(msg)
@@ -563,6 +566,7 @@ def render(
     settings: RenderSettings = RenderSettings(),
     sensor=None,
     panels: Sequence = (),
+    W2C_exposure: Sequence[ArrayLike] = (),
 ) -> np.ndarray:
     """Render the discs as a camera frame (height, width) uint8.
 
@@ -577,6 +581,8 @@ def render(
         panels: scenery (``skills.sim.scenery.Panel``: plates, surfaces, occluders), each with
             ``paint(signal, camera, W2C, illumination, settings)`` and ``over_discs``; those behind the
             dots are painted before them, occluders after them.
+        W2C_exposure: the camera's poses spread over the exposure when it moves during it (motion
+            blur): the discs' light is the mean of their images at these poses; empty: still at ``W2C``.
     """
     W2C = check_transform(W2C, "render W2C")
     width, height = camera.width, camera.height
@@ -589,7 +595,42 @@ def render(
     for panel in panels:
         if not panel.over_discs:
             panel.paint(signal, camera, W2C, (a, bx, by), settings)
-    gain = settings.dot_level * settings.exposure
+    poses = [check_transform(pose, "render W2C_exposure") for pose in W2C_exposure] or [W2C]
+    gain = settings.dot_level * settings.exposure / len(poses)
+    for pose in poses:
+        _add_discs(signal, camera, pose, discs, settings, gain, (a, bx, by))
+    for panel in panels:
+        if panel.over_discs:
+            panel.paint(signal, camera, W2C, (a, bx, by), settings)
+    if sensor is not None:
+        signal = sensor.expose(signal)
+    if settings.read_noise > 0 or settings.photon_gain > 0:
+        noise = standard_normal_fast(rng, (height, width))
+        full_well = settings.full_well_dn
+        # Only a frame that can reach the full well pays for its clip (most never come near it).
+        clips = full_well > 0 and float(signal.max()) + 6.0 * math.sqrt(settings.photon_gain * full_well
+                                                                        + settings.read_noise**2) > full_well
+        if clips:
+            _clip_full_well(signal, noise, settings)
+            return cv2.convertScaleAbs(cv2.threshold(signal, 0.0, 0.0, cv2.THRESH_TOZERO)[1])
+        # Shot noise as Gaussian with variance photon_gain * signal, plus read noise.
+        sigma = signal * np.float32(settings.photon_gain)
+        sigma += np.float32(settings.read_noise**2)
+        np.sqrt(sigma, out=sigma)
+        noise *= sigma
+        del sigma
+        signal += noise
+        del noise
+    # Saturate: clip below at 0, then convertScaleAbs rounds and clips at 255.
+    cv2.threshold(signal, 0.0, 0.0, cv2.THRESH_TOZERO, dst=signal)
+    return cv2.convertScaleAbs(signal)
+
+
+def _add_discs(signal: np.ndarray, camera: CameraModel, W2C: np.ndarray, discs: Sequence[Disc], settings: RenderSettings,
+               gain: float, illumination: tuple[float, float, float]) -> None:
+    """Add the discs' light, seen from ``W2C``, to ``signal`` (in place)."""
+    width, height = camera.width, camera.height
+    a, bx, by = illumination
     for disc in discs:
         patch = _disc_patch(camera, W2C, disc, settings)
         if patch is None:
@@ -605,22 +646,15 @@ def render(
         xx = np.arange(cx0, cx1, dtype=np.float64)[None, :]
         light = (gain * disc.radiance) * (a + bx * xx + by * yy)
         signal[cy0:cy1, cx0:cx1] += (part * light).astype(np.float32)
-    for panel in panels:
-        if panel.over_discs:
-            panel.paint(signal, camera, W2C, (a, bx, by), settings)
-    if sensor is not None:
-        signal = sensor.expose(signal)
-    if settings.read_noise > 0 or settings.photon_gain > 0:
-        noise = standard_normal_fast(rng, (height, width))
-        # Shot noise as Gaussian with variance photon_gain * signal, plus read noise.
-        sigma = signal * np.float32(settings.photon_gain)
-        sigma += np.float32(settings.read_noise**2)
-        np.sqrt(sigma, out=sigma)
-        noise *= sigma
-        del sigma
-        signal += noise
-        del noise
-    # Saturate: clip below at 0, then convertScaleAbs rounds and clips at 255.
-    cv2.threshold(signal, 0.0, 0.0, cv2.THRESH_TOZERO, dst=signal)
-    return cv2.convertScaleAbs(signal)
 
+
+def _clip_full_well(signal: np.ndarray, noise: np.ndarray, settings: RenderSettings) -> None:
+    """Shot noise, the full-well clip, then read noise, in place (``noise``: one standard normal per
+    pixel, shared by the two noises so that a frame far from the full well reads as without the clip)."""
+    gain, read = np.float32(settings.photon_gain), np.float32(settings.read_noise)
+    shot = np.sqrt(signal * gain + read * read)
+    electrons = signal + noise * shot          # shot and read noise together, as in the unclipped path
+    full = electrons > np.float32(settings.full_well_dn)
+    # A full pixel holds the full well; only the read noise is added after it.
+    electrons[full] = np.float32(settings.full_well_dn) + read * noise[full]
+    signal[...] = electrons

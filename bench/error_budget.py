@@ -39,9 +39,11 @@ COUNTERMEASURES = {
     "approach": {"approach_mm": 0.5},
     "average": {"average_frames": 4},
     "settle_check": {"settle_tolerance_mm": 0.01},
+    "verify": {"verify_frames": 2},
 }
 #: ... and off.
-COUNTERMEASURES_OFF = {"aim_fraction": 1.0, "approach_mm": 0.0, "average_frames": 1, "settle_tolerance_mm": 0.0}
+COUNTERMEASURES_OFF = {"aim_fraction": 1.0, "approach_mm": 0.0, "average_frames": 1, "settle_tolerance_mm": 0.0,
+                       "verify_frames": 0}
 
 
 def row_runs(name: str, error_model: dict, runs: int, only: list[str], scratch: Path, parameters: dict) -> list:

@@ -25,5 +25,6 @@ parameters:
   aim_fraction: 0.5        # keep correcting until within this fraction of the thresholds ...
   aim_steps: 3             # ... while fewer fine steps than this were made
   approach_mm: 0.5         # end each fine move with this much travel along the pin axis (lost motion)
+  verify_frames: 0         # before stopping, confirm on this many more frames at the final pose (0: none)
   payload_kg: 1.6          # the two cameras, their mount and the pin (sent to a real UR controller)
   payload_cog_mm: [0, 0, 70]

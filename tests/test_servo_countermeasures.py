@@ -70,3 +70,13 @@ def test_averaging_and_settle_check_take_more_frames(plain, monkeypatch):
     assert averaged[0]["aligned"] and checked[0]["aligned"]
     assert averaged[2] >= plain[2] + 3
     assert checked[2] >= plain[2] + 9
+
+
+def test_verification_confirms_the_stop_on_fresh_frames(plain, monkeypatch):
+    """verify_frames: N: the servo stops only after N more frames at the final pose (each after the settle
+    wait) agree on average, so a station takes at least N more local frames and the residual it reports
+    is that mean's."""
+    verified = run({"verify_frames": 2}, monkeypatch)
+    assert plain[0]["aligned"] and verified[0]["aligned"]
+    assert verified[2] >= plain[2] + 2
+    assert verified[0]["residual_tool_mm"] <= 0.2

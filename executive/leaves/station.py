@@ -194,6 +194,9 @@ class LocalFineServo(_CapturingLeaf):
               "thresholds, while fine steps remain (1: stop at the thresholds)", minimum=0.0, maximum=1.0),
         Param("aim_steps", int, 3, "", "fine steps up to which the servo aims at aim_fraction of the thresholds", minimum=0,
               maximum=1000),
+        Param("verify_frames", int, 0, "", "before stopping, this many more frames at the final pose, each after "
+              "the settle wait; the servo stops only if their mean with the deciding frame still meets the "
+              "criterion, and corrects from that mean otherwise (0: stop on one frame)", minimum=0, maximum=100),
         Param("approach_mm", float, 0.0, "mm", "end every fine move with this much travel along the pin axis, "
               "from behind the goal (the joints take up their lost motion on one side); 0: straight there", minimum=0.0,
               maximum=50.0),
@@ -224,6 +227,7 @@ class LocalFineServo(_CapturingLeaf):
         # The count carries over a retreat: the budget is the station's, not the attempt's.
         self._steps = int(self.read("fine_steps", 0))
         self._frames: list[np.ndarray] = []   # measurements at the current pose
+        self._verify_from: int | None = None  # index in _frames of the frame a verification started from
         self.write("lost", False)
         # Where the target should appear: the expected pose, held off by the stand-off until the servo closes it.
         entry = self.backend("task_table").entry(self.params["code"])
@@ -239,6 +243,7 @@ class LocalFineServo(_CapturingLeaf):
                 return self.fail(f"fine move ended {result.status.value}: {result.message}")
             self._state = "capture"
             self._frames = []
+            self._verify_from = None
             self.start_settle()
         if not self.settled():
             return Status.RUNNING
@@ -280,6 +285,14 @@ class LocalFineServo(_CapturingLeaf):
             return converged(dT, theta, L)                   # eq. 5 as the paper states it
         return geometry.rotation_angle(dT) <= theta and float(np.linalg.norm(tip_error)) <= L
 
+    def _stops(self, M2P: np.ndarray, M2P_expected: np.ndarray, tool_P: np.ndarray) -> bool:
+        """Eq. 5 holds on ``M2P``, and so does the aim while fine steps remain for it."""
+        dT = pose_deviation(M2P, M2P_expected)
+        tip_error = point_displacement(dT, tool_P)
+        if not self._meets(dT, tip_error, 1.0):
+            return False
+        return self._steps >= self.params["aim_steps"] or self._meets(dT, tip_error, self.params["aim_fraction"])
+
     def _quality_problem(self, observation) -> str:
         """Why a measurement is too poor to act on, or empty when it is good enough."""
         p = self.params
@@ -308,6 +321,17 @@ class LocalFineServo(_CapturingLeaf):
                 if len(self._frames) < averaging:
                     return Status.RUNNING  # another frame at this pose next tick
                 M2P = average_pose(self._frames[-averaging:])
+        verify = self.params["verify_frames"]
+        if verify > 0 and (self._verify_from is not None or self._stops(M2P, entry.M2P_expected, tool_P)):
+            # Stopping is final: confirm it on fresh frames at this pose (a frame taken while the arm still
+            # rang, or an unlucky one, must not end the station), then judge and correct on their mean.
+            if self._verify_from is None:
+                self._verify_from = len(self._frames) - 1
+            if len(self._frames) - self._verify_from < 1 + verify:
+                self.start_settle()
+                return Status.RUNNING
+            M2P = average_pose(self._frames[self._verify_from:])
+            self._verify_from = None
         arm = self.backend("arm")
         here = arm.F2B()
         append(self, "waypoints", {"F2B": here, "camera": "local"})
@@ -318,9 +342,8 @@ class LocalFineServo(_CapturingLeaf):
         self.write("residual", dT)
         self.write("residual_tool", tip_error)
         self.write("fine_steps", self._steps)
-        done = self._meets(dT, tip_error, 1.0)
-        if done and self._steps < self.params["aim_steps"] and not self._meets(dT, tip_error, self.params["aim_fraction"]):
-            done = False  # within the thresholds but not yet at the aim: one more correction while steps remain
+        done = self._stops(M2P, entry.M2P_expected, tool_P)
+        if self._meets(dT, tip_error, 1.0) and not done:
             log.info("aiming", path=self.path, step=self._steps, dT=_dT_row(dT))
         if done:
             self.write("aligned", True)

@@ -40,10 +40,11 @@ COUNTERMEASURES = {
     "average": {"average_frames": 4},
     "settle_check": {"settle_tolerance_mm": 0.01},
     "verify": {"verify_frames": 2},
+    "aim_lateral": {"aim_fraction": 0.25, "aim_lateral": True},
 }
 #: ... and off.
 COUNTERMEASURES_OFF = {"aim_fraction": 1.0, "approach_mm": 0.0, "average_frames": 1, "settle_tolerance_mm": 0.0,
-                       "verify_frames": 0}
+                       "verify_frames": 0, "aim_lateral": False}
 
 
 def row_runs(name: str, error_model: dict, runs: int, only: list[str], scratch: Path, parameters: dict) -> list:

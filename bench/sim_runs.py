@@ -92,8 +92,9 @@ def taught_run(scene: Path, scratch: Path, seed: int, parameters: dict, only: li
 def variation(row: str, seed: int, scene: Path, parameters: dict, only: list[str] | None = None,
               table: Path | None = None) -> Variation:
     """One run of a bench row: teach then run on ``scene`` (seed ``seed``), or, with ``table``, run the
-    job on that taught table. The key is the row, the seed and a digest of what the run depends on."""
-    content = {"scene": Path(scene).read_text(), "table": Path(table).read_text() if table else None,
+    job on that taught table. The key is the row, the seed and a digest of what the run depends on (the
+    job's task file with its parameters, the scene, the table, the row's parameters)."""
+    content = {"task": JOB_TASK.read_text(), "scene": Path(scene).read_text(), "table": Path(table).read_text() if table else None,
                "parameters": parameters, "only": list(only or [])}
     digest = hashlib.sha1(json.dumps(content, sort_keys=True, default=str).encode()).hexdigest()[:10]
     return Variation(f"{row}-{seed}-{digest}", seed, dict(parameters), tuple(only or ()),

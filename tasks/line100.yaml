@@ -24,6 +24,7 @@ parameters:
   average_frames: 1        # frames averaged near the goal (1: none; no clear gain measured)
   aim_fraction: 0.5        # keep correcting until within this fraction of the thresholds ...
   aim_steps: 3             # ... while fewer fine steps than this were made
+  aim_lateral: false       # the aim bounds the tip's error across the pin only (depth: L_mm is enough)
   approach_mm: 0.5         # end each fine move with this much travel along the pin axis (lost motion)
   verify_frames: 0         # before stopping, confirm on this many more frames at the final pose (0: none)
   payload_kg: 1.6          # the two cameras, their mount and the pin (sent to a real UR controller)

@@ -31,7 +31,7 @@ def sim_runs():
 def test_realistic_cell_aligns_within_the_papers_maximum(sim_runs, tmp_path):
     """Three teach-and-run seeds of station 020812 on the realistic cell (paper thresholds): every one
     aligns, the true lateral error stays under the paper's 0.17 mm maximum and the tilt under 0.1 deg,
-    and the true error is not the measured residual (error outside the loop)."""
+    their median lateral error meets issue 11's 0.10 mm, in at most 3 fine steps (median)."""
     scene = sim_runs.scene_variant({"profile": "realistic"}, tmp_path, "realistic")
     stations = []
     for seed in (1, 2, 3):
@@ -41,6 +41,7 @@ def test_realistic_cell_aligns_within_the_papers_maximum(sim_runs, tmp_path):
         assert s["true_lateral_mm"] < 0.17 and s["true_tilt_deg"] < 0.1
     figures = sim_runs.statistics(stations)
     assert figures["success_rate"] == 1.0 and figures["runs"] == 3
+    assert figures["lateral_mm_median"] <= 0.10
     assert figures["fine_steps_median"] <= 3
 
 

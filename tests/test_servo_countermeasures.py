@@ -9,15 +9,18 @@ from contextlib import redirect_stdout
 from pathlib import Path
 from types import SimpleNamespace
 
+import numpy as np
 import pytest
 
+from executive.leaves import station as station_leaves
 from executive.run.job import execute, station_results
 from executive.trees.registry import load_plugins
 from executive.trees.task import load_task
 from skills.robot.sim_arm import SimArm
 
 ROOT = Path(__file__).resolve().parents[1]
-OFF = {"aim_fraction": 1.0, "approach_mm": 0.0, "average_frames": 1, "settle_tolerance_mm": 0.0}
+OFF = {"aim_fraction": 1.0, "approach_mm": 0.0, "average_frames": 1, "settle_tolerance_mm": 0.0, "verify_frames": 0,
+       "aim_lateral": False}
 
 
 def run(parameters: dict, monkeypatch) -> tuple[dict, list[float], int]:
@@ -80,3 +83,24 @@ def test_verification_confirms_the_stop_on_fresh_frames(plain, monkeypatch):
     assert plain[0]["aligned"] and verified[0]["aligned"]
     assert verified[2] >= plain[2] + 2
     assert verified[0]["residual_tool_mm"] <= 0.2
+
+
+@pytest.mark.parametrize("offset_mm, lateral_aim, stops", [
+    ((0.0, 0.0, 0.1), False, False),   # 0.1 mm along the pin: over the 0.05 mm aim on the whole tip error ...
+    ((0.0, 0.0, 0.1), True, True),     # ... but nothing across it: the lateral aim is met
+    ((0.1, 0.0, 0.0), True, False),    # 0.1 mm across the pin misses the lateral aim too
+    ((0.03, 0.0, 0.15), True, True),   # within eq. 5 (0.2 mm), 0.03 mm across: met
+])
+def test_lateral_aim_judges_the_tip_error_across_the_pin(monkeypatch, offset_mm, lateral_aim, stops):
+    """aim_lateral: while aim steps remain, the aim (aim_fraction of the thresholds) bounds the pin tip's
+    error across the pin axis only; eq. 5 itself still bounds the whole tip error."""
+    leaf = station_leaves.LocalFineServo.__new__(station_leaves.LocalFineServo)
+    leaf.params = {"theta_deg": 0.1, "L_mm": 0.2, "criterion": "tool", "aim_fraction": 0.25, "aim_steps": 3,
+                   "aim_lateral": lateral_aim}
+    leaf._steps = 1
+    monkeypatch.setattr(station_leaves, "_rig", lambda _leaf: (np.eye(4), np.eye(4)))  # the pin along {P}'s z
+    seen = np.eye(4)
+    seen[:3, 3] = offset_mm
+    assert leaf._stops(seen, np.eye(4), np.zeros(3)) is stops
+    leaf._steps = 3  # out of aim steps: eq. 5 alone
+    assert leaf._stops(seen, np.eye(4), np.zeros(3)) is True

@@ -37,7 +37,8 @@ root:
                         params: {code: "{code}", theta_deg: "{theta_deg}", L_mm: "{L_mm}", criterion: "{criterion}",
                                  settle_s: "{settle_s}", settle_tolerance_mm: "{settle_tolerance_mm}",
                                  average_frames: "{average_frames}", aim_fraction: "{aim_fraction}", aim_steps: "{aim_steps}",
-                                 approach_mm: "{approach_mm}", verify_frames: "{verify_frames}"}
+                                 approach_mm: "{approach_mm}", verify_frames: "{verify_frames}",
+                                 aim_lateral: "{aim_lateral}"}
                       - sequence: recover
                         memory: true
                         children:

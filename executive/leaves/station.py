@@ -194,6 +194,8 @@ class LocalFineServo(_CapturingLeaf):
               "thresholds, while fine steps remain (1: stop at the thresholds)", minimum=0.0, maximum=1.0),
         Param("aim_steps", int, 3, "", "fine steps up to which the servo aims at aim_fraction of the thresholds", minimum=0,
               maximum=1000),
+        Param("aim_lateral", bool, False, "", "the aim bounds the pin tip's error across the pin axis only (what "
+              "insertion needs; along the axis, the depth PnP measures worst, eq. 5's L_mm is enough)"),
         Param("verify_frames", int, 0, "", "before stopping, this many more frames at the final pose, each after "
               "the settle wait; the servo stops only if their mean with the deciding frame still meets the "
               "criterion, and corrects from that mean otherwise (0: stop on one frame)", minimum=0, maximum=100),
@@ -291,7 +293,17 @@ class LocalFineServo(_CapturingLeaf):
         tip_error = point_displacement(dT, tool_P)
         if not self._meets(dT, tip_error, 1.0):
             return False
-        return self._steps >= self.params["aim_steps"] or self._meets(dT, tip_error, self.params["aim_fraction"])
+        if self._steps >= self.params["aim_steps"]:
+            return True
+        fraction = self.params["aim_fraction"]
+        if not self.params["aim_lateral"]:
+            return self._meets(dT, tip_error, fraction)
+        # The aim on what insertion needs: the tip's error across the pin axis (the flange's z in {P}).
+        _, F2P = _rig(self)
+        axis = F2P[:3, 2] / np.linalg.norm(F2P[:3, 2])
+        lateral = tip_error - float(tip_error @ axis) * axis
+        return (geometry.rotation_angle(dT) <= fraction * np.radians(self.params["theta_deg"])
+                and float(np.linalg.norm(lateral)) <= fraction * self.params["L_mm"])
 
     def _quality_problem(self, observation) -> str:
         """Why a measurement is too poor to act on, or empty when it is good enough."""

@@ -22,10 +22,10 @@ parameters:
   settle_s: 0.2            # wait after a fine move before capturing
   settle_tolerance_mm: 0   # then capture until two frames agree this well (0: trust the wait; no gain measured)
   average_frames: 1        # frames averaged near the goal (1: none; no clear gain measured)
-  aim_fraction: 0.25       # keep correcting until within this fraction of the thresholds ...
+  aim_fraction: 0.5        # keep correcting until within this fraction of the thresholds ...
   aim_steps: 3             # ... while fewer fine steps than this were made
-  aim_lateral: true        # ... on the tip's error across the pin only (along it, eq. 5's L_mm is enough)
+  aim_lateral: false       # the aim on the tip's error across the pin only (true: no clear gain measured)
   approach_mm: 0.5         # end each fine move with this much travel along the pin axis (lost motion)
-  verify_frames: 0         # before stopping, confirm on this many more frames at the final pose (0: none)
+  verify_frames: 0         # before stopping, confirm on this many more frames at the final pose (0: none; no clear gain measured)
   payload_kg: 1.6          # the two cameras, their mount and the pin (sent to a real UR controller)
   payload_cog_mm: [0, 0, 70]

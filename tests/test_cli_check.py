@@ -223,6 +223,10 @@ class TestSetReachesTheTrees:
 
     LINE3 = Path(__file__).resolve().parent.parent / "tasks" / "line3.yaml"
 
+    @pytest.fixture(autouse=True)
+    def _job_leaves(self):
+        load_plugins()  # the job's leaves and hooks, whichever test ran before
+
     def leaf_params(self, *overrides):
         prepared = prepare(cli.with_overrides(load_task(self.LINE3), list(overrides)))
         return {path: node.params for path, node in prepared.tree.nodes.items() if hasattr(node, "params")}

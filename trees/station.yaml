@@ -7,7 +7,9 @@ doc: >
 params:
   code: {type: str, doc: the station's target code (a task-table entry)}
   attempts: {type: int, default: 3, doc: fine-servo attempts with a retreat in between}
-  transit: {type: str, default: joint, doc: "moves to the start pose: joint (movej) or linear"}
+  transit: {type: str, default: joint, doc: "moves to the start pose and detours: joint (movej) or linear"}
+  verify_frames: {type: int, default: 0, doc: "fine servo: frames that confirm the stop (0: none; a task may set it)"}
+  aim_lateral: {type: bool, default: false, doc: "fine servo: the aim bounds the tip's error across the pin only"}
 root:
   sequence: "station[{code}]"
   memory: true
@@ -30,7 +32,7 @@ root:
                 memory: true
                 children:
                   - global_coarse_move: coarse
-                    params: {code: "{code}", skip_if_local_waypoint: true}
+                    params: {code: "{code}", skip_if_local_waypoint: true, transit: "{transit}"}
                   - selector: servo_or_retreat
                     memory: true
                     children:
@@ -38,7 +40,8 @@ root:
                         params: {code: "{code}", theta_deg: "{theta_deg}", L_mm: "{L_mm}", criterion: "{criterion}",
                                  settle_s: "{settle_s}", settle_tolerance_mm: "{settle_tolerance_mm}",
                                  average_frames: "{average_frames}", aim_fraction: "{aim_fraction}", aim_steps: "{aim_steps}",
-                                 approach_mm: "{approach_mm}"}
+                                 approach_mm: "{approach_mm}", verify_frames: "{verify_frames}",
+                                 aim_lateral: "{aim_lateral}"}
                       - sequence: recover
                         memory: true
                         children:

@@ -89,6 +89,24 @@ class TestPartlyHiddenDots:
         assert np.linalg.norm(pose.M2C[:3, 3] - M2C[:3, 3]) < 0.1
         assert math.degrees(geometry.rotation_angle(pose.M2C @ geometry.invert(M2C))) < 0.05
 
+    @pytest.mark.parametrize("distance_mm, tilt_deg", [(1200.0, 10.0), (1800.0, 35.0)])
+    def test_hidden_dot_on_the_global_camera_is_flagged(self, rig, distance_mm, tilt_deg):
+        """On the global camera (dots 5-7 px across, too few edge pixels for the edge test) a dot ~5 % hidden
+        is flagged by comparison with its siblings and left out of PnP; without the bar every dot is clean."""
+        camera = rig.global_camera
+        target = targets.CodedTarget.manufactured("061015", np.random.default_rng(15))
+        M2C = placed(tilt_deg, distance_mm)
+        discs = target_discs(target, M2C)
+        d_mm = target.dots_mm[2]
+        bar = scenery.occluder_bar(M2C @ geometry.make_transform(np.eye(3), (d_mm[0], d_mm[1] + 2.1 + 5.0, 1.0)), 12.0, 10.0)
+        assert 0.02 < scenery.hidden_fraction(discs[2], [bar], IDENTITY) < 0.12
+        for panels, hidden in ((scene(target, M2C, 35, 90), False), (scene(target, M2C, 35, 90, extra_panels=[bar]), True)):
+            image = render(camera, IDENTITY, discs, np.random.default_rng(16), RenderSettings(), panels=panels)
+            [detection] = detect_targets(image)
+            assert [dot.clean for dot in detection.dots] == [True, True, not hidden, True, True, True, True, True]
+            pose, _ = measure_detection(detection, target.dots_mm, camera, R_prior=M2C[:3, :3])
+            assert pose is None or pose.used[2] != hidden
+
     def test_too_few_clean_dots_refuse_the_target(self, rig):
         """With three of its dots flagged a target is refused, with the reason, rather than measured badly."""
         camera = rig.local_camera

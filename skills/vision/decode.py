@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from skills.vision import targets
+from skills.vision.dot_siblings import flag_odd_dots
 from skills.vision.dots import Dot, detect_dots
 
 _FRAME_XY = np.array([targets.FRAME_DOTS_MM[name] for name in targets.FRAME_ORDER], dtype=np.float64)
@@ -149,7 +150,8 @@ def decode_dots(dots: list[Dot], *, limits: DecodeLimits | None = None, image: n
 
     With the ``image`` the dots came from, every reading is also checked against the pixels
     (:func:`_pixels_agree`): its eight dots bright, its twelve free candidate places dark. A dot the
-    detector lost (swallowed by a plate edge, merged with a blob) therefore cannot leave a wrong code.
+    detector lost (swallowed by a plate edge, merged with a blob) therefore cannot leave a wrong code,
+    and small dots that do not look like their target's others are flagged (``skills.vision.dot_siblings``).
     """
     if len(dots) < 8:
         return []
@@ -161,7 +163,10 @@ def decode_dots(dots: list[Dot], *, limits: DecodeLimits | None = None, image: n
     for indices, code, H, residual in _decode(points, sizes, axes, limits or DecodeLimits()):
         if image is not None and not _pixels_agree(image, H, code):
             continue
-        detections.append(Detection(code, points[indices], sigmas[indices], H, residual, tuple(dots[i] for i in indices)))
+        own = tuple(dots[i] for i in indices)
+        if image is not None:
+            own = flag_odd_dots(image, own)  # small dots unlike their siblings: partly hidden, merged
+        detections.append(Detection(code, points[indices], sigmas[indices], H, residual, own))
     return detections
 
 

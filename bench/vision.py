@@ -1,16 +1,19 @@
 """Vision benchmark: dot-centre accuracy, decode rates, speed and pose accuracy on rendered frames.
 
-    python bench/vision.py --json FILE [--frames N] [--targets N] [--seed S]
+    python bench/vision.py --json FILE [--frames N] [--targets N] [--seed S] [--workers N]
 
 Two parts. The base sets (``--frames``, 0 skips them) are targets on a uniform dark background.
 The realistic sets (``--targets`` per set, bench/vision_realistic.py) put every target on a backing
 plate of its own grey level on surroundings up to 60 grey levels brighter or darker, with texture,
 step edges and dot-size distractors: local (0.2-0.45 m, tilt <= 60 deg), global (1-2 m, tilt <= 45 deg,
 with the arm's expected orientation, 5 deg off, to settle the flat target's ambiguity), the global
-envelope beyond that per sweep point, a local set with one dot partly hidden by a bar, and adversarial
-sets (strays on free candidate places, half of them with a code dot swallowed by a bright edge; mirrored
-targets; two targets 10 mm apart; dense dot grids). Each realistic frame is timed beside
-cv2.aruco.ArucoDetector.detectMarkers on the same frame, one thread, the fastest of three runs of each.
+envelope beyond that per sweep point, a local and a global set with one dot partly hidden by a bar, and
+adversarial sets (strays on free candidate places, half of them with a code dot swallowed by a bright edge;
+mirrored targets; two targets 10 mm apart; dense dot grids). The realistic sets run in chunks of
+CHUNK_TARGETS targets, each with its own seeded generator, spread over ``--workers`` processes. In the
+local, global and local adversarial sets each frame is timed beside cv2.aruco.ArucoDetector.detectMarkers
+on the same frame, in the same process, one thread, the fastest of three runs of each (the ratio is
+side by side; absolute ms include the other worker's load); the other sets are run once, untimed.
 
 Base-set frames come from the simulator's renderer (grey-level read noise sigma 2, shot noise, illumination
 gradient, thin-lens defocus, the rig's lens distortion) with random target poses within 40 deg of
@@ -32,6 +35,7 @@ for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import argparse
 import json
 import math
+import multiprocessing
 import sys
 import time
 from pathlib import Path
@@ -50,7 +54,7 @@ from skills.vision import targets  # noqa: E402
 from skills.vision.camera import CameraModel  # noqa: E402
 from skills.vision.decode import decode_points, detect_targets  # noqa: E402
 from skills.vision.pose import ellipse_centre_bias, estimate_pose  # noqa: E402
-from vision_realistic import run_adversarial, run_set  # noqa: E402
+from vision_realistic import Timer, run_adversarial, run_set, timing_summary  # noqa: E402
 
 IDENTITY = np.eye(4)
 TARGET_CENTRE_MM = np.array([16.0, 18.0, 0.0])  # middle of the dot pattern
@@ -99,59 +103,152 @@ REALISTIC_TARGETS = {
 ENVELOPE = ((2000.0, 45.0), (2250.0, 0.0), (2250.0, 45.0), (2500.0, 0.0), (1500.0, 55.0), (1500.0, 65.0), (2000.0, 60.0))
 
 
-def realistic(rng, rig, count: int, envelope_count: int) -> tuple[dict, dict]:
-    """The realistic sets: metrics (REALISTIC_TARGETS and more) and per-set details."""
-    local = run_set(rng, rig.local_camera, count, (200.0, 450.0), 60.0, accuracy=True)
-    global_set = run_set(rng, rig.global_camera, count, (1000.0, 2000.0), 45.0, with_prior=True)
-    blind = run_set(rng, rig.global_camera, envelope_count, (1000.0, 2000.0), 45.0, with_prior=False)
-    occluded = run_set(rng, rig.local_camera, count, (200.0, 450.0), 60.0, occlude=True)
-    adversarial_local = run_adversarial(rng, rig.local_camera, count)
-    adversarial_global = run_adversarial(rng, rig.global_camera, count)
-    envelope = {}
+TIMED_SETS = ("local", "global", "adversarial_local")
+CHUNK_TARGETS = 50  # realistic sets run in chunks of this many targets, each with its own seeded generator
+
+
+def _realistic_jobs(count: int, envelope_count: int) -> list[tuple]:
+    """(set name, kind, camera, keyword arguments, targets) of every realistic set."""
+    local_range, global_range = (200.0, 450.0), (1000.0, 2000.0)
+    jobs = [
+        ("local", "set", "local", {"distance_range": local_range, "tilt_max_deg": 60.0, "accuracy": True}, count),
+        ("global", "set", "global", {"distance_range": global_range, "tilt_max_deg": 45.0, "with_prior": True}, count),
+        ("global_blind", "set", "global", {"distance_range": global_range, "tilt_max_deg": 45.0, "with_prior": False}, envelope_count),
+        ("occluded", "set", "local", {"distance_range": local_range, "tilt_max_deg": 60.0, "occlude": True}, count),
+        ("occluded_global", "set", "global", {"distance_range": global_range, "tilt_max_deg": 45.0, "occlude": True, "with_prior": True}, count),
+        ("adversarial_local", "adversarial", "local", {}, count),
+        ("adversarial_global", "adversarial", "global", {}, count),
+    ]
     for distance, tilt in ENVELOPE:
-        point = run_set(rng, rig.global_camera, envelope_count, (distance, distance), 0.0, tilt_deg=tilt, with_prior=True)
-        envelope[f"{distance / 1000:.2f}m_{tilt:.0f}deg"] = {"decode_rate": point["decoded"] / max(point["placed"], 1),
-                                                            "refused_rate": point["refused"] / max(point["decoded"], 1),
-                                                            "pose_flips": point["flips"], "wrong": point["wrong"], "placed": point["placed"]}
-    errors = np.concatenate(local["centre_errors"]) if local["centre_errors"] else np.zeros((0, 2))
+        jobs.append((f"envelope:{distance / 1000:.2f}m_{tilt:.0f}deg", "set", "global",
+                     {"distance_range": (distance, distance), "tilt_max_deg": 0.0, "tilt_deg": tilt, "with_prior": True}, envelope_count))
+    return jobs
+
+
+def _run_chunk(task) -> tuple[str, dict]:
+    """One chunk of one set, in a worker: its own generator, one OpenCV thread, timing side by side."""
+    name, kind, camera_name, kwargs, n, seed = task
+    cv2.setNumThreads(1)
+    rng = np.random.default_rng(seed)
+    camera = default_rig().camera(camera_name)
+    # Speed is a target on the local and global sets only: elsewhere one run, no ArUco (the bench's time goes to accuracy).
+    timer = Timer() if name in TIMED_SETS else Timer(repeats=1, aruco=False)
+    if kind == "adversarial":
+        return name, run_adversarial(rng, camera, n, timer=timer)
+    return name, run_set(rng, camera, n, kwargs["distance_range"], kwargs["tilt_max_deg"], timer=timer,
+                         **{k: v for k, v in kwargs.items() if k not in ("distance_range", "tilt_max_deg")})
+
+
+_LIST_KEYS = ("rot_err_deg", "t_err_mm", "centre_errors", "pairs", "rot_sigma_deg", "ambiguity", "times_ours", "times_aruco")
+
+
+def _merge(parts: list[dict]) -> dict:
+    """Sum the counts, join the lists, and recompute the timing summary over all frames."""
+    merged: dict = {}
+    for part in parts:
+        for key, value in part.items():
+            if key in _LIST_KEYS:
+                merged.setdefault(key, []).extend(value)
+            elif key == "per_kind":
+                for kind, counts in value.items():
+                    into = merged.setdefault("per_kind", {}).setdefault(kind, {k: 0 for k in counts})
+                    for k, v in counts.items():
+                        into[k] += v
+            elif isinstance(value, (int, np.integer)) and not isinstance(value, bool):
+                merged[key] = merged.get(key, 0) + int(value)
+    merged.update(timing_summary(merged.get("times_ours", []), merged.get("times_aruco", [])))
+    return merged
+
+
+def run_realistic_sets(seed: int, count: int, envelope_count: int, workers: int) -> dict[str, dict]:
+    """Every realistic set, chunked and spread over ``workers`` processes; merged per set."""
+    tasks = []
+    for index, (name, kind, camera, kwargs, n) in enumerate(_realistic_jobs(count, envelope_count)):
+        for chunk, first in enumerate(range(0, n, CHUNK_TARGETS)):
+            tasks.append((name, kind, camera, kwargs, min(CHUNK_TARGETS, n - first), [seed, 2, index, chunk]))
+    parts: dict[str, list[dict]] = {}
+    if workers <= 1:
+        results = map(_run_chunk, tasks)
+        for name, stats in results:
+            parts.setdefault(name, []).append(stats)
+    else:
+        context = multiprocessing.get_context("spawn")
+        with context.Pool(workers) as pool:
+            for name, stats in pool.imap_unordered(_run_chunk, tasks):
+                parts.setdefault(name, []).append(stats)
+    return {name: _merge(p) for name, p in parts.items()}
+
+
+def _pair_ratios(pairs) -> tuple[float, float, int]:
+    """Median occluded error over median unoccluded error (rotation, translation) of the same frames."""
+    pairs = np.array(pairs, dtype=float).reshape(-1, 4)
+    if not len(pairs):
+        return float("nan"), float("nan"), 0
+    return float(np.median(pairs[:, 0]) / np.median(pairs[:, 2])), float(np.median(pairs[:, 1]) / np.median(pairs[:, 3])), len(pairs)
+
+
+def realistic(seed: int, count: int, envelope_count: int, workers: int = 1) -> tuple[dict, dict]:
+    """The realistic sets: metrics (REALISTIC_TARGETS and more) and per-set details."""
+    sets = run_realistic_sets(seed, count, envelope_count, workers)
+    local, global_set, blind = sets["local"], sets["global"], sets["global_blind"]
+    occluded, occluded_global = sets["occluded"], sets["occluded_global"]
+    adversarial_local, adversarial_global = sets["adversarial_local"], sets["adversarial_global"]
+    envelope = {}
+    for name, point in sets.items():
+        if name.startswith("envelope:"):
+            envelope[name.split(":", 1)[1]] = {"decode_rate": point["decoded"] / max(point["placed"], 1),
+                                               "refused_rate": point["refused"] / max(point["decoded"], 1),
+                                               "pose_flips": point["flips"], "wrong": point["wrong"], "placed": point["placed"]}
+    errors = np.concatenate(local["centre_errors"]) if local.get("centre_errors") else np.zeros((0, 2))
     # One dot hidden against the same frame without the occluder: median errors, rotation and translation.
-    pairs = np.array(occluded["pairs"]).reshape(-1, 4)
-    ratio_rot = float(np.median(pairs[:, 0]) / np.median(pairs[:, 2])) if len(pairs) else float("nan")
-    ratio_t = float(np.median(pairs[:, 1]) / np.median(pairs[:, 3])) if len(pairs) else float("nan")
-    sets = {"local": local, "global": global_set, "global_blind": blind, "occluded": occluded}
+    ratio_rot, ratio_t, n_pairs = _pair_ratios(occluded.get("pairs", []))
+    g_rot, g_t, g_pairs = _pair_ratios(occluded_global.get("pairs", []))
+    plain = {"local": local, "global": global_set, "global_blind": blind, "occluded": occluded, "occluded_global": occluded_global}
     results = {
         "decode_rate_local_realistic": local["decoded"] / max(local["placed"], 1),
         "decode_rate_global_realistic": global_set["decoded"] / max(global_set["placed"], 1),
-        "wrong_codes_realistic": sum(v["wrong"] for v in sets.values()) + adversarial_local["wrong"] + adversarial_global["wrong"]
+        "wrong_codes_realistic": sum(v["wrong"] for v in plain.values()) + adversarial_local["wrong"] + adversarial_global["wrong"]
         + sum(v["wrong"] for v in envelope.values()),
         "wrong_codes_adversarial": adversarial_local["wrong"] + adversarial_global["wrong"],
-        "pose_flips": global_set["flips"] + sum(v["pose_flips"] for v in envelope.values()),
+        "pose_flips": global_set["flips"] + occluded_global["flips"] + sum(v["pose_flips"] for v in envelope.values()),
         "pose_flips_without_prior": blind["flips"],
         "refused_rate_global": global_set["refused"] / max(global_set["decoded"], 1),
         "refused_rate_global_without_prior": blind["refused"] / max(blind["decoded"], 1),
         "refused_rate_local": local["refused"] / max(local["decoded"], 1),
-        "occluded_dot_used": occluded["occluded_dot_used"],
-        "occluded_dots_seen": occluded["hidden_dots"],
+        "occluded_dot_used": occluded["occluded_dot_used"] + occluded_global["occluded_dot_used"],
+        "occluded_dot_used_local": occluded["occluded_dot_used"],
+        "occluded_dot_used_global": occluded_global["occluded_dot_used"],
+        "occluded_dots_seen_local": occluded["hidden_dots"],
+        "occluded_dots_seen_global": occluded_global["hidden_dots"],
         "occlusion_pose_error_ratio": max(ratio_rot, ratio_t),
         "occlusion_pose_error_ratio_rotation": ratio_rot,
         "occlusion_pose_error_ratio_translation": ratio_t,
-        "occlusion_refused_rate": occluded["refused"] / max(occluded["decoded"], 1),
-        "occlusion_pairs": int(len(pairs)),
+        "occlusion_pairs": n_pairs,
+        "occlusion_pose_error_ratio_global": max(g_rot, g_t),
+        "occlusion_pairs_global": g_pairs,
+        "occlusion_refused_rate_local": occluded["refused"] / max(occluded["decoded"], 1),
+        "occlusion_refused_rate_global": occluded_global["refused"] / max(occluded_global["decoded"], 1),
+        "occlusion_decode_rate_local": occluded["decoded"] / max(occluded["placed"], 1),
+        "occlusion_decode_rate_global": occluded_global["decoded"] / max(occluded_global["placed"], 1),
         "centre_rms_px_realistic": float(math.sqrt(np.mean(errors**2))) if len(errors) else float("nan"),
-        "pose_err_local_realistic_deg": float(np.median(local["rot_err_deg"])) if local["rot_err_deg"] else float("nan"),
-        "pose_err_global_realistic_deg_p99": float(np.percentile(global_set["rot_err_deg"], 99)) if global_set["rot_err_deg"] else float("nan"),
+        "pose_err_local_realistic_deg": float(np.median(local["rot_err_deg"])) if local.get("rot_err_deg") else float("nan"),
+        "pose_err_global_realistic_deg_p99": float(np.percentile(global_set["rot_err_deg"], 99)) if global_set.get("rot_err_deg") else float("nan"),
         "speed_ratio_vs_aruco_local": local["speed_ratio_vs_aruco"],
         "speed_ratio_vs_aruco_global": global_set["speed_ratio_vs_aruco"],
         "ms_per_frame_local_realistic": local["ms_ours"],
         "ms_per_frame_local_aruco": local["ms_aruco"],
         "ms_per_frame_global_realistic": global_set["ms_ours"],
         "ms_per_frame_global_aruco": global_set["ms_aruco"],
+        "ms_per_frame_local_max": local["ms_ours_max"],
+        "ms_per_frame_global_max": global_set["ms_ours_max"],
         "worst_frame_over_median_local": local["worst_over_median"],
         "worst_frame_over_median_global": global_set["worst_over_median"],
         "speed_ratio_vs_aruco_adversarial_local": adversarial_local["speed_ratio_vs_aruco"],
     }
-    details = {"envelope": envelope, "adversarial_local": adversarial_local, "adversarial_global": adversarial_global,
-               "placed": {name: v["placed"] for name, v in sets.items()}}
+    strip = ("times_ours", "times_aruco", "centre_errors", "pairs", "rot_err_deg", "t_err_mm", "rot_sigma_deg", "ambiguity")
+    details = {"envelope": envelope, "placed": {name: v["placed"] for name, v in plain.items()}, "workers": workers,
+               **{name: {k: v for k, v in sets[name].items() if k not in strip} for name in ("adversarial_local", "adversarial_global")},
+               "sets": {name: {k: v for k, v in v.items() if k not in strip} for name, v in plain.items()}}
     return results, details
 
 
@@ -338,6 +435,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--targets", type=int, default=500, help="targets per realistic set (default 500; 0 skips them)")
     parser.add_argument("--envelope-targets", type=int, default=None, help="targets per envelope sweep point (default targets / 5)")
     parser.add_argument("--seed", type=int, default=20221213)
+    parser.add_argument("--workers", type=int, default=2, help="processes the realistic sets are spread over (default 2; each "
+                        "frame's own timing and ArUco's stay side by side in one process, one thread)")
     args = parser.parse_args(argv)
     cv2.setNumThreads(1)
     rng = np.random.default_rng(args.seed)
@@ -345,8 +444,8 @@ def main(argv: list[str] | None = None) -> int:
     started = time.perf_counter()
     realistic_results, realistic_details = {}, {}
     if args.targets > 0:
-        realistic_results, realistic_details = realistic(np.random.default_rng([args.seed, 2]), rig, args.targets,
-                                                         args.envelope_targets or max(10, args.targets // 5))
+        realistic_results, realistic_details = realistic(args.seed, args.targets, args.envelope_targets or max(10, args.targets // 5),
+                                                         args.workers)
     if args.frames <= 0:
         return _report(args, realistic_results, REALISTIC_TARGETS, {"realistic": realistic_details, "seed": args.seed,
                                                                     "targets_per_realistic_set": args.targets,

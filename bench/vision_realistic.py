@@ -91,8 +91,9 @@ def prior_for(rng, M2C):
 class Timer:
     """Our detection and ArUco's detectMarkers on the same frame, side by side, one thread (fastest of 3 each)."""
 
-    def __init__(self):
+    def __init__(self, repeats: int = 3, aruco: bool = True):
         self.aruco = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50), cv2.aruco.DetectorParameters())
+        self.repeats, self.with_aruco = repeats, aruco
         self.ours, self.theirs = [], []
 
     def time(self, function):
@@ -100,22 +101,29 @@ class Timer:
         result = function()
         return result, time.perf_counter() - start
 
-    def frame(self, image, ours, repeats=3):
+    def frame(self, image, ours):
         # The fastest of a few runs each: the machine is shared, the work is what is measured.
-        runs = [self.time(ours) for _ in range(repeats)]
+        runs = [self.time(ours) for _ in range(self.repeats)]
         result, seconds = runs[0][0], min(r[1] for r in runs)
-        aruco_seconds = min(self.time(lambda: self.aruco.detectMarkers(image))[1] for _ in range(repeats))
         self.ours.append(seconds)
-        self.theirs.append(aruco_seconds)
+        if self.with_aruco:
+            self.theirs.append(min(self.time(lambda: self.aruco.detectMarkers(image))[1] for _ in range(self.repeats)))
         return result
 
     def summary(self):
-        ours, theirs = np.array(self.ours), np.array(self.theirs)
-        if not len(ours):
-            return {}
-        median = float(np.median(ours))
-        return {"ms_ours": 1e3 * median, "ms_aruco": 1e3 * float(np.median(theirs)), "speed_ratio_vs_aruco": median / float(np.median(theirs)),
-                "worst_over_median": float(np.max(ours) / median), "ms_ours_max": 1e3 * float(np.max(ours))}
+        return timing_summary(self.ours, self.theirs)
+
+
+def timing_summary(ours, theirs) -> dict:
+    """Median ms of ours and ArUco's, their ratio, the worst frame over the median (and the raw times, to merge)."""
+    ours, theirs = np.array(ours, dtype=float), np.array(theirs, dtype=float)
+    if not len(ours):
+        return {"times_ours": [], "times_aruco": []}
+    median = float(np.median(ours))
+    aruco = float(np.median(theirs)) if len(theirs) else float("nan")
+    return {"ms_ours": 1e3 * median, "ms_aruco": 1e3 * aruco, "speed_ratio_vs_aruco": median / aruco,
+            "worst_over_median": float(np.max(ours) / median), "ms_ours_max": 1e3 * float(np.max(ours)),
+            "ms_ours_p99": 1e3 * float(np.percentile(ours, 99)), "times_ours": ours.tolist(), "times_aruco": theirs.tolist()}
 
 
 def run_set(rng, camera, count, distance_range, tilt_max_deg, *, tilt_deg=None, occlude=False, with_prior=False, accuracy=False,

@@ -18,6 +18,7 @@ from skills import geometry
 from skills.robot.motion import limited_correction, next_flange_pose
 from skills.vision.alignment import M2P_from_global, average_pose, converged, point_displacement, pose_deviation, table2_row
 from skills.vision.frames import CameraFault
+from skills.vision.two_views import settle_by_two_views, sideways_camera_move
 
 CODE = Param("code", str, description="the station's target code (a task-table entry)")
 WAYPOINTS_R = Read("waypoints", "station/{code}/waypoints", "poses where a camera saw the target", optional=True)
@@ -95,6 +96,9 @@ class GlobalCoarseMove(_CapturingLeaf):
     """Measure the target with the global camera and move near the expected pose (eq. 2-4).
 
     The move stops a stand-off short along the pin axis, so a coarse error cannot push the pin into the part.
+    When the small flat target's two poses fit alike (far or nearly frontal: the vision refuses it and
+    gives both), the camera is moved ``resolve_move_mm`` sideways, the target measured again, and the
+    pose both views agree on in the base is used (``skills.vision.two_views``); no agreement fails.
     """
 
     PARAMS = (
@@ -102,6 +106,8 @@ class GlobalCoarseMove(_CapturingLeaf):
         Param("standoff_mm", float, 15.0, "mm", "stop this far short of the expected pose along the pin axis", minimum=0.0, maximum=500.0),
         Param("skip_if_local_waypoint", bool, False, "", "succeed at once when a local-camera waypoint exists "
               "(a retry re-localises locally instead)"),
+        Param("resolve_move_mm", float, 150.0, "mm", "when the global pose of the small flat target is ambiguous, move "
+              "the camera this far sideways and measure again to settle it (0: fail instead)", minimum=0.0, maximum=1000.0),
         CAPTURE_RETRIES, SPEED, ACC, SETTLE,
     )
     PORTS = (WAYPOINTS_W, STEPS_W, FAILURE_W)
@@ -110,6 +116,7 @@ class GlobalCoarseMove(_CapturingLeaf):
         self._timeouts = 0
         self._state = "capture"
         self._status = None
+        self._first = None  # (candidate M2G poses, G2B) of an ambiguous first view
         if self.params["skip_if_local_waypoint"] and any(w["camera"] == "local" for w in self.read("waypoints", [])):
             self._status = Status.SUCCESS
         self.start_settle()
@@ -126,6 +133,10 @@ class GlobalCoarseMove(_CapturingLeaf):
                 return self.fail(f"global camera: {error}")
             if observation is None:
                 return Status.RUNNING
+            if self._first is not None:
+                return self._second_view(observation)
+            if not observation.found and len(getattr(observation, "candidates", ())) == 2 and self.params["resolve_move_mm"] > 0:
+                return self._look_aside(observation)
             if not observation.found:
                 return self.fail(f"target {self.params['code']} not seen by the global camera")
             return self._move(observation.M2C)
@@ -134,7 +145,38 @@ class GlobalCoarseMove(_CapturingLeaf):
             return Status.RUNNING
         if not moved_ok(result):
             return self.fail(f"coarse move ended {result.status.value}: {result.message}")
+        if self._state == "aside":
+            self._state = "capture"
+            self.start_settle()
+            return Status.RUNNING
         return Status.SUCCESS
+
+    def _G2B(self) -> np.ndarray:
+        G2P, F2P = _rig(self)
+        return self.backend("arm").F2B() @ geometry.invert(F2P) @ G2P
+
+    def _look_aside(self, observation) -> Status:
+        """The flat target's two poses fit alike: move the camera sideways (a known motion) to tell them apart."""
+        G2B = self._G2B()
+        G2F = geometry.invert(_rig(self)[1]) @ _rig(self)[0]
+        self._first = (observation.candidates, G2B)
+        log.info("global_pose_ambiguous", path=self.path, reason=observation.refused, move_mm=self.params["resolve_move_mm"])
+        reason = None
+        for side in (1.0, -1.0):
+            G2B_aside = sideways_camera_move(G2B, observation.candidates[0], side * self.params["resolve_move_mm"])
+            reason = self.start_move(G2B_aside @ geometry.invert(G2F))
+            if reason is None:
+                self._state = "aside"
+                return Status.RUNNING
+        return self.fail(f"global pose ambiguous ({observation.refused}) and no sideways move to settle it: {reason}")
+
+    def _second_view(self, observation) -> Status:
+        candidates = (observation.M2C,) if observation.found else tuple(getattr(observation, "candidates", ()))
+        M2G, reason = settle_by_two_views(self._first[0], self._first[1], candidates, self._G2B())
+        if M2G is None:
+            return self.fail(f"target {self.params['code']}: global pose ambiguous, and a second view did not settle it: "
+                             f"{reason or 'not seen'}")
+        return self._move(M2G)
 
     def _move(self, M2G: np.ndarray) -> Status:
         G2P, F2P = _rig(self)

@@ -9,6 +9,7 @@ of this perspective bias.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -56,6 +57,7 @@ class PoseEstimate:
             within their uncertainty), "reprojection" (it fits clearly worse), "prior" (it is far from
             the expected orientation), "unresolved" (the pose is not to be trusted).
         alternative_rms_px: reprojection RMS of the other solution (NaN when there is none).
+        alternative_M2C: (4, 4) the other solution (None when there is none).
     """
 
     M2C: np.ndarray = field(repr=False)
@@ -65,6 +67,7 @@ class PoseEstimate:
     used: np.ndarray | None = field(default=None, repr=False)
     ambiguity: str = "none"
     alternative_rms_px: float = float("nan")
+    alternative_M2C: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def resolved(self) -> bool:
@@ -131,17 +134,20 @@ def estimate_pose(
     params, cost, errors, jacobian = best
     rms = float(math.sqrt(np.mean(np.sum(errors**2, axis=1))))
     covariance = _covariance(jacobian, errors, weights[used], sigmas is not None)
-    ambiguity, alternative_rms = "none", float("nan")
+    ambiguity, alternative_rms, alternative = "none", float("nan"), None
     if len(solutions) > 1:
         other = solutions[1]
         alternative_rms = float(math.sqrt(np.mean(np.sum(other[2] ** 2, axis=1))))
+        alternative = other[0]
         ambiguity = _settle(params, cost, other[0], other[1], covariance, sigmas is not None, R_prior, prior_tolerance_rad)
         if ambiguity == "prior-other":  # the prior prefers the one that fits a little worse
+            alternative = params
             params, cost, errors, jacobian = other
             rms, alternative_rms = alternative_rms, rms
             covariance = _covariance(jacobian, errors, weights[used], sigmas is not None)
             ambiguity = "prior"
-    return PoseEstimate(params_to_M2C(params), rms, covariance, int(np.count_nonzero(used)), used, ambiguity, alternative_rms)
+    return PoseEstimate(params_to_M2C(params), rms, covariance, int(np.count_nonzero(used)), used, ambiguity, alternative_rms,
+                        None if alternative is None else params_to_M2C(alternative))
 
 
 def _solutions(points, obj, weights, camera, dot_diameter_mm):
@@ -253,12 +259,16 @@ def measure_detection(
     dot_diameter_mm: float | None = 5.0,
     R_prior: ArrayLike | None = None,
     max_rotation_sigma_deg: float = MAX_ROTATION_SIGMA_DEG,
+    keep_unresolved: bool = False,
 ) -> tuple[PoseEstimate | None, str]:
     """The pose of a decoded target from its clean dots only, or None and the reason it is refused.
 
     Dots the detector flagged (partly hidden, merged: ``Dot.clean`` False) are left out; fewer than
     MIN_POINTS clean dots, a two-fold ambiguity that cannot be settled, or a rotation one-sigma above
     ``max_rotation_sigma_deg`` refuse the target rather than measure it badly. ``pose.used`` is over all 8 dots (flagged ones False).
+    With ``keep_unresolved`` an unsettled ambiguity returns the pose (``ambiguity`` "unresolved", both
+    solutions in ``M2C`` and ``alternative_M2C``) with the reason, for a caller that settles it otherwise
+    (a second view from a known arm motion, ``skills.vision.two_views``).
     """
     clean = np.array([d.clean for d in detection.dots], dtype=bool) if detection.dots else np.ones(len(detection.points_px), bool)
     if np.count_nonzero(clean) < MIN_POINTS:
@@ -268,10 +278,11 @@ def measure_detection(
     pose = estimate_pose(detection.points_px[clean], obj[clean], camera, sigmas, dot_diameter_mm=dot_diameter_mm, R_prior=R_prior)
     used = np.zeros(len(clean), dtype=bool)
     used[np.flatnonzero(clean)[pose.used]] = True
-    pose = PoseEstimate(pose.M2C, pose.reprojection_rms_px, pose.covariance, pose.n_points, used, pose.ambiguity, pose.alternative_rms_px)
+    pose = dataclasses.replace(pose, used=used)
     if not pose.resolved:
-        return None, (f"two poses fit (reprojection {pose.reprojection_rms_px:.3f} and {pose.alternative_rms_px:.3f} px) "
-                      "and the expected orientation does not tell them apart")
+        reason = (f"two poses fit (reprojection {pose.reprojection_rms_px:.3f} and {pose.alternative_rms_px:.3f} px) "
+                  "and the expected orientation does not tell them apart")
+        return (pose if keep_unresolved else None), reason
     rotation_sigma = math.degrees(float(np.max(pose.rotation_sigma_rad)))
     if not rotation_sigma <= max_rotation_sigma_deg:
         return None, f"rotation too uncertain: one sigma {rotation_sigma:.2f} deg (at most {max_rotation_sigma_deg})"

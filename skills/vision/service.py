@@ -7,6 +7,7 @@ serve it again without rendering or detecting anything.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
@@ -18,7 +19,7 @@ from skills.vision.calibration.board import DotBoard, detect_board
 from skills.vision.camera import CameraModel
 from skills.vision.decode import Detection, detect_targets
 from skills.vision.frames import CameraBackend, Frame
-from skills.vision.pose import measure_detection
+from skills.vision.pose import MAX_ROTATION_SIGMA_DEG, measure_detection
 
 
 @dataclass(frozen=True)
@@ -40,6 +41,9 @@ class TargetObservation:
         ambiguity: how the flat target's second pose was ruled out (``PoseEstimate.ambiguity``).
         refused: why a decoded target gave no measurement (too few clean dots, unresolved
             ambiguity); empty otherwise.
+        candidates: the two poses M2C that fit when the flat target's ambiguity was left unresolved
+            (``found`` False; a second view from a known arm motion can settle it,
+            ``skills.vision.two_views``); empty otherwise.
     """
 
     camera: str
@@ -58,6 +62,7 @@ class TargetObservation:
     covariance: np.ndarray | None = field(default=None, repr=False)
     ambiguity: str = ""
     refused: str = ""
+    candidates: tuple[np.ndarray, ...] = field(default=(), repr=False)
 
     @property
     def rotation_sigma_deg(self) -> float:
@@ -193,10 +198,15 @@ class VisionService:
         if len(matches) != 1:
             return TargetObservation(camera, frame.timestamp, frame.digest, code, False, others=others)
         detection = matches[0]
-        pose, reason = measure_detection(detection, dots_mm, model, dot_diameter_mm=dot_diameter_mm, R_prior=R_prior)
+        pose, reason = measure_detection(detection, dots_mm, model, dot_diameter_mm=dot_diameter_mm, R_prior=R_prior, keep_unresolved=True)
+        candidates = ()
+        if pose is not None and not pose.resolved:
+            if math.degrees(float(np.max(pose.rotation_sigma_rad))) <= MAX_ROTATION_SIGMA_DEG:
+                candidates = (pose.M2C, pose.alternative_M2C)
+            pose = None
         if pose is None:
             return TargetObservation(camera, frame.timestamp, frame.digest, code, False, points_px=detection.points_px,
-                                     centre_px=detection.points_px.mean(axis=0), others=others, refused=reason)
+                                     centre_px=detection.points_px.mean(axis=0), others=others, refused=reason, candidates=candidates)
         return TargetObservation(
             camera,
             frame.timestamp,

@@ -165,6 +165,23 @@ class TestNoWrongCode:
         assert [d.code for d in detect_targets(image)] == ["010812"]
 
 
+    def test_a_dense_dot_grid_costs_few_frame_hypotheses(self, rig, monkeypatch):
+        """The grid's dots, each with dozens of look-alike neighbours, are not tried as C: the frame search reads
+        a few hypotheses (not the tens of thousands a grid's regular spacing offers) and the target still decodes."""
+        import skills.vision.decode as decode
+
+        camera = rig.local_camera
+        target = targets.CodedTarget.nominal("010812")
+        M2C = placed(10.0, 400.0)
+        grid = scenery.dot_grid_discs(M2C @ geometry.make_transform(np.eye(3), (-60.0, 10.0, 0.0)), 7, 7, 7.0, 4.0)
+        image = render(camera, IDENTITY, target_discs(target, M2C) + grid, np.random.default_rng(10), RenderSettings())
+        calls = []
+        read = decode._read_code
+        monkeypatch.setattr(decode, "_read_code", lambda *a, **k: calls.append(1) or read(*a, **k))
+        assert [d.code for d in detect_targets(image)] == ["010812"]
+        assert len(calls) < 200
+
+
 class TestSearchRegion:
     def test_region_finds_the_same_dots(self, rig):
         """Searching a region around the target gives the dots the whole-frame search gives there."""

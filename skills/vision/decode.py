@@ -70,6 +70,11 @@ class DecodeLimits:
             ratio (blur and pixel sampling move a small dot's measured edge: at 2 m a 5 mm dot is 4 px).
         neighbourhood_diameters: search radius around C in C's diameters (the farthest candidate is
             6.2 design diameters from C).
+        max_neighbours: a dot with more neighbours of its size than this is not tried as C: it sits in a
+            dense field of look-alikes (a dot grid, a calibration board), where the frame search's
+            hypotheses grow with the cube of the neighbours (seconds per frame) and no reading could be
+            trusted. A target's C has its 7 dots plus nearby clutter (7-11 measured on the realistic
+            sets; a 7 x 7 grid gives 30-50).
     """
 
     collinear_deg: float = 3.0
@@ -80,6 +85,7 @@ class DecodeLimits:
     ambiguity_mm: float = targets.SNAP_RADIUS_MM
     size_ratio: tuple[float, float] = (0.6, 1.6)
     neighbourhood_diameters: float = 9.0
+    max_neighbours: int = 24
     dot_diameter_mm: float | None = targets.DEFAULT_DOT_DIAMETER_MM
     dot_size_ratio: tuple[float, float] = (0.87, 1.15)
     size_slack_px: float = 0.6
@@ -242,7 +248,8 @@ def _decode(
         near &= (ratio >= limits.size_ratio[0]) & (ratio <= limits.size_ratio[1])
     np.fill_diagonal(near, False)
     hypotheses = []
-    for c in np.flatnonzero(near.sum(axis=1) >= 7):
+    counts = near.sum(axis=1)
+    for c in np.flatnonzero((counts >= 7) & (counts <= limits.max_neighbours)):
         neighbours = np.flatnonzero(near[c])
         region = np.flatnonzero(distances[c] <= (limits.neighbourhood_diameters * sizes[c] if sizes is not None else np.inf))
         for o, d in _diagonals(points, c, neighbours, limits):

@@ -160,10 +160,12 @@ def _merge(parts: list[dict]) -> dict:
     return merged
 
 
-def run_realistic_sets(seed: int, count: int, envelope_count: int, workers: int) -> dict[str, dict]:
-    """Every realistic set, chunked and spread over ``workers`` processes; merged per set."""
+def run_realistic_sets(seed: int, count: int, envelope_count: int, workers: int, only: tuple[str, ...] = ()) -> dict[str, dict]:
+    """Every realistic set (or those named in ``only``), chunked and spread over ``workers`` processes; merged per set."""
     tasks = []
     for index, (name, kind, camera, kwargs, n) in enumerate(_realistic_jobs(count, envelope_count)):
+        if only and name not in only:
+            continue
         for chunk, first in enumerate(range(0, n, CHUNK_TARGETS)):
             tasks.append((name, kind, camera, kwargs, min(CHUNK_TARGETS, n - first), [seed, 2, index, chunk]))
     parts: dict[str, list[dict]] = {}
@@ -435,6 +437,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--targets", type=int, default=500, help="targets per realistic set (default 500; 0 skips them)")
     parser.add_argument("--envelope-targets", type=int, default=None, help="targets per envelope sweep point (default targets / 5)")
     parser.add_argument("--seed", type=int, default=20221213)
+    parser.add_argument("--sets", default="", help="comma-separated realistic sets to run alone (e.g. adversarial_local,"
+                        "adversarial_global): their counts only, same seeds as a full run")
     parser.add_argument("--workers", type=int, default=2, help="processes the realistic sets are spread over (default 2; each "
                         "frame's own timing and ArUco's stay side by side in one process, one thread)")
     args = parser.parse_args(argv)
@@ -442,6 +446,17 @@ def main(argv: list[str] | None = None) -> int:
     rng = np.random.default_rng(args.seed)
     rig = default_rig()
     started = time.perf_counter()
+    if args.sets:
+        # Some realistic sets only (the same seeds and frames as in a full run): their counts and timing.
+        sets = run_realistic_sets(args.seed, args.targets, args.envelope_targets or max(10, args.targets // 5), args.workers,
+                                  tuple(args.sets.split(",")))
+        summary = {name: {k: v for k, v in stats.items() if not isinstance(v, list)} for name, stats in sets.items()}
+        for name, stats in summary.items():
+            print(name, json.dumps(stats, default=float))
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps({"sets": summary, "seed": args.seed, "targets": args.targets,
+                                         "seconds": time.perf_counter() - started}, indent=2, default=float) + "\n")
+        return 0
     realistic_results, realistic_details = {}, {}
     if args.targets > 0:
         realistic_results, realistic_details = realistic(args.seed, args.targets, args.envelope_targets or max(10, args.targets // 5),

@@ -36,6 +36,7 @@ import argparse
 import json
 import math
 import multiprocessing
+import pickle
 import sys
 import time
 from pathlib import Path
@@ -160,24 +161,55 @@ def _merge(parts: list[dict]) -> dict:
     return merged
 
 
-def run_realistic_sets(seed: int, count: int, envelope_count: int, workers: int, only: tuple[str, ...] = ()) -> dict[str, dict]:
-    """Every realistic set (or those named in ``only``), chunked and spread over ``workers`` processes; merged per set."""
-    tasks = []
+def run_realistic_sets(seed: int, count: int, envelope_count: int, workers: int, only: tuple[str, ...] = (),
+                       checkpoint: Path | None = None) -> dict[str, dict]:
+    """Every realistic set (or those named in ``only``), chunked and spread over ``workers`` processes; merged per set.
+
+    Chunks go round-robin over the sets (every set's first chunk, then every set's second, ...), and each
+    finished chunk is appended to ``checkpoint`` (pickles), so a run stopped early still gives every set
+    its first chunks (``--from-checkpoint``): the same frames as the full run, fewer of them.
+    """
+    per_set = []
     for index, (name, kind, camera, kwargs, n) in enumerate(_realistic_jobs(count, envelope_count)):
         if only and name not in only:
             continue
-        for chunk, first in enumerate(range(0, n, CHUNK_TARGETS)):
-            tasks.append((name, kind, camera, kwargs, min(CHUNK_TARGETS, n - first), [seed, 2, index, chunk]))
+        per_set.append([(name, kind, camera, kwargs, min(CHUNK_TARGETS, n - first), [seed, 2, index, chunk])
+                        for chunk, first in enumerate(range(0, n, CHUNK_TARGETS))])
+    tasks = [chunks[k] for k in range(max(map(len, per_set), default=0)) for chunks in per_set if k < len(chunks)]
     parts: dict[str, list[dict]] = {}
-    if workers <= 1:
-        results = map(_run_chunk, tasks)
-        for name, stats in results:
+    sink = checkpoint.open("wb") if checkpoint is not None else None
+
+    def keep(name, stats):
+        parts.setdefault(name, []).append(stats)
+        if sink is not None:
+            pickle.dump((name, stats), sink)
+            sink.flush()
+
+    try:
+        if workers <= 1:
+            for name, stats in map(_run_chunk, tasks):
+                keep(name, stats)
+        else:
+            context = multiprocessing.get_context("spawn")
+            with context.Pool(workers) as pool:
+                for name, stats in pool.imap_unordered(_run_chunk, tasks):
+                    keep(name, stats)
+    finally:
+        if sink is not None:
+            sink.close()
+    return {name: _merge(p) for name, p in parts.items()}
+
+
+def load_checkpoint(path: Path) -> dict[str, dict]:
+    """The chunks a (possibly unfinished) run wrote, merged per set."""
+    parts: dict[str, list[dict]] = {}
+    with path.open("rb") as source:
+        while True:
+            try:
+                name, stats = pickle.load(source)
+            except EOFError:
+                break
             parts.setdefault(name, []).append(stats)
-    else:
-        context = multiprocessing.get_context("spawn")
-        with context.Pool(workers) as pool:
-            for name, stats in pool.imap_unordered(_run_chunk, tasks):
-                parts.setdefault(name, []).append(stats)
     return {name: _merge(p) for name, p in parts.items()}
 
 
@@ -189,9 +221,11 @@ def _pair_ratios(pairs) -> tuple[float, float, int]:
     return float(np.median(pairs[:, 0]) / np.median(pairs[:, 2])), float(np.median(pairs[:, 1]) / np.median(pairs[:, 3])), len(pairs)
 
 
-def realistic(seed: int, count: int, envelope_count: int, workers: int = 1) -> tuple[dict, dict]:
+def realistic(seed: int, count: int, envelope_count: int, workers: int = 1, checkpoint: Path | None = None,
+              sets: dict[str, dict] | None = None) -> tuple[dict, dict]:
     """The realistic sets: metrics (REALISTIC_TARGETS and more) and per-set details."""
-    sets = run_realistic_sets(seed, count, envelope_count, workers)
+    if sets is None:
+        sets = run_realistic_sets(seed, count, envelope_count, workers, checkpoint=checkpoint)
     local, global_set, blind = sets["local"], sets["global"], sets["global_blind"]
     occluded, occluded_global = sets["occluded"], sets["occluded_global"]
     adversarial_local, adversarial_global = sets["adversarial_local"], sets["adversarial_global"]
@@ -437,6 +471,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--targets", type=int, default=500, help="targets per realistic set (default 500; 0 skips them)")
     parser.add_argument("--envelope-targets", type=int, default=None, help="targets per envelope sweep point (default targets / 5)")
     parser.add_argument("--seed", type=int, default=20221213)
+    parser.add_argument("--from-checkpoint", type=Path, default=None, help="report from the chunks a run wrote so far "
+                        "(FILE.chunks.pickle beside its --json), e.g. of a run stopped early")
     parser.add_argument("--sets", default="", help="comma-separated realistic sets to run alone (e.g. adversarial_local,"
                         "adversarial_global): their counts only, same seeds as a full run")
     parser.add_argument("--workers", type=int, default=2, help="processes the realistic sets are spread over (default 2; each "
@@ -446,6 +482,12 @@ def main(argv: list[str] | None = None) -> int:
     rng = np.random.default_rng(args.seed)
     rig = default_rig()
     started = time.perf_counter()
+    if args.from_checkpoint:
+        sets = load_checkpoint(args.from_checkpoint)
+        results, details = realistic(args.seed, 0, 0, sets=sets)
+        details["placed_per_set_from_checkpoint"] = {name: v.get("placed", 0) for name, v in sets.items()}
+        return _report(args, results, REALISTIC_TARGETS, {"realistic": details, "seed": args.seed, "checkpoint": str(args.from_checkpoint),
+                                                          "seconds": time.perf_counter() - started})
     if args.sets:
         # Some realistic sets only (the same seeds and frames as in a full run): their counts and timing.
         sets = run_realistic_sets(args.seed, args.targets, args.envelope_targets or max(10, args.targets // 5), args.workers,
@@ -460,7 +502,7 @@ def main(argv: list[str] | None = None) -> int:
     realistic_results, realistic_details = {}, {}
     if args.targets > 0:
         realistic_results, realistic_details = realistic(args.seed, args.targets, args.envelope_targets or max(10, args.targets // 5),
-                                                         args.workers)
+                                                         args.workers, checkpoint=args.json.with_suffix(".chunks.pickle"))
     if args.frames <= 0:
         return _report(args, realistic_results, REALISTIC_TARGETS, {"realistic": realistic_details, "seed": args.seed,
                                                                     "targets_per_realistic_set": args.targets,

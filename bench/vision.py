@@ -207,8 +207,8 @@ def load_checkpoint(path: Path) -> dict[str, dict]:
         while True:
             try:
                 name, stats = pickle.load(source)
-            except EOFError:
-                break
+            except (EOFError, pickle.UnpicklingError):
+                break  # the end, or a chunk still being written by a running bench
             parts.setdefault(name, []).append(stats)
     return {name: _merge(p) for name, p in parts.items()}
 

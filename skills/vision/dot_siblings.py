@@ -55,8 +55,9 @@ def odd_dots(image: np.ndarray, dots: tuple[Dot, ...] | list[Dot]) -> np.ndarray
     gx, gy = np.meshgrid(grid, grid)
     radius = np.hypot(gx, gy)
     height, width = image.shape[:2]
-    if np.any(centres[:, 0] < half + 2) or np.any(centres[:, 1] < half + 2) or np.any(centres[:, 0] > width - half - 3) \
-            or np.any(centres[:, 1] > height - half - 3):
+    # Each window reaches half + 2 px before and half + 4 after a centre (Lanczos takes 3 and 4 pixels beside each sample).
+    if np.any(centres[:, 0] < half + 2) or np.any(centres[:, 1] < half + 2) or np.any(centres[:, 0] > width - half - 6) \
+            or np.any(centres[:, 1] > height - half - 6):
         return flagged
     source = image.astype(np.float32) if image.dtype != np.float32 else image
     patches = np.empty((n,) + gx.shape, dtype=np.float64)

@@ -140,7 +140,8 @@ def _run_chunk(task) -> tuple[str, dict]:
                          **{k: v for k, v in kwargs.items() if k not in ("distance_range", "tilt_max_deg")})
 
 
-_LIST_KEYS = ("rot_err_deg", "t_err_mm", "centre_errors", "pairs", "rot_sigma_deg", "ambiguity", "times_ours", "times_aruco")
+_LIST_KEYS = ("rot_err_deg", "t_err_mm", "centre_errors", "pairs", "rot_sigma_deg", "ambiguity", "times_ours", "times_aruco",
+              "times_ours_cpu", "times_aruco_cpu")
 
 
 def _merge(parts: list[dict]) -> dict:
@@ -157,7 +158,8 @@ def _merge(parts: list[dict]) -> dict:
                         into[k] += v
             elif isinstance(value, (int, np.integer)) and not isinstance(value, bool):
                 merged[key] = merged.get(key, 0) + int(value)
-    merged.update(timing_summary(merged.get("times_ours", []), merged.get("times_aruco", [])))
+    merged.update(timing_summary(merged.get("times_ours", []), merged.get("times_aruco", []), merged.get("times_ours_cpu", []),
+                                 merged.get("times_aruco_cpu", [])))
     return merged
 
 
@@ -281,7 +283,13 @@ def realistic(seed: int, count: int, envelope_count: int, workers: int = 1, chec
         "worst_frame_over_median_global": global_set["worst_over_median"],
         "speed_ratio_vs_aruco_adversarial_local": adversarial_local["speed_ratio_vs_aruco"],
     }
-    strip = ("times_ours", "times_aruco", "centre_errors", "pairs", "rot_err_deg", "t_err_mm", "rot_sigma_deg", "ambiguity")
+    for name, stats in (("local", local), ("global", global_set)):
+        if "ms_ours_cpu" in stats:  # the same from this process's CPU time (less of the other agents' load in it)
+            results[f"speed_ratio_vs_aruco_{name}_cpu"] = stats["speed_ratio_vs_aruco_cpu"]
+            results[f"ms_per_frame_{name}_cpu"] = stats["ms_ours_cpu"]
+            results[f"ms_per_frame_{name}_aruco_cpu"] = stats["ms_aruco_cpu"]
+            results[f"worst_frame_over_median_{name}_cpu"] = stats["worst_over_median_cpu"]
+    strip = ("times_ours", "times_aruco", "times_ours_cpu", "times_aruco_cpu", "centre_errors", "pairs", "rot_err_deg", "t_err_mm", "rot_sigma_deg", "ambiguity")
     details = {"envelope": envelope, "placed": {name: v["placed"] for name, v in plain.items()}, "workers": workers,
                **{name: {k: v for k, v in sets[name].items() if k not in strip} for name in ("adversarial_local", "adversarial_global")},
                "sets": {name: {k: v for k, v in v.items() if k not in strip} for name, v in plain.items()}}

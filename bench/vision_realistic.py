@@ -93,28 +93,35 @@ RETIME_RUNS = 5
 
 
 class Timer:
-    """Our detection and ArUco's detectMarkers on the same frame, side by side, one thread (fastest of 3 each)."""
+    """Our detection and ArUco's detectMarkers on the same frame, side by side, one thread (fastest of 3 each).
+
+    Each run is timed on the wall clock and in this process's CPU time (one thread: the work itself; on
+    the shared machine the wall clock also holds the other agents' load, the CPU time much less of it).
+    """
 
     def __init__(self, repeats: int = 3, aruco: bool = True):
         self.aruco = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50), cv2.aruco.DetectorParameters())
         self.repeats, self.with_aruco = repeats, aruco
-        self.ours, self.theirs = [], []
+        self.ours, self.theirs, self.ours_cpu, self.theirs_cpu = [], [], [], []
         self._again, self.retimed = [], 0
 
     def time(self, function):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         result = function()
-        return result, time.perf_counter() - start
+        return result, time.perf_counter() - start, time.process_time() - start_cpu
 
     def frame(self, image, ours):
         # The fastest of a few runs each: the machine is shared, the work is what is measured.
         runs = [self.time(ours) for _ in range(self.repeats)]
-        result, seconds = runs[0][0], min(r[1] for r in runs)
+        result, seconds, cpu = runs[0][0], min(r[1] for r in runs), min(r[2] for r in runs)
         if self.repeats > 1 and len(self.ours) >= 5 and seconds > RETIME_OVER_MEDIAN * float(np.median(self.ours)):
             self._again.append((len(self.ours), ours))
         self.ours.append(seconds)
+        self.ours_cpu.append(cpu)
         if self.with_aruco:
-            self.theirs.append(min(self.time(lambda: self.aruco.detectMarkers(image))[1] for _ in range(self.repeats)))
+            theirs = [self.time(lambda: self.aruco.detectMarkers(image)) for _ in range(self.repeats)]
+            self.theirs.append(min(r[1] for r in theirs))
+            self.theirs_cpu.append(min(r[2] for r in theirs))
         return result
 
     def summary(self):
@@ -122,22 +129,33 @@ class Timer:
         # burst of the other agents' load lasting all its first runs is not the detector's cost; the
         # fastest of all its runs is kept (a frame that is really slow stays slow).
         for index, ours in self._again:
-            self.ours[index] = min([self.ours[index]] + [self.time(ours)[1] for _ in range(RETIME_RUNS)])
+            again = [self.time(ours) for _ in range(RETIME_RUNS)]
+            self.ours[index] = min([self.ours[index]] + [r[1] for r in again])
+            self.ours_cpu[index] = min([self.ours_cpu[index]] + [r[2] for r in again])
         self.retimed += len(self._again)
         self._again = []
-        return {**timing_summary(self.ours, self.theirs), "retimed": self.retimed}
+        return {**timing_summary(self.ours, self.theirs, self.ours_cpu, self.theirs_cpu), "retimed": self.retimed}
 
 
-def timing_summary(ours, theirs) -> dict:
-    """Median ms of ours and ArUco's, their ratio, the worst frame over the median (and the raw times, to merge)."""
+def timing_summary(ours, theirs, ours_cpu=(), theirs_cpu=()) -> dict:
+    """Median ms of ours and ArUco's, their ratio, the worst frame over the median (and the raw times, to
+    merge); the same from CPU times (``*_cpu``) when given."""
+    out = _timing(ours, theirs, "")
+    if len(ours_cpu):
+        out.update(_timing(ours_cpu, theirs_cpu, "_cpu"))
+    return out
+
+
+def _timing(ours, theirs, suffix: str) -> dict:
     ours, theirs = np.array(ours, dtype=float), np.array(theirs, dtype=float)
     if not len(ours):
-        return {"times_ours": [], "times_aruco": []}
+        return {f"times_ours{suffix}": [], f"times_aruco{suffix}": []}
     median = float(np.median(ours))
     aruco = float(np.median(theirs)) if len(theirs) else float("nan")
-    return {"ms_ours": 1e3 * median, "ms_aruco": 1e3 * aruco, "speed_ratio_vs_aruco": median / aruco,
-            "worst_over_median": float(np.max(ours) / median), "ms_ours_max": 1e3 * float(np.max(ours)),
-            "ms_ours_p99": 1e3 * float(np.percentile(ours, 99)), "times_ours": ours.tolist(), "times_aruco": theirs.tolist()}
+    return {f"ms_ours{suffix}": 1e3 * median, f"ms_aruco{suffix}": 1e3 * aruco, f"speed_ratio_vs_aruco{suffix}": median / aruco,
+            f"worst_over_median{suffix}": float(np.max(ours) / median), f"ms_ours_max{suffix}": 1e3 * float(np.max(ours)),
+            f"ms_ours_p99{suffix}": 1e3 * float(np.percentile(ours, 99)), f"times_ours{suffix}": ours.tolist(),
+            f"times_aruco{suffix}": theirs.tolist()}
 
 
 def run_set(rng, camera, count, distance_range, tilt_max_deg, *, tilt_deg=None, occlude=False, with_prior=False, accuracy=False,

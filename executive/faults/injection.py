@@ -445,6 +445,8 @@ def _missing(observation: Any, others: tuple[str, ...]) -> Any:
         changes["reprojection_rms_px"] = float("nan")
     if hasattr(observation, "others"):
         changes["others"] = others
+    if hasattr(observation, "candidates"):
+        changes["candidates"] = ()  # a lost target has no ambiguous poses either
     return dataclasses.replace(observation, **changes)
 
 

@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from skills.vision import targets
+from skills.vision.dot_siblings import flag_odd_dots
 from skills.vision.dots import Dot, detect_dots
 
 _FRAME_XY = np.array([targets.FRAME_DOTS_MM[name] for name in targets.FRAME_ORDER], dtype=np.float64)
@@ -69,6 +70,11 @@ class DecodeLimits:
             ratio (blur and pixel sampling move a small dot's measured edge: at 2 m a 5 mm dot is 4 px).
         neighbourhood_diameters: search radius around C in C's diameters (the farthest candidate is
             6.2 design diameters from C).
+        max_neighbours: a dot with more neighbours of its size than this is not tried as C: it sits in a
+            dense field of look-alikes (a dot grid, a calibration board), where the frame search's
+            hypotheses grow with the cube of the neighbours (seconds per frame) and no reading could be
+            trusted. A target's C has its 7 dots plus nearby clutter (7-11 measured on the realistic
+            sets; a 7 x 7 grid gives 30-50).
     """
 
     collinear_deg: float = 3.0
@@ -79,6 +85,7 @@ class DecodeLimits:
     ambiguity_mm: float = targets.SNAP_RADIUS_MM
     size_ratio: tuple[float, float] = (0.6, 1.6)
     neighbourhood_diameters: float = 9.0
+    max_neighbours: int = 24
     dot_diameter_mm: float | None = targets.DEFAULT_DOT_DIAMETER_MM
     dot_size_ratio: tuple[float, float] = (0.87, 1.15)
     size_slack_px: float = 0.6
@@ -149,7 +156,8 @@ def decode_dots(dots: list[Dot], *, limits: DecodeLimits | None = None, image: n
 
     With the ``image`` the dots came from, every reading is also checked against the pixels
     (:func:`_pixels_agree`): its eight dots bright, its twelve free candidate places dark. A dot the
-    detector lost (swallowed by a plate edge, merged with a blob) therefore cannot leave a wrong code.
+    detector lost (swallowed by a plate edge, merged with a blob) therefore cannot leave a wrong code,
+    and small dots that do not look like their target's others are flagged (``skills.vision.dot_siblings``).
     """
     if len(dots) < 8:
         return []
@@ -161,7 +169,10 @@ def decode_dots(dots: list[Dot], *, limits: DecodeLimits | None = None, image: n
     for indices, code, H, residual in _decode(points, sizes, axes, limits or DecodeLimits()):
         if image is not None and not _pixels_agree(image, H, code):
             continue
-        detections.append(Detection(code, points[indices], sigmas[indices], H, residual, tuple(dots[i] for i in indices)))
+        own = tuple(dots[i] for i in indices)
+        if image is not None:
+            own = flag_odd_dots(image, own)  # small dots unlike their siblings: partly hidden, merged
+        detections.append(Detection(code, points[indices], sigmas[indices], H, residual, own))
     return detections
 
 
@@ -237,7 +248,8 @@ def _decode(
         near &= (ratio >= limits.size_ratio[0]) & (ratio <= limits.size_ratio[1])
     np.fill_diagonal(near, False)
     hypotheses = []
-    for c in np.flatnonzero(near.sum(axis=1) >= 7):
+    counts = near.sum(axis=1)
+    for c in np.flatnonzero((counts >= 7) & (counts <= limits.max_neighbours)):
         neighbours = np.flatnonzero(near[c])
         region = np.flatnonzero(distances[c] <= (limits.neighbourhood_diameters * sizes[c] if sizes is not None else np.inf))
         for o, d in _diagonals(points, c, neighbours, limits):

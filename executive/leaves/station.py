@@ -286,14 +286,18 @@ class LocalFineServo(_CapturingLeaf):
         self._state = "capture"
         # The count carries over a retreat: the budget is the station's, not the attempt's.
         self._steps = int(self.read("fine_steps", 0))
-        self._frames: list[np.ndarray] = []   # measurements at the current pose
-        self._noisy: list[np.ndarray] = []    # clean but too uncertain ones at the current pose, to average
-        self._verify_from: int | None = None  # index in _frames of the frame a verification started from
+        self._new_pose()
         self.write("lost", False)
         # Where the target should appear: the expected pose, held off by the stand-off until the servo closes it.
         entry = self.backend("task_table").entry(self.params["code"])
         self._expected = standoff(entry.M2P_expected, self.params["standoff_mm"])
         self.start_settle()
+
+    def _new_pose(self) -> None:
+        """Forget the frames of the last pose: what follows is measured at a new one."""
+        self._frames: list[np.ndarray] = []   # measurements at the current pose
+        self._noisy: list[np.ndarray] = []    # clean but too uncertain ones at the current pose, to average
+        self._verify_from: int | None = None  # index in _frames of the frame a verification started from
 
     def update(self) -> Status:
         if self._state == "moving":
@@ -303,9 +307,7 @@ class LocalFineServo(_CapturingLeaf):
             if not moved_ok(result):
                 return self.fail(f"fine move ended {result.status.value}: {result.message}")
             self._state = "capture"
-            self._frames = []
-            self._noisy = []
-            self._verify_from = None
+            self._new_pose()
             self.start_settle()
         if not self.settled():
             return Status.RUNNING

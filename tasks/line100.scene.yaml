@@ -11,399 +11,499 @@ stations:
     hole: {position_mm: [1185.7, 205.3, 524.8], facing: [-1.0, 0.023, 0.021], diameter_mm: 10.04}
     target: {offset_mm: [62, -20], spin_deg: -4.6, tilt_deg: 3.7}
     blobs: 1
+    plate: {grey: 44, texture_grey: 1.0}
   - code: "010812"   # cluster on front wall, 857 mm from the start camera
     hole: {position_mm: [1187.9, 88.3, 527.1], facing: [-0.989, 0.004, 0.145], diameter_mm: 10.98}
     target: {offset_mm: [62, -20], spin_deg: 15.8, tilt_deg: 3.3}
     blobs: 1
+    plate: {grey: 30, texture_grey: 1.0}
   - code: "031012"   # cluster on front wall, 865 mm from the start camera
     hole: {position_mm: [1187.1, -26.7, 529.7], facing: [-1.0, -0.003, -0.007], diameter_mm: 10.98}
     target: {offset_mm: [62, -20], spin_deg: 7.6, tilt_deg: 3.7}
     blobs: 1
+    plate: {grey: 29, texture_grey: 1.0}
   - code: "040507"   # cluster on front wall, 892 mm from the start camera
     hole: {position_mm: [1171.4, 201.3, 412.2], facing: [-0.996, -0.082, 0.046], diameter_mm: 10.98}
     target: {offset_mm: [62, -20], spin_deg: 22.5, tilt_deg: 1.4}
     blobs: 1
+    plate: {grey: 40, texture_grey: 1.0}
   - code: "011015"   # cluster on front wall, 884 mm from the start camera
     hole: {position_mm: [1172.0, 90.6, 413.2], facing: [-0.991, 0.042, 0.124], diameter_mm: 10.04}
     target: {offset_mm: [62, -20], spin_deg: 16.0, tilt_deg: 3.6}
     blobs: 1
+    plate: {grey: 31, texture_grey: 1.0}
   - code: "070815"   # cluster on table, 1077 mm from the start camera
     hole: {position_mm: [1146.2, -262.9, 112.7], facing: [-0.342, 0.09, 0.935], diameter_mm: 10.04}
     target: {offset_mm: [62, -20], spin_deg: 36.5, tilt_deg: 3.8}
     blobs: 1
+    plate: {grey: 26, texture_grey: 1.0}
   - code: "040709"   # cluster on table, 1121 mm from the start camera
     hole: {position_mm: [1145.1, -381.9, 115.8], facing: [-0.349, -0.062, 0.935], diameter_mm: 10.04}
     target: {offset_mm: [62, -20], spin_deg: -19.5, tilt_deg: 3.3}
     blobs: 1
+    plate: {grey: 45, texture_grey: 1.0}
   - code: "071115"   # cluster on table, 1176 mm from the start camera
     hole: {position_mm: [1143.0, -499.3, 113.3], facing: [-0.303, 0.032, 0.952], diameter_mm: 10.2}
     target: {offset_mm: [62, -20], spin_deg: 6.9, tilt_deg: 4.0}
     blobs: 1
+    plate: {grey: 38, texture_grey: 1.0}
   - code: "030714"   # cluster on table, 1025 mm from the start camera
     hole: {position_mm: [1034.5, -258.6, 72.8], facing: [-0.272, -0.017, 0.962], diameter_mm: 10.04}
     target: {offset_mm: [62, -20], spin_deg: 10.6, tilt_deg: 3.5}
     blobs: 1
+    plate: {grey: 38, texture_grey: 1.0}
   - code: "030409"   # cluster on table, 1071 mm from the start camera
     hole: {position_mm: [1029.3, -378.5, 77.5], facing: [-0.376, 0.083, 0.923], diameter_mm: 10.98}
     target: {offset_mm: [62, -20], spin_deg: 15.1, tilt_deg: 2.1}
     blobs: 1
+    plate: {grey: 40, texture_grey: 1.0}
   - code: "030712"   # cluster on front wall, 1048 mm from the start camera
     hole: {position_mm: [1173.3, -481.2, 416.2], facing: [-0.995, 0.055, 0.078], diameter_mm: 10.98}
     target: {offset_mm: [62, -20], spin_deg: -33.8, tilt_deg: 2.4}
     blobs: 1
+    plate: {grey: 32, texture_grey: 1.0}
   - code: "050911"   # cluster on front wall, 1121 mm from the start camera
     hole: {position_mm: [1174.2, -607.9, 417.4], facing: [-0.994, 0.063, 0.093], diameter_mm: 10.04}
     target: {offset_mm: [62, -20], spin_deg: -14.9, tilt_deg: 1.7}
     blobs: 1
+    plate: {grey: 40, texture_grey: 1.0}
   - code: "010612"   # cluster on front wall, 1202 mm from the start camera
     hole: {position_mm: [1169.7, -728.9, 418.9], facing: [-1.0, -0.014, -0.017], diameter_mm: 10.2}
     target: {offset_mm: [62, -20], spin_deg: -21.5, tilt_deg: 1.5}
     blobs: 1
+    plate: {grey: 26, texture_grey: 1.0}
   - code: "010712"   # cluster on front wall, 1085 mm from the start camera
     hole: {position_mm: [1156.9, -482.6, 295.5], facing: [-0.993, -0.049, 0.105], diameter_mm: 10.04}
     target: {offset_mm: [62, -20], spin_deg: 30.7, tilt_deg: 3.3}
     blobs: 1
+    plate: {grey: 34, texture_grey: 1.0}
   - code: "121314"   # cluster on table, 1000 mm from the start camera
     hole: {position_mm: [852.3, 513.3, 11.1], facing: [-0.31, 0.045, 0.95], diameter_mm: 10.2}
     target: {offset_mm: [62, -20], spin_deg: 21.8, tilt_deg: 2.2}
     blobs: 1
+    plate: {grey: 29, texture_grey: 1.0}
   - code: "010305"   # cluster on table, 952 mm from the start camera
     hole: {position_mm: [857.6, 383.1, 16.6], facing: [-0.398, -0.008, 0.917], diameter_mm: 10.04}
     target: {offset_mm: [62, -20], spin_deg: 18.1, tilt_deg: 3.6}
     blobs: 1
+    plate: {grey: 41, texture_grey: 1.0}
   - code: "070813"   # cluster on table, 919 mm from the start camera
     hole: {position_mm: [857.0, 257.1, 12.7], facing: [-0.372, -0.03, 0.928], diameter_mm: 10.2}
     target: {offset_mm: [62, -20], spin_deg: -2.2, tilt_deg: 2.2}
     blobs: 1
+    plate: {grey: 36, texture_grey: 1.0}
   - code: "030708"   # cluster on table, 981 mm from the start camera
     hole: {position_mm: [729.1, 517.6, -31.6], facing: [-0.386, 0.009, 0.922], diameter_mm: 10.2}
     target: {offset_mm: [62, -20], spin_deg: 7.3, tilt_deg: 1.2}
     blobs: 1
+    plate: {grey: 34, texture_grey: 1.0}
   - code: "081014"   # front wall, 847 mm from the start camera
     hole: {position_mm: [1207.7, 26.8, 703.7], facing: [-0.999, -0.006, 0.047], diameter_mm: 10.2}
     target: {offset_mm: [62, -20], spin_deg: -29.1, tilt_deg: 3.3}
     blobs: 1
+    plate: {grey: 35, texture_grey: 1.0}
   - code: "020609"   # front wall, 982 mm from the start camera
     hole: {position_mm: [1160.2, 434.4, 317.1], facing: [-0.985, -0.122, 0.118], diameter_mm: 10.04}
     target: {offset_mm: [62, -20], spin_deg: 16.3, tilt_deg: 2.4}
     blobs: 1
+    plate: {grey: 34, texture_grey: 1.0}
   - code: "030612"   # front wall, 1035 mm from the start camera
     hole: {position_mm: [1195.1, -508.4, 591.1], facing: [-0.997, 0.073, -0.028], diameter_mm: 10.2}
     target: {offset_mm: [62, -20], spin_deg: 23.7, tilt_deg: 3.2}
     blobs: 1
+    plate: {grey: 38, texture_grey: 1.0}
   - code: "010310"   # front wall, 1093 mm from the start camera
     hole: {position_mm: [1151.2, 606.3, 217.8], facing: [-0.991, 0.01, 0.135], diameter_mm: 10.98}
     target: {offset_mm: [62, -20], spin_deg: -6.5, tilt_deg: 1.6}
     blobs: 1
+    plate: {grey: 45, texture_grey: 1.0}
   - code: "070811"   # front wall, 896 mm from the start camera
     hole: {position_mm: [1211.1, -205.1, 740.4], facing: [-0.986, 0.078, 0.147], diameter_mm: 10.04}
     target: {offset_mm: [62, -20], spin_deg: -19.4, tilt_deg: 2.1}
     blobs: 1
+    plate: {grey: 37, texture_grey: 1.0}
   - code: "121315"   # front wall, 956 mm from the start camera
     hole: {position_mm: [1201.8, 531.9, 650.1], facing: [-0.981, 0.078, 0.178], diameter_mm: 10.98}
     target: {offset_mm: [62, -20], spin_deg: -29.0, tilt_deg: 2.4}
     blobs: 1
+    plate: {grey: 28, texture_grey: 1.0}
   - code: "030515"   # front wall, 872 mm from the start camera
     hole: {position_mm: [1218.9, 232.6, 819.4], facing: [-0.996, 0.083, 0.031], diameter_mm: 10.2}
     target: {offset_mm: [62, -20], spin_deg: -17.5, tilt_deg: 2.4}
     blobs: 1
+    plate: {grey: 39, texture_grey: 1.0}
   - code: "061314"   # front wall, 1037 mm from the start camera
     hole: {position_mm: [1211.3, 682.7, 749.5], facing: [-0.992, -0.073, 0.103], diameter_mm: 10.98}
     target: {offset_mm: [62, -20], spin_deg: 27.0, tilt_deg: 2.1}
     blobs: 1
+    plate: {grey: 36, texture_grey: 1.0}
   - code: "030514"   # front wall, 1047 mm from the start camera
     hole: {position_mm: [1179.4, 673.9, 489.7], facing: [-0.98, 0.07, 0.187], diameter_mm: 10.2}
     target: {offset_mm: [62, -20], spin_deg: -5.1, tilt_deg: 3.6}
     blobs: 1
+    plate: {grey: 30, texture_grey: 1.0}
   - code: "041214"   # front wall, 1016 mm from the start camera
     hole: {position_mm: [1140.3, -62.7, 131.2], facing: [-0.96, -0.182, 0.211], diameter_mm: 10.2}
     target: {offset_mm: [62, -20], spin_deg: 18.7, tilt_deg: 1.5}
     blobs: 1
+    plate: {grey: 42, texture_grey: 1.0}
   - code: "010410"   # front wall, 1049 mm from the start camera
     hole: {position_mm: [1133.8, 330.2, 101.7], facing: [-0.989, -0.123, 0.077], diameter_mm: 10.98}
     target: {offset_mm: [62, -20], spin_deg: -36.0, tilt_deg: 3.5}
     blobs: 1
+    plate: {grey: 25, texture_grey: 1.0}
   - code: "021011"   # front wall, 966 mm from the start camera
     hole: {position_mm: [1147.8, 112.0, 205.4], facing: [-0.984, -0.133, 0.118], diameter_mm: 10.98}
     target: {offset_mm: [62, -20], spin_deg: -14.2, tilt_deg: 1.2}
     blobs: 1
+    plate: {grey: 39, texture_grey: 1.0}
   - code: "091011"   # front wall, 950 mm from the start camera
     hole: {position_mm: [1171.7, -254.2, 401.9], facing: [-0.987, 0.022, 0.157], diameter_mm: 10.04}
     target: {offset_mm: [62, -20], spin_deg: 10.0, tilt_deg: 3.8}
     blobs: 1
+    plate: {grey: 28, texture_grey: 1.0}
   - code: "061114"   # front wall, 938 mm from the start camera
     hole: {position_mm: [1182.0, 443.1, 476.0], facing: [-0.994, 0.09, 0.063], diameter_mm: 10.98}
     target: {offset_mm: [62, -20], spin_deg: -18.5, tilt_deg: 1.7}
     blobs: 1
+    plate: {grey: 38, texture_grey: 1.0}
   - code: "041215"   # front wall, 882 mm from the start camera
     hole: {position_mm: [1201.6, 333.0, 641.6], facing: [-0.968, 0.121, 0.22], diameter_mm: 10.98}
     target: {offset_mm: [62, -20], spin_deg: 28.3, tilt_deg: 4.0}
     blobs: 1
+    plate: {grey: 41, texture_grey: 1.0}
   - code: "020911"   # front wall, 1242 mm from the start camera
     hole: {position_mm: [1149.8, -707.2, 220.6], facing: [-0.975, -0.094, 0.204], diameter_mm: 10.2}
     target: {offset_mm: [62, -20], spin_deg: -17.2, tilt_deg: 1.9}
     blobs: 1
+    plate: {grey: 44, texture_grey: 1.0}
   - code: "030810"   # front wall, 1159 mm from the start camera
     hole: {position_mm: [1196.6, -701.4, 591.8], facing: [-0.978, 0.147, 0.148], diameter_mm: 10.04}
     target: {offset_mm: [62, -20], spin_deg: 3.8, tilt_deg: 3.3}
     blobs: 1
+    plate: {grey: 27, texture_grey: 1.0}
   - code: "010211"   # front wall, 1027 mm from the start camera
     hole: {position_mm: [1220.8, -474.1, 836.0], facing: [-0.97, -0.013, 0.243], diameter_mm: 10.98}
     target: {offset_mm: [62, -20], spin_deg: -6.1, tilt_deg: 1.8}
     blobs: 1
+    plate: {grey: 37, texture_grey: 1.0}
   - code: "020709"   # front wall, 965 mm from the start camera
     hole: {position_mm: [1154.6, -145.0, 270.0], facing: [-0.998, 0.038, 0.046], diameter_mm: 10.98}
     target: {offset_mm: [62, -20], spin_deg: -28.5, tilt_deg: 3.3}
     blobs: 1
+    plate: {grey: 29, texture_grey: 1.0}
   - code: "051115"   # front wall, 965 mm from the start camera
     hole: {position_mm: [1223.4, 520.9, 844.9], facing: [-0.985, -0.031, 0.172], diameter_mm: 10.04}
     target: {offset_mm: [62, -20], spin_deg: -39.4, tilt_deg: 2.0}
     blobs: 1
+    plate: {grey: 33, texture_grey: 1.0}
   - code: "030511"   # front wall, 1133 mm from the start camera
     hole: {position_mm: [1218.4, -654.0, 814.9], facing: [-0.992, 0.047, 0.119], diameter_mm: 10.04}
     target: {offset_mm: [62, -20], spin_deg: 13.4, tilt_deg: 1.8}
     blobs: 1
+    plate: {grey: 39, texture_grey: 1.0}
   - code: "020712"   # front wall, 921 mm from the start camera
     hole: {position_mm: [1191.2, -273.3, 585.4], facing: [-0.996, -0.083, 0.034], diameter_mm: 10.98}
     target: {offset_mm: [62, -20], spin_deg: 25.1, tilt_deg: 1.4}
     blobs: 1
+    plate: {grey: 32, texture_grey: 1.0}
   - code: "021114"   # front wall, 875 mm from the start camera
     hole: {position_mm: [1225.6, -45.8, 858.2], facing: [-0.999, -0.044, 0.018], diameter_mm: 10.2}
     target: {offset_mm: [62, -20], spin_deg: -17.6, tilt_deg: 3.9}
     blobs: 1
+    plate: {grey: 43, texture_grey: 1.0}
   - code: "041113"   # front wall, 957 mm from the start camera
     hole: {position_mm: [1154.3, 267.1, 261.5], facing: [-0.998, -0.046, -0.052], diameter_mm: 10.2}
     target: {offset_mm: [62, -20], spin_deg: -18.0, tilt_deg: 1.5}
     blobs: 1
+    plate: {grey: 30, texture_grey: 1.0}
   - code: "010913"   # table, 895 mm from the start camera
     hole: {position_mm: [819.0, 88.1, -0.6], facing: [-0.364, 0.094, 0.927], diameter_mm: 10.98}
     target: {offset_mm: [62, -20], spin_deg: -38.0, tilt_deg: 3.9}
     blobs: 1
+    plate: {grey: 33, texture_grey: 1.0}
   - code: "010314"   # table, 1092 mm from the start camera
     hole: {position_mm: [1055.3, 576.8, 85.5], facing: [-0.227, -0.022, 0.974], diameter_mm: 10.2}
     target: {offset_mm: [62, -20], spin_deg: 3.6, tilt_deg: 2.3}
     blobs: 1
+    plate: {grey: 39, texture_grey: 1.0}
   - code: "020307"   # table, 942 mm from the start camera
     hole: {position_mm: [966.7, 4.8, 54.1], facing: [-0.3, 0.047, 0.953], diameter_mm: 10.2}
     target: {offset_mm: [62, -20], spin_deg: -26.0, tilt_deg: 3.4}
     blobs: 1
+    plate: {grey: 31, texture_grey: 1.0}
   - code: "010212"   # table, 935 mm from the start camera
     hole: {position_mm: [793.3, -199.0, -8.8], facing: [-0.352, -0.0, 0.936], diameter_mm: 10.98}
     target: {offset_mm: [62, -20], spin_deg: 25.8, tilt_deg: 2.4}
     blobs: 1
+    plate: {grey: 44, texture_grey: 1.0}
   - code: "020309"   # table, 1016 mm from the start camera
     hole: {position_mm: [693.2, -423.9, -42.2], facing: [-0.344, 0.063, 0.937], diameter_mm: 10.2}
     target: {offset_mm: [62, -20], spin_deg: -30.8, tilt_deg: 3.5}
     blobs: 1
+    plate: {grey: 27, texture_grey: 1.0}
   - code: "030614"   # table, 967 mm from the start camera
     hole: {position_mm: [1029.2, 172.7, 72.1], facing: [-0.218, 0.051, 0.975], diameter_mm: 10.98}
     target: {offset_mm: [62, -20], spin_deg: 37.0, tilt_deg: 2.3}
     blobs: 1
+    plate: {grey: 29, texture_grey: 1.0}
   - code: "070812"   # table, 1080 mm from the start camera
     hole: {position_mm: [891.4, -489.1, 27.7], facing: [-0.239, 0.002, 0.971], diameter_mm: 10.98}
     target: {offset_mm: [62, -20], spin_deg: -6.5, tilt_deg: 2.7}
     blobs: 1
+    plate: {grey: 33, texture_grey: 1.0}
   - code: "010204"   # table, 886 mm from the start camera
     hole: {position_mm: [697.1, -27.0, -42.0], facing: [-0.345, 0.063, 0.936], diameter_mm: 10.98}
     target: {offset_mm: [62, -20], spin_deg: -34.8, tilt_deg: 2.3}
     blobs: 1
+    plate: {grey: 40, texture_grey: 1.0}
   - code: "051112"   # table, 894 mm from the start camera
     hole: {position_mm: [697.6, 251.6, -43.3], facing: [-0.291, -0.044, 0.956], diameter_mm: 10.98}
     target: {offset_mm: [62, -20], spin_deg: -33.3, tilt_deg: 3.0}
     blobs: 1
+    plate: {grey: 31, texture_grey: 1.0}
   - code: "050708"   # table, 1111 mm from the start camera
     hole: {position_mm: [712.6, -595.6, -36.6], facing: [-0.355, -0.063, 0.933], diameter_mm: 10.98}
     target: {offset_mm: [62, -20], spin_deg: 15.8, tilt_deg: 1.8}
     blobs: 1
+    plate: {grey: 33, texture_grey: 1.0}
   - code: "020913"   # left panel, 981 mm from the start camera
     hole: {position_mm: [548.3, 930.8, 308.7], facing: [-0.307, -0.951, 0.037], diameter_mm: 10.04}
     target: {offset_mm: [62, -20], spin_deg: -13.1, tilt_deg: 1.6}
     blobs: 1
+    plate: {grey: 31, texture_grey: 1.0}
   - code: "020513"   # left panel, 925 mm from the start camera
     hole: {position_mm: [725.6, 874.6, 456.1], facing: [-0.41, -0.909, 0.072], diameter_mm: 10.98}
     target: {offset_mm: [62, -20], spin_deg: 22.9, tilt_deg: 3.8}
     blobs: 1
+    plate: {grey: 33, texture_grey: 1.0}
   - code: "011012"   # left panel, 887 mm from the start camera
     hole: {position_mm: [744.3, 881.8, 677.2], facing: [-0.389, -0.92, 0.048], diameter_mm: 10.04}
     target: {offset_mm: [62, -20], spin_deg: -16.7, tilt_deg: 2.4}
     blobs: 1
+    plate: {grey: 28, texture_grey: 1.0}
   - code: "040813"   # left panel, 965 mm from the start camera
     hole: {position_mm: [933.5, 804.0, 472.1], facing: [-0.273, -0.955, 0.119], diameter_mm: 10.2}
     target: {offset_mm: [62, -20], spin_deg: 6.2, tilt_deg: 2.4}
     blobs: 1
+    plate: {grey: 33, texture_grey: 1.0}
   - code: "020708"   # left panel, 1026 mm from the start camera
     hole: {position_mm: [908.8, 799.6, 280.7], facing: [-0.31, -0.948, 0.072], diameter_mm: 10.98}
     target: {offset_mm: [62, -20], spin_deg: -2.0, tilt_deg: 3.9}
     blobs: 1
+    plate: {grey: 37, texture_grey: 1.0}
   - code: "050913"   # left panel, 888 mm from the start camera
     hole: {position_mm: [581.3, 934.5, 644.8], facing: [-0.35, -0.936, 0.029], diameter_mm: 10.98}
     target: {offset_mm: [62, -20], spin_deg: -10.9, tilt_deg: 1.1}
     blobs: 1
+    plate: {grey: 36, texture_grey: 1.0}
   - code: "010910"   # left panel, 1017 mm from the start camera
     hole: {position_mm: [694.6, 873.5, 221.3], facing: [-0.396, -0.918, 0.018], diameter_mm: 10.2}
     target: {offset_mm: [62, -20], spin_deg: 30.5, tilt_deg: 1.0}
     blobs: 1
+    plate: {grey: 28, texture_grey: 1.0}
   - code: "020809"   # left panel, 928 mm from the start camera
     hole: {position_mm: [489.8, 961.0, 490.6], facing: [-0.312, -0.95, 0.009], diameter_mm: 10.2}
     target: {offset_mm: [62, -20], spin_deg: 5.5, tilt_deg: 1.2}
     blobs: 1
+    plate: {grey: 42, texture_grey: 1.0}
   - code: "020713"   # left panel, 920 mm from the start camera
     hole: {position_mm: [906.1, 828.6, 755.5], facing: [-0.306, -0.947, 0.103], diameter_mm: 10.2}
     target: {offset_mm: [62, -20], spin_deg: 35.5, tilt_deg: 2.0}
     blobs: 1
+    plate: {grey: 29, texture_grey: 1.0}
   - code: "050607"   # left panel, 907 mm from the start camera
     hole: {position_mm: [447.7, 985.0, 719.3], facing: [-0.331, -0.943, 0.029], diameter_mm: 10.2}
     target: {offset_mm: [62, -20], spin_deg: 21.5, tilt_deg: 1.3}
     blobs: 1
+    plate: {grey: 37, texture_grey: 1.0}
   - code: "021314"   # left panel, 1042 mm from the start camera
     hole: {position_mm: [416.4, 971.3, 231.8], facing: [-0.328, -0.945, -0.023], diameter_mm: 10.04}
     target: {offset_mm: [62, -20], spin_deg: -18.6, tilt_deg: 2.2}
     blobs: 1
+    plate: {grey: 38, texture_grey: 1.0}
   - code: "051015"   # left panel, 971 mm from the start camera
     hole: {position_mm: [1023.4, 782.6, 604.0], facing: [-0.28, -0.96, 0.027], diameter_mm: 10.04}
     target: {offset_mm: [62, -20], spin_deg: -33.4, tilt_deg: 2.5}
     blobs: 1
+    plate: {grey: 37, texture_grey: 1.0}
   - code: "030414"   # right panel, 1045 mm from the start camera
     hole: {position_mm: [771.1, -872.7, 644.6], facing: [-0.373, 0.928, 0.018], diameter_mm: 10.2}
     target: {offset_mm: [62, -20], spin_deg: 23.7, tilt_deg: 2.0}
     blobs: 1
+    plate: {grey: 34, texture_grey: 1.0}
   - code: "020515"   # right panel, 1117 mm from the start camera
     hole: {position_mm: [800.9, -841.2, 329.2], facing: [-0.381, 0.924, 0.006], diameter_mm: 10.04}
     target: {offset_mm: [62, -20], spin_deg: 8.1, tilt_deg: 1.0}
     blobs: 1
+    plate: {grey: 25, texture_grey: 1.0}
   - code: "020815"   # right panel, 1070 mm from the start camera
     hole: {position_mm: [683.3, -888.7, 476.2], facing: [-0.332, 0.941, -0.067], diameter_mm: 10.04}
     target: {offset_mm: [62, -20], spin_deg: -10.3, tilt_deg: 3.4}
     blobs: 1
+    plate: {grey: 42, texture_grey: 1.0}
   - code: "040610"   # right panel, 1075 mm from the start camera
     hole: {position_mm: [453.0, -982.4, 701.2], facing: [-0.337, 0.935, -0.114], diameter_mm: 10.2}
     target: {offset_mm: [62, -20], spin_deg: -9.0, tilt_deg: 1.2}
     blobs: 1
+    plate: {grey: 33, texture_grey: 1.0}
   - code: "040915"   # right panel, 1086 mm from the start camera
     hole: {position_mm: [888.1, -817.5, 480.7], facing: [-0.349, 0.934, 0.08], diameter_mm: 10.98}
     target: {offset_mm: [62, -20], spin_deg: -13.4, tilt_deg: 3.7}
     blobs: 1
+    plate: {grey: 34, texture_grey: 1.0}
   - code: "011215"   # right panel, 1106 mm from the start camera
     hole: {position_mm: [538.3, -939.4, 391.5], facing: [-0.217, 0.976, 0.013], diameter_mm: 10.04}
     target: {offset_mm: [62, -20], spin_deg: 13.4, tilt_deg: 1.5}
     blobs: 1
+    plate: {grey: 44, texture_grey: 1.0}
   - code: "060809"   # right panel, 1155 mm from the start camera
     hole: {position_mm: [586.9, -917.3, 234.2], facing: [-0.496, 0.866, 0.064], diameter_mm: 10.98}
     target: {offset_mm: [62, -20], spin_deg: 34.6, tilt_deg: 1.5}
     blobs: 1
+    plate: {grey: 33, texture_grey: 1.0}
   - code: "010911"   # right panel, 1189 mm from the start camera
     hole: {position_mm: [981.4, -776.3, 228.4], facing: [-0.294, 0.955, 0.031], diameter_mm: 10.2}
     target: {offset_mm: [62, -20], spin_deg: 21.7, tilt_deg: 3.9}
     blobs: 1
+    plate: {grey: 40, texture_grey: 1.0}
   - code: "010508"   # right panel, 1069 mm from the start camera
     hole: {position_mm: [938.4, -813.9, 730.3], facing: [-0.333, 0.943, 0.022], diameter_mm: 10.98}
     target: {offset_mm: [62, -20], spin_deg: -22.7, tilt_deg: 4.0}
     blobs: 1
+    plate: {grey: 45, texture_grey: 1.0}
   - code: "031114"   # right panel, 1100 mm from the start camera
     hole: {position_mm: [423.4, -987.4, 527.1], facing: [-0.322, 0.944, 0.075], diameter_mm: 10.98}
     target: {offset_mm: [62, -20], spin_deg: 9.2, tilt_deg: 3.3}
     blobs: 1
+    plate: {grey: 30, texture_grey: 1.0}
   - code: "081114"   # right panel, 1048 mm from the start camera
     hole: {position_mm: [602.2, -926.4, 654.5], facing: [-0.352, 0.935, -0.038], diameter_mm: 10.2}
     target: {offset_mm: [62, -20], spin_deg: 1.7, tilt_deg: 2.0}
     blobs: 1
+    plate: {grey: 32, texture_grey: 1.0}
   - code: "051215"   # right panel, 1190 mm from the start camera
     hole: {position_mm: [421.1, -970.0, 229.4], facing: [-0.318, 0.942, 0.104], diameter_mm: 10.2}
     target: {offset_mm: [62, -20], spin_deg: 21.7, tilt_deg: 3.5}
     blobs: 1
+    plate: {grey: 40, texture_grey: 1.0}
   - code: "010608"   # far upper wall, 903 mm from the start camera
     hole: {position_mm: [1234.2, 99.9, 1004.3], facing: [-0.966, 0.031, -0.257], diameter_mm: 10.98}
     target: {offset_mm: [62, -20], spin_deg: 30.5, tilt_deg: 2.0}
     blobs: 1
+    plate: {grey: 32, texture_grey: 1.0}
   - code: "030913"   # far upper wall, 964 mm from the start camera
     hole: {position_mm: [1228.9, -248.9, 1046.6], facing: [-0.983, -0.034, -0.18], diameter_mm: 10.2}
     target: {offset_mm: [62, -20], spin_deg: -20.1, tilt_deg: 1.6}
     blobs: 1
+    plate: {grey: 39, texture_grey: 1.0}
   - code: "080912"   # far upper wall, 935 mm from the start camera
     hole: {position_mm: [1219.8, 310.8, 1073.6], facing: [-0.968, 0.092, -0.233], diameter_mm: 10.98}
     target: {offset_mm: [62, -20], spin_deg: 27.0, tilt_deg: 2.3}
     blobs: 1
+    plate: {grey: 31, texture_grey: 1.0}
   - code: "030513"   # far upper wall, 1036 mm from the start camera
     hole: {position_mm: [1233.8, -423.7, 1024.7], facing: [-0.968, -0.05, -0.245], diameter_mm: 10.98}
     target: {offset_mm: [62, -20], spin_deg: 7.8, tilt_deg: 3.0}
     blobs: 1
+    plate: {grey: 40, texture_grey: 1.0}
   - code: "050812"   # far upper wall, 997 mm from the start camera
     hole: {position_mm: [1262.7, -325.4, 889.2], facing: [-0.969, 0.071, -0.238], diameter_mm: 10.04}
     target: {offset_mm: [62, -20], spin_deg: -24.2, tilt_deg: 1.9}
     blobs: 1
+    plate: {grey: 45, texture_grey: 1.0}
   - code: "030509"   # far upper wall, 917 mm from the start camera
     hole: {position_mm: [1230.6, -69.6, 1023.4], facing: [-0.976, -0.021, -0.216], diameter_mm: 10.04}
     target: {offset_mm: [62, -20], spin_deg: -28.1, tilt_deg: 2.9}
     blobs: 1
+    plate: {grey: 33, texture_grey: 1.0}
   - code: "111214"   # far upper wall, 970 mm from the start camera
     hole: {position_mm: [1240.7, 436.4, 981.3], facing: [-0.963, 0.06, -0.261], diameter_mm: 10.04}
     target: {offset_mm: [62, -20], spin_deg: 8.3, tilt_deg: 3.9}
     blobs: 1
+    plate: {grey: 36, texture_grey: 1.0}
   - code: "020305"   # far low shelf, 1480 mm from the start camera
     hole: {position_mm: [1392.4, -504.6, -114.7], facing: [-0.563, -0.013, 0.826], diameter_mm: 10.04}
     target: {offset_mm: [62, -20], spin_deg: 1.2, tilt_deg: 3.9}
     blobs: 1
+    plate: {grey: 25, texture_grey: 1.0}
   - code: "030815"   # far low shelf, 1385 mm from the start camera
     hole: {position_mm: [1309.1, 446.7, -168.6], facing: [-0.561, -0.033, 0.827], diameter_mm: 10.2}
     target: {offset_mm: [62, -20], spin_deg: 1.0, tilt_deg: 2.3}
     blobs: 1
+    plate: {grey: 37, texture_grey: 1.0}
   - code: "030415"   # far low shelf, 1510 mm from the start camera
     hole: {position_mm: [1270.4, -633.2, -199.4], facing: [-0.591, -0.016, 0.806], diameter_mm: 10.04}
     target: {offset_mm: [62, -20], spin_deg: 29.5, tilt_deg: 2.2}
     blobs: 1
+    plate: {grey: 31, texture_grey: 1.0}
   - code: "031115"   # far low shelf, 1342 mm from the start camera
     hole: {position_mm: [1242.9, 301.6, -216.3], facing: [-0.594, 0.01, 0.804], diameter_mm: 10.04}
     target: {offset_mm: [62, -20], spin_deg: -31.8, tilt_deg: 3.2}
     blobs: 1
+    plate: {grey: 41, texture_grey: 1.0}
   - code: "030410"   # far low shelf, 1338 mm from the start camera
     hole: {position_mm: [1225.5, -117.1, -228.3], facing: [-0.59, -0.014, 0.807], diameter_mm: 10.98}
     target: {offset_mm: [62, -20], spin_deg: 0.0, tilt_deg: 2.5}
     blobs: 1
+    plate: {grey: 34, texture_grey: 1.0}
   - code: "020611"   # far low shelf, 1370 mm from the start camera
     hole: {position_mm: [1356.7, -161.0, -140.8], facing: [-0.566, 0.02, 0.824], diameter_mm: 10.98}
     target: {offset_mm: [62, -20], spin_deg: -15.0, tilt_deg: 2.6}
     blobs: 1
+    plate: {grey: 35, texture_grey: 1.0}
   - code: "010811"   # far low shelf, 1382 mm from the start camera
     hole: {position_mm: [1210.7, -321.6, -243.8], facing: [-0.526, -0.072, 0.848], diameter_mm: 10.2}
     target: {offset_mm: [62, -20], spin_deg: 34.2, tilt_deg: 2.7}
     blobs: 1
+    plate: {grey: 32, texture_grey: 1.0}
   - code: "021112"   # far low shelf, 1337 mm from the start camera
     hole: {position_mm: [1308.3, 95.8, -174.6], facing: [-0.614, -0.061, 0.787], diameter_mm: 10.2}
     target: {offset_mm: [62, -20], spin_deg: 34.1, tilt_deg: 3.9}
     blobs: 1
+    plate: {grey: 27, texture_grey: 1.0}
   - code: "021015"   # far low shelf, 1416 mm from the start camera
     hole: {position_mm: [1375.5, -332.2, -129.1], facing: [-0.607, 0.01, 0.795], diameter_mm: 10.2}
     target: {offset_mm: [62, -20], spin_deg: 24.4, tilt_deg: 1.3}
     blobs: 1
+    plate: {grey: 40, texture_grey: 1.0}
   - code: "021213"   # far low shelf, 1446 mm from the start camera
     hole: {position_mm: [1328.3, 625.4, -160.4], facing: [-0.606, 0.064, 0.793], diameter_mm: 10.04}
     target: {offset_mm: [62, -20], spin_deg: 3.1, tilt_deg: 2.6}
     blobs: 1
+    plate: {grey: 40, texture_grey: 1.0}
   - code: "081314"   # far low shelf, 1365 mm from the start camera
     hole: {position_mm: [1390.9, 226.7, -114.4], facing: [-0.591, -0.038, 0.806], diameter_mm: 10.04}
     target: {offset_mm: [62, -20], spin_deg: 12.2, tilt_deg: 3.0}
     blobs: 1
+    plate: {grey: 42, texture_grey: 1.0}
   - code: "040506"   # far low shelf, 1401 mm from the start camera
     hole: {position_mm: [1204.7, 553.8, -249.6], facing: [-0.542, -0.013, 0.84], diameter_mm: 10.2}
     target: {offset_mm: [62, -20], spin_deg: -15.3, tilt_deg: 1.3}
     blobs: 1
+    plate: {grey: 38, texture_grey: 1.0}
   - code: "030508"   # far low shelf, 1430 mm from the start camera
     hole: {position_mm: [1277.5, -437.0, -198.0], facing: [-0.514, -0.023, 0.858], diameter_mm: 10.2}
     target: {offset_mm: [62, -20], spin_deg: 35.8, tilt_deg: 3.7}
     blobs: 1
+    plate: {grey: 36, texture_grey: 1.0}
   - code: "030613"   # left panel, 881 mm from the start camera
     hole: {position_mm: [644.8, 917.6, 777.4], facing: [-0.287, -0.957, 0.033], diameter_mm: 10.04}
     target: {offset_mm: [62, -20], spin_deg: -4.9, tilt_deg: 2.3}
     blobs: 1
+    plate: {grey: 25, texture_grey: 1.0}
   - code: "010206"   # right panel, 1093 mm from the start camera
     hole: {position_mm: [1004.4, -787.2, 609.7], facing: [-0.326, 0.945, -0.009], diameter_mm: 10.04}
     target: {offset_mm: [62, -20], spin_deg: 20.8, tilt_deg: 1.2}
     blobs: 1
+    plate: {grey: 40, texture_grey: 1.0}
   - code: "040811"   # far upper wall, 918 mm from the start camera
     hole: {position_mm: [1280.4, 87.2, 825.4], facing: [-0.985, 0.013, -0.169], diameter_mm: 10.2}
     target: {offset_mm: [62, -20], spin_deg: 21.4, tilt_deg: 1.3}
     blobs: 1
+    plate: {grey: 27, texture_grey: 1.0}
   - code: "030512"   # front wall, 954 mm from the start camera
     hole: {position_mm: [1206.6, -357.6, 709.1], facing: [-0.988, -0.047, 0.148], diameter_mm: 10.04}
     target: {offset_mm: [62, -20], spin_deg: -9.7, tilt_deg: 1.6}
     blobs: 1
+    plate: {grey: 25, texture_grey: 1.0}

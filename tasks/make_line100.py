@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -185,6 +186,10 @@ def scene_text(stations: list[dict], seed: int) -> str:
         lines.append(f"    target: {{offset_mm: {s['target']['offset_mm']}, spin_deg: {s['target']['spin_deg']}, "
                      f"tilt_deg: {s['target']['tilt_deg']}}}")
         lines.append(f"    blobs: {s['blobs']}")
+        # A coded target is printed on a backing plate (as on line 3): what lies behind it is hidden, so
+        # a farther target cannot show between its dots. Grey levels as line 3's plates, drawn per code.
+        grey = 25 + zlib.crc32(s["code"].encode()) % 21
+        lines.append(f"    plate: {{grey: {grey}, texture_grey: 1.0}}")
     return "\n".join(lines) + "\n"
 
 

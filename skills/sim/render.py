@@ -29,6 +29,7 @@ from numpy.typing import ArrayLike
 from scipy.special import ndtri
 
 from skills.geometry import check_transform, transform_points
+from skills.sim.depth_order import paint_order
 from skills.vision.camera import CameraModel
 from skills.vision.targets import CodedTarget
 
@@ -579,8 +580,9 @@ def render(
         sensor: the sensor's fixed pattern (``skills.sim.sensor.SensorPattern``: PRNU, DSNU, vignetting),
             applied to the light before the noise; None for an ideal sensor.
         panels: scenery (``skills.sim.scenery.Panel``: plates, surfaces, occluders), each with
-            ``paint(signal, camera, W2C, illumination, settings)`` and ``over_discs``; those behind the
-            dots are painted before them, occluders after them.
+            ``paint(signal, camera, W2C, illumination, settings)``, ``P2W``, ``size_mm`` and
+            ``over_discs``; painted with the discs far to near (``skills.sim.depth_order``), so a
+            nearer panel hides what lies behind it and a target's dots go with its plate.
         W2C_exposure: the camera's poses spread over the exposure when it moves during it (motion
             blur): the discs' light is the mean of their images at these poses; empty: still at ``W2C``.
     """
@@ -592,16 +594,14 @@ def render(
     columns = (base * (a + bx * np.arange(width, dtype=np.float64))).astype(np.float32)
     rows = (base * by * np.arange(height, dtype=np.float64)).astype(np.float32)
     signal = np.add.outer(rows, columns)  # background * illumination, (height, width) float32
-    for panel in panels:
-        if not panel.over_discs:
-            panel.paint(signal, camera, W2C, (a, bx, by), settings)
     poses = [check_transform(pose, "render W2C_exposure") for pose in W2C_exposure] or [W2C]
     gain = settings.dot_level * settings.exposure / len(poses)
-    for pose in poses:
-        _add_discs(signal, camera, pose, discs, settings, gain, (a, bx, by))
-    for panel in panels:
-        if panel.over_discs:
+    layers = paint_order(camera, W2C, panels, discs) if panels else [(None, list(discs))]
+    for panel, on_it in layers:  # far to near: each panel, then the discs that lie on it
+        if panel is not None:
             panel.paint(signal, camera, W2C, (a, bx, by), settings)
+        for pose in poses:
+            _add_discs(signal, camera, pose, on_it, settings, gain, (a, bx, by))
     if sensor is not None:
         signal = sensor.expose(signal)
     if settings.read_noise > 0 or settings.photon_gain > 0:

@@ -3,9 +3,10 @@
 A :class:`Panel` is a flat rectangle in the world with its own grey level (diffuse, lit by the same
 illumination gradient as the rest of the frame): a target's backing plate, the part's surface around a
 hole (brighter or darker than the plate, with a step edge where a second face begins), or an object in
-front of the targets (a cable, a clamp, the pin) that hides what lies behind it. Panels behind the dots
-are painted before the dots (the dots add their light on top, as a retro-reflector outshines its
-plate); occluders (``over_discs``) are painted after them and replace what they cover.
+front of the targets (a cable, a clamp, the pin) that hides what lies behind it. The renderer paints
+panels and dots far to near (``skills.sim.depth_order``): a panel replaces what it covers, the dots on
+a plate add their light on top of it (as a retro-reflector outshines its plate), and a nearer plate or
+an occluder (``over_discs``: it carries no dots) hides what lies behind it.
 
 Each panel is rasterised exactly (ray-plane intersection of every pixel's undistorted ray, so lens
 distortion is exact) at half resolution, anti-aliased over its edge, blurred by the thin-lens blur of

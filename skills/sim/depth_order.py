@@ -64,14 +64,16 @@ class _Plane:
         return z, inside & np.isfinite(z) & (z > NEAR_PLANE_MM)
 
 
-def _rays(camera, box: tuple[float, float, float, float]) -> np.ndarray:
+_GRID = (np.stack(np.meshgrid(np.arange(SAMPLES_PER_AXIS), np.arange(SAMPLES_PER_AXIS)), axis=-1).reshape(-1, 2) + 0.5) / SAMPLES_PER_AXIS
+
+
+def _rays(K_inv: np.ndarray, box: tuple[float, float, float, float]) -> np.ndarray:
     """Pinhole rays (N, 3) through a grid of pixels inside ``box`` (the lens's bend is small for ordering)."""
     x0, y0, x1, y1 = box
-    xs = x0 + (np.arange(SAMPLES_PER_AXIS) + 0.5) * (x1 - x0) / SAMPLES_PER_AXIS
-    ys = y0 + (np.arange(SAMPLES_PER_AXIS) + 0.5) * (y1 - y0) / SAMPLES_PER_AXIS
-    gx, gy = np.meshgrid(xs, ys)
-    pixels = np.column_stack([gx.ravel(), gy.ravel(), np.ones(gx.size)])
-    return pixels @ np.linalg.inv(camera.K).T
+    pixels = np.ones((len(_GRID), 3))
+    pixels[:, 0] = x0 + _GRID[:, 0] * (x1 - x0)
+    pixels[:, 1] = y0 + _GRID[:, 1] * (y1 - y0)
+    return pixels @ K_inv.T
 
 
 def _overlap(a, b) -> tuple[float, float, float, float] | None:
@@ -79,12 +81,12 @@ def _overlap(a, b) -> tuple[float, float, float, float] | None:
     return (x0, y0, x1, y1) if x1 > x0 and y1 > y0 else None
 
 
-def _nearer(camera, a: _Plane, b: _Plane) -> int:
+def _nearer(K_inv: np.ndarray, a: _Plane, b: _Plane) -> int:
     """+1 when ``b`` lies in front of ``a`` where both are seen, -1 when behind, 0 when they do not meet."""
     box = _overlap(a.box, b.box)
     if box is None:
         return 0
-    rays = _rays(camera, box)
+    rays = _rays(K_inv, box)
     za, in_a = a.hit(rays)
     zb, in_b = b.hit(rays)
     both = in_a & in_b
@@ -99,13 +101,16 @@ def _sorted_planes(camera, planes: list[_Plane]) -> list[_Plane]:
     count = len(planes)
     after: list[set[int]] = [set() for _ in range(count)]   # after[i]: what must be painted after i
     before_count = [0] * count
-    for i in range(count):
-        for j in range(i + 1, count):
-            relation = _nearer(camera, planes[i], planes[j])
-            if relation > 0:
-                after[i].add(j)
-            elif relation < 0:
-                after[j].add(i)
+    K_inv = np.linalg.inv(camera.K)
+    boxes = np.array([p.box for p in planes])
+    meet = ((boxes[:, None, 0] < boxes[None, :, 2]) & (boxes[None, :, 0] < boxes[:, None, 2])
+            & (boxes[:, None, 1] < boxes[None, :, 3]) & (boxes[None, :, 1] < boxes[:, None, 3]))
+    for i, j in np.argwhere(np.triu(meet, 1)).tolist():
+        relation = _nearer(K_inv, planes[i], planes[j])
+        if relation > 0:
+            after[i].add(j)
+        elif relation < 0:
+            after[j].add(i)
     for i in range(count):
         for j in after[i]:
             before_count[j] += 1

@@ -112,6 +112,9 @@ class GlobalCoarseMove(_CapturingLeaf):
               "transit joint move to this far back along the pin axis, then straight in", minimum=0.0, maximum=500.0),
         Param("resolve_move_mm", float, 150.0, "mm", "when the global pose of the small flat target is ambiguous, move "
               "the camera this far sideways and measure again to settle it (0: fail instead)", minimum=0.0, maximum=1000.0),
+        Param("closest_look_mm", float, 400.0, "mm", "when the coarse move would exceed the envelope's step, the camera "
+              "first moves along its line of sight towards the target, no closer than this, and measures again "
+              "(0: fail instead)", minimum=0.0, maximum=5000.0),
         CAPTURE_RETRIES, SPEED, ACC, SETTLE, TRANSIT,
     )
     PORTS = (WAYPOINTS_W, STEPS_W, FAILURE_W)
@@ -121,6 +124,7 @@ class GlobalCoarseMove(_CapturingLeaf):
         self._state = "capture"
         self._status = None
         self._first = None  # (candidate M2G poses, G2B) of an ambiguous first view
+        self._looked_closer = False
         if self.params["skip_if_local_waypoint"] and any(w["camera"] == "local" for w in self.read("waypoints", [])):
             self._status = Status.SUCCESS
         self.start_settle()
@@ -149,7 +153,7 @@ class GlobalCoarseMove(_CapturingLeaf):
             return Status.RUNNING
         if not moved_ok(result):
             return self.fail(f"coarse move ended {result.status.value}: {result.message}")
-        if self._state == "aside":
+        if self._state in ("aside", "closer"):
             self._state = "capture"
             self.start_settle()
             return Status.RUNNING
@@ -174,6 +178,30 @@ class GlobalCoarseMove(_CapturingLeaf):
                 return Status.RUNNING
         return self.fail(f"global pose ambiguous ({observation.refused}) and no sideways move to settle it: {reason}")
 
+    def _beyond_step(self, target: np.ndarray) -> bool:
+        safety, current = self.backend("safety"), self.backend("arm").F2B()
+        return (float(np.linalg.norm(target[:3, 3] - current[:3, 3])) > safety.max_step_mm
+                or geometry.rotation_angle(geometry.invert(current) @ target) > safety.max_step_rad)
+
+    def _look_closer(self, M2G: np.ndarray) -> Status:
+        """The target is farther than one measured move may go: move the camera straight along its line of
+        sight towards it (it stays in view, larger), then measure again; the coarse move that follows
+        comes from that nearer, better measurement and must pass the envelope on its own."""
+        self._looked_closer = True
+        G2B = self._G2B()
+        sight = (G2B @ M2G)[:3, 3] - G2B[:3, 3]
+        distance = float(np.linalg.norm(sight))
+        shift = min(distance - self.params["closest_look_mm"], 0.98 * self.backend("safety").max_step_mm)
+        if self.params["closest_look_mm"] <= 0 or shift <= 0:
+            return self._move(M2G)  # no nearer view to take: the move is refused (or not) as it is
+        log.info("coarse_look_closer", path=self.path, distance_mm=round(distance, 1), shift_mm=round(shift, 1))
+        closer = geometry.make_transform(np.eye(3), sight * (shift / distance)) @ self.backend("arm").F2B()
+        reason = self.start_move(closer)
+        if reason is not None:
+            return self.fail(f"coarse move beyond the envelope's step, and no nearer view of the target: {reason}")
+        self._state = "closer"
+        return Status.RUNNING
+
     def _second_view(self, observation) -> Status:
         candidates = (observation.M2C,) if observation.found else tuple(getattr(observation, "candidates", ()))
         M2G, reason = settle_by_two_views(self._first[0], self._first[1], candidates, self._G2B())
@@ -190,6 +218,8 @@ class GlobalCoarseMove(_CapturingLeaf):
         append(self, "steps", {"step": 0, "stage": "initial", "dT": dT})
         goal = pose_deviation(M2P, standoff(entry.M2P_expected, self.params["standoff_mm"]))
         target = next_flange_pose(self.backend("arm").F2B(), F2P, goal)   # eq. 4
+        if not self._looked_closer and self._beyond_step(target):
+            return self._look_closer(M2G)
         log.info("coarse_move", path=self.path, dT=_dT_row(dT))
         reason = self.start_move(target)
         if reason is not None and is_path_refusal(reason) and self.params["transit"] == "joint":

@@ -1,0 +1,54 @@
+"""The coarse move when the measured move is longer than the envelope allows in one step: the camera first
+moves straight along its line of sight towards the target, measures again from nearer, and the coarse
+move from that measurement passes the envelope on its own."""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+
+import numpy as np
+import structlog
+from py_trees.common import Status
+
+from executive.journal import decode
+from executive.testing import Harness
+from executive.trees.task import load_task
+from skills import geometry
+
+STATION = "020812"
+COARSE = f"*/station[{STATION}]/*/coarse"
+STEP_MM = 700.0  # line 3's coarse move for 020812 is about 860 mm
+
+
+def harness_with_step(step_mm: float) -> Harness:
+    structlog.configure(wrapper_class=structlog.make_filtering_bound_logger(logging.ERROR))
+    task = load_task("tasks/line3.yaml")
+    task = dataclasses.replace(task, safety=dataclasses.replace(task.safety, max_step_mm=step_mm))
+    h = Harness.from_task(task, only=[STATION])
+    h.tick_until(f"*/station[{STATION}]/*/to_start", Status.SUCCESS, max_ticks=6000)
+    return h
+
+
+def test_a_move_beyond_the_step_looks_closer_then_moves_from_the_new_measurement():
+    h = harness_with_step(STEP_MM)
+    start = h.backends["arm"].F2B()
+    h.tick_until(COARSE, Status.SUCCESS, max_ticks=4000)
+    moves = [np.asarray(decode(e["a"][0]), float) for e in h.calls("arm.move_linear", node=h.path(COARSE))]
+    assert len(moves) == 2
+    closer, coarse = moves
+    # The look is a pure translation (the camera keeps its view direction), within the step.
+    np.testing.assert_allclose(closer[:3, :3], start[:3, :3], atol=1e-9)
+    assert np.linalg.norm(closer[:3, 3] - start[:3, 3]) <= STEP_MM
+    assert np.linalg.norm(coarse[:3, 3] - closer[:3, 3]) <= STEP_MM
+    assert geometry.rotation_angle(geometry.invert(start) @ coarse) > 0.01  # the coarse move turns to the target
+    h.run()
+    h.expect_blackboard(f"station/{STATION}/aligned", True)
+
+
+def test_without_a_closer_look_the_envelope_refuses_the_move():
+    h = harness_with_step(STEP_MM)
+    h.node(COARSE).params["closest_look_mm"] = 0.0
+    h.tick_until(COARSE, Status.FAILURE, max_ticks=4000)
+    assert h.calls("arm.move_linear", node=h.path(COARSE)) == []
+    assert "max_step_mm" in h.blackboard(f"station/{STATION}/failure")

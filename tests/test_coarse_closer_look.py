@@ -52,3 +52,39 @@ def test_without_a_closer_look_the_envelope_refuses_the_move():
     h.tick_until(COARSE, Status.FAILURE, max_ticks=4000)
     assert h.calls("arm.move_linear", node=h.path(COARSE)) == []
     assert "max_step_mm" in h.blackboard(f"station/{STATION}/failure")
+
+
+def test_a_target_too_uncertain_to_measure_is_measured_again_from_nearer(monkeypatch):
+    """The first global measurement is decoded but refused as too uncertain (a far, face-on target): the
+    camera moves straight towards it along its line of sight, measures again, and the station aligns."""
+    import dataclasses as dc
+
+    from skills.vision.service import VisionService
+
+    original = VisionService.locate
+    refused = []
+
+    def locate(self, camera, code, dots_mm, dot_diameter_mm=5.0, M2C_expected=None):
+        observation = original(self, camera, code, dots_mm, dot_diameter_mm, M2C_expected)
+        if camera == "global" and observation.found and not refused:
+            refused.append(observation)
+            return dc.replace(observation, found=False, M2C=None, refused="rotation too uncertain: one sigma 2.50 deg (test)")
+        return observation
+
+    monkeypatch.setattr(VisionService, "locate", locate)
+    h = harness_with_step(1500.0)
+    start = h.backends["arm"].F2B()
+    h.tick_until(COARSE, Status.SUCCESS, max_ticks=4000)
+    assert len(refused) == 1
+    closer, coarse = [np.asarray(decode(e["a"][0]), float) for e in h.calls("arm.move_linear", node=h.path(COARSE))]
+    np.testing.assert_allclose(closer[:3, :3], start[:3, :3], atol=1e-9)
+    # Along the line of sight to where the refused frame saw the target, to closest_look_mm from it.
+    G2P, F2P = (h.backends["calibration"].G2P.matrix, h.backends["calibration"].F2P.matrix)
+    G2F = geometry.invert(F2P) @ G2P
+    G2B_before, G2B_after = start @ G2F, closer @ G2F
+    M2B = G2B_before @ refused[0].M2C
+    before = np.linalg.norm(M2B[:3, 3] - G2B_before[:3, 3])
+    after = np.linalg.norm(M2B[:3, 3] - G2B_after[:3, 3])
+    assert abs(after - h.node(COARSE).params["closest_look_mm"]) < 0.05 * before
+    h.run()
+    h.expect_blackboard(f"station/{STATION}/aligned", True)

@@ -112,9 +112,9 @@ class GlobalCoarseMove(_CapturingLeaf):
               "transit joint move to this far back along the pin axis, then straight in", minimum=0.0, maximum=500.0),
         Param("resolve_move_mm", float, 150.0, "mm", "when the global pose of the small flat target is ambiguous, move "
               "the camera this far sideways and measure again to settle it (0: fail instead)", minimum=0.0, maximum=1000.0),
-        Param("closest_look_mm", float, 400.0, "mm", "when the coarse move would exceed the envelope's step, the camera "
-              "first moves along its line of sight towards the target, no closer than this, and measures again "
-              "(0: fail instead)", minimum=0.0, maximum=5000.0),
+        Param("closest_look_mm", float, 500.0, "mm", "when the coarse move would exceed the envelope's step, or the "
+              "target is decoded but too far to measure well, the camera first moves along its line of sight "
+              "towards it, no closer than this, and measures again (0: fail instead)", minimum=0.0, maximum=5000.0),
         CAPTURE_RETRIES, SPEED, ACC, SETTLE, TRANSIT,
     )
     PORTS = (WAYPOINTS_W, STEPS_W, FAILURE_W)
@@ -145,8 +145,11 @@ class GlobalCoarseMove(_CapturingLeaf):
                 return self._second_view(observation)
             if not observation.found and len(getattr(observation, "candidates", ())) == 2 and self.params["resolve_move_mm"] > 0:
                 return self._look_aside(observation)
+            if not observation.found and not self._looked_closer and self._sight_of_refused(observation) is not None:
+                return self._look_closer(*self._sight_of_refused(observation))
             if not observation.found:
-                return self.fail(f"target {self.params['code']} not seen by the global camera")
+                why = f" ({observation.refused})" if getattr(observation, "refused", "") else ""
+                return self.fail(f"target {self.params['code']} not seen by the global camera{why}")
             return self._move(observation.M2C)
         result = self.poll_move()
         if result is None:
@@ -183,22 +186,43 @@ class GlobalCoarseMove(_CapturingLeaf):
         return (float(np.linalg.norm(target[:3, 3] - current[:3, 3])) > safety.max_step_mm
                 or geometry.rotation_angle(geometry.invert(current) @ target) > safety.max_step_rad)
 
-    def _look_closer(self, M2G: np.ndarray) -> Status:
-        """The target is farther than one measured move may go: move the camera straight along its line of
-        sight towards it (it stays in view, larger), then measure again; the coarse move that follows
-        comes from that nearer, better measurement and must pass the envelope on its own."""
+    def _sight_of_refused(self, observation) -> tuple[np.ndarray, None] | None:
+        """The line of sight (base frame, its length the distance) to a target decoded but measured too
+        uncertainly to use (far, or nearly face-on, and small in the image): the ray through its image
+        centre; its depth from the affine map of its dots (mm) onto their images (px), whose larger
+        singular value is focal length / depth whatever the tilt (to within the lens's distortion)."""
+        points = getattr(observation, "points_px", None)
+        if points is None or "uncertain" not in getattr(observation, "refused", ""):
+            return None
+        dots_mm = np.asarray(self.backend("task_table").entry(self.params["code"]).dots_mm, float)[:, :2]
+        points = np.asarray(points, float)
+        if len(points) != len(dots_mm):
+            return None
+        affine = np.linalg.lstsq(np.column_stack([dots_mm, np.ones(len(dots_mm))]), points, rcond=None)[0][:2]
+        K = self.backend("calibration").cameras["global"].camera_model().K
+        depth = float(K[0, 0]) / float(np.linalg.svd(affine, compute_uv=False)[0])   # along the optical axis
+        ray = np.linalg.solve(K, np.array([*np.mean(points, axis=0), 1.0]))          # z = 1
+        return self._G2B()[:3, :3] @ (ray * depth), None
+
+    def _look_closer(self, sight: np.ndarray, M2G: np.ndarray | None) -> Status:
+        """Measure again from nearer: move the camera straight along its line of sight ``sight`` (base
+        frame, to the target) so the target stays in view, larger, no closer than ``closest_look_mm``.
+        Used when the measured coarse move exceeds the envelope's step (``M2G`` is that measurement) and
+        when the target was decoded but too far to measure well (``M2G`` None). The coarse move that
+        follows comes from the nearer measurement and must pass the envelope on its own."""
         self._looked_closer = True
-        G2B = self._G2B()
-        sight = (G2B @ M2G)[:3, 3] - G2B[:3, 3]
         distance = float(np.linalg.norm(sight))
         shift = min(distance - self.params["closest_look_mm"], 0.98 * self.backend("safety").max_step_mm)
         if self.params["closest_look_mm"] <= 0 or shift <= 0:
+            if M2G is None:
+                return self.fail(f"target {self.params['code']} too uncertain from the global camera, and no nearer view")
             return self._move(M2G)  # no nearer view to take: the move is refused (or not) as it is
-        log.info("coarse_look_closer", path=self.path, distance_mm=round(distance, 1), shift_mm=round(shift, 1))
+        log.info("coarse_look_closer", path=self.path, distance_mm=round(distance, 1), shift_mm=round(shift, 1),
+                 why="beyond the step" if M2G is not None else "too uncertain")
         closer = geometry.make_transform(np.eye(3), sight * (shift / distance)) @ self.backend("arm").F2B()
         reason = self.start_move(closer)
         if reason is not None:
-            return self.fail(f"coarse move beyond the envelope's step, and no nearer view of the target: {reason}")
+            return self.fail(f"target {self.params['code']}: no nearer view of it to measure from: {reason}")
         self._state = "closer"
         return Status.RUNNING
 
@@ -219,7 +243,8 @@ class GlobalCoarseMove(_CapturingLeaf):
         goal = pose_deviation(M2P, standoff(entry.M2P_expected, self.params["standoff_mm"]))
         target = next_flange_pose(self.backend("arm").F2B(), F2P, goal)   # eq. 4
         if not self._looked_closer and self._beyond_step(target):
-            return self._look_closer(M2G)
+            G2B = self._G2B()
+            return self._look_closer((G2B @ M2G)[:3, 3] - G2B[:3, 3], M2G)
         log.info("coarse_move", path=self.path, dT=_dT_row(dT))
         reason = self.start_move(target)
         if reason is not None and is_path_refusal(reason) and self.params["transit"] == "joint":

@@ -4,7 +4,12 @@ Table 3 experiment: one mounting of the target, so std_* is the alignment's own 
 the paper's thresholds and with tight ones. The line3 runs re-mount the targets every run.
 
     python bench/alignment.py --json FILE [--runs N] [--repeats N] [--profile realistic|ideal] [--criterion tool|camera]
-                              [--workers N | --scheduler tcp://HOST:PORT] [--results FILE.jsonl]
+                              [--teach-mountings N] [--sets paper,tight] [--workers N | --scheduler tcp://HOST:PORT]
+                              [--results FILE.jsonl]
+
+``--teach-mountings N`` teaches every table with N mountings of each target on the tool (the teaching
+tree's ``teach_mountings``; default: the teaching task's own). The seeds do not depend on it, so two
+benches that differ only in it are paired: the same cells, the same station mountings.
 
 The runs go to the campaign runner (2 worker processes by default) and stream to ``--results``
 (default beside --json); started again on the same file, the bench resumes where it stopped.
@@ -33,10 +38,11 @@ THRESHOLDS = {"paper": {"theta_deg": 0.1, "L_mm": 0.2}, "tight": {"theta_deg": 0
 FIRST_STATION = "020812"
 
 
-def variations(name: str, scene: Path, repeat_scene: Path, table: Path, thresholds: dict, runs: int, repeats: int) -> list:
-    """The runs of one threshold set: line3 taught and run per seed on ``scene``, and station 1
-    repeated on ``table`` on ``repeat_scene`` (one mounting of the target on the hole)."""
-    line3 = [variation(f"{name}-line3", 1000 + seed, scene, thresholds) for seed in range(1, runs + 1)]
+def variations(name: str, scene: Path, repeat_scene: Path, table: Path, thresholds: dict, runs: int, repeats: int,
+               teaching: dict | None = None) -> list:
+    """The runs of one threshold set: line3 taught (``teaching``: its task parameters) and run per seed
+    on ``scene``, and station 1 repeated on ``table`` on ``repeat_scene`` (one mounting of the target on the hole)."""
+    line3 = [variation(f"{name}-line3", 1000 + seed, scene, thresholds, teaching=teaching) for seed in range(1, runs + 1)]
     # Table 3: one taught table, one mounting of the target on the hole, the alignment repeated.
     singles = [variation(f"{name}-station1", 5000 + k, repeat_scene, thresholds, [FIRST_STATION], table)
                for k in range(repeats)]
@@ -76,8 +82,16 @@ def main() -> int:
                         help="where L applies: the pin tip (ours, default) or dT's translation (the paper's eq. 5)")
     parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                         help="another task parameter for every run (e.g. settle_s=0.3); numbers are read as numbers")
+    parser.add_argument("--teach-mountings", type=int, metavar="N",
+                        help="mountings of each target on the tool when teaching (default: the teaching task's own)")
+    parser.add_argument("--sets", default=",".join(THRESHOLDS), help=f"threshold sets to run (default {','.join(THRESHOLDS)})")
     add_campaign_arguments(parser)
     args = parser.parse_args()
+    chosen = [name for name in args.sets.split(",") if name]
+    unknown = sorted(set(chosen) - set(THRESHOLDS))
+    if unknown or not chosen:
+        parser.error(f"--sets: expected some of {', '.join(THRESHOLDS)}, found {args.sets!r}")
+    teaching = {} if args.teach_mountings is None else {"teach_mountings": args.teach_mountings}
     quiet()
     scratch = Path(args.json).resolve().parent / ".alignment-bench"
     scratch.mkdir(parents=True, exist_ok=True)
@@ -89,23 +103,26 @@ def main() -> int:
     repeat_scene = scene_variant({"profile": args.profile, "fixture_registration": {"station_mounting": 1}}
                                  if args.profile == "realistic" else {"profile": args.profile}, scratch, "repeats")
     started = time.perf_counter()
-    table = teach(repeat_scene, 4999, scratch / "station1.tasktable.yaml")
-    sets = {name: {**thresholds, "criterion": args.criterion, **extra} for name, thresholds in THRESHOLDS.items()}
-    runs = [v for name, parameters in sets.items() for v in variations(name, scene, repeat_scene, table, parameters, args.runs, args.repeats)]
+    suffix = "".join(f".{k}{v}" for k, v in sorted(teaching.items()))
+    table = teach(repeat_scene, 4999, scratch / f"station1{suffix}.tasktable.yaml", teaching)
+    sets = {name: {**THRESHOLDS[name], "criterion": args.criterion, **extra} for name in chosen}
+    runs = [v for name, parameters in sets.items()
+            for v in variations(name, scene, repeat_scene, table, parameters, args.runs, args.repeats, teaching)]
     rows = run_rows(runs, Path(args.results or Path(args.json).with_suffix(".runs.jsonl")), args.workers, args.scheduler)
     results = {name: figures(rows.get(f"{name}-line3", []), rows.get(f"{name}-station1", []), args.runs, args.repeats)
-               for name in THRESHOLDS}
+               for name in chosen}
     results["profile"] = args.profile
+    results["teaching"] = teaching
     results["criterion"] = args.criterion
     results["parameters"] = extra
     results["wall_s"] = time.perf_counter() - started
     keys = ["success_rate", "true_lateral_mm_median", "true_lateral_mm_p95", "true_tilt_deg_median", "true_tilt_deg_p95",
             "std_lateral_mm", "std_tilt_deg", "residual_mm_median", "residual_tool_mm_median", "fine_steps_median",
             "insertable_rate", "runs"]
-    print(f"profile {args.profile}, criterion {args.criterion}")
-    print(f"{'metric':<26}{'paper':>12}{'tight':>12}")
+    print(f"profile {args.profile}, criterion {args.criterion}, teaching {teaching or 'as the teaching task sets it'}")
+    print(f"{'metric':<26}" + "".join(f"{name:>12}" for name in chosen))
     for key in keys:
-        row = [results[name][key] for name in THRESHOLDS]
+        row = [results[name][key] for name in chosen]
         print(f"{key:<26}" + "".join(f"{v:12.4f}" if v is not None else f"{'-':>12}" for v in row))
     print(f"({args.runs} line3 runs and {args.repeats} station-1 repeats per set, {results['wall_s']:.0f} s)")
     Path(args.json).write_text(json.dumps(results, indent=2) + "\n")

@@ -57,11 +57,12 @@ def _args(seed: int, only: list[str]) -> SimpleNamespace:
     return SimpleNamespace(seed=seed, realtime=False, summary_json=None, save_frames=None, journal=None, only=only)
 
 
-def teach(scene: Path, seed: int, table: Path) -> Path:
-    """Teach the task table on a cell of ``scene`` (seed ``seed``), written to ``table``."""
+def teach(scene: Path, seed: int, table: Path, teaching: dict | None = None) -> Path:
+    """Teach the task table on a cell of ``scene`` (seed ``seed``), written to ``table``; ``teaching``:
+    parameters of the teaching task (e.g. ``{"teach_mountings": 4}``) in place of its own."""
     task = load_task(TEACH_TASK)
     task = dataclasses.replace(task, cell=dataclasses.replace(task.cell, scene=scene),
-                               parameters={**task.parameters, "output": str(table)})
+                               parameters={**task.parameters, **(teaching or {}), "output": str(table)})
     with redirect_stdout(io.StringIO()), redirect_stderr(io.StringIO()):
         run = execute(task, _args(seed, []), journal=False)
     if isinstance(run, int) or not table.exists():
@@ -83,23 +84,27 @@ def run_job(scene: Path, table: Path, seed: int, parameters: dict, only: list[st
     return station_results(run.prepared)
 
 
-def taught_run(scene: Path, scratch: Path, seed: int, parameters: dict, only: list[str] | None = None) -> list[dict]:
-    """Teach (seed 100000 + seed), then run the job (seed), on cells of ``scene``."""
-    table = teach(scene, 100_000 + seed, scratch / f"{scene.stem}.{seed}.tasktable.yaml")
+def taught_run(scene: Path, scratch: Path, seed: int, parameters: dict, only: list[str] | None = None,
+               teaching: dict | None = None) -> list[dict]:
+    """Teach (seed 100000 + seed, with the ``teaching`` parameters), then run the job (seed), on cells of ``scene``."""
+    suffix = "".join(f".{k}{v}" for k, v in sorted((teaching or {}).items()))
+    table = teach(scene, 100_000 + seed, scratch / f"{scene.stem}.{seed}{suffix}.tasktable.yaml", teaching)
     return run_job(scene, table, seed, parameters, only)
 
 
 def variation(row: str, seed: int, scene: Path, parameters: dict, only: list[str] | None = None,
-              table: Path | None = None) -> Variation:
-    """One run of a bench row: teach then run on ``scene`` (seed ``seed``), or, with ``table``, run the
-    job on that taught table. The key is the row, the seed and a digest of what the run depends on (the
-    job's task file with its parameters, the scene, the table, the row's parameters)."""
+              table: Path | None = None, teaching: dict | None = None) -> Variation:
+    """One run of a bench row: teach (with the ``teaching`` task parameters) then run on ``scene`` (seed
+    ``seed``), or, with ``table``, run the job on that taught table. The key is the row, the seed and a
+    digest of what the run depends on (the job's and the teaching's task files and parameters, the scene,
+    the table, the row's parameters)."""
     content = {"task": JOB_TASK.read_text(), "scene": Path(scene).read_text(), "table": Path(table).read_text() if table else None,
-               "parameters": parameters, "only": list(only or [])}
+               "parameters": parameters, "only": list(only or []),
+               "teach": None if table else TEACH_TASK.read_text(), "teaching": None if table else dict(teaching or {})}
     digest = hashlib.sha1(json.dumps(content, sort_keys=True, default=str).encode()).hexdigest()[:10]
     return Variation(f"{row}-{seed}-{digest}", seed, dict(parameters), tuple(only or ()),
                      tags={"row": row, "scene": str(Path(scene).resolve()),
-                           "table": str(Path(table).resolve()) if table else None})
+                           "table": str(Path(table).resolve()) if table else None, "teaching": dict(teaching or {})})
 
 
 def run_on_worker(campaign: Campaign, variation: Variation, directory: Path) -> dict:
@@ -110,7 +115,8 @@ def run_on_worker(campaign: Campaign, variation: Variation, directory: Path) -> 
         stations = run_job(scene, Path(table), variation.seed, dict(variation.overrides), list(variation.only))
     else:
         directory.mkdir(parents=True, exist_ok=True)
-        stations = taught_run(scene, directory, variation.seed, dict(variation.overrides), list(variation.only))
+        stations = taught_run(scene, directory, variation.seed, dict(variation.overrides), list(variation.only),
+                              variation.tags.get("teaching"))
     return {"stations": stations}
 
 

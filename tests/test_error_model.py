@@ -165,6 +165,26 @@ class TestCellSources:
         with pytest.raises(SourceError, match="expected null or an integer >= 0, found 1.5"):
             error_model_from_data(loads("fixture_registration: {station_mounting: 1.5}\n"))
 
+    def test_each_teaching_mounting_draws_its_own_registration_with_the_same_sigma(self):
+        """Remounting the target on the tool (teaching mounting k) draws a fresh registration error from the
+        same distribution; mounting 1 is the one a single-mounting teaching has always drawn."""
+        cell = build_sim_cell(SCENE, seed=5, error_model=realistic().only("fixture_registration"))
+        code = cell.world.stations[0].code
+        M2H = cell.world.station(code).M2H
+
+        def held(mounting: int | None) -> np.ndarray:
+            cell.hold_on_tool(code) if mounting is None else cell.hold_on_tool(code, mounting)
+            return geometry.invert(M2H) @ cell._held_M2T
+
+        np.testing.assert_allclose(held(None), held(1), atol=1e-12)
+        np.testing.assert_allclose(held(1), geometry.invert(M2H) @ M2H @ cell._registration(code, "teaching"), atol=1e-12)
+        draws = np.array([np.degrees(geometry.to_rotvec(held(k))[0]) for k in range(1, 401)])
+        assert len({tuple(np.round(d, 9)) for d in draws}) == 400
+        sigma = cell.errors.fixture_registration.sigma_deg
+        # 400 draws per axis: the sample sigma is within ~4 % (1 sd) of the source's.
+        np.testing.assert_allclose(draws.std(axis=0), sigma, rtol=0.15)
+        assert np.all(np.abs(draws.mean(axis=0)) < 4 * sigma / np.sqrt(400))
+
     def test_pin_sags_with_its_orientation(self):
         """The true pin tip drops ~0.1 mm off the nominal one with the pin horizontal, not with it vertical."""
         cell = build_sim_cell(SCENE, seed=5, error_model=realistic().only("tool_sag"))

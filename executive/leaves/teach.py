@@ -13,40 +13,62 @@ from executive.leaves.common import log
 from executive.trees.registry import Leaf, Param, Read, Write, register
 from skills.vision.frames import CameraFault
 from skills.vision.task_table import TaskTable, save_task_table
-from skills.vision.teaching import entry_from_observations
+from skills.vision.teaching import entry_from_mountings
 
 
 @register("teach_target")
 class TeachTarget(Leaf):
-    """Capture the held target with the local camera over several frames; store its task entry."""
+    """Capture the held target with the local camera over several frames, at each of several mountings
+    on the tool; store its task entry (the mean over the mountings) and the mountings' spread.
+
+    Each mounting seats the target on the teaching fixture again (``fixture.hold(code, k)``), so each
+    brings its own registration error and the mean's shrinks as 1/sqrt(mountings). In simulation the
+    fixture backend draws a fresh registration per mounting. On a real cell the fixture backend is the
+    operator: ``hold(code, k)`` asks them to take the target off the teaching fixture, seat it again and
+    confirm; the leaf then waits ``settle_s`` and measures as in simulation.
+    """
 
     PARAMS = (
         Param("code", str, description="the target's code"),
-        Param("frames", int, 5, "", "frames averaged (pixel noise shrinks with their square root)", minimum=1, maximum=1000),
+        Param("frames", int, 5, "", "frames averaged per mounting (pixel noise shrinks with their square root)", minimum=1, maximum=1000),
+        Param("mountings", int, 1, "", "times the target is seated on the tool and measured; the entry is their mean "
+              "(the fixture's registration error shrinks with their square root)", minimum=1, maximum=20),
         Param("settle_s", float, 0.2, "s", "wait after the target is mounted", minimum=0.0, maximum=60.0),
     )
-    PORTS = (Write("taught", "taught", "code -> task entry, for write_task_table"),)
+    PORTS = (Write("taught", "taught", "code -> task entry, for write_task_table"),
+             Write("remounts", "taught_remounts", "code -> the mountings' spread about their mean, for write_task_table"))
     BACKENDS = ("vision", "fixture", "clock")
 
     def initialise(self) -> None:
-        self.backend("fixture").hold(self.params["code"])
+        self._mountings: list[list] = []
+        self._mount()
+
+    def _mount(self) -> None:
+        """Seat the target once more (the first mounting as a single-mounting teaching always did)."""
+        fixture, code = self.backend("fixture"), self.params["code"]
+        k = len(self._mountings) + 1
+        fixture.hold(code) if k == 1 else fixture.hold(code, k)
         self._ready_at = self.backend("clock").now() + self.params["settle_s"]
-        self._observations = []
+        self._mountings.append([])
 
     def update(self) -> Status:
         if self.backend("clock").now() < self._ready_at - 1e-9:
             return Status.RUNNING
         code, fixture = self.params["code"], self.backend("fixture")
         dots = fixture.measured_dots(code)
+        observations = self._mountings[-1]
         try:
-            self._observations.append(self.backend("vision").locate("local", code, dots, fixture.dot_diameter_mm(code)))
+            observations.append(self.backend("vision").locate("local", code, dots, fixture.dot_diameter_mm(code)))
         except CameraFault as error:
             self.feedback_message = f"local camera: {error}"
             return Status.FAILURE
-        if len(self._observations) < self.params["frames"]:
+        if len(observations) < self.params["frames"]:
+            return Status.RUNNING
+        if len(self._mountings) < self.params["mountings"]:
+            self._mount()
             return Status.RUNNING
         try:
-            entry = entry_from_observations(code, dots, self._observations, fixture.dot_diameter_mm(code))
+            entry, spread = entry_from_mountings(code, dots, self._mountings, fixture.dot_diameter_mm(code))
         except ValueError as error:
             self.feedback_message = str(error)
             log.warning("teach_failed", path=self.path, reason=str(error))
@@ -54,8 +76,15 @@ class TeachTarget(Leaf):
         taught = dict(self.read("taught", {}))
         taught[code] = entry
         self.write("taught", taught)
-        seen = sum(o.found for o in self._observations)
-        log.info("taught", path=self.path, code=code, frames=seen, t_mm=[round(float(v), 3) for v in entry.M2P_expected[:3, 3]])
+        remounts = dict(self.read("remounts", {}))
+        remounts[code] = spread.as_dict()
+        self.write("remounts", remounts)
+        seen = sum(o.found for m in self._mountings for o in m)
+        log.info("taught", path=self.path, code=code, frames=seen, t_mm=[round(float(v), 3) for v in entry.M2P_expected[:3, 3]],
+                 **{f"remount_{k}": v for k, v in spread.as_dict().items()})
+        if spread.mountings > 1:
+            self.feedback_message = (f"{spread.mountings} mountings, spread rms {spread.rms_mm:.3f} mm {spread.rms_deg:.3f} deg "
+                                     f"(max {spread.max_mm:.3f} mm {spread.max_deg:.3f} deg)")
         return Status.SUCCESS
 
     def terminate(self, new_status: Status) -> None:
@@ -67,7 +96,8 @@ class WriteTaskTable(Leaf):
     """Write every taught entry, in teaching order, to the task-table file."""
 
     PARAMS = (Param("output", str, description="the task-table file, relative to the task file", output=True),)
-    PORTS = (Read("taught", "taught", "code -> task entry"),)
+    PORTS = (Read("taught", "taught", "code -> task entry"),
+             Read("remounts", "taught_remounts", "code -> the mountings' spread (teach_target)", optional=True))
     BACKENDS = ("task",)
 
     def update(self) -> Status:
@@ -76,8 +106,18 @@ class WriteTaskTable(Leaf):
         path = (Path(task.path).parent / self.params["output"]).resolve()
         seed = self.backends.get("seed")
         table = TaskTable(tuple(taught.values()), "local", datetime.now(timezone.utc).date().isoformat(), seed,
-                          f"taught by run-tree {Path(task.path).name}")
+                          f"taught by run-tree {Path(task.path).name}" + remount_notes(self.read("remounts", {})))
         save_task_table(path, table)
         log.info("task_table_written", path=self.path, file=str(path), targets=list(taught))
         self.feedback_message = f"wrote {path}"
         return Status.SUCCESS
+
+
+def remount_notes(remounts: dict) -> str:
+    """The mountings' spread per target, for the table's notes (nothing when every target had one mounting)."""
+    several = {code: r for code, r in remounts.items() if r["mountings"] > 1}
+    if not several:
+        return ""
+    parts = [f"{code} {r['mountings']}x: rms {r['rms_mm']:.3f} mm {r['rms_deg']:.3f} deg, max {r['max_mm']:.3f} mm {r['max_deg']:.3f} deg"
+             for code, r in several.items()]
+    return "; remount spread about the mean (each target seated on the tool and measured again): " + "; ".join(parts)

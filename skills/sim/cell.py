@@ -162,17 +162,20 @@ class SimCell:
         self._frame_count += 1
         return np.random.default_rng((self.seed, self._frame_count))
 
-    def hold_on_tool(self, code: str | None) -> None:
+    def hold_on_tool(self, code: str | None, mounting: int = 1) -> None:
         """Teaching: hold a station's target pre-aligned on the tool (``None`` puts it back).
 
         While held, the target rides on the pin in its aligned relation (M2T = M2H) and the
-        stations are out of sight, as on the bench where the task table is taught.
+        stations are out of sight, as on the bench where the task table is taught. ``mounting`` counts
+        the times the target was seated on the teaching fixture: each one draws its own registration
+        error (mounting 1 is the one a single-mounting teaching always had).
         """
         if code is not None:
             station = self.world.station(code)
             # The teaching fixture holds the target in the designed relation to the pin, with its own
             # registration error: it cannot copy the station's mounting.
-            self._held_M2T = station.M2H @ self._registration(code, "teaching")
+            name = "teaching" if mounting == 1 else f"teaching/{mounting}"
+            self._held_M2T = station.M2H @ self._registration(code, name)
         self.held_code = code
 
     held_code: str | None = None

@@ -17,8 +17,11 @@ class SimFixture:
         self._cell = cell
         self._seed = seed
 
-    def hold(self, code: str) -> None:
-        self._cell.hold_on_tool(code)
+    def hold(self, code: str, mounting: int = 1) -> None:
+        """Seat ``code``'s target on the tool, for the ``mounting``-th time (each seating its own
+        registration error). On a real cell this step is the operator's: remount the target by hand on
+        the teaching fixture, then confirm (see executive/leaves/teach.py)."""
+        self._cell.hold_on_tool(code, mounting)
 
     def release(self) -> None:
         self._cell.hold_on_tool(None)

@@ -139,6 +139,25 @@ def run_rows(variations: list[Variation], results: Path, workers: int | None = 2
     return rows
 
 
+def read_rows(results: Path) -> dict[str, tuple[list[dict], int]]:
+    """Every row's stations and run count in a bench's JSON-lines results file (what ``run_rows`` streamed),
+    without running anything; a run that raised is left out.
+
+    Raises:
+        FileNotFoundError: when the file is missing.
+    """
+    rows: dict[str, tuple[list[dict], int]] = {}
+    for line in Path(results).read_text().splitlines():
+        if not line.strip():
+            continue
+        result = json.loads(line)
+        if result.get("error") or "stations" not in result:
+            continue
+        stations, count = rows.get(result["tags"]["row"], ([], 0))
+        rows[result["tags"]["row"]] = (stations + result["stations"], count + 1)
+    return rows
+
+
 def add_campaign_arguments(parser) -> None:
     """--workers / --scheduler / --results, as bench/faults.py has them."""
     parser.add_argument("--results", help="the per-run JSON-lines file (default: beside --json); resumed if present")
@@ -162,6 +181,8 @@ def statistics(stations: list[dict]) -> dict:
         "lateral_mm_p95": _percentile(lateral, 95),
         "tilt_deg_median": _percentile(tilt, 50),
         "tilt_deg_p95": _percentile(tilt, 95),
+        "lateral_mm_rms": float(np.sqrt(np.mean(np.square(lateral)))) if lateral else None,
+        "tilt_deg_rms": float(np.sqrt(np.mean(np.square(tilt)))) if tilt else None,
         "std_lateral_mm": float(np.std(lateral, ddof=1)) if len(lateral) > 1 else None,
         "std_tilt_deg": float(np.std(tilt, ddof=1)) if len(tilt) > 1 else None,
         "residual_mm_median": _percentile([float(s["residual_mm"]) for s in stations if s.get("residual_mm") is not None], 50),

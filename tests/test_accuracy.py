@@ -57,3 +57,26 @@ def test_error_budget_reports_every_source(tmp_path, monkeypatch):
     assert set(document["sources"]) == {"fixture_registration"} and keys <= set(document["sources"]["fixture_registration"])
     # The ideal cell leaves only the loop's own residual; the realistic one adds what the loop cannot see.
     assert document["none"]["lateral_mm_median"] < document["all"]["lateral_mm_median"]
+    combined = document["combination"]["lateral_mm_median"]
+    none, alone = document["none"]["lateral_mm_median"], document["sources"]["fixture_registration"]["lateral_mm_median"]
+    assert combined["rss"] == pytest.approx((none**2 + max(alone**2 - none**2, 0.0)) ** 0.5)
+    assert combined["all"] == document["all"]["lateral_mm_median"]
+    again = tmp_path / "again.json"
+    monkeypatch.setattr(sys, "argv", ["error_budget.py", "--json", str(again), "--results", str(out.with_suffix(".runs.jsonl")),
+                                      "--from-results"])
+    assert budget.main() == 0
+    assert json.loads(again.read_text())["all"] == document["all"]
+
+
+def test_error_budget_combines_sources_in_quadrature_and_linearly():
+    """rss: sqrt(none^2 + each source's positive excess of squares); linear: none + each positive excess."""
+    budget = load("error_budget")
+    keys = budget.COMBINED
+    none = dict.fromkeys(keys, 3.0)
+    sources = {"a": dict.fromkeys(keys, 5.0), "b": dict.fromkeys(keys, 5.0), "below": dict.fromkeys(keys, 2.0)}
+    out = budget.combination(none, sources, dict.fromkeys(keys, 6.0))
+    assert set(out) == set(keys)
+    c = out["tilt_deg_p95"]
+    assert c["rss"] == pytest.approx((9 + 16 + 16) ** 0.5) and c["linear"] == pytest.approx(7.0)
+    assert c["all_over_rss"] == pytest.approx(6.0 / 41**0.5)
+    assert c["shares"] == {"a": 0.5, "b": 0.5}

@@ -80,3 +80,14 @@ def test_error_budget_combines_sources_in_quadrature_and_linearly():
     assert c["rss"] == pytest.approx((9 + 16 + 16) ** 0.5) and c["linear"] == pytest.approx(7.0)
     assert c["all_over_rss"] == pytest.approx(6.0 / 41**0.5)
     assert c["shares"] == {"a": 0.5, "b": 0.5}
+
+
+def test_averaged_teaching_mountings_leave_less_of_the_registration():
+    """What the mountings alone leave at the pin (bench/trace_seed.py): with the teaching mean of 4 mountings
+    the teaching's share of the variance drops to a quarter, (1 + 1/4) / (1 + 1) of one mounting's."""
+    trace = load("trace_seed")
+    scene = BENCH.parent / "tasks" / "line3.scene.yaml"
+    tilt = {n: [v["true_tilt_deg"] for seed in range(1001, 1041) for v in trace.registration_left(scene, seed, n).values()]
+            for n in (1, 4)}
+    ratio = sum(t * t for t in tilt[4]) / sum(t * t for t in tilt[1])
+    assert 0.45 < ratio < 0.8

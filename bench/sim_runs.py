@@ -1,7 +1,7 @@
 """What the accuracy benches share: a cell under a chosen error model, taught and run in-process, and
 the statistics of the true pin-to-hole errors (the simulator's truth, read after the fact).
 
-A run teaches the task table on a cell with the same error model (a fresh teaching mounting per
+A run teaches the task table on a cell with the same error model (fresh teaching mountings per
 run: the teaching fixture's registration error, the pin's sag at the teaching pose and the camera's
 warm-up state vary from run to run as they would between two teachings), then runs the job on a cell
 with another seed. The rig calibration is the committed file (made on the realistic cell).

@@ -5,7 +5,7 @@ doc: >
   tool that many times and measured at each; its entry is the mean, and the spread goes to the log and
   the table's notes (on a real cell the operator remounts the target by hand at each prompt).
 params:
-  teach_mountings: {type: int, default: 1, doc: "times each target is seated on the tool and measured (1-20); the entry is their mean"}
+  teach_mountings: {type: int, default: 4, doc: "times each target is seated on the tool and measured (1-20); the entry is their mean (4: bench/alignment.py, README)"}
 root:
   sequence: teach
   memory: true

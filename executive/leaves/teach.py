@@ -47,7 +47,10 @@ class TeachTarget(Leaf):
         """Seat the target once more (the first mounting as a single-mounting teaching always did)."""
         fixture, code = self.backend("fixture"), self.params["code"]
         k = len(self._mountings) + 1
-        fixture.hold(code) if k == 1 else fixture.hold(code, k)
+        if k == 1:
+            fixture.hold(code)  # the call a one-mounting teaching has always made (its journals replay)
+        else:
+            fixture.hold(code, k)
         self._ready_at = self.backend("clock").now() + self.params["settle_s"]
         self._mountings.append([])
 

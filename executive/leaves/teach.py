@@ -23,9 +23,9 @@ class TeachTarget(Leaf):
 
     Each mounting seats the target on the teaching fixture again (``fixture.hold(code, k)``), so each
     brings its own registration error and the mean's shrinks as 1/sqrt(mountings). In simulation the
-    fixture backend draws a fresh registration per mounting. On a real cell the fixture backend is the
-    operator: ``hold(code, k)`` asks them to take the target off the teaching fixture, seat it again and
-    confirm; the leaf then waits ``settle_s`` and measures as in simulation.
+    fixture backend draws a fresh registration per mounting. A real cell has no fixture backend yet; its
+    ``hold(code, k)`` would be the operator: a prompt to take the target off the teaching fixture, seat it
+    again and confirm; the leaf then waits ``settle_s`` and measures as in simulation.
     """
 
     PARAMS = (

@@ -1,7 +1,7 @@
 """What the accuracy benches share: a cell under a chosen error model, taught and run in-process, and
 the statistics of the true pin-to-hole errors (the simulator's truth, read after the fact).
 
-A run teaches the task table on a cell with the same error model (a fresh teaching mounting per
+A run teaches the task table on a cell with the same error model (fresh teaching mountings per
 run: the teaching fixture's registration error, the pin's sag at the teaching pose and the camera's
 warm-up state vary from run to run as they would between two teachings), then runs the job on a cell
 with another seed. The rig calibration is the committed file (made on the realistic cell).
@@ -57,11 +57,12 @@ def _args(seed: int, only: list[str]) -> SimpleNamespace:
     return SimpleNamespace(seed=seed, realtime=False, summary_json=None, save_frames=None, journal=None, only=only)
 
 
-def teach(scene: Path, seed: int, table: Path) -> Path:
-    """Teach the task table on a cell of ``scene`` (seed ``seed``), written to ``table``."""
+def teach(scene: Path, seed: int, table: Path, teaching: dict | None = None) -> Path:
+    """Teach the task table on a cell of ``scene`` (seed ``seed``), written to ``table``; ``teaching``:
+    parameters of the teaching task (e.g. ``{"teach_mountings": 4}``) in place of its own."""
     task = load_task(TEACH_TASK)
     task = dataclasses.replace(task, cell=dataclasses.replace(task.cell, scene=scene),
-                               parameters={**task.parameters, "output": str(table)})
+                               parameters={**task.parameters, **(teaching or {}), "output": str(table)})
     with redirect_stdout(io.StringIO()), redirect_stderr(io.StringIO()):
         run = execute(task, _args(seed, []), journal=False)
     if isinstance(run, int) or not table.exists():
@@ -83,23 +84,27 @@ def run_job(scene: Path, table: Path, seed: int, parameters: dict, only: list[st
     return station_results(run.prepared)
 
 
-def taught_run(scene: Path, scratch: Path, seed: int, parameters: dict, only: list[str] | None = None) -> list[dict]:
-    """Teach (seed 100000 + seed), then run the job (seed), on cells of ``scene``."""
-    table = teach(scene, 100_000 + seed, scratch / f"{scene.stem}.{seed}.tasktable.yaml")
+def taught_run(scene: Path, scratch: Path, seed: int, parameters: dict, only: list[str] | None = None,
+               teaching: dict | None = None) -> list[dict]:
+    """Teach (seed 100000 + seed, with the ``teaching`` parameters), then run the job (seed), on cells of ``scene``."""
+    suffix = "".join(f".{k}{v}" for k, v in sorted((teaching or {}).items()))
+    table = teach(scene, 100_000 + seed, scratch / f"{scene.stem}.{seed}{suffix}.tasktable.yaml", teaching)
     return run_job(scene, table, seed, parameters, only)
 
 
 def variation(row: str, seed: int, scene: Path, parameters: dict, only: list[str] | None = None,
-              table: Path | None = None) -> Variation:
-    """One run of a bench row: teach then run on ``scene`` (seed ``seed``), or, with ``table``, run the
-    job on that taught table. The key is the row, the seed and a digest of what the run depends on (the
-    job's task file with its parameters, the scene, the table, the row's parameters)."""
+              table: Path | None = None, teaching: dict | None = None) -> Variation:
+    """One run of a bench row: teach (with the ``teaching`` task parameters) then run on ``scene`` (seed
+    ``seed``), or, with ``table``, run the job on that taught table. The key is the row, the seed and a
+    digest of what the run depends on (the job's and the teaching's task files and parameters, the scene,
+    the table, the row's parameters)."""
     content = {"task": JOB_TASK.read_text(), "scene": Path(scene).read_text(), "table": Path(table).read_text() if table else None,
-               "parameters": parameters, "only": list(only or [])}
+               "parameters": parameters, "only": list(only or []),
+               "teach": None if table else TEACH_TASK.read_text(), "teaching": None if table else dict(teaching or {})}
     digest = hashlib.sha1(json.dumps(content, sort_keys=True, default=str).encode()).hexdigest()[:10]
     return Variation(f"{row}-{seed}-{digest}", seed, dict(parameters), tuple(only or ()),
                      tags={"row": row, "scene": str(Path(scene).resolve()),
-                           "table": str(Path(table).resolve()) if table else None})
+                           "table": str(Path(table).resolve()) if table else None, "teaching": dict(teaching or {})})
 
 
 def run_on_worker(campaign: Campaign, variation: Variation, directory: Path) -> dict:
@@ -110,7 +115,8 @@ def run_on_worker(campaign: Campaign, variation: Variation, directory: Path) -> 
         stations = run_job(scene, Path(table), variation.seed, dict(variation.overrides), list(variation.only))
     else:
         directory.mkdir(parents=True, exist_ok=True)
-        stations = taught_run(scene, directory, variation.seed, dict(variation.overrides), list(variation.only))
+        stations = taught_run(scene, directory, variation.seed, dict(variation.overrides), list(variation.only),
+                              variation.tags.get("teaching"))
     return {"stations": stations}
 
 
@@ -130,6 +136,25 @@ def run_rows(variations: list[Variation], results: Path, workers: int | None = 2
     rows: dict[str, list[dict]] = {}
     for result in done:
         rows.setdefault(result["tags"]["row"], []).extend(result["stations"])
+    return rows
+
+
+def read_rows(results: Path) -> dict[str, tuple[list[dict], int]]:
+    """Every row's stations and run count in a bench's JSON-lines results file (what ``run_rows`` streamed),
+    without running anything; a run that raised is left out.
+
+    Raises:
+        FileNotFoundError: when the file is missing.
+    """
+    rows: dict[str, tuple[list[dict], int]] = {}
+    for line in Path(results).read_text().splitlines():
+        if not line.strip():
+            continue
+        result = json.loads(line)
+        if result.get("error") or "stations" not in result:
+            continue
+        stations, count = rows.get(result["tags"]["row"], ([], 0))
+        rows[result["tags"]["row"]] = (stations + result["stations"], count + 1)
     return rows
 
 
@@ -156,6 +181,8 @@ def statistics(stations: list[dict]) -> dict:
         "lateral_mm_p95": _percentile(lateral, 95),
         "tilt_deg_median": _percentile(tilt, 50),
         "tilt_deg_p95": _percentile(tilt, 95),
+        "lateral_mm_rms": float(np.sqrt(np.mean(np.square(lateral)))) if lateral else None,
+        "tilt_deg_rms": float(np.sqrt(np.mean(np.square(tilt)))) if tilt else None,
         "std_lateral_mm": float(np.std(lateral, ddof=1)) if len(lateral) > 1 else None,
         "std_tilt_deg": float(np.std(tilt, ddof=1)) if len(tilt) > 1 else None,
         "residual_mm_median": _percentile([float(s["residual_mm"]) for s in stations if s.get("residual_mm") is not None], 50),

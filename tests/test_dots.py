@@ -6,8 +6,11 @@ import math
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
+from skills import geometry
 from skills.sim.render import Disc, RenderSettings, projected_ellipse, render
+from skills.sim.scenery import Panel
 from skills.vision.camera import CameraModel
 from skills.vision.dots import detect_dots
 from skills.vision.images import check_image
@@ -75,6 +78,24 @@ class TestCentres:
             truth = min((projected_ellipse(camera, IDENTITY, d) for d in discs), key=lambda e: np.linalg.norm(e.centre_px - dot.centre_px))
             np.testing.assert_allclose(dot.semi_axes_px, truth.semi_axes_px, rtol=0.08)
             assert abs(math.remainder(dot.angle_rad - truth.angle_rad, math.pi)) < math.radians(3.0)
+
+    def test_tilted_dot_in_a_bright_plates_corner(self, rng):
+        """A dot tilted by 65 deg inside the corner of a bright plate on darker surroundings (the plate's
+        corner and the dot form one blob at the detection threshold) is centred from its own edge only,
+        not from the plate edges 10-15 px beyond its rim (bench/vision.py local set, 3 of 500 targets)."""
+        camera = _camera()
+        x, y = 320.3, 250.6
+        disc = _disc(camera, x, y, 36.0, tilt_deg=65.0)
+        mm = DEPTH_MM / camera.focal_px
+        facing = np.diag([1.0, -1.0, -1.0])
+        side_px = 250.0  # a square plate turned 45 deg, its top corner 40 px above the dot's centre
+        corner = (x - camera.K[0, 2], y - 40.0 + side_px / math.sqrt(2.0) - camera.K[1, 2])
+        turned = facing @ Rotation.from_euler("z", 45.0, degrees=True).as_matrix()
+        plate = Panel(geometry.make_transform(turned, (corner[0] * mm, corner[1] * mm, DEPTH_MM + 0.5)), (side_px * mm, side_px * mm), 100.0)
+        surroundings = Panel(geometry.make_transform(facing, (0.0, 0.0, DEPTH_MM + 2.0)), (300.0, 300.0), 40.0)
+        dots = detect_dots(render(camera, IDENTITY, [disc], rng, panels=[surroundings, plate]))
+        assert len(dots) == 1 and dots[0].clean
+        assert np.linalg.norm(_match(dots, [disc], camera)) < 0.05
 
     def test_illumination_gradient_and_dim_dots(self, rng):
         """A strong illumination gradient (0.8) and dots at a third of the usual brightness are all found."""

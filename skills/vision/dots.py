@@ -51,6 +51,11 @@ MAX_NORMAL_ANGLE_DEG = 12.0
 EDGE_SECTORS = 12
 EDGE_DEFECT_PX = 0.3
 EDGE_MISSING_FRACTION = 0.7
+# A dot's edge gradient lies within this band around its half-contrast region (px, plus this fraction of
+# its radius): 2.25 blur sigmas hold all but 8 % of the gradient peak, and 99.9 % of a whole dot's
+# gradient weight lies within 2.3-4.2 px (median, measured on the realistic local and global sets).
+EDGE_BAND_PX = 3.0
+EDGE_BAND_RADII = 0.25
 
 
 @dataclass(frozen=True)
@@ -326,12 +331,12 @@ def _measure_candidate(
         hy1 = min(max((y0 + py + ph + 1) // 2 - labels_origin[1], hy0 + 1), half_h)
         if np.any(labels[hy0:hy1, hx0:hx1] == label):
             own.append((part, px, py, pw, ph))
-    territories = None
     if len(parts) > 1:
         # Each pixel belongs to the nearest part above half contrast (a Voronoi split of the window),
         # so a dot's gradient pixels never include the edges of a dot beside it.
         distance, part_labels = cv2.distanceTransformWithLabels(1 - upper, cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_CCOMP)
-        territories = (distance, part_labels)
+    else:
+        distance, part_labels = cv2.distanceTransform(1 - upper, cv2.DIST_L2, 3), None
     dots = []
     for part, px, py, pw, ph in own:
         radius = max(pw, ph) / 2.0
@@ -348,11 +353,13 @@ def _measure_candidate(
             pad = int(math.ceil(reach)) + 1
             box_w = (max(px - pad, 0), max(py - pad, 0), min(px + pw + pad, x1 - x0), min(py + ph + pad, y1 - y0))
         centre0 = (x0 + px + (pw - 1) / 2.0, y0 + py + (ph - 1) / 2.0)
-        territory = None
-        if territories is not None:
-            distance, part_labels = territories
+        # The fit sees only a band around the part's own rim: the edge's gradient, not that of a plate
+        # edge or a neighbour which the low-threshold blob merged with the dot (a tilted dot's box
+        # reaches far beyond its minor axis).
+        territory = distance <= min(reach, EDGE_BAND_PX + EDGE_BAND_RADII * radius)
+        if part_labels is not None:
             inside_x, inside_y = part[0, 0]
-            territory = (part_labels == part_labels[inside_y, inside_x]) & (distance <= reach)
+            territory &= part_labels == part_labels[inside_y, inside_x]
         dot = _fit_part(gx, gy, g2, roi, (x0, y0), box_w, centre0, radius, reach, area, local_background, contrast, gradient_floor, territory)
         if dot is not None and dot.sigma_px <= max_sigma_px and min_diameter_px <= dot.diameter_px <= max_diameter_px:
             dots.append(dot)
@@ -362,8 +369,8 @@ def _measure_candidate(
 def _fit_part(gx, gy, g2, roi, origin, box, centre0, radius, reach, area, local_background, contrast, gradient_floor, territory) -> Dot | None:
     """Fit the dual conic to the gradient pixels of one dot inside ``box`` (window coordinates).
 
-    ``territory`` (window-sized boolean mask) limits the pixels to this dot's share of the window;
-    without it, pixels within ``radius + reach`` of ``centre0`` are used.
+    ``territory`` (window-sized boolean mask) limits the pixels to this dot's share of the window and
+    to a band around its rim; without it, pixels within ``radius + reach`` of ``centre0`` are used.
     """
     bx0, by0, bx1, by1 = box
     sgx, sgy, sg2 = gx[by0:by1, bx0:bx1], gy[by0:by1, bx0:bx1], g2[by0:by1, bx0:bx1]

@@ -97,6 +97,24 @@ class TestCentres:
         assert len(dots) == 1 and dots[0].clean
         assert np.linalg.norm(_match(dots, [disc], camera)) < 0.05
 
+    def test_dot_on_a_plate_at_the_threshold(self):
+        """A dot on a small dark plate whose grey level sits right at the detection threshold above black
+        surroundings: noise joins the dot's blob to specks of the plate (too sparse for an ellipse), and
+        the dot is still found inside it against the plate's own level (bench/vision.py local set)."""
+        camera = _camera()
+        x, y = 320.3, 250.6
+        mm = DEPTH_MM / camera.focal_px
+        facing = np.diag([1.0, -1.0, -1.0])
+        surroundings = Panel(geometry.make_transform(facing, (0.0, 0.0, DEPTH_MM + 2.0)), (300.0, 300.0), 0.0)
+        disc = _disc(camera, x, y, 30.0, tilt_deg=60.0)
+        for grey in (26.75, 27.0, 27.25):  # the threshold is 27 here; the specks percolate near it
+            plate = Panel(geometry.make_transform(facing, ((x - camera.K[0, 2]) * mm, (y - camera.K[1, 2]) * mm, DEPTH_MM + 0.5)),
+                          (100.0 * mm, 100.0 * mm), grey)
+            for seed in range(5):
+                dots = detect_dots(render(camera, IDENTITY, [disc], np.random.default_rng(seed), panels=[surroundings, plate]))
+                assert len(dots) == 1, (grey, seed)
+                assert np.linalg.norm(_match(dots, [disc], camera)) < 0.05
+
     def test_illumination_gradient_and_dim_dots(self, rng):
         """A strong illumination gradient (0.8) and dots at a third of the usual brightness are all found."""
         camera = _camera()

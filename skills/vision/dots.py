@@ -190,9 +190,13 @@ def _plausible_components(stats, half_shape, min_diameter_px, max_diameter_px, e
     big = size > 1.5 * max_diameter_px + 8.0
     ok = (size + 2.0 >= min_diameter_px) & ~big & whole
     # An ellipse fills at least ~0.43 of its bounding box up to 70 deg of tilt; bars and rims much less.
-    ok &= (area >= 0.3 * w * h) | (np.maximum(w, h) <= 3)
+    filled = (area >= 0.3 * w * h) | (np.maximum(w, h) <= 3)
+    # A dot-sized blob too sparse for an ellipse may be a dot joined by threshold noise to a plate
+    # whose level is right at the threshold: searched inside against its own level, like a large one.
+    sparse = np.flatnonzero(ok & ~filled & (area >= 0.25 * (0.5 * min_diameter_px) ** 2))
+    ok &= filled
     large = np.flatnonzero(big & (area >= 0.25 * (1.5 * max_diameter_px / 2.0) ** 2))
-    large = large[np.argsort(-area[large], kind="stable")][:_MAX_REGIONS]
+    large = np.concatenate([large[np.argsort(-area[large], kind="stable")][:_MAX_REGIONS], sparse])
     candidates = np.flatnonzero(ok) + 1
     if len(candidates) > _MAX_CANDIDATES:
         # A frame this full of blobs is noise or glare, not targets: measure only the largest.

@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from skills import geometry
+from skills.sim import scenery
 from skills.sim.render import Disc, clutter_discs, distort_pixels, projected_centre, projected_ellipse, render, target_discs
 from skills.sim.rig import default_rig
 from skills.vision import targets
@@ -100,6 +101,21 @@ class TestEveryCode:
                 for code, centre in zip(batch, centres):
                     discs += target_discs(targets.CodedTarget.manufactured(code, rng), _random_M2C(rng, centre))
                 assert _codes_seen(detect_targets(render(LOCAL, IDENTITY, discs, rng))) == sorted(batch)
+
+    def test_far_foreshortened_target_on_a_plate_at_every_spin(self):
+        """At 1.9 m and 55 deg the dots are 4.6 x 2.2 px: a plate probe 5 mm from a dot is under 3 px from
+        its centre in the image, so only probes clear of the dots' images judge the plate (before, 4 of
+        these 12 spins were refused with all 8 dots found; bench/vision.py global set)."""
+        decoded = []
+        for spin in range(0, 360, 30):
+            rng = np.random.default_rng(spin)
+            target = targets.CodedTarget.manufactured("010506", rng)
+            M2C = _M2C((300.0, 200.0, 1900.0), 55.0, 0.0, spin)
+            plate = scenery.backing_plate(target, M2C @ geometry.make_transform(np.eye(3), (0, 0, -0.2)), 80.0, 8.0)
+            surroundings = scenery.part_surface(M2C @ geometry.make_transform(np.eye(3), (16.0, 18.0, -1.0)), (900.0, 900.0), 110.0)
+            image = render(GLOBAL, IDENTITY, target_discs(target, M2C), rng, panels=[surroundings, plate])
+            decoded.append(_codes_seen(detect_targets(image)) == ["010506"])
+        assert all(decoded), decoded
 
     @pytest.mark.parametrize("spin_deg", [0.0, 45.0, 90.0, 180.0, 270.0, -33.0])
     def test_rotated_targets_give_points_in_dot_order(self, rng, spin_deg):

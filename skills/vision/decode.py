@@ -188,6 +188,10 @@ def _probe_points_mm() -> np.ndarray:
 
 # A probe of the plate keeps this far from any dot centre (dot radius 2.5 mm plus blur and print error).
 PROBE_CLEARANCE_MM = 5.0
+# ...and, in the image, its 3 x 3 sample (1.5 px from its centre) keeps this far outside every dot's
+# image ellipse: at strong foreshortening 5 mm shrink to under 3 px from a dot's centre, and the
+# sample takes in the dot's blurred edge (the probes left are enough for the plate's level).
+PROBE_GAP_PX = 2.0
 # A free candidate place or a probe looks like the plate when within this fraction of the dots' contrast of it.
 PLATE_TOLERANCE = 0.2
 _PROBE_XY = _probe_points_mm()
@@ -209,6 +213,34 @@ def _sample(image: np.ndarray, H_M2img: np.ndarray, points_mm: np.ndarray) -> np
     return total / 9.0
 
 
+def _clear_of_dots(H_M2img: np.ndarray, points_mm: np.ndarray, dots_mm: np.ndarray) -> np.ndarray:
+    """(N,) whether each target-plane point's image lies PROBE_GAP_PX + 1.5 px outside every dot's image.
+
+    Each dot's image is the ellipse the homography's local affine map J makes of its circle; along the
+    ray from a dot's centre through the point, at offset d (px), that ellipse ends at |d| r / |J^-1 d|.
+    """
+    def image_of(points):
+        x = np.column_stack([points, np.ones(len(points))]) @ H_M2img.T
+        return x[:, :2] / x[:, 2:3], x[:, 2]
+
+    dots_px, w = image_of(dots_mm)
+    points_px, _ = image_of(points_mm)
+    jacobians = (H_M2img[None, :2, :2] - dots_px[:, :, None] * H_M2img[None, 2:3, :2]) / w[:, None, None]
+    offsets = points_px[None, :, :] - dots_px[:, None, :]  # (dots, points, 2)
+    try:
+        in_mm = np.einsum("dij,dpj->dpi", np.linalg.inv(jacobians), offsets)
+    except np.linalg.LinAlgError:
+        return np.zeros(len(points_mm), dtype=bool)
+    length = np.linalg.norm(offsets, axis=2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rim = length * (targets.DEFAULT_DOT_DIAMETER_MM / 2.0) / np.linalg.norm(in_mm, axis=2)
+    return np.all(length - rim >= PROBE_GAP_PX + 1.5, axis=0)
+
+
+# At least this fraction of the probes must be clear of the dots in the image (else the plate is not seen).
+MIN_PROBE_FRACTION = 0.5
+
+
 def _pixels_agree(image: np.ndarray, H_M2img: np.ndarray, code: str) -> bool:
     """Whether the image shows this code's dots, and only them, at the candidate places.
 
@@ -220,9 +252,13 @@ def _pixels_agree(image: np.ndarray, H_M2img: np.ndarray, code: str) -> bool:
     """
     ids = targets.parse_code(code)
     free = np.array([i not in ids for i in sorted(targets.CANDIDATES_MM)])
-    dots = _sample(image, H_M2img, targets.nominal_dots(code)[:, :2])
+    dots_mm = targets.nominal_dots(code)[:, :2]
+    dots = _sample(image, H_M2img, dots_mm)
     empty = _sample(image, H_M2img, _CANDIDATE_XY[free])
-    plate = _sample(image, H_M2img, _PROBE_XY)
+    clear = _clear_of_dots(H_M2img, _PROBE_XY, dots_mm)
+    if np.count_nonzero(clear) < MIN_PROBE_FRACTION * len(_PROBE_XY):
+        return False
+    plate = _sample(image, H_M2img, _PROBE_XY[clear])
     if dots is None or empty is None or plate is None:
         return False
     background, bright = float(np.median(plate)), float(np.median(dots))

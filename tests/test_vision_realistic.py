@@ -4,7 +4,9 @@ search regions, and the two-fold pose ambiguity of a small flat target (no groun
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,6 +22,7 @@ from skills.vision.dots import detect_dots
 from skills.vision.pose import estimate_pose, measure_detection
 
 IDENTITY = np.eye(4)
+BENCH = Path(__file__).resolve().parents[1] / "bench"
 CENTRE_MM = np.array([16.0, 18.0, 0.0])
 
 
@@ -106,6 +109,22 @@ class TestPartlyHiddenDots:
             assert [dot.clean for dot in detection.dots] == [True, True, not hidden, True, True, True, True, True]
             pose, _ = measure_detection(detection, target.dots_mm, camera, R_prior=M2C[:3, :3])
             assert pose is None or pose.used[2] != hidden
+
+    def test_dot_just_past_the_limit_on_the_global_camera_is_left_out(self, rig):
+        """bench/vision.py's occluded_global set, chunk 9, target 22 (its generator state): a dark bar on a dark
+        plate hides 2.2 % of one 6 px dot and 19 % of another. The first raised its residual to 2.3 times its
+        siblings' and its worst sector to 3.2 sigmas, each under its own limit (3, 3.5); both raised together
+        flag it. Neither hidden dot enters PnP."""
+        spec = importlib.util.spec_from_file_location("bench_vision_realistic", BENCH / "vision_realistic.py")
+        bench = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(bench)
+        rng = np.random.default_rng()
+        rng.bit_generator.state = {"bit_generator": "PCG64", "has_uint32": 1, "uinteger": 559414700,
+                                   "state": {"state": 90415470228053419290953424326877987498, "inc": 287430777644535970779200187704077479477}}
+        stats = bench.run_set(rng, rig.global_camera, 1, (1000.0, 2000.0), 45.0, occlude=True, with_prior=True,
+                              timer=bench.Timer(repeats=1, aruco=False))
+        assert stats["decoded"] == 1 and stats["hidden_dots"] == 2
+        assert stats["occluded_dot_used"] == 0
 
     def test_too_few_clean_dots_refuse_the_target(self, rig):
         """With three of its dots flagged a target is refused, with the reason, rather than measured badly."""

@@ -34,6 +34,11 @@ MAX_RESIDUAL_RATIO = 3.0
 # ...or when one of SECTORS sectors around it sums to this many noise sigmas (a piece missing on one side).
 SECTORS = 8
 MAX_SECTOR_SIGMAS = 3.5
+# ...or when both are raised at once (a small piece missing raises the residual and puts it on one side;
+# on whole dots the two vary independently): measured on the realistic global sets, whole dots pass
+# both of these together 99.7 % of the time, and every dot 2 % or more hidden (111) exceeds both.
+JOINT_RESIDUAL_RATIO = 2.0
+JOINT_SECTOR_SIGMAS = 2.5
 
 
 def odd_dots(image: np.ndarray, dots: tuple[Dot, ...] | list[Dot]) -> np.ndarray:
@@ -95,7 +100,9 @@ def odd_dots(image: np.ndarray, dots: tuple[Dot, ...] | list[Dot]) -> np.ndarray
     if not noise2 > 0.0:
         return flagged
     sector_sigmas = np.abs(sums) / np.sqrt(np.maximum(counts, 1.0) * noise2)
-    flagged = finite & ((mean_square > MAX_RESIDUAL_RATIO * noise2) | (np.max(sector_sigmas, axis=1) > MAX_SECTOR_SIGMAS))
+    ratio, sector_max = mean_square / noise2, np.max(sector_sigmas, axis=1)
+    joint = (ratio > JOINT_RESIDUAL_RATIO) & (sector_max > JOINT_SECTOR_SIGMAS)
+    flagged = finite & ((ratio > MAX_RESIDUAL_RATIO) | (sector_max > MAX_SECTOR_SIGMAS) | joint)
     return flagged
 
 

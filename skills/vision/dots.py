@@ -52,8 +52,9 @@ EDGE_SECTORS = 12
 EDGE_DEFECT_PX = 0.3
 EDGE_MISSING_FRACTION = 0.7
 # A dot's edge gradient lies within this band around its half-contrast region (px, plus this fraction of
-# its radius): 2.25 blur sigmas hold all but 8 % of the gradient peak, and 99.9 % of a whole dot's
-# gradient weight lies within 2.3-4.2 px (median, measured on the realistic local and global sets).
+# its radius): the gradient falls to the fit's floor (8 % of its peak) 2.25 blur sigmas from the edge,
+# and 99.9 % of a whole dot's gradient weight lies within 2.3-4.2 px of that region (median, measured on
+# the realistic local and global sets). Pixels beyond belong to something else (a plate's edge).
 EDGE_BAND_PX = 3.0
 EDGE_BAND_RADII = 0.25
 

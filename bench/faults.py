@@ -2,10 +2,15 @@
 
     python bench/faults.py --json FILE --runs N [--seed S] [--workers N | --scheduler tcp://HOST:PORT]
                            [--results FILE.jsonl]   # resumable: runs already in it are kept
+                           [--fresh-processes]      # a new interpreter per run (default: forked, see below)
 
 See :mod:`executive.campaign.faults` for the faults drawn and the invariants checked. JSON: ``runs``,
 ``violations`` (each with its seed and plan), ``unsafe_commands``, ``motion_after_fault``,
 ``tracebacks``, ``replay_mismatches``, ``outcomes`` (counts by exit code), and more.
+
+Each run is its own process, forked from a server on each worker that has imported the job once
+(:mod:`executive.campaign.forkserver`); ``--fresh-processes`` starts a new interpreter per run instead
+(the same runs and results, about 1.2 s more each: to measure the difference side by side).
 """
 
 from __future__ import annotations
@@ -33,6 +38,8 @@ def main() -> int:
     parser.add_argument("--results", help="the per-run JSON-lines file (default: beside --json); resumed if present")
     parser.add_argument("--from-results", action="store_true",
                         help="run nothing: summarise the runs already in the results file (a stopped campaign)")
+    parser.add_argument("--fresh-processes", action="store_true",
+                        help="start each run in a new interpreter instead of forking it from a server that imported the job")
     cluster = parser.add_mutually_exclusive_group()
     cluster.add_argument("--workers", type=int, help="LocalCluster processes (default one per core)")
     cluster.add_argument("--scheduler", metavar="tcp://HOST:PORT")
@@ -44,9 +51,10 @@ def main() -> int:
 
         results = read_results(results_path)
     else:
-        results = run_campaign(fault_campaign(TASK, args.seed, args.runs), results_path, workers=args.workers,
+        results = run_campaign(fault_campaign(TASK, args.seed, args.runs, fork_runs=not args.fresh_processes), results_path, workers=args.workers,
                                scheduler=args.scheduler)
     document = summarise(results) | {"seed": args.seed, "wall_s": time.perf_counter() - started,
+                                     "fresh_processes": args.fresh_processes,
                                      "worker_wall_s_total": sum(r.get("worker_wall_s", 0.0) for r in results),
                                      "results": str(results_path)}
     print(f"{'runs':<22}{document['runs']:>8}")

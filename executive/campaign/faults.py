@@ -103,20 +103,35 @@ def fault_variations(seed: int, runs: int) -> list[Variation]:
 
 # -- one run (on a worker) -------------------------------------------------------------------------
 
-def journal_lines(path: Path) -> tuple[int, bool]:
-    """Lines in a journal being written, and whether its end record is there."""
-    try:
-        data = path.read_bytes()
-    except OSError:
-        return 0, False
-    return data.count(b"\n"), b'{"end"' in data[-4096:]
+class JournalWatch:
+    """Lines in a journal being written, and whether its end record is there, read as it grows (each
+    look reads only the bytes written since the last one)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.offset = 0
+        self.lines = 0
+        self.tail = b""
+
+    def look(self) -> tuple[int, bool]:
+        try:
+            with open(self.path, "rb") as journal:
+                journal.seek(self.offset)
+                data = journal.read()
+        except OSError:
+            return self.lines, False
+        self.offset += len(data)
+        self.lines += data.count(b"\n")
+        self.tail = (self.tail + data)[-4096:]
+        return self.lines, b'{"end"' in self.tail
 
 
 def signal_at_tick(journal: Path, tick: int, signum: int, fired: dict[str, Any]):
     """An ``on_start`` for :func:`run_process`: send ``signum`` once the journal holds ``tick`` ticks."""
     def watch(process) -> None:
+        growing = JournalWatch(journal)
         while process.poll() is None:
-            lines, ended = journal_lines(journal)
+            lines, ended = growing.look()
             if ended:
                 return
             if lines >= tick + 2:  # header, setup record, then one line per tick
@@ -186,14 +201,16 @@ def run_fault_variation(campaign: Campaign, variation: Variation, directory: Pat
     if process_fault is not None:
         signum = signal.SIGKILL if process_fault["kind"] == "kill9" else signal.SIGINT
         watcher = signal_at_tick(journal, process_fault["tick"], signum, fired)
-    code, stdout, stderr, wall = run_process(command, directory / "first", campaign.timeout_s, watcher)
+    code, stdout, stderr, wall = run_process(command, directory / "first", campaign.timeout_s, watcher,
+                                             fork=campaign.fork_runs)
     killed = code == -signal.SIGKILL
     result = {"wall_s": wall, "process_fault_fired": bool(fired), "first": check_run(campaign.task, journal, code, stdout, stderr, killed)}
     if killed:
         resumed = directory / "resumed.jsonl"
         clean = Variation(variation.key, variation.seed, variation.overrides, variation.only, variation.args)
         command = run_tree_command(campaign.task, clean, directory, summary_json=True, resume=journal, journal=resumed)
-        code, stdout, stderr, wall = run_process(command, directory / "resume", campaign.timeout_s)
+        code, stdout, stderr, wall = run_process(command, directory / "resume", campaign.timeout_s,
+                                                 fork=campaign.fork_runs)
         second = check_run(campaign.task, resumed, code, stdout, stderr, False)
         summary = read_summary(directory / "summary.json") or {}
         listed = [s["code"] for s in summary.get("stations", [])]
@@ -266,6 +283,8 @@ def task_stations(task: str | Path, only: tuple[str, ...] = ()) -> list[str]:
     return [c for c in codes if c in only] if only else codes
 
 
-def fault_campaign(task: str | Path, seed: int, runs: int) -> Campaign:
-    """``runs`` runs of ``task`` (line 3: the node globs name its stations), each with a random plan."""
-    return Campaign(task, fault_variations(seed, runs), run=run_fault_variation, summary_json=False, timeout_s=600.0)
+def fault_campaign(task: str | Path, seed: int, runs: int, *, fork_runs: bool = True) -> Campaign:
+    """``runs`` runs of ``task`` (line 3: the node globs name its stations), each with a random plan;
+    ``fork_runs`` False: each run process a fresh interpreter (see :class:`Campaign`)."""
+    return Campaign(task, fault_variations(seed, runs), run=run_fault_variation, summary_json=False, timeout_s=600.0,
+                    fork_runs=fork_runs)

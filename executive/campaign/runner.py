@@ -37,6 +37,8 @@ from typing import Any, TextIO
 import numpy as np
 import yaml
 
+from executive.campaign.forkserver import forkable, shared_server
+
 __all__ = [
     "Campaign",
     "Collector",
@@ -156,6 +158,9 @@ class Campaign:
         keep_files: keep each run's scratch directory (journal, summary, output) after collecting.
         summary_json: ask each run for ``--summary-json`` (costs a grid search for the baseline count).
         timeout_s: wall time after which a run process is killed.
+        fork_runs: start each run process as a child of the worker's fork server, which has imported
+            the job's code once (:mod:`executive.campaign.forkserver`: about 1.2 s less per run); False:
+            a fresh interpreter per run. Either way every run is its own process.
     """
 
     task: str | Path
@@ -165,6 +170,7 @@ class Campaign:
     keep_files: bool = False
     summary_json: bool = True
     timeout_s: float = RUN_TIMEOUT_S
+    fork_runs: bool = True
 
     def __post_init__(self) -> None:
         keys = [v.key for v in self.variations]
@@ -209,16 +215,23 @@ def run_tree_command(task: str | Path, variation: Variation, directory: Path, *,
 
 
 def run_process(command: Sequence[str], directory: Path, timeout_s: float = RUN_TIMEOUT_S,
-                on_start: Callable[[subprocess.Popen], None] | None = None) -> tuple[int | None, str, str, float]:
+                on_start: Callable[[subprocess.Popen], None] | None = None,
+                fork: bool = False) -> tuple[int | None, str, str, float]:
     """Run one process (cwd: the current one), output to files in ``directory``.
 
     ``on_start(process)`` may watch the running process (e.g. to signal it at some tick); the
-    process is then waited for. Returns (exit code or None on timeout, stdout, stderr, wall seconds).
+    process is then waited for. ``fork``: a ``python -m`` command starts as a child of this worker's
+    fork server (:mod:`executive.campaign.forkserver`) instead of a fresh interpreter. Returns (exit
+    code or None on timeout, stdout, stderr, wall seconds).
     """
     directory.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     with open(directory / "stdout.txt", "w") as out, open(directory / "stderr.txt", "w") as err:
-        process = subprocess.Popen(list(command), stdout=out, stderr=err, env=run_environment())
+        if fork and forkable(command):
+            process: Any = shared_server(run_environment()).start(command, directory / "stdout.txt",
+                                                                  directory / "stderr.txt")
+        else:
+            process = subprocess.Popen(list(command), stdout=out, stderr=err, env=run_environment())
         try:
             if on_start is not None:
                 on_start(process)
@@ -261,7 +274,7 @@ def run_variation(campaign: Campaign, variation: Variation, directory: Path) -> 
     """One variation as a ``run-tree`` process, then the campaign's collector on what it left."""
     directory.mkdir(parents=True, exist_ok=True)
     command = run_tree_command(campaign.task, variation, directory, summary_json=campaign.summary_json)
-    code, stdout, stderr, wall = run_process(command, directory, campaign.timeout_s)
+    code, stdout, stderr, wall = run_process(command, directory, campaign.timeout_s, fork=campaign.fork_runs)
     output = RunOutput(code, stdout, stderr, read_summary(directory / "summary.json"), directory / "journal.jsonl",
                        directory, wall)
     return campaign.collect(variation, output)

@@ -1,0 +1,128 @@
+"""The campaign's fork server: a forked run behaves as a fresh ``python -m`` process (exit codes,
+console, tracebacks, signals), and a faulted run gives the same result and journal either way."""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from executive.campaign.forkserver import ForkServer, forkable
+from executive.campaign.runner import run_environment, run_process
+
+ROOT = Path(__file__).resolve().parents[1]
+TASK = ROOT / "tasks" / "line3.yaml"
+
+SCRIPT = '''
+import sys, time
+what = sys.argv[1]
+print("started", what, flush=True)
+if what == "raise":
+    raise ValueError("a bug in the run")
+if what == "exit":
+    sys.exit(int(sys.argv[2]))
+if what == "count":  # counter is imported by the server: a run's change must not reach the next run
+    import counter
+    counter.hits.append(1)
+    print("hits", len(counter.hits))
+if what == "sleep":
+    print("sleeping", flush=True)
+    time.sleep(60)
+'''
+
+pytestmark = pytest.mark.skipif(not hasattr(os, "fork"), reason="no fork on this system")
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    """A fork server that can run a small test module (``runme``) beside the package."""
+    folder = tmp_path_factory.mktemp("module")
+    (folder / "runme.py").write_text(SCRIPT)
+    (folder / "counter.py").write_text("hits = []\n")
+    env = run_environment()
+    env["PYTHONPATH"] = os.pathsep.join([str(folder), env["PYTHONPATH"]])
+    started = ForkServer(env, preload=("counter",))
+    yield started
+    started.close()
+
+
+def run(server: ForkServer, tmp_path: Path, *args: str, signum: int | None = None) -> tuple[int, str, str]:
+    process = server.start([sys.executable, "-m", "runme", *args], tmp_path / "out.txt", tmp_path / "err.txt")
+    if signum is not None:
+        deadline = time.monotonic() + 30.0
+        while "sleeping" not in (tmp_path / "out.txt").read_text() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        process.send_signal(signum)
+    code = process.wait(timeout=60.0)
+    return code, (tmp_path / "out.txt").read_text(), (tmp_path / "err.txt").read_text()
+
+
+class TestForkedChild:
+    def test_exit_codes_are_the_modules(self, server, tmp_path):
+        """sys.exit(N) gives N; a module that returns gives 0; its stdout is in the run's file."""
+        assert run(server, tmp_path, "exit", "7")[0] == 7
+        code, out, err = run(server, tmp_path, "nothing")
+        assert (code, out, err) == (0, "started nothing\n", "")
+
+    def test_an_uncaught_exception_prints_its_traceback_and_exits_1(self, server, tmp_path):
+        """As python does: the traceback on stderr (the campaign's traceback check reads it), exit 1."""
+        code, _, err = run(server, tmp_path, "raise")
+        assert code == 1
+        assert "Traceback (most recent call last)" in err and "ValueError: a bug in the run" in err
+
+    def test_signals_reach_the_child_as_in_a_fresh_interpreter(self, server, tmp_path):
+        """kill -9 ends it with -9; Ctrl-C raises KeyboardInterrupt in it, which python ends with -2."""
+        assert run(server, tmp_path, "sleep", signum=signal.SIGKILL)[0] == -signal.SIGKILL
+        code, _, err = run(server, tmp_path, "sleep", signum=signal.SIGINT)
+        assert code == -signal.SIGINT and "KeyboardInterrupt" in err
+
+    def test_runs_do_not_share_state(self, server, tmp_path):
+        """Every run starts from the server's state, not from the last run's."""
+        outputs = [run(server, tmp_path, "count")[1] for _ in range(2)]
+        assert outputs == ["started count\nhits 1\n"] * 2
+
+    def test_only_python_dash_m_commands_fork(self):
+        assert forkable([sys.executable, "-m", "executive.cli", "x.yaml"])
+        assert not forkable(["/bin/echo", "-m", "x"])
+        assert not forkable([sys.executable, "script.py"])
+
+
+def test_run_tree_forked_and_fresh_give_the_same_console(tmp_path):
+    """run-tree --check, and a bad task file (exit 2, one message, no traceback), either way."""
+    for args in (["--check", str(TASK)], [str(tmp_path / "missing.yaml")]):
+        command = [sys.executable, "-m", "executive.cli", *args]
+        forked = run_process(command, tmp_path / "fork", 120.0, fork=True)
+        fresh = run_process(command, tmp_path / "fresh", 120.0, fork=False)
+        assert forked[:3] == fresh[:3]
+    assert forked[0] == 2 and "Traceback" not in forked[2]
+
+
+def test_a_faulted_run_gives_the_same_result_and_journal_forked_or_fresh(tmp_path):
+    """One station under a camera fault and a protective stop: the invariants' findings, the exit code
+    and every journal tick are the same whether the run was forked or a fresh interpreter."""
+    pytest.importorskip("distributed")
+    from executive.campaign import Variation
+    from executive.campaign import faults as campaign_faults
+
+    plan = [{"kind": "lose_target", "camera": "local", "frames": 3,
+             "when": {"running": "*/station[020812]/*/fine_servo", "occurrence": 1}},
+            {"kind": "protective_stop", "when": {"running": "*/station[020812]/*/retreat", "occurrence": 1}}]
+    variation = Variation("same", 4242, only=("020812",), faults=campaign_faults.faults_document(plan),
+                          tags={"plan": plan})
+    results, journals = {}, {}
+    for fork in (True, False):
+        campaign = campaign_faults.fault_campaign(TASK, 0, 0, fork_runs=fork)
+        directory = tmp_path / str(fork)
+        result = campaign_faults.run_fault_variation(campaign, variation, directory)
+        result.pop("wall_s")
+        result["first"].pop("replay")
+        results[fork] = result
+        journals[fork] = (directory / "journal.jsonl").read_text().splitlines()[1:]  # the header has a start time
+    assert results[True] == results[False]
+    assert results[True]["violations"] == 0 and results[True]["first"]["exit_code"] == 3
+    assert results[True]["first"]["moves"] > 0
+    assert journals[True] == journals[False] and len(journals[True]) > 100

@@ -9,11 +9,16 @@ so its peak memory is its own: ``search_poses`` (with the paper's 0.5 m grid cou
 included), ``journal_bytes``, ``replay_speedup`` (run wall over replay wall, the replay measured
 right after), ``memory_mb`` (peak RSS).
 
-Cycle time, from the journal of the largest run: each tick is moving (a move under way), capturing (a
-camera was asked for a frame), computing (other calls) or settling (no call: a wait on the clock); the
-motion-time
-floor is the time the commanded path takes at the task's speed and acceleration limits (and the arm's
-angular limits), rest to rest per move. ``cycle_over_motion_floor`` is the line's time over that floor.
+Cycle time, from the journal of the largest run: each tick is moving (a move, straight or joint, is
+under way), capturing (a camera was asked for a frame), computing (other calls) or settling (no call:
+a wait on the clock). The motion-time floor is the time the same moves take at the task's speed and
+acceleration limits (and the arm's angular and joint limits), rest to rest per move; a joint move's
+joints are recovered from the plan the journal recorded for it (``joint_moves_not_replanned`` counts
+the joint moves left out of the floor for want of one). ``cycle_over_motion_floor`` is the line's time
+over that floor; ``motion_at_commanded_speeds_s`` is the same moves at the speeds the leaves asked for.
+The simulated clock advances one tick period per tick whatever a leaf computes in it: detection and
+pose estimation cost no simulated time (a capture takes its one tick, 20 ms), so the cycle leaves out
+a real cell's image transfer and processing latency.
 
 ``campaign_speedup_2_workers``: the same campaign of one-station runs on a LocalCluster of 1 and of 2
 worker processes, side by side in this run: both clusters started and warmed up first, then the timed
@@ -26,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import io
+import itertools
 import json
 import logging
 import math
@@ -113,16 +119,74 @@ def trapezoid_s(distance: float, speed: float, acc: float) -> float:
     return distance / speed + speed / acc
 
 
-def cycle_breakdown(journal_path: Path, task) -> dict:
-    """Moving, capturing, computing and waiting time over the run, and the motion-time floor."""
-    from executive.journal import decode, read_journal
+def linear_floor_s(F2B_from: np.ndarray, F2B_to: np.ndarray, speed_mm_s: float, acc_mm_s2: float) -> float:
+    """A straight move at ``speed_mm_s`` and ``acc_mm_s2`` and the arm's angular limits, rest to rest."""
     from skills import geometry
+
+    relative = geometry.invert(F2B_from) @ F2B_to
+    return max(trapezoid_s(geometry.translation_norm(relative), speed_mm_s, acc_mm_s2),
+               trapezoid_s(geometry.rotation_angle(relative), ANGULAR_SPEED_RAD_S, ANGULAR_ACC_RAD_S2))
+
+
+def joint_floor_s(path, speed_mm_s: float, acc_mm_s2: float) -> float:
+    """A joint move along ``path`` (a JointPath) with the flange held to ``speed_mm_s`` and ``acc_mm_s2``
+    and the joints to their limits, rest to rest: the profile the simulated arm gives a movej."""
+    rate, rate_acc = path.rates(speed_mm_s, acc_mm_s2)
+    return trapezoid_s(1.0, rate, rate_acc) if math.isfinite(rate) else 0.0
+
+
+def joint_path_of_plan(dh, plan: np.ndarray):
+    """The joint path behind a recorded plan (``arm.plan_joint_move``: the flange at N + 1 samples of a
+    move linear in the joints), or None when no pair of inverse-kinematics solutions explains it.
+
+    The joints are not in the journal; the start and end solutions (and each joint's turn) are the
+    pair whose straight joint interpolation gives the recorded samples, its span within the N * 0.05
+    rad the plan's sample count allows.
+    """
+    from skills.robot.joint_path import MAX_SAMPLES, SAMPLE_RAD, JointPath
+    from skills.robot.ur_kinematics import analytic_solutions, forward
+
+    count = len(plan) - 1
+    starts, _ = analytic_solutions(dh, plan[0])
+    ends, _ = analytic_solutions(dh, plan[-1])
+    bound = count * SAMPLE_RAD + 1e-9 if count < MAX_SAMPLES else math.inf
+    fractions = np.linspace(0.0, 1.0, count + 1)
+    best, best_error = None, 1.0  # mm: a candidate must give every sample within this
+    for q_start in starts:
+        for q_end in ends:
+            wrapped = (q_end - q_start + math.pi) % (2.0 * math.pi) - math.pi
+            turns = [[d + k * 2.0 * math.pi for k in (-1, 0, 1) if abs(d + k * 2.0 * math.pi) <= bound] for d in wrapped]
+            for delta in itertools.product(*turns):
+                delta = np.asarray(delta)
+                if count < MAX_SAMPLES and math.ceil(np.max(np.abs(delta)) / SAMPLE_RAD - 1e-9) != count:
+                    continue
+                poses = forward(dh, q_start[None, :] + fractions[:, None] * delta[None, :])
+                error = float(np.max(np.abs(poses[:, :3, 3] - plan[:, :3, 3])))
+                if error < best_error:
+                    best, best_error = JointPath(q_start, q_start + delta, plan), error
+    return best
+
+
+MOVES = ("arm.move_linear", "arm.move_joint")
+
+
+def cycle_breakdown(journal_path: Path, task) -> dict:
+    """Moving, capturing, computing and waiting time over the run, and the motion-time floor.
+
+    A tick counts as moving while any move (straight or joint) is under way, from the tick that
+    commands it to the one whose ``done()`` reports it over.
+    """
+    from executive.journal import decode, read_journal
+    from skills.robot.ur_kinematics import DHParameters
 
     journal = read_journal(journal_path)
     period = float(journal.header["tick_period_s"])
     pending: set[str] = set()
     shares = {"moving": 0, "settling": 0, "capturing": 0, "computing": 0}
-    floor_s = 0.0
+    floors = {"arm.move_linear": 0.0, "arm.move_joint": 0.0}
+    commanded_s = 0.0  # the same moves at the speeds the leaves asked for
+    limits = (task.safety.max_speed_mm_s, task.safety.max_acc_mm_s2)
+    dh, plan, not_replanned = None, None, 0
     current = None
     for record in journal.ticks:
         if record["tick"] <= 0:
@@ -131,14 +195,29 @@ def cycle_breakdown(journal_path: Path, task) -> dict:
         captured, moving = False, bool(pending)
         for call in calls:
             name = call.get("c", "")
+            if name == "arm.dh_nominal" and "r" in call:
+                dh = decode(call["r"])
+            if name == "arm.plan_joint_move" and "r" in call:
+                plan = np.asarray(decode(call["r"]), float)
             if name == "arm.F2B" and "r" in call:
                 current = np.asarray(decode(call["r"]), float)
-            if name == "arm.move_linear" and "r" in call:
-                target = np.asarray(decode(call["a"][0]), float)
-                if current is not None:
-                    relative = geometry.invert(current) @ target
-                    floor_s += max(trapezoid_s(geometry.translation_norm(relative), task.safety.max_speed_mm_s, task.safety.max_acc_mm_s2),
-                                   trapezoid_s(geometry.rotation_angle(relative), ANGULAR_SPEED_RAD_S, ANGULAR_ACC_RAD_S2))
+            if name in MOVES and "r" in call:
+                target, speed, acc = (decode(a) for a in call["a"][:3])
+                target, asked = np.asarray(target, float), (float(speed), float(acc))
+                if name == "arm.move_linear":
+                    if current is not None:
+                        floors[name] += linear_floor_s(current, target, *limits)
+                        commanded_s += linear_floor_s(current, target, *asked)
+                else:
+                    path = None
+                    if plan is not None and np.allclose(plan[-1], target, atol=1e-3):
+                        path = joint_path_of_plan(dh if dh is not None else DHParameters.ur10(), plan)
+                    if path is None:
+                        not_replanned += 1
+                    else:
+                        floors[name] += joint_floor_s(path, *limits)
+                        commanded_s += joint_floor_s(path, *asked)
+                    plan = None
                 current = target
                 pending.add(call["r"].get("id", ""))
                 moving = True
@@ -158,10 +237,15 @@ def cycle_breakdown(journal_path: Path, task) -> dict:
         else:  # no call at all: a leaf waits on the clock (the settle after a move)
             shares["settling"] += 1
     total = sum(shares.values())
+    floor_s = sum(floors.values())
     return {
         "line_s": total * period,
         "share": {k: v / total for k, v in shares.items()} if total else {},
         "motion_floor_s": floor_s,
+        "motion_floor_linear_s": floors["arm.move_linear"],
+        "motion_floor_joint_s": floors["arm.move_joint"],
+        "joint_moves_not_replanned": not_replanned,
+        "motion_at_commanded_speeds_s": commanded_s,
         "cycle_over_motion_floor": total * period / floor_s if floor_s > 0 else None,
     }
 
@@ -244,6 +328,10 @@ def main() -> int:
         cached = scratch / f"count_{count}_seed_{args.seed}.json"
         if args.reuse and cached.exists():
             rows[count] = json.loads(cached.read_text())
+            if Path(rows[count].get("journal", "")).is_file():  # the cycle counted again, as this version counts it
+                from executive.trees.task import load_task
+
+                rows[count]["cycle"] = cycle_breakdown(Path(rows[count]["journal"]), load_task(TASK))
             print(f"{count} stations: reused {cached}", file=sys.stderr)
             continue
         done = subprocess.run([sys.executable, __file__, "--json", args.json, "--one", str(count), "--seed", str(args.seed)],
@@ -280,6 +368,10 @@ def main() -> int:
         print(f"{key:<36}" + (f"{document[key]:10.3f}" if document[key] is not None else f"{'-':>10}"))
     share = rows[last]["cycle"]["share"]
     print("cycle shares: " + ", ".join(f"{k} {v:.0%}" for k, v in share.items()))
+    cycle = rows[last]["cycle"]
+    print(f"motion floor {cycle['motion_floor_s']:.1f} s (straight {cycle['motion_floor_linear_s']:.1f}, joint "
+          f"{cycle['motion_floor_joint_s']:.1f}); the same moves at the commanded speeds "
+          f"{cycle['motion_at_commanded_speeds_s']:.1f} s; joint moves not re-planned: {cycle['joint_moves_not_replanned']}")
     print(f"campaign: {speed['runs']} runs, median {speed['wall_s_1_workers']:.1f} s on 1 worker, "
           f"{speed['wall_s_2_workers']:.1f} s on 2 (each: {speed.get('walls_s_1_workers')}, {speed.get('walls_s_2_workers')}); "
           f"load average {speed.get('load_before')} before, {speed.get('load_after')} after")

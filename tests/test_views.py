@@ -96,3 +96,24 @@ class TestCover:
         assert views == [] and planned == {}
         strict = CoverLimits(range_mm=(10.0, 20.0))
         assert covering_views(F2B, G2F, CAMERA, layout, sorted(layout), limits=strict) == ([], {})
+
+    def test_the_exact_cover_takes_no_more_views_than_the_greedy_pick(self):
+        """On walls of targets, the fewest views (a 0-1 program) never exceed the greedy pick's, and
+        every target the greedy pick covers is still covered."""
+        for seed in (4, 6, 7):
+            layout = _wall_of_targets(15, np.random.default_rng(seed))
+            exact_views, exact_planned = covering_views(F2B, G2F, CAMERA, layout, sorted(layout))
+            greedy_views, greedy_planned = covering_views(F2B, G2F, CAMERA, layout, sorted(layout), exact=False)
+            assert len(exact_views) <= len(greedy_views)
+            assert set(exact_planned) == set(greedy_planned)
+
+    def test_the_fewest_views_where_the_greedy_pick_takes_one_too_many(self):
+        """The textbook case: one view sees four targets, two others see three each and all six
+        between them. Greedy takes the big one and then both others; the fewest is the two."""
+        from skills.robot.views import _fewest_views
+
+        covers = np.array([[1, 1, 1, 1, 0, 0], [1, 0, 1, 0, 1, 0], [0, 1, 0, 1, 0, 1]], dtype=bool)
+        assert sorted(_fewest_views(covers, np.array([0.0, 0.5, 0.5]))) == [1, 2]
+        # among equally few views, the least turn from the start view
+        covers = np.array([[1, 1], [1, 1]], dtype=bool)
+        assert _fewest_views(covers, np.array([0.3, 0.1])) == [1]

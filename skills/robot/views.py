@@ -7,8 +7,8 @@ Two strategies, both pure functions of the start pose and the rig:
   spent on travel; the search leaf stops as soon as every task code has been seen.
 - :func:`grid_views` (the paper's baseline): the camera translates on a grid of fixed steps (0.5 m for
   a 2 x 1.6 m field) in its image plane, centred on the start.
-- :func:`covering_views` (ours, when the cell's drawing is known): a greedy set cover of the
-  targets' nominal positions by candidate views, each checked for range, image margin, viewing
+- :func:`covering_views` (ours, when the cell's drawing is known): the smallest set cover (a 0-1
+  program; greedy as a fallback) of the targets' nominal positions by candidate views, each checked for range, image margin, viewing
   angle and a clear line of sight (no other target interleaved in the image), then toured.
 """
 
@@ -127,6 +127,7 @@ def covering_views(
     reachable: Callable[[np.ndarray], bool] = lambda F2B: True,
     limits: CoverLimits = FIRST_PLAN,
     back_offs_mm: Sequence[tuple[float, float]] = BACK_OFFS_MM,
+    exact: bool = True,
 ) -> tuple[list[np.ndarray], dict[str, int]]:
     """Few global-camera views that together see every wanted target of a layout (greedy set cover).
 
@@ -134,9 +135,12 @@ def covering_views(
     surface's outward normal, in the base frame (mm). Candidate views look at each target and at a
     pan/tilt grid, from the start camera position and from a few positions backed off (along the
     start view's axis) and raised; a view covers a target it sees within :class:`CoverLimits`. The
-    greedy pick takes, each time, the reachable view that covers most targets not yet covered (ties:
-    the least turn from the start view); the views are then ordered as a nearest-neighbour tour
-    from the start. Targets no view covers are left to the caller (a sweep).
+    pick is the fewest reachable views that cover every target some reachable view covers (ties: the
+    least turn from the start view), an exact set cover solved as a 0-1 program
+    (:func:`scipy.optimize.milp`); ``exact`` False, or a solver that gives up, takes the greedy pick
+    instead (each time the reachable view covering most targets not yet covered). The views are then
+    ordered as a nearest-neighbour tour from the start. Targets no view covers are left to the caller
+    (a sweep).
 
     Args:
         F2B_start: (4, 4) flange pose at the start of the search.
@@ -146,6 +150,7 @@ def covering_views(
         wanted: the codes to cover (codes without a layout entry are ignored).
         reachable: ``reachable(F2B) -> bool``: the arm can go there (its model, the envelope).
         back_offs_mm: (back, up) camera positions relative to the start camera.
+        exact: the fewest views (a 0-1 program); False: the greedy pick.
 
     Returns:
         (flange poses in visiting order, code -> index of the view planned to see it).
@@ -178,6 +183,12 @@ def covering_views(
     chosen: list[int] = []
     planned: dict[str, int] = {}
     usable = np.ones(len(candidates), dtype=bool)
+    if exact:
+        useful = np.flatnonzero(covers.any(axis=1))
+        usable[useful] = [reachable(candidates[k] @ F2G) for k in useful]
+        chosen = _fewest_views(covers & usable[:, None], start_turn)
+        uncovered = np.zeros_like(uncovered) if chosen is not None else uncovered
+        chosen = chosen or []
     while uncovered.any():
         gain = (covers & uncovered).sum(axis=1) * usable
         if gain.max() == 0:
@@ -199,6 +210,24 @@ def covering_views(
         for code in np.array(codes)[covers[k]]:
             planned.setdefault(str(code), position)
     return [candidates[k] @ F2G for k in order], planned
+
+
+def _fewest_views(covers: np.ndarray, turn: np.ndarray) -> list[int] | None:
+    """The fewest rows of ``covers`` (views x targets) that together cover every target one of them
+    covers, the least total ``turn`` among those; None when the solver finds no optimum."""
+    from scipy.optimize import Bounds, LinearConstraint, milp
+
+    coverable = covers.any(axis=0)
+    if not coverable.any():
+        return []
+    count = covers.shape[0]
+    # One view always outweighs any sum of turns: the count comes first, the turn only breaks ties.
+    cost = 1.0 + turn / (2.0 * count * max(float(np.max(turn)), 1e-9))
+    result = milp(c=cost, constraints=LinearConstraint(covers[:, coverable].T.astype(float), lb=1.0, ub=np.inf),
+                  integrality=np.ones(count), bounds=Bounds(0.0, 1.0), options={"time_limit": 30.0})
+    if result.status != 0 or result.x is None:
+        return None
+    return [int(k) for k in np.flatnonzero(result.x > 0.5)]
 
 
 def _covered(G2B: np.ndarray, camera: CameraModel, points: np.ndarray, normals: np.ndarray, limits: CoverLimits) -> np.ndarray:

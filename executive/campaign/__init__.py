@@ -1,6 +1,8 @@
 """Campaigns: many seeded ``run-tree`` runs on Dask distributed (``runner``; a LocalCluster by default,
-a scheduler's address for a cluster), the randomized fault campaign (``faults``) and the invariants
-checked on every run's journal (``invariants``).
+a scheduler's address for a cluster), the randomized fault campaign (``faults``), the invariants
+checked on every run's journal (``invariants``) and the fork server the run processes start from
+(``forkserver``: it runs ``python -m executive.cli`` children, and imports that module by name only to
+warm up).
 
 ``from executive.campaign import Campaign, Variation, run_campaign`` and ``python -m executive.campaign``
 are the public API; the code is in ``runner``.

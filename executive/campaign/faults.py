@@ -11,7 +11,8 @@ stations with a whole summary. ``bench/faults.py`` runs it and writes the figure
 carries its run's seed and plan so it can be replayed.
 
 The runs are ``run-tree`` processes (Ctrl-C and kill -9 are real signals) started by Dask workers
-(:mod:`executive.campaign`); this module is importable on the workers.
+(:mod:`executive.campaign`), forked from each worker's fork server unless the campaign says otherwise
+(:mod:`executive.campaign.forkserver`); this module is importable on the workers.
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 A campaign is a task, a list of :class:`Variation` (seed, ``--set`` parameters, extra ``run-tree``
 arguments such as an error-model profile, a fault plan) and what to collect from each run. Each run
 is a ``run-tree`` process (so exit codes, Ctrl-C and tracebacks are the user's), started by a Dask
-worker; results stream to a JSON-lines file as they finish, and a campaign started again on the same
+worker (forked from the worker's fork server, :mod:`executive.campaign.forkserver`); results stream to a JSON-lines file as they finish, and a campaign started again on the same
 file skips the variations it already holds (a killed campaign resumes where it stopped)::
 
     campaign = Campaign("tasks/line3.yaml", seeded_variations(seed=7, runs=40, only=["020812"]))

@@ -116,3 +116,16 @@ class TestLooseDiscs:
         assert image[pixel_of(camera, in_front)] > 120
         layers = paint_order(camera, IDENTITY, [wall], [behind, in_front])
         assert layers[0] == (None, [behind]) and layers[1][0] is wall and layers[1][1] == [in_front]
+
+
+def test_the_half_grid_cache_stays_small_for_a_drifting_camera():
+    """camera_thermal gives the camera new intrinsics every frame: the scenery's ray grids are kept for
+    the last few cameras only, not one per frame for the whole job (~10 MB each)."""
+    import dataclasses
+
+    camera = default_rig().local_camera
+    for k in range(10):
+        K = camera.K.copy()
+        K[0, 2] += 0.01 * k
+        scenery._normalised_half_grid(dataclasses.replace(camera, K=K))
+    assert len(scenery._HALF_GRIDS) <= scenery._HALF_GRIDS_KEPT

@@ -385,6 +385,8 @@ def _field_limit(camera: CameraModel) -> float:
     """Largest undistorted normalised radius of the image corners (for culling far-off discs)."""
     key = (camera.width, camera.height, camera.K.tobytes(), camera.dist.tobytes())
     if key not in _FIELD_LIMITS:
+        if len(_FIELD_LIMITS) >= 64:  # a drifting camera (camera_thermal) has new intrinsics every frame
+            _FIELD_LIMITS.clear()
         _FIELD_LIMITS[key] = _field_limit_uncached(camera)
     return _FIELD_LIMITS[key]
 

@@ -208,6 +208,9 @@ def _image_box(camera: CameraModel, P2C: np.ndarray, size_mm) -> tuple[int, int,
 
 
 _HALF_GRIDS: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+# A camera drifting as it warms up (camera_thermal) has new intrinsics every frame: keep the last few
+# grids only (each is ~10 MB for a 5 MP sensor), not one per frame for the whole job.
+_HALF_GRIDS_KEPT = 4
 
 
 def _normalised_half_grid(camera: CameraModel) -> tuple[np.ndarray, np.ndarray]:
@@ -223,6 +226,8 @@ def _normalised_half_grid(camera: CameraModel) -> tuple[np.ndarray, np.ndarray]:
         K = camera.K
         y = (v - K[1, 2]) / K[1, 1]
         x = (u - K[0, 2] - K[0, 1] * y) / K[0, 0]
+        while len(_HALF_GRIDS) >= _HALF_GRIDS_KEPT:
+            del _HALF_GRIDS[next(iter(_HALF_GRIDS))]  # the oldest (dicts keep insertion order)
         _HALF_GRIDS[key] = (x.reshape(hh, hw).astype(np.float32), y.reshape(hh, hw).astype(np.float32))
     return _HALF_GRIDS[key]
 

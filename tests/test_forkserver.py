@@ -51,14 +51,17 @@ def server(tmp_path_factory):
 
 
 def run(server: ForkServer, tmp_path: Path, *args: str, signum: int | None = None) -> tuple[int, str, str]:
-    process = server.start([sys.executable, "-m", "runme", *args], tmp_path / "out.txt", tmp_path / "err.txt")
+    # Files of their own per run: a signal must wait for this run's "sleeping", not find the last one's.
+    runs = len(list(tmp_path.glob("out*.txt")))
+    out, err = tmp_path / f"out{runs}.txt", tmp_path / f"err{runs}.txt"
+    process = server.start([sys.executable, "-m", "runme", *args], out, err)
     if signum is not None:
         deadline = time.monotonic() + 30.0
-        while "sleeping" not in (tmp_path / "out.txt").read_text() and time.monotonic() < deadline:
+        while "sleeping" not in (out.read_text() if out.exists() else "") and time.monotonic() < deadline:
             time.sleep(0.01)
         process.send_signal(signum)
     code = process.wait(timeout=60.0)
-    return code, (tmp_path / "out.txt").read_text(), (tmp_path / "err.txt").read_text()
+    return code, out.read_text(), err.read_text()
 
 
 class TestForkedChild:

@@ -129,3 +129,20 @@ def test_a_faulted_run_gives_the_same_result_and_journal_forked_or_fresh(tmp_pat
     assert results[True]["violations"] == 0 and results[True]["first"]["exit_code"] == 3
     assert results[True]["first"]["moves"] > 0
     assert journals[True] == journals[False] and len(journals[True]) > 100
+
+
+def test_a_run_never_waited_for_makes_the_next_start_fail_not_hang(tmp_path):
+    """One run at a time: a start while a run was never collected is refused after the timeout, with
+    what to do, instead of blocking the campaign worker forever."""
+    from executive.campaign.forkserver import ForkServerError
+
+    busy = ForkServer(run_environment(), preload=(), timeout_s=2.0)
+    try:
+        first = busy.start([sys.executable, "-m", "timeit", "-n", "1", "import time; time.sleep(30)"],
+                           tmp_path / "a.txt", tmp_path / "b.txt")
+        with pytest.raises(ForkServerError, match="never waited for"):
+            busy.start([sys.executable, "-m", "timeit", "-n", "1", "pass"], tmp_path / "c.txt", tmp_path / "d.txt")
+        first.kill()
+        assert first.wait(timeout=30.0) == -signal.SIGKILL
+    finally:
+        busy.close()

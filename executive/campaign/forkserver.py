@@ -129,6 +129,7 @@ class ForkServer:
         self.process = subprocess.Popen(command, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                         env=dict(env) if env is not None else None)
         self._buffer = b""
+        self.timeout_s = timeout_s
         self.lock = threading.Lock()  # one run at a time
         self._read(timeout_s, "ready")
 
@@ -141,7 +142,10 @@ class ForkServer:
             msg = f"fork server: expected a command '{sys.executable} -m MODULE ...', found {list(command)[:3]}"
             raise ValueError(msg)
         request = {"module": command[2], "argv": list(command[3:]), "stdout": str(stdout), "stderr": str(stderr)}
-        self.lock.acquire()
+        if not self.lock.acquire(timeout=self.timeout_s):
+            msg = (f"fork server: still busy after {self.timeout_s:g} s (a run started before was never waited "
+                   "for: wait() or kill() every ForkedProcess)")
+            raise ForkServerError(msg)
         try:
             self.process.stdin.write(json.dumps(request).encode() + b"\n")
             self.process.stdin.flush()

@@ -8,6 +8,7 @@ import dataclasses
 import logging
 
 import numpy as np
+import pytest
 import structlog
 from py_trees.common import Status
 
@@ -54,7 +55,10 @@ def test_without_a_closer_look_the_envelope_refuses_the_move():
     assert "max_step_mm" in h.blackboard(f"station/{STATION}/failure")
 
 
-def test_a_target_too_uncertain_to_measure_is_measured_again_from_nearer(monkeypatch):
+@pytest.mark.parametrize("reason", ["rotation too uncertain: one sigma 2.50 deg (test)",
+                                    "two poses fit (reprojection 0.015 and 0.052 px) and the expected orientation does "
+                                    "not tell them apart (test: each too uncertain to settle by a second view)"])
+def test_a_target_too_uncertain_to_measure_is_measured_again_from_nearer(monkeypatch, reason):
     """The first global measurement is decoded but refused as too uncertain (a far, face-on target): the
     camera moves straight towards it along its line of sight, measures again, and the station aligns."""
     import dataclasses as dc
@@ -68,7 +72,7 @@ def test_a_target_too_uncertain_to_measure_is_measured_again_from_nearer(monkeyp
         observation = original(self, camera, code, dots_mm, dot_diameter_mm, M2C_expected)
         if camera == "global" and observation.found and not refused:
             refused.append(observation)
-            return dc.replace(observation, found=False, M2C=None, refused="rotation too uncertain: one sigma 2.50 deg (test)")
+            return dc.replace(observation, found=False, M2C=None, refused=reason, candidates=())
         return observation
 
     monkeypatch.setattr(VisionService, "locate", locate)

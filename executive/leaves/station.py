@@ -191,8 +191,9 @@ class GlobalCoarseMove(_CapturingLeaf):
         uncertainly to use (far, or nearly face-on, and small in the image): the ray through its image
         centre; its depth from the affine map of its dots (mm) onto their images (px), whose larger
         singular value is focal length / depth whatever the tilt (to within the lens's distortion)."""
-        points = getattr(observation, "points_px", None)
-        if points is None or "uncertain" not in getattr(observation, "refused", ""):
+        points, refused = getattr(observation, "points_px", None), getattr(observation, "refused", "")
+        # Too uncertain, or two poses fit that are each too uncertain to settle by a second view.
+        if points is None or not ("uncertain" in refused or ("two poses fit" in refused and not observation.candidates)):
             return None
         dots_mm = np.asarray(self.backend("task_table").entry(self.params["code"]).dots_mm, float)[:, :2]
         points = np.asarray(points, float)

@@ -126,13 +126,18 @@ class TestStationNotFound:
 
 class TestSafety:
     def test_envelope_refuses_the_coarse_move_and_the_arm_stays(self, task_dir, capsys):
-        """A per-step limit smaller than the coarse move refuses it; the station fails with the reason."""
+        """A per-step limit smaller than the coarse move refuses it; the station fails with the reason.
+        (Without the closer look, ``closest_look_mm: 0``: with it the camera first moves within the step
+        towards the target, see tests/test_coarse_closer_look.py.)"""
         path = task_dir / "line3.yaml"
         path.write_text(path.read_text().replace("max_step_mm: 1500", "max_step_mm: 200"))
         station_tree = task_dir.parent / "trees" / "station.yaml"
-        station_tree.write_text(station_tree.read_text().replace(
-            '- next_station: leave\n      params: {code: "{code}"}', '- next_station: leave\n      params: {code: "{code}", retract_mm: 0}'))
-        assert "retract_mm: 0" in station_tree.read_text()
+        text = station_tree.read_text().replace(
+            '- next_station: leave\n      params: {code: "{code}"}', '- next_station: leave\n      params: {code: "{code}", retract_mm: 0}')
+        text = text.replace('skip_if_local_waypoint: true, transit: "{transit}"}',
+                            'skip_if_local_waypoint: true, transit: "{transit}", closest_look_mm: 0}')
+        station_tree.write_text(text)
+        assert "retract_mm: 0" in station_tree.read_text() and "closest_look_mm: 0" in station_tree.read_text()
         poses, refused = [], []
 
         def watch(runner, backends):

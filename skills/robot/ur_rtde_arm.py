@@ -824,7 +824,7 @@ class URRTDEArm:
             )
         if stream_only:
             return
-        self._raise_for_state(int(self._receive.getSafetyStatusBits()), int(self._receive.getRobotMode()))
+        self._raise_for_state(*self._safety_then_mode())
         if self._program_running():
             self._script_down_since = None
             return
@@ -842,7 +842,7 @@ class URRTDEArm:
             newer = lambda: float(self._receive.getTimestamp()) > timestamp  # noqa: E731
             self._wait(newer, max(self.stream_timeout_s, 0.05), "fresh RTDE data", StreamLost)
             self._poll_faults(stream_only=True)
-            self._raise_for_state(int(self._receive.getSafetyStatusBits()), int(self._receive.getRobotMode()))
+            self._raise_for_state(*self._safety_then_mode())
         runtime = RUNTIME_STATES.get(int(self._receive.getRuntimeState()), "unknown")
         if runtime == "PAUSED":
             msg = f"the program on {self.host} is paused (pendant or dashboard): press play, then command motion again"
@@ -853,6 +853,13 @@ class URRTDEArm:
                 "(dashboard, pendant, a runtime error such as an unreachable path) or another client took the controller"
             )
         )
+
+    def _safety_then_mode(self) -> tuple[int, int]:
+        """The safety bits and the robot mode, the mode read first: each getter reads the newest RTDE
+        packet, so reading the bits first could pair an older packet's bits with a newer mode (an
+        e-stop's POWER_OFF without its e-stop bit, reported as 'not running' instead of the e-stop)."""
+        mode = int(self._receive.getRobotMode())
+        return int(self._receive.getSafetyStatusBits()), mode
 
     def _raise_for_state(self, safety_bits: int, robot_mode: int, prefix: str = "") -> None:
         if safety_bits & (SAFETY_EMERGENCY_STOP | SAFETY_SYSTEM_EMERGENCY_STOP | SAFETY_ROBOT_EMERGENCY_STOP):

@@ -145,8 +145,9 @@ class GlobalCoarseMove(_CapturingLeaf):
                 return self._second_view(observation)
             if not observation.found and len(getattr(observation, "candidates", ())) == 2 and self.params["resolve_move_mm"] > 0:
                 return self._look_aside(observation)
-            if not observation.found and not self._looked_closer and self._sight_of_refused(observation) is not None:
-                return self._look_closer(*self._sight_of_refused(observation))
+            sight = None if observation.found or self._looked_closer else self._sight_of_refused(observation)
+            if sight is not None:
+                return self._look_closer(sight, None)
             if not observation.found:
                 why = f" ({observation.refused})" if getattr(observation, "refused", "") else ""
                 return self.fail(f"target {self.params['code']} not seen by the global camera{why}")
@@ -186,7 +187,7 @@ class GlobalCoarseMove(_CapturingLeaf):
         return (float(np.linalg.norm(target[:3, 3] - current[:3, 3])) > safety.max_step_mm
                 or geometry.rotation_angle(geometry.invert(current) @ target) > safety.max_step_rad)
 
-    def _sight_of_refused(self, observation) -> tuple[np.ndarray, None] | None:
+    def _sight_of_refused(self, observation) -> np.ndarray | None:
         """The line of sight (base frame, its length the distance) to a target decoded but measured too
         uncertainly to use (far, or nearly face-on, and small in the image): the ray through its image
         centre; its depth from the affine map of its dots (mm) onto their images (px), whose larger
@@ -203,7 +204,7 @@ class GlobalCoarseMove(_CapturingLeaf):
         K = self.backend("calibration").cameras["global"].camera_model().K
         depth = float(K[0, 0]) / float(np.linalg.svd(affine, compute_uv=False)[0])   # along the optical axis
         ray = np.linalg.solve(K, np.array([*np.mean(points, axis=0), 1.0]))          # z = 1
-        return self._G2B()[:3, :3] @ (ray * depth), None
+        return self._G2B()[:3, :3] @ (ray * depth)
 
     def _look_closer(self, sight: np.ndarray, M2G: np.ndarray | None) -> Status:
         """Measure again from nearer: move the camera straight along its line of sight ``sight`` (base

@@ -217,11 +217,11 @@ class TestTaskFileKeepOut:
         straight = SimArm.move_linear
         refused = []
 
-        def refuse_long_lines(self, F2B_target, speed_mm_s, acc_mm_s2):
+        def refuse_long_lines(self, F2B_target, speed_mm_s, acc_mm_s2, then=()):
             if np.linalg.norm(np.asarray(F2B_target)[:3, 3] - self.F2B()[:3, 3]) > 300.0:
                 refused.append(np.asarray(F2B_target))
                 raise UnreachablePose("move_linear target: the straight path passes a singularity near 90% (test)")
-            return straight(self, F2B_target, speed_mm_s, acc_mm_s2)
+            return straight(self, F2B_target, speed_mm_s, acc_mm_s2, then)
 
         monkeypatch.setattr(SimArm, "move_linear", refuse_long_lines)
         h = Harness.from_task("tasks/line3.yaml", only=["010812"])
@@ -236,3 +236,60 @@ class TestTaskFileKeepOut:
         np.testing.assert_allclose(behind[:3, 3], (0.0, 0.0, -150.0), atol=1e-6)
         linear_after = [e for e in h.expect_called("arm.move_linear") if e["n"].endswith("/coarse")]
         np.testing.assert_allclose(np.asarray(decode(linear_after[-1]["a"][0]), float), refused[0], atol=1e-9)
+
+
+# Line 100's station 030810 (found in a run): the job's reference configuration reaches the stand-off
+# with the elbow nearly straight (joint 3 at 0.2 rad), and the goal 14.5 mm further along the pin axis
+# is out of reach in that branch (by 3.3 mm); the other wrist branch reaches both comfortably.
+EDGE_Q_REF = np.array([-0.5343, -2.6575, 0.2009, 2.2973, -1.9513, -3.2013])
+
+
+def _edge_poses():
+    standoff = forward(DHParameters.ur10(), EDGE_Q_REF)
+    goal = standoff.copy()
+    goal[:3, 3] += 14.5 * standoff[:3, 2]  # straight in along the flange axis (the pin axis)
+    return standoff, goal
+
+
+class TestApproachThatFollows:
+    def test_the_nearest_configuration_cannot_go_on_to_the_goal(self):
+        """The case the check is for: without it, the joint move ends where the approach fails."""
+        dh = DHParameters.ur10()
+        standoff, goal = _edge_poses()
+        path = plan_joint_path(dh, EDGE_Q_REF, standoff, DEFAULT_JOINT_LIMITS, q_near=EDGE_Q_REF)
+        with pytest.raises(UnreachablePose):
+            plan_straight_path(dh, StraightPath(standoff, goal), path.q_end, DEFAULT_JOINT_LIMITS, goal)
+
+    def test_joint_move_ends_in_a_configuration_that_can_go_on(self):
+        dh = DHParameters.ur10()
+        standoff, goal = _edge_poses()
+        path = plan_joint_path(dh, EDGE_Q_REF, standoff, DEFAULT_JOINT_LIMITS, q_near=EDGE_Q_REF, then=[goal])
+        np.testing.assert_allclose(forward(dh, path.q_end), standoff, atol=1e-6)
+        assert np.sin(path.q_end[4]) * np.sin(EDGE_Q_REF[4]) < 0  # the other wrist branch
+        joints = plan_straight_path(dh, StraightPath(standoff, goal), path.q_end, DEFAULT_JOINT_LIMITS, goal)
+        np.testing.assert_allclose(forward(dh, joints[-1]), goal, atol=1e-6)
+
+    def test_no_configuration_can_go_on(self):
+        dh = DHParameters.ur10()
+        standoff, _ = _edge_poses()
+        far = shifted(standoff, dx=2000.0)
+        with pytest.raises(UnreachablePose, match="no configuration reaching it can go on"):
+            plan_joint_path(dh, EDGE_Q_REF, standoff, DEFAULT_JOINT_LIMITS, q_near=EDGE_Q_REF, then=[far])
+
+    def test_sim_arm_refuses_a_straight_move_whose_approach_fails_and_nothing_moves(self, clock, rng):
+        standoff, goal = _edge_poses()
+        arm = SimArm(clock, rng, EDGE_Q_REF, joint_noise_rad=0.0)
+        start = arm.F2B()
+        back = shifted(standoff, dx=-20.0)  # from a little way back, straight to the stand-off
+        handle = arm.move_linear(back, 100.0, 500.0)
+        assert run(clock, handle).status == MotionStatus.REACHED
+        with pytest.raises(UnreachablePose, match="approach that follows"):
+            arm.move_linear(standoff, 100.0, 500.0, then=[goal])
+        assert not arm.is_moving()
+        np.testing.assert_allclose(arm.F2B()[:3, 3], back[:3, 3], atol=1e-6)
+        # ...and a joint move to the stand-off asked to leave the approach possible ends where it is.
+        handle = arm.move_joint(standoff, 200.0, 800.0, then=[goal])
+        assert run(clock, handle).status == MotionStatus.REACHED
+        handle = arm.move_linear(goal, 50.0, 500.0)
+        assert run(clock, handle).status == MotionStatus.REACHED
+        assert np.linalg.norm(start[:3, 3] - arm.F2B()[:3, 3]) > 1.0

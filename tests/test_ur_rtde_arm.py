@@ -330,6 +330,26 @@ class TestJointMoves:
         assert result.status is MotionStatus.CANCELLED
         assert not sim.call_arm("is_moving")
 
+    def test_joint_move_ends_where_the_approach_after_it_can_be_made(self, modelled):
+        """With ``then`` the joint move is planned in the configuration from which the straight approach
+        that follows is reachable (line 100's 030810: the reference branch reaches the stand-off with the
+        elbow nearly straight, not the goal 14.5 mm further on); plain, the reference branch."""
+        from skills.robot.ur_kinematics import DHParameters, forward
+
+        q_ref = np.array([-0.5343, -2.6575, 0.2009, 2.2973, -1.9513, -3.2013])
+        standoff = forward(DHParameters.ur10(), q_ref)
+        goal = standoff.copy()
+        goal[:3, 3] += 14.5 * standoff[:3, 2]
+        kept, modelled.reference_joints = modelled.reference_joints, q_ref
+        try:
+            plain = modelled._plan_joint(standoff)
+            np.testing.assert_allclose(plain.q_end, q_ref, atol=1e-6)
+            checked = modelled._plan_joint(standoff, [goal])
+            assert np.sin(checked.q_end[4]) * np.sin(q_ref[4]) < 0
+            np.testing.assert_allclose(modelled.plan_joint_move(standoff, then=[goal])[-1], standoff, atol=1e-6)
+        finally:
+            modelled.reference_joints = kept
+
     def test_joint_move_without_a_model_is_refused(self, healthy):
         """Without the arm's model a joint path cannot be checked: UnreachablePose, nothing moves."""
         with pytest.raises(UnreachablePose, match="no arm model"):

@@ -574,11 +574,12 @@ class FaultyArm:
             msg = f"FaultyArm: {self.fault}; no motion until reset()"
             raise ArmFault(msg)
 
-    def move_linear(self, F2B_target: np.ndarray, speed_mm_s: float, acc_mm_s2: float) -> _FaultyMotion:
+    def move_linear(self, F2B_target: np.ndarray, speed_mm_s: float, acc_mm_s2: float, then=()) -> _FaultyMotion:
         self._check(moving=True)
         fraction, self.stop_short = self.stop_short, None
         if fraction is None:
-            handle = _FaultyMotion(self, self.arm.move_linear(F2B_target, speed_mm_s, acc_mm_s2))
+            extra = {"then": then} if len(then) else {}
+            handle = _FaultyMotion(self, self.arm.move_linear(F2B_target, speed_mm_s, acc_mm_s2, **extra))
         else:
             from skills import geometry
 
@@ -591,7 +592,7 @@ class FaultyArm:
         self._moves = [m for m in self._moves if not m.handle.done()] + [handle]
         return handle
 
-    def plan_joint_move(self, F2B_target: np.ndarray) -> np.ndarray:
+    def plan_joint_move(self, F2B_target: np.ndarray, then=()) -> np.ndarray:
         """The wrapped arm's joint path; refused while a stop-short fault waits (it acts on a straight
         line: the caller falls back to one) or when the wrapped arm has no joint moves."""
         self._check(moving=True)
@@ -600,11 +601,12 @@ class FaultyArm:
 
             msg = "FaultyArm: joint move not available (a stop-short fault is pending, or the arm has none)"
             raise UnreachablePose(msg)
-        return self.arm.plan_joint_move(F2B_target)
+        return self.arm.plan_joint_move(F2B_target, **({"then": then} if len(then) else {}))
 
-    def move_joint(self, F2B_target: np.ndarray, speed_mm_s: float, acc_mm_s2: float) -> _FaultyMotion:
-        self.plan_joint_move(F2B_target)
-        handle = _FaultyMotion(self, self.arm.move_joint(F2B_target, speed_mm_s, acc_mm_s2))
+    def move_joint(self, F2B_target: np.ndarray, speed_mm_s: float, acc_mm_s2: float, then=()) -> _FaultyMotion:
+        self.plan_joint_move(F2B_target, then)
+        extra = {"then": then} if len(then) else {}
+        handle = _FaultyMotion(self, self.arm.move_joint(F2B_target, speed_mm_s, acc_mm_s2, **extra))
         self._moves = [m for m in self._moves if not m.handle.done()] + [handle]
         return handle
 

@@ -44,10 +44,12 @@ class MotionLeaf(Leaf):
         super().__init__(*args, **kwargs)
         self._handle = None
         self._segments: list[np.ndarray] = []
+        self._then: tuple[np.ndarray, ...] = ()  # the approach the last segment must leave possible
         self._settle_until: float | None = None
         self.reason = ""
 
-    def start_move(self, F2B_target: np.ndarray, segmented: bool = False, joint: bool = False) -> str | None:
+    def start_move(self, F2B_target: np.ndarray, segmented: bool = False, joint: bool = False,
+                   then: tuple[np.ndarray, ...] = ()) -> str | None:
         """Start a move; returns None when it started, or the reason it was refused (arm stays put).
 
         A move computed from a measurement is one command, refused whole when it leaves the safety
@@ -55,7 +57,9 @@ class MotionLeaf(Leaf):
         views, start poses, waypoints) is split into slerp-interpolated segments that each respect
         the per-step limits; every segment is still checked. With ``joint`` (a transit) it is one joint
         move instead, when the arm offers them and its path passes the envelope (see
-        :meth:`_start_joint_move`); otherwise the segmented straight line.
+        :meth:`_start_joint_move`); otherwise the segmented straight line. ``then``: the straight
+        approach that will follow (poses); the arm refuses a move that ends in a configuration from
+        which it cannot be made, and a joint move ends in one from which it can.
         """
         arm = self.backend("arm")
         latched = self.read("robot_fault", None)
@@ -65,6 +69,7 @@ class MotionLeaf(Leaf):
             current = arm.F2B()
         except ArmFault as error:
             return self.robot_fault(error)
+        self._then = tuple(then)
         if joint and hasattr(arm, "move_joint"):
             reason = self._start_joint_move(current, F2B_target)
             if reason is None or not reason.startswith("joint path refused"):
@@ -83,9 +88,10 @@ class MotionLeaf(Leaf):
         arm, safety = self.backend("arm"), self.backend("safety")
         speed = min(self.params["speed_mm_s"], safety.max_speed_mm_s)
         acc = min(self.params["acc_mm_s2"], safety.max_acc_mm_s2)
+        approach = {"then": list(self._then)} if self._then else {}
         try:
-            safety.check_path(arm.plan_joint_move(F2B_target), speed, acc)
-            self._handle = arm.move_joint(F2B_target, speed, acc)
+            safety.check_path(arm.plan_joint_move(F2B_target, **approach), speed, acc)
+            self._handle = arm.move_joint(F2B_target, speed, acc, **approach)
         except (UnreachablePose, EnvelopeViolation) as error:
             return f"joint path refused: {error}"
         except ArmFault as error:
@@ -104,9 +110,10 @@ class MotionLeaf(Leaf):
         if latched:
             self._segments = []
             return f"arm: not moving after a robot fault: {latched}"
+        approach = {"then": list(self._then)} if self._then and not self._segments else {}
         try:
             safety.check_move(current, target, speed, acc)
-            self._handle = arm.move_linear(target, speed, acc)
+            self._handle = arm.move_linear(target, speed, acc, **approach)
         except EnvelopeViolation as error:
             self._segments = []
             return f"move refused by the safety envelope: {error}"
@@ -183,6 +190,7 @@ class MotionLeaf(Leaf):
             log.warning("move_cancelled", path=self.path, status=str(new_status))
         self._handle = None
         self._segments = []
+        self._then = ()
 
 
 class SingleMoveLeaf(MotionLeaf):

@@ -248,20 +248,39 @@ class GlobalCoarseMove(_CapturingLeaf):
             G2B = self._G2B()
             return self._look_closer((G2B @ M2G)[:3, 3] - G2B[:3, 3], M2G)
         log.info("coarse_move", path=self.path, dT=_dT_row(dT))
-        reason = self.start_move(target)
+        # The fine servo closes the stand-off in straight lines: the coarse move must end in an arm
+        # configuration from which the aligned pose is reachable that way (near the edge of the reach
+        # one wrist or elbow branch reaches the stand-off but not the goal 15 mm further on).
+        aligned = next_flange_pose(self.backend("arm").F2B(), F2P, pose_deviation(M2P, entry.M2P_expected))
+        reason = self.start_move(target, then=(aligned,))
         if reason is not None and is_path_refusal(reason) and self.params["transit"] == "joint":
-            # The straight line from the start pose passes a singularity (the arm's model says so): go
-            # round it as a transit, a joint move to a point behind the goal on the pin axis, then the
-            # short straight approach (a station is laid out clear of singularities along its axis).
+            # The straight line from the start pose passes a singularity, or ends in a branch that cannot
+            # go on to the goal (the arm's model says so): go round as a transit, a joint move to a point
+            # behind the goal on the pin axis, in a configuration that can go straight in from there.
             log.info("coarse_detour", path=self.path, reason=reason)
             detour = target @ geometry.from_rotvec((0.0, 0.0, 0.0), (0.0, 0.0, -self.params["detour_mm"]))
-            reason = self.start_move(detour, joint=True)
+            refused, reason, approach = reason, self.start_move(detour, joint=True, then=(target, aligned)), (aligned,)
+            if _approach_refused(reason):
+                reason, approach = self.start_move(detour, joint=True), ()
             if reason is None:
                 self._segments.append(target)
+                self._then = approach
+            elif is_path_refusal(reason):
+                reason = refused
+        if _approach_refused(reason):
+            # No configuration found that can go on to the goal as measured from here: move as before
+            # and let the servo, measuring from nearer, try.
+            log.info("coarse_approach_unchecked", path=self.path, reason=reason)
+            reason = self.start_move(target)
         if reason is not None:
             return self.fail(reason)
         self._state = "moving"
         return Status.RUNNING
+
+
+def _approach_refused(reason: str | None) -> bool:
+    """The arm refused a move only because the straight approach after it could not be made."""
+    return reason is not None and is_path_refusal(reason) and "approach that follows" in reason
 
 
 @register("local_fine_servo")

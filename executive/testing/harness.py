@@ -540,7 +540,8 @@ class ToyArm:
         self._move: ToyMotion | None = None
         self.moves = 0
 
-    def move_linear(self, F2B_target: np.ndarray, speed_mm_s: float, acc_mm_s2: float) -> ToyMotion:
+    def move_linear(self, F2B_target: np.ndarray, speed_mm_s: float, acc_mm_s2: float, then=()) -> ToyMotion:
+        """A straight move (no kinematics: ``then``, the approach that follows, is always possible)."""
         if self.is_moving():
             msg = "ToyArm.move_linear: a move is still under way; wait for done() or cancel() it first"
             raise RuntimeError(msg)

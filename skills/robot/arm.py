@@ -7,6 +7,7 @@ inside a tick.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import Enum
 from typing import Protocol
@@ -57,18 +58,26 @@ class Arm(Protocol):
     """What every backend offers; ``plan_joint_move`` / ``move_joint`` are optional (an arm without
     them gets straight-line transits)."""
 
-    def move_linear(self, F2B_target: np.ndarray, speed_mm_s: float, acc_mm_s2: float) -> MotionHandle:
-        """Start a straight-line flange move; returns at once. Raises UnreachablePose or ArmFault."""
+    def move_linear(self, F2B_target: np.ndarray, speed_mm_s: float, acc_mm_s2: float,
+                    then: Sequence[np.ndarray] = ()) -> MotionHandle:
+        """Start a straight-line flange move; returns at once. Raises UnreachablePose or ArmFault.
 
-    def plan_joint_move(self, F2B_target: np.ndarray) -> np.ndarray:
+        ``then``: poses the arm will go on to in straight lines afterwards (an approach); the move is
+        refused (UnreachablePose) when the configuration it ends in cannot make that approach. A caller
+        passes it only when it has an approach to check (an arm may not know the keyword)."""
+
+    def plan_joint_move(self, F2B_target: np.ndarray, then: Sequence[np.ndarray] = ()) -> np.ndarray:
         """The flange poses (N + 1, 4, 4), mm, at samples along the joint move to ``F2B_target`` (see
         :meth:`move_joint`), for the caller's safety checks; nothing moves. Raises UnreachablePose (out
         of reach, joint limits, the arm too close to itself on the way) or ArmFault."""
 
-    def move_joint(self, F2B_target: np.ndarray, speed_mm_s: float, acc_mm_s2: float) -> MotionHandle:
+    def move_joint(self, F2B_target: np.ndarray, speed_mm_s: float, acc_mm_s2: float,
+                   then: Sequence[np.ndarray] = ()) -> MotionHandle:
         """Start a joint-space move (UR ``movej``) to a flange pose; returns at once. The joints go
-        linearly from the current ones to the inverse kinematics nearest them; the flange follows a
-        curve and never exceeds ``speed_mm_s`` / ``acc_mm_s2``. Raises UnreachablePose or ArmFault."""
+        linearly from the current ones to the inverse kinematics nearest the arm's reference
+        configuration (with ``then``: the nearest from which the arm can go on straight through those
+        poses); the flange follows a curve and never exceeds ``speed_mm_s`` / ``acc_mm_s2``. Raises
+        UnreachablePose or ArmFault."""
 
     def stop(self) -> None:
         """Stop any motion (decelerating)."""

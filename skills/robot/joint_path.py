@@ -11,12 +11,14 @@ flange poses against the safety envelope and its keep-out boxes.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from skills.robot.arm import UnreachablePose
-from skills.robot.ur_kinematics import DHParameters, describe_pose, forward, inverse
+from skills.robot.straight_path import plan_approach
+from skills.robot.ur_kinematics import DHParameters, describe_pose, forward, inverse_solutions
 
 #: Samples along a joint path for the checks: one per this many radians of the leading joint.
 SAMPLE_RAD = 0.05
@@ -105,8 +107,14 @@ def self_clearance_mm(dh: DHParameters, q: np.ndarray) -> np.ndarray:
 
 
 def plan_joint_path(dh: DHParameters, q_start: np.ndarray, F2B_target: np.ndarray, joint_limits,
-                    self_margin_mm: float = SELF_COLLISION_MARGIN_MM, q_near: np.ndarray | None = None) -> JointPath:
+                    self_margin_mm: float = SELF_COLLISION_MARGIN_MM, q_near: np.ndarray | None = None,
+                    then: Sequence[np.ndarray] = ()) -> JointPath:
     """The joint move from ``q_start`` to ``F2B_target``: its inverse kinematics nearest ``q_near``.
+
+    With ``then`` (the poses a straight approach goes through after the move, e.g. a stand-off and the
+    goal behind it), the configuration nearest ``q_near`` from which that approach can be made: near
+    the edge of the reach, or of a wrist singularity, the nearest branch can reach the move's end but
+    not a goal 15 mm further on, which another branch reaches.
 
     ``q_near`` should be the arm's reference configuration (where the job started, the way a UR
     program's waypoints are taught in one configuration), not the current joints: the nearest
@@ -114,12 +122,13 @@ def plan_joint_path(dh: DHParameters, q_start: np.ndarray, F2B_target: np.ndarra
     approach that follows a transit crosses a singularity. Default: ``q_start``.
 
     Raises:
-        UnreachablePose: the target is out of reach or past a joint limit, or the arm would come closer
-            to itself than ``self_margin_mm`` on the way (with where and how close).
+        UnreachablePose: the target is out of reach or past a joint limit, no configuration reaching it
+            can make the approach ``then``, or the arm would come closer to itself than
+            ``self_margin_mm`` on the way (with where and how close).
     """
     q_start = np.asarray(q_start, dtype=np.float64).reshape(6)
     near = q_start if q_near is None else np.asarray(q_near, dtype=np.float64).reshape(6)
-    q_end = inverse(dh, F2B_target, q_near=near, joint_limits=joint_limits, name="move_joint target")
+    q_end = _end_joints(dh, F2B_target, near, joint_limits, then)
     span = float(np.max(np.abs(q_end - q_start)))
     count = int(min(MAX_SAMPLES, max(1, math.ceil(span / SAMPLE_RAD))))
     fractions = np.linspace(0.0, 1.0, count + 1)
@@ -134,3 +143,20 @@ def plan_joint_path(dh: DHParameters, q_start: np.ndarray, F2B_target: np.ndarra
         )
         raise UnreachablePose(msg)
     return JointPath(q_start, q_end, forward(dh, joints))
+
+
+def _end_joints(dh: DHParameters, F2B_target: np.ndarray, near: np.ndarray, joint_limits, then: Sequence[np.ndarray]) -> np.ndarray:
+    """The end configuration nearest ``near`` (from which the approach ``then`` can be made)."""
+    solutions = inverse_solutions(dh, F2B_target, q_near=near, joint_limits=joint_limits, name="move_joint target")
+    if not then:
+        return next(solutions)
+    first_error = None
+    for q_end in solutions:
+        try:
+            plan_approach(dh, F2B_target, q_end, then, joint_limits)
+        except UnreachablePose as error:
+            first_error = first_error or error
+            continue
+        return q_end
+    msg = f"move_joint target {describe_pose(F2B_target)}: no configuration reaching it can go on as asked: {first_error}"
+    raise UnreachablePose(msg)

@@ -20,6 +20,7 @@ from rest to rest, as the controller would run it without blending.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,11 +30,12 @@ from skills.clock import Clock
 from skills.geometry import check_transform, from_rotvec
 from skills.robot.arm import ArmFault, MotionResult, MotionStatus, UnreachablePose
 from skills.robot.joint_path import JointPath, plan_joint_path
-from skills.robot.straight_path import StraightPath, plan_straight_path
+from skills.robot.straight_path import StraightPath, plan_approach, plan_straight_path
 from skills.robot.ur_kinematics import (
     DEFAULT_JOINT_LIMITS,
     DHParameters,
     check_joint_limits,
+    describe_pose,
     forward,
     inverse,
 )
@@ -263,13 +265,16 @@ class SimArm:
 
     # -- the Arm protocol ---------------------------------------------------------------------------
 
-    def move_linear(self, F2B_target: ArrayLike, speed_mm_s: float, acc_mm_s2: float) -> SimMotionHandle:
-        """Start a straight-line flange move; returns at once.
+    def move_linear(self, F2B_target: ArrayLike, speed_mm_s: float, acc_mm_s2: float,
+                    then: Sequence[np.ndarray] = ()) -> SimMotionHandle:
+        """Start a straight-line flange move; returns at once. With ``then``, refused unless the arm can
+        go on from the target in straight lines through those poses (the approach that follows).
 
         Raises:
             ValueError: bad transform, non-positive speed or acceleration.
             ArmFault: after a protective stop or disconnection, until ``reset()``.
-            UnreachablePose: the target or the path to it is unreachable; nothing moved.
+            UnreachablePose: the target or the path to it is unreachable, or the approach ``then``
+                from it; nothing moved.
             RuntimeError: another move is still under way.
         """
         target = self._begin_move("move_linear", F2B_target, speed_mm_s, acc_mm_s2)
@@ -280,6 +285,11 @@ class SimArm:
         if fraction is not None:
             path = StraightPath(start, path.pose(fraction))
         path_joints = self._plan_path(path, target)
+        if then and fraction is None:
+            try:
+                plan_approach(self.dh_nominal, target, path_joints[-1], then, self.joint_limits)
+            except UnreachablePose as error:
+                raise UnreachablePose(f"move_linear target {describe_pose(target)}: {error}") from None
         # One profile in the path fraction s that respects both the linear and the angular limits.
         rates = [(speed_mm_s / path.distance_mm, acc_mm_s2 / path.distance_mm)] if path.distance_mm > 0 else []
         if path.angle_rad > 0:
@@ -301,19 +311,23 @@ class SimArm:
         self._settle()  # a zero-length move ends at once
         return handle
 
-    def plan_joint_move(self, F2B_target: ArrayLike) -> np.ndarray:
+    def plan_joint_move(self, F2B_target: ArrayLike, then: Sequence[np.ndarray] = ()) -> np.ndarray:
         """Flange poses along the joint move to ``F2B_target`` (see :meth:`move_joint`); nothing moves."""
         target = check_transform(F2B_target, "plan_joint_move F2B_target")
         self._raise_if_faulted()
         self._settle()
-        return plan_joint_path(self.dh_nominal, self._q, target, self.joint_limits, q_near=self.reference_joints).flange_poses
+        return plan_joint_path(self.dh_nominal, self._q, target, self.joint_limits, q_near=self.reference_joints,
+                               then=then).flange_poses
 
-    def move_joint(self, F2B_target: ArrayLike, speed_mm_s: float, acc_mm_s2: float) -> SimMotionHandle:
+    def move_joint(self, F2B_target: ArrayLike, speed_mm_s: float, acc_mm_s2: float,
+                   then: Sequence[np.ndarray] = ()) -> SimMotionHandle:
         """Start a joint-space move (UR ``movej``); returns at once. The joints interpolate linearly to
-        the inverse kinematics nearest the current joints; the flange never exceeds the speed and
+        the inverse kinematics nearest :attr:`reference_joints` (with ``then``: the nearest from which
+        the arm can go on straight through those poses); the flange never exceeds the speed and
         acceleration. Raises like :meth:`move_linear` (UnreachablePose also for self-collision)."""
         target = self._begin_move("move_joint", F2B_target, speed_mm_s, acc_mm_s2)
-        joint_path = plan_joint_path(self.dh_nominal, self._q, target, self.joint_limits, q_near=self.reference_joints)
+        joint_path = plan_joint_path(self.dh_nominal, self._q, target, self.joint_limits, q_near=self.reference_joints,
+                                     then=then)
         return self.start_joint_path(joint_path, *joint_path.rates(speed_mm_s, acc_mm_s2))
 
     def start_joint_path(self, joint_path: JointPath, rate: float, rate_acc: float) -> SimMotionHandle:

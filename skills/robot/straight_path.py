@@ -4,6 +4,7 @@ them (every sample reachable, no joint flipping branch at a singularity), before
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
@@ -65,3 +66,22 @@ def plan_straight_path(dh: DHParameters, path: StraightPath, q_start: np.ndarray
             raise UnreachablePose(msg)
         joints.append(q)
     return np.array(joints)
+
+
+def plan_approach(dh: DHParameters, F2B_from: np.ndarray, q_from: np.ndarray, then: Sequence[np.ndarray], joint_limits) -> np.ndarray:
+    """Check that the arm, at ``F2B_from`` in configuration ``q_from``, can go on in straight lines
+    through each pose of ``then`` in turn (the approach that follows a move); returns the last joints.
+
+    Raises:
+        UnreachablePose: a pose of ``then``, or a point on the way to it, is out of reach from that
+            configuration (the arm would have to change branch), or the way passes a singularity.
+    """
+    q, start = np.asarray(q_from, dtype=np.float64), F2B_from
+    for pose in then:
+        try:
+            q = plan_straight_path(dh, StraightPath(start, pose), q, joint_limits, pose)[-1]
+        except UnreachablePose as error:
+            msg = f"the straight approach that follows, to {describe_pose(pose)}, cannot be made from this configuration: {error}"
+            raise UnreachablePose(msg) from None
+        start = pose
+    return q

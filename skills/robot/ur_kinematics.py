@@ -10,6 +10,7 @@ refining the analytic solution of its UR-structured part with ``scipy.optimize.l
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -357,6 +358,22 @@ def inverse(
     Raises:
         UnreachablePose: out of reach (by how many mm), a joint outside its limits, or no solution.
     """
+    return next(inverse_solutions(dh, F2B, q_near, joint_limits, name))
+
+
+def inverse_solutions(
+    dh: DHParameters,
+    F2B: ArrayLike,
+    q_near: ArrayLike,
+    joint_limits: ArrayLike = DEFAULT_JOINT_LIMITS,
+    name: str = "F2B",
+) -> Iterator[np.ndarray]:
+    """Every configuration (shoulder, elbow, wrist branch) reaching ``F2B`` within the limits, nearest
+    ``q_near`` first, each shifted by whole turns to be nearest it (see :func:`inverse`).
+
+    Raises:
+        UnreachablePose: before yielding anything, when no configuration reaches the pose.
+    """
     T = check_transform(F2B, name)
     seed = np.asarray(q_near, dtype=np.float64).reshape(6)
     limits = check_joint_limits(joint_limits)
@@ -370,14 +387,18 @@ def inverse(
     fitted = shifted[ok]
     fitted = fitted[np.argsort(np.sum((fitted - seed) ** 2, axis=1), kind="stable")]
     if structured is dh:
-        return fitted[0].copy()
+        yield from (q.copy() for q in fitted)
+        return
+    found = False
     for q in fitted:
         refined = _refine(dh, T, q)
         if refined is not None:
             refined_shifted, refined_ok, _ = _nearest_in_limits(refined[None, :], seed, limits)
             if refined_ok[0]:
-                return refined_shifted[0]
-    raise UnreachablePose(f"{name} unreachable: {describe_pose(T)}: no solution (numeric refinement did not converge)")
+                found = True
+                yield refined_shifted[0]
+    if not found:
+        raise UnreachablePose(f"{name} unreachable: {describe_pose(T)}: no solution (numeric refinement did not converge)")
 
 
 def _refine(dh: DHParameters, T: np.ndarray, q0: np.ndarray) -> np.ndarray | None:

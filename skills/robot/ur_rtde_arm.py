@@ -23,7 +23,7 @@ import math
 import re
 import socket
 import struct
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
 
 import numpy as np
@@ -34,7 +34,7 @@ from skills.clock import Clock, WallClock
 from skills.geometry import check_transform, from_rotvec, invert, to_rotvec
 from skills.robot.arm import ArmFault, MotionResult, MotionStatus, UnreachablePose
 from skills.robot.joint_path import JointPath, plan_joint_path
-from skills.robot.straight_path import StraightPath, plan_straight_path
+from skills.robot.straight_path import StraightPath, plan_approach, plan_straight_path
 from skills.robot.ur_rtde_client import ClientError, ClientGone, RTDEClients
 from skills.robot.ur_codes import (
     ROBOT_PROGRAM_RUNNING,
@@ -518,8 +518,11 @@ class URRTDEArm:
         return target
 
     # --- the Arm protocol ------------------------------------------------------------------------
-    def move_linear(self, F2B_target: ArrayLike, speed_mm_s: float, acc_mm_s2: float) -> URMotionHandle:
-        """Start a straight-line move (``moveL``, asynchronous); returns at once with a handle.
+    def move_linear(self, F2B_target: ArrayLike, speed_mm_s: float, acc_mm_s2: float,
+                    then: Sequence[np.ndarray] = ()) -> URMotionHandle:
+        """Start a straight-line move (``moveL``, asynchronous); returns at once with a handle. With
+        ``then`` and an arm model (``path_model``), refused unless the arm can go on from the target in
+        straight lines through those poses (the approach that follows).
 
         Raises:
             ValueError: bad transform, speed or acceleration (non-positive or above the limits).
@@ -532,7 +535,12 @@ class URRTDEArm:
         self._check_reach(target, pose, "move_linear")
         start = self.F2B()
         if self.path_model is not None:
-            plan_straight_path(self.path_model, StraightPath(start, target), self.joints(), DEFAULT_JOINT_LIMITS, target)
+            path_joints = plan_straight_path(self.path_model, StraightPath(start, target), self.joints(), DEFAULT_JOINT_LIMITS, target)
+            if then:
+                try:
+                    plan_approach(self.path_model, target, path_joints[-1], then, DEFAULT_JOINT_LIMITS)
+                except UnreachablePose as error:
+                    raise UnreachablePose(f"move_linear target {_describe(target)}: {error}") from None
         expected = max(
             trapezoid_time(float(np.linalg.norm(target[:3, 3] - start[:3, 3])), speed_mm_s, acc_mm_s2),
             trapezoid_time(_angle(invert(start) @ target), self.angular_speed_rad_s, self.angular_acc_rad_s2),
@@ -566,16 +574,16 @@ class URRTDEArm:
                 msg = f"{error} (the arm model's check: PolyScope {version} has no inverse kinematics for ur-rtde)"
                 raise UnreachablePose(msg) from None
 
-    def plan_joint_move(self, F2B_target: ArrayLike) -> np.ndarray:
+    def plan_joint_move(self, F2B_target: ArrayLike, then: Sequence[np.ndarray] = ()) -> np.ndarray:
         """Flange poses along the joint move to ``F2B_target`` on the arm's model (see :meth:`move_joint`).
 
         Raises:
             UnreachablePose: no ``path_model`` (a joint path cannot be checked without one), the target is
                 out of reach or past a limit, or the arm would come too close to itself on the way.
         """
-        return self._plan_joint(check_transform(F2B_target, "plan_joint_move F2B_target")).flange_poses
+        return self._plan_joint(check_transform(F2B_target, "plan_joint_move F2B_target"), then).flange_poses
 
-    def _plan_joint(self, target: np.ndarray) -> JointPath:
+    def _plan_joint(self, target: np.ndarray, then: Sequence[np.ndarray] = ()) -> JointPath:
         if self.path_model is None:
             msg = f"move_joint target {_describe(target)}: no arm model (path_model) to check a joint path with"
             raise UnreachablePose(msg)
@@ -583,16 +591,18 @@ class URRTDEArm:
         q = self.joints()
         if self.reference_joints is None:
             self.reference_joints = q
-        return plan_joint_path(self.path_model, q, target, DEFAULT_JOINT_LIMITS, q_near=self.reference_joints)
+        return plan_joint_path(self.path_model, q, target, DEFAULT_JOINT_LIMITS, q_near=self.reference_joints, then=then)
 
-    def move_joint(self, F2B_target: ArrayLike, speed_mm_s: float, acc_mm_s2: float) -> URMotionHandle:
+    def move_joint(self, F2B_target: ArrayLike, speed_mm_s: float, acc_mm_s2: float,
+                   then: Sequence[np.ndarray] = ()) -> URMotionHandle:
         """Start a joint-space move (``moveJ``, asynchronous) to the joints planned on the arm model near
-        :attr:`reference_joints` (the configuration at the first joint move), refined by the controller's
+        :attr:`reference_joints` (the configuration at the first joint move; with ``then``, the nearest from
+        which the arm can go on straight through those poses), refined by the controller's
         own inverse kinematics on PolyScope >= 5.10 / 3.15, the leading joint's speed chosen so that the
         flange stays within
         ``speed_mm_s`` / ``acc_mm_s2``; returns at once with a handle. Raises like :meth:`move_linear`."""
         target = self._begin_move("move_joint", F2B_target, speed_mm_s, acc_mm_s2)
-        path = self._plan_joint(target)
+        path = self._plan_joint(target, then)
         rate, rate_acc = path.rates(speed_mm_s, acc_mm_s2)
         span = path.span_rad
         if span <= 0 or not math.isfinite(rate):

@@ -275,6 +275,22 @@ class TestNeighboursAndClutter:
         assert distances.min() > 5.0
         assert self._render_layout(rng, layout) == []
 
+    def test_one_bright_speck_between_the_dots_is_tolerated(self, rng):
+        """A stray blob on the plate where no dot of any code can be (line 100's 050812: a blob at (28, 25)
+        mm in the target plane) leaves the code readable; it was refused for the one plate probe it lit."""
+        speck = np.array([28.0, 25.0])
+        places = np.vstack([np.array(list(targets.CANDIDATES_MM.values())), [targets.FRAME_DOTS_MM[n] for n in targets.FRAME_ORDER]])
+        assert np.linalg.norm(places - speck, axis=1).min() >= 5.0
+        layout = np.vstack([targets.nominal_dots("040812")[:, :2], speck])
+        assert [d.code for d in self._render_layout(rng, layout)] == ["040812"]
+
+    def test_two_specks_apart_are_refused(self, rng):
+        """Two bright things between the dots, far apart, are not one speck: the reading is refused."""
+        alone = np.vstack([targets.nominal_dots("040812")[:, :2], [7.0, 7.0]])
+        assert [d.code for d in self._render_layout(rng, alone)] == ["040812"]  # each alone is a speck
+        layout = np.vstack([targets.nominal_dots("040812")[:, :2], [28.0, 25.0], [7.0, 7.0]])
+        assert self._render_layout(rng, layout) == []
+
     def test_frame_dots_alone_among_clutter(self, rng):
         """Only the 5 frame dots plus clutter scattered around them never decode."""
         frame = np.array([targets.FRAME_DOTS_MM[n] for n in targets.FRAME_ORDER])

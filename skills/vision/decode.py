@@ -248,7 +248,8 @@ def _pixels_agree(image: np.ndarray, H_M2img: np.ndarray, code: str) -> bool:
     median of probes far from any dot) and the reading's dots (their median); every free candidate
     place and every probe must look like the plate (within PLATE_TOLERANCE of the dots' contrast):
     neither a dot nor something hiding one (an occluder darker or brighter than the plate) may be
-    there. This does not depend on which blobs the detector kept.
+    there; the one exception is a single bright speck among the probes (:func:`_one_speck`), which
+    no dot of any code could be. This does not depend on which blobs the detector kept.
     """
     ids = targets.parse_code(code)
     free = np.array([i not in ids for i in sorted(targets.CANDIDATES_MM)])
@@ -266,8 +267,24 @@ def _pixels_agree(image: np.ndarray, H_M2img: np.ndarray, code: str) -> bool:
         return False
     midpoint = background + 0.5 * (bright - background)
     tolerance = PLATE_TOLERANCE * (bright - background)
-    plate_like = np.all(np.abs(empty - background) <= tolerance) and np.all(np.abs(plate - background) <= tolerance)
+    probes_like = np.abs(plate - background) <= tolerance
+    plate_like = np.all(np.abs(empty - background) <= tolerance) and (
+        np.all(probes_like) or _one_speck(_PROBE_XY[clear][~probes_like], plate[~probes_like] > background))
     return bool(np.all(dots > midpoint) and plate_like)
+
+
+# A bright speck on the plate between the dots (a reflection, dust: one blob of up to this diameter, mm)
+# is tolerated where it cannot stand for a dot of the code: it covers no candidate place and no dot
+# (those are checked on their own) and only probes, which keep PROBE_CLEARANCE_MM from all of them.
+SPECK_DIAMETER_MM = 7.5
+
+
+def _one_speck(points_mm: np.ndarray, brighter: np.ndarray) -> bool:
+    """Whether the probes unlike the plate are one small bright speck (all brighter, within one disc)."""
+    if not np.all(brighter):
+        return False  # darker than the plate: something may hide a dot
+    spread = np.linalg.norm(points_mm[:, None, :] - points_mm[None, :, :], axis=2)
+    return bool(spread.max() <= SPECK_DIAMETER_MM - 3.0)  # probes 3 mm apart inside a disc of that size
 
 
 def _decode(

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from skills import geometry
-from skills.robot.views import FIRST_PLAN, CoverLimits, covering_views, field_of_view_rad, grid_views, pan_tilt_views
+from skills.robot.views import FIRST_PLAN, SECOND_OFFS_MM, SECOND_PLAN, CoverLimits, covering_views, field_of_view_rad, grid_views, pan_tilt_views
 from skills.vision.camera import CameraModel
 
 CAMERA = CameraModel.from_lens("global", 6.0, 1500.0)
@@ -88,6 +90,26 @@ class TestCover:
         for code, index in planned.items():
             eye_view = (views[index] @ G2F)[:3, 3]
             assert np.linalg.norm(eye_view - eye) > 100.0  # not from the start camera position
+
+    def test_a_target_missed_by_a_view_is_looked_at_again_from_elsewhere(self):
+        """A code a view taken should have seen but did not decode (line 100's 030612: a blob 23 mm in
+        front of it lay on a code place) is planned only from a camera parallax_deg away from that view,
+        as seen from the target, and with sideways offsets such a view exists."""
+        layout = {"030612": (np.array((1200.0, 150.0, 450.0)), np.array((-1.0, 0.0, 0.1)))}
+        limits = replace(SECOND_PLAN, parallax_deg=12.0)
+        views, _ = covering_views(F2B, G2F, CAMERA, layout, ["030612"], limits=limits, back_offs_mm=SECOND_OFFS_MM)
+        assert len(views) == 1
+        failed = views[0] @ G2F
+        again, planned = covering_views(F2B, G2F, CAMERA, layout, ["030612"], limits=limits, back_offs_mm=SECOND_OFFS_MM,
+                                        taken=[failed])
+        assert planned == {"030612": 0}
+        point = layout["030612"][0]
+        a, b = failed[:3, 3] - point, (again[0] @ G2F)[:3, 3] - point
+        assert np.degrees(np.arccos(a @ b / np.linalg.norm(a) / np.linalg.norm(b))) >= 12.0
+        # Without the parallax rule the same view would be planned again.
+        same, _ = covering_views(F2B, G2F, CAMERA, layout, ["030612"], limits=replace(limits, parallax_deg=0.0),
+                                 back_offs_mm=SECOND_OFFS_MM, taken=[failed])
+        np.testing.assert_allclose(same[0], views[0], atol=1e-9)
 
     def test_unreachable_views_are_not_planned(self):
         """A view the arm cannot reach is skipped; a target only such views see is left uncovered."""

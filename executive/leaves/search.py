@@ -16,7 +16,7 @@ from executive.leaves.common import ACC, SETTLE, SPEED, TRANSIT, MotionLeaf, log
 from executive.trees.registry import Param, Read, Write, register
 from skills import geometry
 from skills.robot.reach import ik_reach_check
-from skills.robot.views import FIRST_PLAN, SECOND_PLAN, covering_views, grid_views, pan_tilt_views
+from skills.robot.views import BACK_OFFS_MM, FIRST_PLAN, SECOND_OFFS_MM, SECOND_PLAN, covering_views, grid_views, pan_tilt_views
 from skills.vision.frames import CameraFault
 
 
@@ -83,7 +83,7 @@ class SearchStartPoses(MotionLeaf):
             self._trail.append(start)
             self._state = "plan"  # leave the start pose for the first planned view on the first tick
 
-    def _plan(self, start: np.ndarray, G2F: np.ndarray, camera, codes: list[str], limits) -> list[np.ndarray]:
+    def _plan(self, start: np.ndarray, G2F: np.ndarray, camera, codes: list[str], limits, taken=()) -> list[np.ndarray]:
         """The covering views of the drawing's targets that the arm's model and the envelope allow."""
         reach = ik_reach_check(self.backend("arm"))
         safety = self.backend("safety")
@@ -97,18 +97,22 @@ class SearchStartPoses(MotionLeaf):
 
         entries = {code: (np.asarray(item["target_mm"], float), np.asarray(item["facing"], float))
                    for code, item in self._layout.items()}
-        views, planned = covering_views(start, G2F, camera, entries, codes, reachable, limits)
+        offsets = SECOND_OFFS_MM if limits is SECOND_PLAN else BACK_OFFS_MM
+        views, planned = covering_views(start, G2F, camera, entries, codes, reachable, limits, offsets, taken=taken)
         log.info("search_plan", path=self.path, views=len(views), covered=len(planned), wanted=len(codes))
         return views
 
     def _replan(self) -> None:
-        """After the first plan's views: plan comfortable views for the codes they did not find."""
+        """After the first plan's views: plan comfortable views for the codes they did not find, from
+        elsewhere than the views that should have seen them (something off the target's plane, a blob
+        in front of it, then moves across it)."""
         self._replanned = True
         missing = sorted(self._wanted - set(self._best))
         if not missing:
             return
         G2F, camera = self._rig
-        views = self._plan(self._views[0], G2F, camera, missing, SECOND_PLAN)
+        taken = [F2B @ G2F for F2B in self._trail]
+        views = self._plan(self._views[0], G2F, camera, missing, SECOND_PLAN, taken)
         self._views[self._index:self._index] = views
         self._planned += len(views)
 

@@ -14,6 +14,7 @@ Two strategies, both pure functions of the start pose and the rig:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
@@ -101,21 +102,28 @@ class CoverLimits:
         max_view_deg: largest angle between the target's normal and the line of sight.
         clearance_mm: another target nearer than this (at the target's distance, in the image) hides
             it: two targets whose dots interleave are decoded as neither.
+        parallax_deg: a target that views already taken should have seen but did not decode counts
+            only from a camera this many degrees away from each of them, as seen from the target:
+            whatever spoilt it (a blob or an edge in front of it, off its plane) then moves across it.
     """
 
     range_mm: tuple[float, float] = (500.0, 2000.0)
     margin: float = 0.03
     max_view_deg: float = 60.0
     clearance_mm: float = 60.0
+    parallax_deg: float = 0.0
 
 
 #: The first plan counts what the camera can just decode (few views); the second, for the codes the first
 #: missed, only comfortable views: nearer the image middle, more face-on, further from other targets.
 FIRST_PLAN = CoverLimits()
-SECOND_PLAN = CoverLimits(range_mm=(600.0, 1800.0), margin=0.12, max_view_deg=50.0, clearance_mm=90.0)
+SECOND_PLAN = CoverLimits(range_mm=(600.0, 1800.0), margin=0.12, max_view_deg=50.0, clearance_mm=90.0, parallax_deg=12.0)
 #: Camera positions tried, (back along the start view's axis, up), mm from the start camera: moving back
 #: and up widens what a view takes in; moving changes which targets line up behind one another.
 BACK_OFFS_MM = tuple((back, up) for back in (0.0, 300.0, 450.0) for up in (-250.0, 0.0, 250.0, 500.0))
+#: ...and for the second plan also (back, up, sideways along the start image's x axis): a code the first
+#: plan's views should have seen is looked at again from elsewhere (``CoverLimits.parallax_deg``).
+SECOND_OFFS_MM = BACK_OFFS_MM + tuple((back, up, side) for back in (0.0, 300.0) for up in (0.0, 250.0) for side in (-300.0, 300.0))
 
 
 def covering_views(
@@ -128,6 +136,7 @@ def covering_views(
     limits: CoverLimits = FIRST_PLAN,
     back_offs_mm: Sequence[tuple[float, float]] = BACK_OFFS_MM,
     exact: bool = True,
+    taken: Sequence[np.ndarray] = (),
 ) -> tuple[list[np.ndarray], dict[str, int]]:
     """Few global-camera views that together see every wanted target of a layout (greedy set cover).
 
@@ -149,8 +158,11 @@ def covering_views(
         layout: code -> (target middle (3,), outward normal (3,)) in the base frame.
         wanted: the codes to cover (codes without a layout entry are ignored).
         reachable: ``reachable(F2B) -> bool``: the arm can go there (its model, the envelope).
-        back_offs_mm: (back, up) camera positions relative to the start camera.
+        back_offs_mm: (back, up) or (back, up, sideways) camera positions relative to the start camera.
         exact: the fewest views (a 0-1 program); False: the greedy pick.
+        taken: global-camera poses ``G2B`` of views already taken that did not decode the wanted
+            codes: a code one of them should have seen (:data:`FIRST_PLAN`) is counted only from
+            views ``limits.parallax_deg`` away from it.
 
     Returns:
         (flange poses in visiting order, code -> index of the view planned to see it).
@@ -165,8 +177,8 @@ def covering_views(
     eye0, axis0, up0 = G2B_start[:3, 3], G2B_start[:3, 2], -G2B_start[:3, 1]
     fov_h, fov_v = field_of_view_rad(camera)
     candidates = []
-    for back, up in back_offs_mm:
-        eye = eye0 - back * axis0 + up * np.array([0.0, 0.0, 1.0])
+    for back, up, *side in back_offs_mm:
+        eye = eye0 - back * axis0 + up * np.array([0.0, 0.0, 1.0]) + (side[0] if side else 0.0) * G2B_start[:3, 0]
         aims = list(points)
         for pan in np.arange(-2, 3) * fov_h * 0.5:
             for tilt in np.arange(-3, 3) * fov_v * 0.5:
@@ -178,6 +190,8 @@ def covering_views(
             except ValueError:
                 continue
     covers = np.array([_covered(G2B, camera, points, normals, limits) for G2B in candidates])
+    if len(taken) and limits.parallax_deg > 0 and len(candidates):
+        covers &= _apart_from(np.array([G2B[:3, 3] for G2B in candidates]), taken, camera, points, normals, limits.parallax_deg)
     start_turn = np.array([geometry.rotation_angle(geometry.invert(G2B_start) @ G2B) for G2B in candidates])
     uncovered = covers.any(axis=0)
     chosen: list[int] = []
@@ -254,6 +268,25 @@ def _covered(G2B: np.ndarray, camera: CameraModel, points: np.ndarray, normals: 
         hidden = np.nan_to_num(gap, nan=np.inf) < need[:, None]
     ok &= ~hidden.any(axis=1)
     return ok
+
+
+def _apart_from(eyes: np.ndarray, taken: Sequence[np.ndarray], camera: CameraModel, points: np.ndarray,
+                normals: np.ndarray, parallax_deg: float) -> np.ndarray:
+    """(views, targets): whether each candidate eye is ``parallax_deg`` from every taken view that
+    should have seen the target (as seen from the target)."""
+    apart = np.ones((len(eyes), len(points)), dtype=bool)
+    to_eye = eyes[:, None, :] - points[None, :, :]
+    to_eye /= np.linalg.norm(to_eye, axis=2, keepdims=True)
+    cos_limit = math.cos(math.radians(parallax_deg))
+    for G2B in taken:
+        should = _covered(G2B, camera, points, normals, FIRST_PLAN)
+        if not should.any():
+            continue
+        seen_from = G2B[:3, 3][None, :] - points
+        seen_from /= np.linalg.norm(seen_from, axis=1, keepdims=True)
+        close = np.einsum("vtk,tk->vt", to_eye, seen_from) > cos_limit
+        apart &= ~(close & should[None, :])
+    return apart
 
 
 def _view_distance(a: np.ndarray, b: np.ndarray) -> float:

@@ -14,7 +14,8 @@ For every dot taken as C, the search looks among its neighbours (a radius scaled
    ``targets.snap_code_dots`` within a tight radius. A mirrored target never snaps (the candidate
    table is designed so).
 6. with the image: the pixels agree (the reading's 8 dots bright, its 12 free candidate places and
-   probes of the plate between the dots like the plate), whatever blobs the detector kept or lost.
+   probes of the plate between the dots like the plate, but for one bright speck among the probes,
+   where no dot of any code can be), whatever blobs the detector kept or lost.
 Readings that share a dot are all dropped unless they agree on the code and one of them fits clearly
 better (then only the roles of the dots were in question): a wrong code is worse than none.
 """

@@ -207,6 +207,24 @@ class TestTaskFileKeepOut:
         with pytest.raises(Exception, match=r"bad safety.keep_out_mm.*expected min < max on every axis, found z"):
             load_task(path)
 
+    def test_an_arm_without_the_approach_keyword_still_aligns(self, monkeypatch):
+        """A backend of the user's own whose move_linear predates ``then`` is moved without the approach
+        check (the leaves look at its signature, through the journal's recording proxy)."""
+        from executive.testing import Harness
+
+        straight = SimArm.move_linear
+        seen = []
+
+        def old_style(self, F2B_target, speed_mm_s, acc_mm_s2):
+            seen.append(1)
+            return straight(self, F2B_target, speed_mm_s, acc_mm_s2)
+
+        monkeypatch.setattr(SimArm, "move_linear", old_style)
+        h = Harness.from_task("tasks/line3.yaml", only=["010812"])
+        h.run()
+        h.expect_blackboard("station/010812/aligned", True)
+        assert seen and all("k" not in e for e in h.expect_called("arm.move_linear"))
+
     def test_a_coarse_move_refused_for_a_singularity_goes_round_it(self, monkeypatch):
         """When the arm's model refuses the coarse move's straight line (a singularity on the way), the
         coarse leaf makes a joint move to a point behind the goal on the pin axis, then goes straight in,

@@ -31,9 +31,9 @@ def run(parameters: dict, monkeypatch) -> tuple[dict, list[float], int]:
     lengths: list[float] = []
     original = SimArm.move_linear
 
-    def counting(self, F2B_target, speed, acc):
+    def counting(self, F2B_target, speed, acc, then=()):
         lengths.append(float(((F2B_target[:3, 3] - self.F2B()[:3, 3]) ** 2).sum() ** 0.5))
-        return original(self, F2B_target, speed, acc)
+        return original(self, F2B_target, speed, acc, then)
 
     monkeypatch.setattr(SimArm, "move_linear", counting)
     args = SimpleNamespace(seed=3, realtime=False, summary_json=None, save_frames=None, journal=None, only=["020812"])

@@ -109,6 +109,11 @@ class _RecordedMethod:
         self._name = name
         self._method = method
 
+    @property
+    def __wrapped__(self) -> Callable[..., Any]:
+        """The backend's own method (``inspect.signature`` shows its parameters, not ``*args``)."""
+        return self._method
+
     def __call__(self, *args: Any, **kwargs: Any) -> Any:
         proxy = self._proxy
         recording = proxy._recording

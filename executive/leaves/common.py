@@ -3,6 +3,7 @@ settle, recording waypoints and reasons. Leaves stay thin: the maths is in skill
 
 from __future__ import annotations
 
+import inspect
 from typing import Any
 
 import numpy as np
@@ -88,7 +89,7 @@ class MotionLeaf(Leaf):
         arm, safety = self.backend("arm"), self.backend("safety")
         speed = min(self.params["speed_mm_s"], safety.max_speed_mm_s)
         acc = min(self.params["acc_mm_s2"], safety.max_acc_mm_s2)
-        approach = {"then": list(self._then)} if self._then else {}
+        approach = {"then": list(self._then)} if self._then and _takes_then(arm.move_joint) else {}
         try:
             safety.check_path(arm.plan_joint_move(F2B_target, **approach), speed, acc)
             self._handle = arm.move_joint(F2B_target, speed, acc, **approach)
@@ -110,7 +111,7 @@ class MotionLeaf(Leaf):
         if latched:
             self._segments = []
             return f"arm: not moving after a robot fault: {latched}"
-        approach = {"then": list(self._then)} if self._then and not self._segments else {}
+        approach = {"then": list(self._then)} if self._then and not self._segments and _takes_then(arm.move_linear) else {}
         try:
             safety.check_move(current, target, speed, acc)
             self._handle = arm.move_linear(target, speed, acc, **approach)
@@ -226,6 +227,16 @@ class SingleMoveLeaf(MotionLeaf):
 
     def on_not_reached(self, result: MotionResult) -> Status:
         return self.fail(f"{self.WHAT} ended {result.status.value}: {result.message}")
+
+
+def _takes_then(method) -> bool:
+    """Whether an arm's move method takes ``then`` (the approach to check); an arm of the user's own
+    without it moves unchecked, as before the keyword existed."""
+    try:
+        parameters = inspect.signature(method).parameters
+    except (TypeError, ValueError):
+        return False
+    return "then" in parameters or any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters.values())
 
 
 def is_path_refusal(reason: str) -> bool:

@@ -854,6 +854,9 @@ class URRTDEArm:
             self._poll_faults(stream_only=True)
             self._raise_for_state(*self._safety_then_mode())
         runtime = RUNTIME_STATES.get(int(self._receive.getRuntimeState()), "unknown")
+        # Each getter reads the newest packet: bits read now are at least as new as that runtime state, so
+        # a protective stop (which pauses the program) is reported as such, not as a pause (seen in CI).
+        self._raise_for_state(*self._safety_then_mode())
         if runtime == "PAUSED":
             msg = f"the program on {self.host} is paused (pendant or dashboard): press play, then command motion again"
             raise ControlScriptNotRunning(msg)

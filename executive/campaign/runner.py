@@ -367,7 +367,9 @@ def open_client(workers: int | None = None, scheduler: str | None = None) -> tup
     if scheduler is not None:
         return Client(scheduler), None
     cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=40)
+                           dashboard_address=None, silence_logs=50)  # CRITICAL only: a task's error reaches
+    # the client as its future's exception; at ERROR, the workers' failed heartbeats to a scheduler that has
+    # just closed printed two tracebacks at the end of a finished 1000-run campaign
     return Client(cluster), cluster
 
 

@@ -50,7 +50,7 @@ import numpy as np
 
 from executive.trees.problems import Problem, TreeError, describe, in_file_order, suggest
 from skills import yamlsource
-from skills.robot.arm import ArmFault, MotionResult, MotionStatus
+from skills.robot.arm import ArmFault, MotionResult, MotionStatus, approach_keyword
 from skills.vision.frames import CameraFault
 from skills.yamlsource import SourceError, Where
 
@@ -578,8 +578,8 @@ class FaultyArm:
         self._check(moving=True)
         fraction, self.stop_short = self.stop_short, None
         if fraction is None:
-            extra = {"then": then} if len(then) else {}
-            handle = _FaultyMotion(self, self.arm.move_linear(F2B_target, speed_mm_s, acc_mm_s2, **extra))
+            handle = _FaultyMotion(self, self.arm.move_linear(F2B_target, speed_mm_s, acc_mm_s2,
+                                                              **approach_keyword(self.arm.move_linear, then)))
         else:
             from skills import geometry
 
@@ -601,12 +601,12 @@ class FaultyArm:
 
             msg = "FaultyArm: joint move not available (a stop-short fault is pending, or the arm has none)"
             raise UnreachablePose(msg)
-        return self.arm.plan_joint_move(F2B_target, **({"then": then} if len(then) else {}))
+        return self.arm.plan_joint_move(F2B_target, **approach_keyword(self.arm.plan_joint_move, then))
 
     def move_joint(self, F2B_target: np.ndarray, speed_mm_s: float, acc_mm_s2: float, then=()) -> _FaultyMotion:
         self.plan_joint_move(F2B_target, then)
-        extra = {"then": then} if len(then) else {}
-        handle = _FaultyMotion(self, self.arm.move_joint(F2B_target, speed_mm_s, acc_mm_s2, **extra))
+        handle = _FaultyMotion(self, self.arm.move_joint(F2B_target, speed_mm_s, acc_mm_s2,
+                                                         **approach_keyword(self.arm.move_joint, then)))
         self._moves = [m for m in self._moves if not m.handle.done()] + [handle]
         return handle
 

@@ -3,7 +3,6 @@ settle, recording waypoints and reasons. Leaves stay thin: the maths is in skill
 
 from __future__ import annotations
 
-import inspect
 from typing import Any
 
 import numpy as np
@@ -13,7 +12,7 @@ from py_trees.common import Status
 
 from executive.trees.registry import Leaf, Param, Write
 from skills import geometry
-from skills.robot.arm import ArmFault, MotionResult, MotionStatus, UnreachablePose
+from skills.robot.arm import ArmFault, MotionResult, MotionStatus, UnreachablePose, approach_keyword
 from skills.robot.safety import EnvelopeViolation
 
 log = structlog.get_logger("executive.leaves")
@@ -89,7 +88,7 @@ class MotionLeaf(Leaf):
         arm, safety = self.backend("arm"), self.backend("safety")
         speed = min(self.params["speed_mm_s"], safety.max_speed_mm_s)
         acc = min(self.params["acc_mm_s2"], safety.max_acc_mm_s2)
-        approach = {"then": list(self._then)} if self._then and _takes_then(arm.move_joint) else {}
+        approach = approach_keyword(arm.move_joint, self._then)
         try:
             safety.check_path(arm.plan_joint_move(F2B_target, **approach), speed, acc)
             self._handle = arm.move_joint(F2B_target, speed, acc, **approach)
@@ -111,7 +110,7 @@ class MotionLeaf(Leaf):
         if latched:
             self._segments = []
             return f"arm: not moving after a robot fault: {latched}"
-        approach = {"then": list(self._then)} if self._then and not self._segments and _takes_then(arm.move_linear) else {}
+        approach = {} if self._segments else approach_keyword(arm.move_linear, self._then)
         try:
             safety.check_move(current, target, speed, acc)
             self._handle = arm.move_linear(target, speed, acc, **approach)
@@ -227,16 +226,6 @@ class SingleMoveLeaf(MotionLeaf):
 
     def on_not_reached(self, result: MotionResult) -> Status:
         return self.fail(f"{self.WHAT} ended {result.status.value}: {result.message}")
-
-
-def _takes_then(method) -> bool:
-    """Whether an arm's move method takes ``then`` (the approach to check); an arm of the user's own
-    without it moves unchecked, as before the keyword existed."""
-    try:
-        parameters = inspect.signature(method).parameters
-    except (TypeError, ValueError):
-        return False
-    return "then" in parameters or any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters.values())
 
 
 def is_path_refusal(reason: str) -> bool:

@@ -83,7 +83,8 @@ class SearchStartPoses(MotionLeaf):
             self._trail.append(start)
             self._state = "plan"  # leave the start pose for the first planned view on the first tick
 
-    def _plan(self, start: np.ndarray, G2F: np.ndarray, camera, codes: list[str], limits, taken=()) -> list[np.ndarray]:
+    def _plan(self, start: np.ndarray, G2F: np.ndarray, camera, codes: list[str], limits, offsets=BACK_OFFS_MM,
+              taken=()) -> list[np.ndarray]:
         """The covering views of the drawing's targets that the arm's model and the envelope allow."""
         reach = ik_reach_check(self.backend("arm"))
         safety = self.backend("safety")
@@ -97,7 +98,6 @@ class SearchStartPoses(MotionLeaf):
 
         entries = {code: (np.asarray(item["target_mm"], float), np.asarray(item["facing"], float))
                    for code, item in self._layout.items()}
-        offsets = SECOND_OFFS_MM if limits is SECOND_PLAN else BACK_OFFS_MM
         views, planned = covering_views(start, G2F, camera, entries, codes, reachable, limits, offsets, taken=taken)
         log.info("search_plan", path=self.path, views=len(views), covered=len(planned), wanted=len(codes))
         return views
@@ -112,7 +112,7 @@ class SearchStartPoses(MotionLeaf):
             return
         G2F, camera = self._rig
         taken = [F2B @ G2F for F2B in self._trail]
-        views = self._plan(self._views[0], G2F, camera, missing, SECOND_PLAN, taken)
+        views = self._plan(self._views[0], G2F, camera, missing, SECOND_PLAN, SECOND_OFFS_MM, taken)
         self._views[self._index:self._index] = views
         self._planned += len(views)
 

@@ -243,7 +243,8 @@ class GlobalCoarseMove(_CapturingLeaf):
         dT = pose_deviation(M2P, entry.M2P_expected)         # eq. 3
         append(self, "steps", {"step": 0, "stage": "initial", "dT": dT})
         goal = pose_deviation(M2P, standoff(entry.M2P_expected, self.params["standoff_mm"]))
-        target = next_flange_pose(self.backend("arm").F2B(), F2P, goal)   # eq. 4
+        F2B = self.backend("arm").F2B()
+        target = next_flange_pose(F2B, F2P, goal)   # eq. 4
         if not self._looked_closer and self._beyond_step(target):
             G2B = self._G2B()
             return self._look_closer((G2B @ M2G)[:3, 3] - G2B[:3, 3], M2G)
@@ -251,7 +252,7 @@ class GlobalCoarseMove(_CapturingLeaf):
         # The fine servo closes the stand-off in straight lines: the coarse move must end in an arm
         # configuration from which the aligned pose is reachable that way (near the edge of the reach
         # one wrist or elbow branch reaches the stand-off but not the goal 15 mm further on).
-        aligned = next_flange_pose(self.backend("arm").F2B(), F2P, pose_deviation(M2P, entry.M2P_expected))
+        aligned = next_flange_pose(F2B, F2P, dT)
         reason = self.start_move(target, then=(aligned,))
         if reason is not None and is_path_refusal(reason) and self.params["transit"] == "joint":
             # The straight line from the start pose passes a singularity, or ends in a branch that cannot
@@ -259,12 +260,15 @@ class GlobalCoarseMove(_CapturingLeaf):
             # behind the goal on the pin axis, in a configuration that can go straight in from there.
             log.info("coarse_detour", path=self.path, reason=reason)
             detour = target @ geometry.from_rotvec((0.0, 0.0, 0.0), (0.0, 0.0, -self.params["detour_mm"]))
-            refused, reason, approach = reason, self.start_move(detour, joint=True, then=(target, aligned)), (aligned,)
-            if _approach_refused(reason):
-                reason, approach = self.start_move(detour, joint=True), ()
+            refused = reason
+            reason = self.start_move(detour, joint=True, then=(target, aligned))
+            approach = (aligned,)
+            if _approach_refused(reason):  # no branch goes straight in from behind: the detour as before
+                reason = self.start_move(detour, joint=True)
+                approach = ()
             if reason is None:
                 self._segments.append(target)
-                self._then = approach
+                self._then = approach  # for that straight segment from the detour to the stand-off
             elif is_path_refusal(reason):
                 reason = refused
         if _approach_refused(reason):

@@ -7,6 +7,7 @@ inside a tick.
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import Enum
@@ -52,6 +53,20 @@ class MotionHandle(Protocol):
 
     def result(self) -> MotionResult:
         """How the move ended. Raises RuntimeError if called before ``done()``."""
+
+
+def approach_keyword(method, then: Sequence[np.ndarray]) -> dict:
+    """``{"then": [...]}`` to pass the approach ``then`` to an arm's move method, or ``{}`` when there is
+    none or the method does not take it (an arm of the user's own, written before the keyword: it moves
+    unchecked, as then). The signature is read through ``__wrapped__`` (a journal's recording proxy)."""
+    if not len(then):
+        return {}
+    try:
+        parameters = inspect.signature(method).parameters
+    except (TypeError, ValueError):
+        return {}
+    takes = "then" in parameters or any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters.values())
+    return {"then": list(then)} if takes else {}
 
 
 class Arm(Protocol):

@@ -30,12 +30,11 @@ from skills.clock import Clock
 from skills.geometry import check_transform, from_rotvec
 from skills.robot.arm import ArmFault, MotionResult, MotionStatus, UnreachablePose
 from skills.robot.joint_path import JointPath, plan_joint_path
-from skills.robot.straight_path import StraightPath, plan_approach, plan_straight_path
+from skills.robot.straight_path import StraightPath, plan_straight_path
 from skills.robot.ur_kinematics import (
     DEFAULT_JOINT_LIMITS,
     DHParameters,
     check_joint_limits,
-    describe_pose,
     forward,
     inverse,
 )
@@ -284,12 +283,7 @@ class SimArm:
         path = StraightPath(start, target)
         if fraction is not None:
             path = StraightPath(start, path.pose(fraction))
-        path_joints = self._plan_path(path, target)
-        if then and fraction is None:
-            try:
-                plan_approach(self.dh_nominal, target, path_joints[-1], then, self.joint_limits)
-            except UnreachablePose as error:
-                raise UnreachablePose(f"move_linear target {describe_pose(target)}: {error}") from None
+        path_joints = self._plan_path(path, target, then if fraction is None else ())
         # One profile in the path fraction s that respects both the linear and the angular limits.
         rates = [(speed_mm_s / path.distance_mm, acc_mm_s2 / path.distance_mm)] if path.distance_mm > 0 else []
         if path.angle_rad > 0:
@@ -502,9 +496,10 @@ class SimArm:
             raise RuntimeError(msg)
         return target
 
-    def _plan_path(self, path: StraightPath, target: np.ndarray) -> np.ndarray:
-        """Joints at evenly spaced fractions of the path; raises UnreachablePose if any is unreachable."""
-        return plan_straight_path(self.dh_nominal, path, self._q, self.joint_limits, target)
+    def _plan_path(self, path: StraightPath, target: np.ndarray, then: Sequence[np.ndarray] = ()) -> np.ndarray:
+        """Joints at evenly spaced fractions of the path; raises UnreachablePose if any is unreachable
+        (or the approach ``then`` from its end)."""
+        return plan_straight_path(self.dh_nominal, path, self._q, self.joint_limits, target, then)
 
     def _settle(self) -> None:
         """End the current move if its time is up: set the final joints and its result."""

@@ -38,12 +38,16 @@ class StraightPath:
         return out
 
 
-def plan_straight_path(dh: DHParameters, path: StraightPath, q_start: np.ndarray, joint_limits, target: np.ndarray) -> np.ndarray:
-    """Joints (N + 1, 6) at evenly spaced fractions of ``path``, starting from ``q_start``.
+def plan_straight_path(dh: DHParameters, path: StraightPath, q_start: np.ndarray, joint_limits, target: np.ndarray,
+                       then: Sequence[np.ndarray] = ()) -> np.ndarray:
+    """Joints (N + 1, 6) at evenly spaced fractions of ``path``, starting from ``q_start``; with ``then``,
+    also checked that the arm can go on from the path's end in straight lines through those poses
+    (:func:`plan_approach`).
 
     Raises:
         UnreachablePose: the target, or a pose on the way, is out of reach or past a joint limit, or the
-            path passes a singularity (a joint would jump by more than ``MAX_JOINT_JUMP_RAD``).
+            path passes a singularity (a joint would jump by more than ``MAX_JOINT_JUMP_RAD``), or the
+            approach ``then`` cannot be made from the configuration the path ends in.
     """
     count = int(min(MAX_PATH_SAMPLES, max(1, math.ceil(max(path.distance_mm / PATH_SAMPLE_MM, path.angle_rad / PATH_SAMPLE_RAD)))))
     # Check the end first, so an unreachable target is reported as such.
@@ -65,6 +69,11 @@ def plan_straight_path(dh: DHParameters, path: StraightPath, q_start: np.ndarray
             )
             raise UnreachablePose(msg)
         joints.append(q)
+    if then:
+        try:
+            plan_approach(dh, path.end, joints[-1], then, joint_limits)
+        except UnreachablePose as error:
+            raise UnreachablePose(f"move_linear target {describe_pose(target)}: {error}") from None
     return np.array(joints)
 
 

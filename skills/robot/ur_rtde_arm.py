@@ -34,7 +34,7 @@ from skills.clock import Clock, WallClock
 from skills.geometry import check_transform, from_rotvec, invert, to_rotvec
 from skills.robot.arm import ArmFault, MotionResult, MotionStatus, UnreachablePose
 from skills.robot.joint_path import JointPath, plan_joint_path
-from skills.robot.straight_path import StraightPath, plan_approach, plan_straight_path
+from skills.robot.straight_path import StraightPath, plan_straight_path
 from skills.robot.ur_rtde_client import ClientError, ClientGone, RTDEClients
 from skills.robot.ur_codes import (
     ROBOT_PROGRAM_RUNNING,
@@ -535,12 +535,7 @@ class URRTDEArm:
         self._check_reach(target, pose, "move_linear")
         start = self.F2B()
         if self.path_model is not None:
-            path_joints = plan_straight_path(self.path_model, StraightPath(start, target), self.joints(), DEFAULT_JOINT_LIMITS, target)
-            if then:
-                try:
-                    plan_approach(self.path_model, target, path_joints[-1], then, DEFAULT_JOINT_LIMITS)
-                except UnreachablePose as error:
-                    raise UnreachablePose(f"move_linear target {_describe(target)}: {error}") from None
+            plan_straight_path(self.path_model, StraightPath(start, target), self.joints(), DEFAULT_JOINT_LIMITS, target, then)
         expected = max(
             trapezoid_time(float(np.linalg.norm(target[:3, 3] - start[:3, 3])), speed_mm_s, acc_mm_s2),
             trapezoid_time(_angle(invert(start) @ target), self.angular_speed_rad_s, self.angular_acc_rad_s2),
@@ -852,7 +847,6 @@ class URRTDEArm:
             newer = lambda: float(self._receive.getTimestamp()) > timestamp  # noqa: E731
             self._wait(newer, max(self.stream_timeout_s, 0.05), "fresh RTDE data", StreamLost)
             self._poll_faults(stream_only=True)
-            self._raise_for_state(*self._safety_then_mode())
         runtime = RUNTIME_STATES.get(int(self._receive.getRuntimeState()), "unknown")
         # Each getter reads the newest packet: bits read now are at least as new as that runtime state, so
         # a protective stop (which pauses the program) is reported as such, not as a pause (seen in CI).

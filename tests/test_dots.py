@@ -210,3 +210,21 @@ class TestInput:
         """min_diameter_px must be below max_diameter_px."""
         with pytest.raises(ValueError, match="expected 0 < min_diameter_px < max_diameter_px"):
             detect_dots(np.zeros((64, 64), np.uint8), min_diameter_px=50.0, max_diameter_px=20.0)
+
+
+class TestComponents:
+    def test_labels_are_16_bit_until_they_overflow(self):
+        """A mask of a few blobs gets 16-bit labels; one of 156 thousand specks (noise, glare) falls back to
+        32-bit labels with the same components, rather than failing or wrapping."""
+        from skills.vision.dots import _components
+
+        few = np.zeros((64, 64), np.uint8)
+        few[10:14, 10:14] = few[40:50, 30:34] = 255
+        count, labels, stats = _components(few)
+        assert (count, labels.dtype) == (3, np.uint16)
+        assert sorted(stats[1:, 4]) == [16, 40]
+        specks = np.zeros((1024, 1224), np.uint8)
+        specks[::2, ::2] = 255 * (np.random.default_rng(1).random((512, 612)) < 0.5)
+        count, labels, stats = _components(specks)
+        assert count - 1 == np.count_nonzero(specks) > 65535
+        assert labels.dtype == np.int32 and np.all(stats[1:, 4] == 1)

@@ -66,3 +66,20 @@ def test_line100_stations_are_laid_out_clear_of_singularities_and_of_each_other(
     assert between.min() > 80.0  # a target spans ~60 mm: none overlaps another
     to_holes = np.linalg.norm(middles[:, None] - holes[None], axis=2) + np.eye(len(middles)) * 1e6
     assert to_holes.min() > 40.0
+
+
+def test_line100_search_plans_at_most_half_the_grids_views():
+    """The start-pose search plans its first views from the drawing: on line 100 at most 4 views (the
+    paper's 0.5 m grid takes 9) cover all but at most one code (which the views or the second plan then
+    find; bench/scale.py runs the whole search)."""
+    from py_trees.common import Status
+    from structlog.testing import capture_logs
+
+    from executive.testing import Harness
+
+    h = Harness.from_task(TASKS / "line100.yaml", seed=3, only=["010812"])
+    with capture_logs() as logs:
+        h.tick_until(h.path("*/search"), Status.RUNNING, max_ticks=100)
+    (plan,) = [entry for entry in logs if entry["event"] == "search_plan"]
+    assert plan["wanted"] == 100
+    assert plan["views"] <= 4 and plan["covered"] >= 99

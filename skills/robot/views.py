@@ -119,8 +119,10 @@ class CoverLimits:
 FIRST_PLAN = CoverLimits()
 SECOND_PLAN = CoverLimits(range_mm=(600.0, 1800.0), margin=0.12, max_view_deg=50.0, clearance_mm=90.0, parallax_deg=12.0)
 #: Camera positions tried, (back along the start view's axis, up), mm from the start camera: moving back
-#: and up widens what a view takes in; moving changes which targets line up behind one another.
-BACK_OFFS_MM = tuple((back, up) for back in (0.0, 300.0, 450.0) for up in (-250.0, 0.0, 250.0, 500.0))
+#: and up widens what a view takes in; moving changes which targets line up behind one another. From
+#: 600-800 mm back, 3 views cover line 100's 100 codes (5 from at most 450 mm back); the coarse move
+#: measures again from nearer when a start pose is that far (its closer look).
+BACK_OFFS_MM = tuple((back, up) for back in (0.0, 300.0, 450.0, 600.0, 800.0) for up in (-250.0, 0.0, 250.0, 500.0))
 #: ...and for the second plan also (back, up, sideways along the start image's x axis): a code the first
 #: plan's views should have seen is looked at again from elsewhere (``CoverLimits.parallax_deg``).
 SECOND_OFFS_MM = BACK_OFFS_MM + tuple((back, up, side) for back in (0.0, 300.0) for up in (0.0, 250.0) for side in (-300.0, 300.0))

@@ -160,6 +160,7 @@ def detect_dots(
     gradient_floor = _GRADIENT_NOISE_SIGMAS * math.sqrt(12.0) * 2.0 * noise
     limits = (min_diameter_px, max_diameter_px, max_sigma_px, gradient_floor)
     candidates, large = _plausible_components(stats, half.shape, min_diameter_px, max_diameter_px, edges)
+    candidates = _standing_out(image, stats, candidates, step)
     dots = []
     for label in candidates:
         box = tuple(int(v) for v in stats[label, :4])
@@ -218,6 +219,47 @@ def _plausible_components(stats, half_shape, min_diameter_px, max_diameter_px, e
         # A frame this full of blobs is noise or glare, not targets: measure only the largest.
         candidates = candidates[np.argsort(-area[candidates - 1], kind="stable")[:_MAX_CANDIDATES]]
     return candidates, large + 1
+
+
+# A component at most this many half-size pixels across is a tiny candidate: before any fit, its peak must
+# stand a threshold step above the upper quartile of a ring _RING_GAP_PX (full size) around it.
+_TINY_HALF_PX = 2
+_RING_GAP_PX = 4
+
+
+def _standing_out(image: np.ndarray, stats: np.ndarray, candidates: np.ndarray, step: float) -> np.ndarray:
+    """The candidates, less the tiny ones that do not stand out from their own surroundings.
+
+    The threshold is a step above a coarse background (16 px cells); along a step edge between two
+    surfaces that background lags the bright side, and single pixels of it cross the threshold: a frame
+    with a textured part's edge in view held 400 such specks, 0.2 ms each to measure and reject (92 ms
+    for the frame against 24 for the median one). A real dot, however small, is brighter than everything
+    right around it: measured on global frames at 2-2.5 m (dots 2-5 px), every tiny dot stood 62 grey
+    levels or more above the upper quartile of a ring 4 px around it, the local frames' specks at most 15.
+    The test asks for the threshold's own step (25.5 at least), vectorised over the tiny candidates.
+    """
+    if not len(candidates):
+        return candidates
+    w, h = stats[candidates, 2], stats[candidates, 3]
+    tiny = np.maximum(w, h) <= _TINY_HALF_PX
+    if not tiny.any():
+        return candidates
+    height, width = image.shape
+    x0, y0 = 2 * stats[candidates[tiny], 0], 2 * stats[candidates[tiny], 1]
+    box = np.arange(2 * _TINY_HALF_PX)
+    rows = np.clip(y0[:, None, None] + box[None, :, None], 0, height - 1)
+    cols = np.clip(x0[:, None, None] + box[None, None, :], 0, width - 1)
+    peak = image[rows, cols].reshape(len(x0), -1).max(axis=1).astype(np.float64)
+    # The square ring _RING_GAP_PX outside the candidate's 4 x 4 full-size box.
+    side = np.arange(-_RING_GAP_PX, 2 * _TINY_HALF_PX + _RING_GAP_PX)
+    near, far = -_RING_GAP_PX, 2 * _TINY_HALF_PX + _RING_GAP_PX - 1
+    ring_dx = np.concatenate([side, side, np.full(len(side) - 2, near), np.full(len(side) - 2, far)])
+    ring_dy = np.concatenate([np.full(len(side), near), np.full(len(side), far), side[1:-1], side[1:-1]])
+    ring = image[np.clip(y0[:, None] + ring_dy, 0, height - 1), np.clip(x0[:, None] + ring_dx, 0, width - 1)]
+    stands = peak - np.percentile(ring, 75, axis=1) >= step
+    keep = np.ones(len(candidates), dtype=bool)
+    keep[np.flatnonzero(tiny)] = stands
+    return candidates[keep]
 
 
 def _inside_region(image, half, labels, stats, label, step, edges, limits) -> list[Dot]:

@@ -7,13 +7,14 @@ inside a tick.
 
 from __future__ import annotations
 
-import inspect
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import Enum
 from typing import Protocol
 
 import numpy as np
+
+from skills.signatures import keywords_taken
 
 
 class MotionStatus(str, Enum):
@@ -58,15 +59,8 @@ class MotionHandle(Protocol):
 def approach_keyword(method, then: Sequence[np.ndarray]) -> dict:
     """``{"then": [...]}`` to pass the approach ``then`` to an arm's move method, or ``{}`` when there is
     none or the method does not take it (an arm of the user's own, written before the keyword: it moves
-    unchecked, as then). The signature is read through ``__wrapped__`` (a journal's recording proxy)."""
-    if not len(then):
-        return {}
-    try:
-        parameters = inspect.signature(method).parameters
-    except (TypeError, ValueError):
-        return {}
-    takes = "then" in parameters or any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters.values())
-    return {"then": list(then)} if takes else {}
+    unchecked, as then; :func:`skills.signatures.keywords_taken`)."""
+    return keywords_taken(method, then=list(then)) if len(then) else {}
 
 
 class Arm(Protocol):

@@ -17,6 +17,7 @@ from executive.leaves.common import (
 from skills.robot.arm import MotionResult
 from executive.trees.registry import Param, Read, Write, register
 from skills import geometry
+from skills.signatures import keywords_taken
 from skills.robot.motion import limited_correction, next_flange_pose
 from skills.vision.alignment import M2P_from_global, average_pose, converged, point_displacement, pose_deviation, table2_row
 from skills.vision.frames import CameraFault
@@ -48,12 +49,18 @@ class _CapturingLeaf(MotionLeaf):
         """Capture and locate this station's target; None while a timeout is being retried.
 
         ``M2C_expected`` (where the target should be in this camera) lets the vision search there first
-        and settle a flat target's two-fold pose ambiguity.
+        and settle a flat target's two-fold pose ambiguity. In the camera the task table was taught with,
+        the pose is referenced to the taught view on the same dots (``VisionService.locate``'s ``taught_px``).
         """
-        entry = self.backend("task_table").entry(self.params["code"])
+        table = self.backend("task_table")
+        entry = table.entry(self.params["code"])
         extra = {} if M2C_expected is None else {"M2C_expected": M2C_expected}
+        vision = self.backend("vision")
+        if camera == table.camera:
+            # Measured against the taught view on the same dots (the table's dots' errors cancel in eq. 3).
+            extra.update(keywords_taken(vision.locate, taught_px=entry.image_points_px, M2C_taught=entry.M2P_expected))
         try:
-            observation = self.backend("vision").locate(camera, entry.code, entry.dots_mm, entry.dot_diameter_mm, **extra)
+            observation = vision.locate(camera, entry.code, entry.dots_mm, entry.dot_diameter_mm, **extra)
         except CameraFault as error:
             self._timeouts += 1
             log.warning("capture_failed", path=self.path, camera=camera, attempt=self._timeouts, reason=str(error))
@@ -223,6 +230,11 @@ class GlobalCoarseMove(_CapturingLeaf):
                  why="beyond the step" if M2G is not None else "too uncertain")
         closer = geometry.make_transform(np.eye(3), sight * (shift / distance)) @ self.backend("arm").F2B()
         reason = self.start_move(closer)
+        if reason is not None and is_path_refusal(reason) and self.params["transit"] == "joint":
+            # The straight line passes a singularity or the base axis (a start pose far back, across the
+            # cell): the look is a transit, go round by a joint move to the same camera pose.
+            log.info("coarse_look_closer_by_joints", path=self.path, reason=reason)
+            reason = self.start_move(closer, joint=True)
         if reason is not None:
             return self.fail(f"target {self.params['code']}: no nearer view of it to measure from: {reason}")
         self._state = "closer"

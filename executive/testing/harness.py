@@ -601,7 +601,8 @@ class ToyVision:
                 seen[code] = M2C
         return seen
 
-    def locate(self, camera: str, code: str, dots_mm: Any = None, dot_diameter_mm: float = 5.0, M2C_expected: Any = None) -> Any:
+    def locate(self, camera: str, code: str, dots_mm: Any = None, dot_diameter_mm: float = 5.0, M2C_expected: Any = None,
+               taught_px: Any = None, M2C_taught: Any = None) -> Any:
         from skills.vision.service import TargetObservation
 
         seen = self._visible(camera)

@@ -94,6 +94,7 @@ def estimate_pose(
     dot_diameter_mm: float | None = None,
     R_prior: ArrayLike | None = None,
     prior_tolerance_rad: float = math.radians(20.0),
+    reject_outliers: bool = True,
 ) -> PoseEstimate:
     """Solve the target pose from image points and the dots' measured 3D coordinates.
 
@@ -111,6 +112,7 @@ def estimate_pose(
         R_prior: (3, 3) or (4, 4) the expected orientation of the target in the camera (from the arm
             pose and the task table), used only to choose between the two solutions of a flat target.
         prior_tolerance_rad: how far from ``R_prior`` a solution may be and still be chosen by it.
+        reject_outliers: False uses every point given (a pose that must rest on exactly these dots).
 
     Raises:
         ValueError: on mismatched or non-finite shapes, fewer than 4 points, or non-positive sigmas.
@@ -128,7 +130,7 @@ def estimate_pose(
         best = solutions[0]
         normalised = np.linalg.norm(best[2], axis=1) * weights[used]
         limit = OUTLIER_SIGMAS if sigmas is not None else OUTLIER_SIGMAS * max(float(np.median(normalised)), 1e-9)
-        if np.count_nonzero(used) <= MIN_POINTS or float(np.max(normalised)) <= limit:
+        if not reject_outliers or np.count_nonzero(used) <= MIN_POINTS or float(np.max(normalised)) <= limit:
             break
         used[np.flatnonzero(used)[int(np.argmax(normalised))]] = False
     params, cost, errors, jacobian = best

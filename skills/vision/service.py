@@ -20,6 +20,7 @@ from skills.vision.camera import CameraModel
 from skills.vision.decode import Detection, detect_targets
 from skills.vision.frames import CameraBackend, Frame
 from skills.vision.pose import MAX_ROTATION_SIGMA_DEG, measure_detection
+from skills.vision.reference import referenced_pose, taught_pose
 
 
 @dataclass(frozen=True)
@@ -44,6 +45,9 @@ class TargetObservation:
         candidates: the two poses M2C that fit when the flat target's ambiguity was left unresolved
             (``found`` False; a second view from a known arm motion can settle it,
             ``skills.vision.two_views``); empty otherwise.
+        M2C_measured: the pose PnP gave when ``M2C`` is referenced to the taught view (``locate``'s
+            ``taught_px``: ``M2C`` then deviates from the taught pose as this frame deviates from the
+            taught frame on the same dots, :mod:`skills.vision.reference`); None otherwise.
     """
 
     camera: str
@@ -63,6 +67,7 @@ class TargetObservation:
     ambiguity: str = ""
     refused: str = ""
     candidates: tuple[np.ndarray, ...] = field(default=(), repr=False)
+    M2C_measured: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def rotation_sigma_deg(self) -> float:
@@ -178,12 +183,17 @@ class VisionService:
         )
 
     def locate(self, camera: str, code: str, dots_mm: ArrayLike, dot_diameter_mm: float = 5.0,
-               M2C_expected: ArrayLike | None = None) -> TargetObservation:
+               M2C_expected: ArrayLike | None = None, taught_px: ArrayLike | None = None,
+               M2C_taught: ArrayLike | None = None) -> TargetObservation:
         """Capture, find ``code`` (exactly once, or not found) and solve its pose with the task-table dots.
 
         ``M2C_expected`` (where the arm and the task table expect the target in this camera) makes the
         search look around its image first (the whole frame only when the target is not there) and
         settles a flat target's two-fold ambiguity; it never enters the measurement otherwise.
+        ``taught_px`` and ``M2C_taught`` (the task table's image points and expected pose, taught with
+        this camera) reference the pose to the taught view on the same dots (``M2C``; the PnP pose is
+        kept as ``M2C_measured``): what is wrong in the table's dots then cancels in eq. 3 even when
+        this frame leaves out a dot the teaching used (:mod:`skills.vision.reference`).
         """
         model = self._model(camera)
         search = None
@@ -207,13 +217,17 @@ class VisionService:
         if pose is None:
             return TargetObservation(camera, frame.timestamp, frame.digest, code, False, points_px=detection.points_px,
                                      centre_px=detection.points_px.mean(axis=0), others=others, refused=reason, candidates=candidates)
+        M2C, measured = pose.M2C, None
+        if taught_px is not None and M2C_taught is not None:
+            same_dots = taught_pose(taught_px, dots_mm, pose.used, model, M2C_taught, detection.sigmas_px, dot_diameter_mm)
+            M2C, measured = referenced_pose(pose.M2C, same_dots, M2C_taught), pose.M2C
         return TargetObservation(
             camera,
             frame.timestamp,
             frame.digest,
             code,
             True,
-            pose.M2C,
+            M2C,
             detection.points_px,
             pose.reprojection_rms_px,
             pose.translation_sigma_mm,
@@ -223,6 +237,7 @@ class VisionService:
             pose.n_points,
             pose.covariance,
             pose.ambiguity,
+            M2C_measured=measured,
         )
 
 

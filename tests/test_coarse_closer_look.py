@@ -92,3 +92,31 @@ def test_a_target_too_uncertain_to_measure_is_measured_again_from_nearer(monkeyp
     assert abs(after - h.node(COARSE).params["closest_look_mm"]) < 0.05 * before
     h.run()
     h.expect_blackboard(f"station/{STATION}/aligned", True)
+
+
+def test_a_closer_look_whose_straight_line_is_refused_goes_round_by_a_joint_move(monkeypatch):
+    """A start pose far back across the cell (line 100's search views from 800 mm behind the start): the
+    straight line to the nearer view passes a singularity, so the look goes there by a joint move (the
+    camera pose it measures from is the same) and the station aligns."""
+    from skills.robot.arm import UnreachablePose
+    from skills.robot.sim_arm import SimArm
+
+    h = harness_with_step(STEP_MM)
+    start = h.backends["arm"].F2B()
+    original = SimArm.move_linear
+    refused = []
+
+    def move_linear(self, F2B_target, speed_mm_s, acc_mm_s2, then=()):
+        if not refused:
+            refused.append(np.asarray(F2B_target, float))
+            raise UnreachablePose("the straight path passes a singularity near 34% (joint 6 would jump by 1.05 rad) (test)")
+        return original(self, F2B_target, speed_mm_s, acc_mm_s2, then)
+
+    monkeypatch.setattr(SimArm, "move_linear", move_linear)
+    h.tick_until(COARSE, Status.SUCCESS, max_ticks=4000)
+    assert len(refused) == 1
+    np.testing.assert_allclose(refused[0][:3, :3], start[:3, :3], atol=1e-9)  # the closer look, refused
+    (joint,) = [np.asarray(decode(e["a"][0]), float) for e in h.calls("arm.move_joint", node=h.path(COARSE))]
+    np.testing.assert_allclose(joint, refused[0], atol=1e-9)  # the same nearer view, by joints
+    h.run()
+    h.expect_blackboard(f"station/{STATION}/aligned", True)

@@ -106,6 +106,29 @@ class TestPlateOnItsSurface:
         assert len(layers[1][1]) == len(target_discs(target, M2C))
 
 
+class TestThinOccluder:
+    def test_a_thin_bar_over_a_tilted_plate_is_painted_over_it(self, camera):
+        """An occluding bar 1.5 mm in front of the farthest dot of a plate tilted 45 deg, 1.7 m away and
+        off the image centre on the global camera (the bar about 5 px wide in the image): its middle lies
+        farther than the plate's, and the lens moves its image a few pixels off the pinhole rays through
+        its image box (line 100's occluded global set: every such ray missed it). It is still painted
+        after the plate, so the dot it covers is hidden."""
+        target = targets.CodedTarget.nominal("061015")
+        M2C = facing([400.0, 300.0, 1700.0], tilt_deg=45.0)
+        plate = plate_of(target, M2C, 40.0)
+        discs = target_discs(target, M2C)
+        j = int(np.argmax([d.centre_W[2] for d in discs]))  # the farthest dot
+        on_dot = geometry.make_transform(np.eye(3), (target.dots_mm[j, 0], target.dots_mm[j, 1], 1.5))
+        bar = scenery.occluder_bar(M2C @ on_dot, 20.0, 7.0, 10.0)
+        assert float((M2C @ on_dot)[2, 3]) > float(plate.P2W[2, 3])  # the bar's middle lies farther than the plate's
+        layers = paint_order(camera, IDENTITY, [bar, plate], discs)
+        assert [panel for panel, _ in layers] == [plate, bar]
+        hidden = render(camera, IDENTITY, discs, np.random.default_rng(2), QUIET, panels=[bar, plate])
+        shown = render(camera, IDENTITY, discs, np.random.default_rng(2), QUIET, panels=[plate])
+        row, column = pixel_of(camera, discs[j])
+        assert shown[row, column] > 200 and hidden[row, column] < shown[row, column] - 100
+
+
 class TestLooseDiscs:
     def test_a_blob_behind_a_panel_is_hidden_and_one_in_front_shows(self, camera):
         wall = scenery.part_surface(geometry.make_transform(np.diag([1.0, -1.0, -1.0]), (0.0, 0.0, 700.0)), (300.0, 300.0), 60.0)

@@ -81,12 +81,27 @@ def _overlap(a, b) -> tuple[float, float, float, float] | None:
     return (x0, y0, x1, y1) if x1 > x0 and y1 > y0 else None
 
 
+def _on_panel(plane: _Plane) -> np.ndarray:
+    """Rays (N, 3) through a grid of points on a panel's own rectangle: they all meet it."""
+    (hw, hh) = plane.half
+    local = np.column_stack([(2.0 * _GRID[:, 0] - 1.0) * hw, (2.0 * _GRID[:, 1] - 1.0) * hh, np.zeros(len(_GRID))])
+    return local @ plane.R.T + plane.t
+
+
 def _nearer(K_inv: np.ndarray, a: _Plane, b: _Plane) -> int:
-    """+1 when ``b`` lies in front of ``a`` where both are seen, -1 when behind, 0 when they do not meet."""
+    """+1 when ``b`` lies in front of ``a`` where both are seen, -1 when behind, 0 when they do not meet.
+
+    The rays go through a grid over the overlap of the two image boxes and through grids on each
+    panel's own rectangle. The first grid alone misses a thin panel: an occluding bar 4 px wide on the
+    global camera, off the image centre, where the lens moves its image (from which its box is made) a
+    few pixels off the pinhole rays; it was then ordered by its middle's depth alone, behind a tilted
+    plate whose middle was nearer, and the plate covered it (bench/vision.py's occluded global set: 9
+    of 30 dots counted hidden were in plain view).
+    """
     box = _overlap(a.box, b.box)
     if box is None:
         return 0
-    rays = _rays(K_inv, box)
+    rays = np.vstack([_rays(K_inv, box), _on_panel(a), _on_panel(b)])
     za, in_a = a.hit(rays)
     zb, in_b = b.hit(rays)
     both = in_a & in_b

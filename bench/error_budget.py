@@ -60,10 +60,11 @@ COUNTERMEASURES = {
     "settle_check": {"settle_tolerance_mm": 0.01},
     "verify": {"verify_frames": 2},
     "aim_lateral": {"aim_fraction": 0.25, "aim_lateral": True},
+    "same_dots": {"same_dots": True},
 }
 #: ... and off.
 COUNTERMEASURES_OFF = {"aim_fraction": 1.0, "approach_mm": 0.0, "average_frames": 1, "settle_tolerance_mm": 0.0,
-                       "verify_frames": 0, "aim_lateral": False}
+                       "verify_frames": 0, "aim_lateral": False, "same_dots": False}
 
 
 #: The statistics the combination model is checked on.

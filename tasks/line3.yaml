@@ -25,6 +25,7 @@ parameters:
   aim_fraction: 0.5        # keep correcting until within this fraction of the thresholds ...
   aim_steps: 3             # ... while fewer fine steps than this were made
   aim_lateral: false       # the aim on the tip's error across the pin only (true: no clear gain measured)
+  same_dots: true          # measure against the taught view on the dots each frame used (the table's dot errors cancel)
   approach_mm: 0.5         # end each fine move with this much travel along the pin axis (lost motion)
   verify_frames: 0         # before stopping, confirm on this many more frames at the final pose (0: none; no clear gain measured)
   payload_kg: 1.6          # the two cameras, their mount and the pin (sent to a real UR controller)

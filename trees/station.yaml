@@ -10,6 +10,7 @@ params:
   transit: {type: str, default: joint, doc: "moves to the start pose and detours: joint (movej) or linear"}
   verify_frames: {type: int, default: 0, doc: "fine servo: frames that confirm the stop (0: none; a task may set it)"}
   aim_lateral: {type: bool, default: false, doc: "fine servo: the aim bounds the tip's error across the pin only"}
+  same_dots: {type: bool, default: true, doc: "fine servo: measure against the taught view on the dots each frame used"}
 root:
   sequence: "station[{code}]"
   memory: true
@@ -41,7 +42,7 @@ root:
                                  settle_s: "{settle_s}", settle_tolerance_mm: "{settle_tolerance_mm}",
                                  average_frames: "{average_frames}", aim_fraction: "{aim_fraction}", aim_steps: "{aim_steps}",
                                  approach_mm: "{approach_mm}", verify_frames: "{verify_frames}",
-                                 aim_lateral: "{aim_lateral}"}
+                                 aim_lateral: "{aim_lateral}", same_dots: "{same_dots}"}
                       - sequence: recover
                         memory: true
                         children:

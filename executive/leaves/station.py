@@ -56,7 +56,7 @@ class _CapturingLeaf(MotionLeaf):
         entry = table.entry(self.params["code"])
         extra = {} if M2C_expected is None else {"M2C_expected": M2C_expected}
         vision = self.backend("vision")
-        if camera == table.camera:
+        if camera == table.camera and self.params.get("same_dots", True):
             # Measured against the taught view on the same dots (the table's dots' errors cancel in eq. 3).
             extra.update(keywords_taken(vision.locate, taught_px=entry.image_points_px, M2C_taught=entry.M2P_expected))
         try:
@@ -346,6 +346,9 @@ class LocalFineServo(_CapturingLeaf):
         Param("verify_frames", int, 0, "", "before stopping, this many more frames at the final pose, each after "
               "the settle wait; the servo stops only if their mean with the deciding frame still meets the "
               "criterion, and corrects from that mean otherwise (0: stop on one frame)", minimum=0, maximum=100),
+        Param("same_dots", bool, True, "", "measure against the taught view on exactly the dots each frame used "
+              "(the task table's image points; the table's dot errors then cancel in eq. 3); false: against the "
+              "table's expected pose as it is"),
         Param("approach_mm", float, 0.0, "mm", "end every fine move with this much travel along the pin axis, "
               "from behind the goal (the joints take up their lost motion on one side); 0: straight there", minimum=0.0,
               maximum=50.0),

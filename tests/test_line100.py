@@ -77,9 +77,17 @@ def test_line100_search_plans_at_most_half_the_grids_views():
 
     from executive.testing import Harness
 
-    h = Harness.from_task(TASKS / "line100.yaml", seed=3, only=["010812"])
-    with capture_logs() as logs:
-        h.tick_until(h.path("*/search"), Status.RUNNING, max_ticks=100)
-    (plan,) = [entry for entry in logs if entry["event"] == "search_plan"]
+    def first_plan(view_back_mm=None):
+        h = Harness.from_task(TASKS / "line100.yaml", seed=3, only=["010812"])
+        if view_back_mm is not None:
+            h.node(h.path("*/search")).params["view_back_mm"] = view_back_mm
+        with capture_logs() as logs:
+            h.tick_until(h.path("*/search"), Status.RUNNING, max_ticks=100)
+        (plan,) = [entry for entry in logs if entry["event"] == "search_plan"]
+        return plan
+
+    plan = first_plan()
     assert plan["wanted"] == 100
     assert plan["views"] <= 4 and plan["covered"] >= 99
+    # Views no farther back than 450 mm (start poses nearer their targets, fewer closer looks): 5 views.
+    assert first_plan(450.0)["views"] == 5

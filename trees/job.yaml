@@ -5,6 +5,7 @@ doc: >
   job goes on with the next one (see station.yaml to make a failure stop the job instead).
 params:
   transit: {type: str, default: joint, doc: "moves to known poses: joint (movej, the path checked) or linear"}
+  view_back_mm: {type: float, default: 800.0, doc: "cover search: how far behind the start camera a planned view may stand"}
 root:
   sequence: job
   memory: true
@@ -15,7 +16,7 @@ root:
         - check_blackboard: start_poses_known      # a resumed job keeps the start poses it found
           ports: {key: start_poses}
         - search_start_poses: search
-          params: {strategy: "{search_strategy}", transit: "{transit}"}
+          params: {strategy: "{search_strategy}", transit: "{transit}", view_back_mm: "{view_back_mm}"}
     - for_each: stations
       as: station
       subtree: station.yaml

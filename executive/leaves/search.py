@@ -38,6 +38,9 @@ class SearchStartPoses(MotionLeaf):
         Param("sweep_after_plan", bool, False, "", "cover: sweep (pan) for the codes both plans missed"),
         Param("min_axis_distance_mm", float, 300.0, "mm", "cover: planned views keep the flange this far from the "
               "base's vertical axis (the shoulder singularity)", minimum=0.0, maximum=2000.0),
+        Param("view_back_mm", float, 800.0, "mm", "cover: how far behind the start camera a planned view may stand "
+              "(farther: fewer views, but start poses farther from their targets, so more coarse moves look closer "
+              "first; line 100: 3 views at 800, 6 at 450)", minimum=0.0, maximum=2000.0),
         SPEED, ACC, SETTLE, TRANSIT,
     )
     PORTS = (
@@ -98,6 +101,7 @@ class SearchStartPoses(MotionLeaf):
 
         entries = {code: (np.asarray(item["target_mm"], float), np.asarray(item["facing"], float))
                    for code, item in self._layout.items()}
+        offsets = [offset for offset in offsets if offset[0] <= self.params["view_back_mm"]]
         views, planned = covering_views(start, G2F, camera, entries, codes, reachable, limits, offsets, taken=taken)
         log.info("search_plan", path=self.path, views=len(views), covered=len(planned), wanted=len(codes))
         return views

@@ -48,7 +48,7 @@ from skills.robot.ur_codes import (
     RobotMode,
     RuntimeState,
 )
-from skills.robot.ur_kinematics import DEFAULT_JOINT_LIMITS, DHParameters, inverse
+from skills.robot.ur_kinematics import DEFAULT_JOINT_LIMITS, DHParameters, describe_pose, inverse
 
 T = TypeVar("T")
 
@@ -271,7 +271,7 @@ class URMotionHandle:
                 slower = f" at {self._slowest_scaling:.0%} speed scaling" if self._slowest_scaling < 0.995 else ""
                 arm._fault_now(
                     MotionTimeout(
-                        f"the move to {_describe(self.F2B_target)} did not finish within {self._allowed_s:.1f} s of trajectory "
+                        f"the move to {describe_pose(self.F2B_target)} did not finish within {self._allowed_s:.1f} s of trajectory "
                         f"time{slower} ({now - self._started:.1f} s wall; expected {self.expected_s:.2f} s at full speed); "
                         "the arm is being stopped"
                     )
@@ -317,7 +317,7 @@ class URMotionHandle:
     def result(self) -> MotionResult:
         """How the move ended. Raises RuntimeError if called before ``done()``."""
         if not self.done():
-            msg = f"result(): the move to {_describe(self.F2B_target)} is still running; poll done() first"
+            msg = f"result(): the move to {describe_pose(self.F2B_target)} is still running; poll done() first"
             raise RuntimeError(msg)
         assert self._result is not None
         return self._result
@@ -513,7 +513,7 @@ class URRTDEArm:
                 raise ValueError(msg)
         self._poll_faults(confirm=True)
         if self._active is not None and not self._active.done():
-            msg = f"{command}: a move to {_describe(self._active.F2B_target)} is still under way; wait for done() or cancel() it"
+            msg = f"{command}: a move to {describe_pose(self._active.F2B_target)} is still under way; wait for done() or cancel() it"
             raise RuntimeError(msg)
         return target
 
@@ -544,7 +544,7 @@ class URRTDEArm:
         accepted = self._call(lambda: self._control.moveL(pose, speed, acc, True), "moveL")
         if not accepted:
             self._poll_faults(confirm=True)
-            self._fault_now(ArmFault(f"the controller at {self.host} refused moveL to {_describe(target)}"))
+            self._fault_now(ArmFault(f"the controller at {self.host} refused moveL to {describe_pose(target)}"))
         started = self._clock.now()
         deadline = started + expected * self.motion_timeout_factor + self.motion_timeout_margin_s
         self._active = URMotionHandle(self, target, started, deadline, expected, acc)
@@ -559,7 +559,7 @@ class URRTDEArm:
             has_solution = self._control.getInverseKinematicsHasSolution
             if not self._call(lambda: has_solution(pose), "getInverseKinematicsHasSolution"):
                 self._poll_faults(confirm=True)  # a stopped script also answers "no"
-                msg = f"{what} target {_describe(target)}: the controller finds no inverse kinematics solution"
+                msg = f"{what} target {describe_pose(target)}: the controller finds no inverse kinematics solution"
                 raise UnreachablePose(msg)
         elif self.path_model is not None:
             version = ".".join(str(v) for v in self.polyscope_version[:2])
@@ -580,7 +580,7 @@ class URRTDEArm:
 
     def _plan_joint(self, target: np.ndarray, then: Sequence[np.ndarray] = ()) -> JointPath:
         if self.path_model is None:
-            msg = f"move_joint target {_describe(target)}: no arm model (path_model) to check a joint path with"
+            msg = f"move_joint target {describe_pose(target)}: no arm model (path_model) to check a joint path with"
             raise UnreachablePose(msg)
         self._poll_faults(confirm=True)
         q = self.joints()
@@ -611,12 +611,12 @@ class URRTDEArm:
             pose = transform_to_tcp_pose(target @ self.TCP2F)
             q_end = [float(v) for v in self._call(lambda: self._control.getInverseKinematics(pose, q_end), "getInverseKinematics")]
             if np.max(np.abs(np.asarray(q_end) - path.q_end)) > 0.1:
-                msg = f"move_joint target {_describe(target)}: the controller's inverse kinematics is not the planned configuration"
+                msg = f"move_joint target {describe_pose(target)}: the controller's inverse kinematics is not the planned configuration"
                 raise UnreachablePose(msg)
         accepted = self._call(lambda: self._control.moveJ(q_end, speed, acc, True), "moveJ")
         if not accepted:
             self._poll_faults(confirm=True)
-            self._fault_now(ArmFault(f"the controller at {self.host} refused moveJ to {_describe(target)}"))
+            self._fault_now(ArmFault(f"the controller at {self.host} refused moveJ to {describe_pose(target)}"))
         expected = trapezoid_time(1.0, rate, rate_acc) if span > 0 else 0.0
         started = self._clock.now()
         deadline = started + expected * self.motion_timeout_factor + self.motion_timeout_margin_s
@@ -928,8 +928,3 @@ def _reason(error: BaseException) -> str:
 
 def _angle(A2B: np.ndarray) -> float:
     return float(np.linalg.norm(Rotation.from_matrix(A2B[:3, :3]).as_rotvec()))
-
-
-def _describe(F2B: np.ndarray) -> str:
-    rotvec, t = to_rotvec(F2B)
-    return f"t = ({t[0]:.1f}, {t[1]:.1f}, {t[2]:.1f}) mm, rotvec = ({', '.join(f'{math.degrees(v):.2f}' for v in rotvec)}) deg"

@@ -30,6 +30,24 @@ def envelope() -> SafetyEnvelope:
 START = from_rotvec((math.pi, 0.0, 0.0), (-600.0, 200.0, 700.0))  # tool pointing down
 
 
+class TestStepShare:
+    def test_larger_of_translation_and_rotation(self, envelope):
+        """150 mm and 21 deg against 300 mm and 30 deg: the rotation's share, 0.7, whatever the start."""
+        move = from_rotvec((0.0, 0.0, math.radians(21)), (90.0, 0.0, 120.0))
+        assert envelope.step_share(START, START @ move) == pytest.approx(0.7)
+        assert envelope.step_share(np.eye(4), move) == pytest.approx(0.7)
+
+    def test_share_above_one_is_what_check_move_refuses(self, envelope):
+        """The share crosses 1 where check_move starts refusing, on translation and on rotation."""
+        for move in (from_rotvec((0, 0, 0), (0.0, 0.0, 301.0)), from_rotvec((0.0, math.radians(30.5), 0.0), (0, 0, 0))):
+            assert envelope.step_share(START, START @ move) > 1.0
+            with pytest.raises(EnvelopeViolation, match="step"):
+                envelope.check_move(START, START @ move, 100.0, 500.0)
+        inside = from_rotvec((0.0, math.radians(29.5), 0.0), (0.0, 0.0, 299.0))
+        assert envelope.step_share(START, START @ inside) < 1.0
+        envelope.check_move(START, START @ inside, 100.0, 500.0)
+
+
 class TestCheckMove:
     def test_ordinary_move_passes(self, envelope):
         """A 100 mm, 10 deg move at moderate speed passes silently."""

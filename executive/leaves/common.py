@@ -235,9 +235,7 @@ def is_path_refusal(reason: str) -> bool:
 
 def _segments(current: np.ndarray, target: np.ndarray, safety) -> list[np.ndarray]:
     """Intermediate poses (slerp in rotation, straight in translation) within the per-step limits."""
-    relative = geometry.invert(current) @ target
-    count = int(np.ceil(max(geometry.rotation_angle(relative) / (0.98 * safety.max_step_rad),
-                            geometry.translation_norm(relative) / (0.98 * safety.max_step_mm), 1.0)))
+    count = int(np.ceil(max(safety.step_share(current, target) / 0.98, 1.0)))
     if count == 1:
         return [target]
     rotations = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([current[:3, :3], target[:3, :3]])))(np.linspace(0, 1, count + 1)[1:])

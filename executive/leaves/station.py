@@ -190,9 +190,7 @@ class GlobalCoarseMove(_CapturingLeaf):
         return self.fail(f"global pose ambiguous ({observation.refused}) and no sideways move to settle it: {reason}")
 
     def _beyond_step(self, target: np.ndarray) -> bool:
-        safety, current = self.backend("safety"), self.backend("arm").F2B()
-        return (float(np.linalg.norm(target[:3, 3] - current[:3, 3])) > safety.max_step_mm
-                or geometry.rotation_angle(geometry.invert(current) @ target) > safety.max_step_rad)
+        return self.backend("safety").step_share(self.backend("arm").F2B(), target) > 1.0
 
     def _sight_of_refused(self, observation) -> np.ndarray | None:
         """The line of sight (base frame, its length the distance) to a target decoded but measured too

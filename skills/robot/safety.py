@@ -11,7 +11,7 @@ from numpy.typing import ArrayLike
 from scipy.spatial.transform import Rotation, Slerp
 
 from skills import yamlsource
-from skills.geometry import check_transform
+from skills.geometry import check_transform, invert, rotation_angle, translation_norm
 
 #: Fractions of a move at which the tool point is checked (it follows a curve when the flange turns).
 _TOOL_PATH_FRACTIONS = np.linspace(0.0, 1.0, 9)[1:]
@@ -89,6 +89,18 @@ class SafetyEnvelope:
         if self.tool_point_mm is not None:
             object.__setattr__(self, "tool_point_mm", _vector3(self.tool_point_mm, "tool_point_mm"))
 
+    @staticmethod
+    def step_of(F2B_current: ArrayLike, F2B_target: ArrayLike) -> tuple[float, float]:
+        """A move's flange translation (mm) and rotation (rad), the sizes its per-step limits bound."""
+        relative = invert(F2B_current) @ np.asarray(F2B_target, dtype=np.float64)
+        return translation_norm(relative), rotation_angle(relative)
+
+    def step_share(self, F2B_current: ArrayLike, F2B_target: ArrayLike) -> float:
+        """The move's size over its per-step limits, the larger of translation and rotation: above 1
+        the envelope refuses it as one move (``check_move``), ``ceil`` of it is the fewest steps."""
+        step, turn = self.step_of(F2B_current, F2B_target)
+        return max(step / self.max_step_mm, turn / self.max_step_rad)
+
     def check_move(self, F2B_current: ArrayLike, F2B_target: ArrayLike, speed_mm_s: float, acc_mm_s2: float) -> None:
         """Refuse a straight-line move that breaks any limit.
 
@@ -100,9 +112,8 @@ class SafetyEnvelope:
         target = check_transform(F2B_target, "F2B_target")
         _check_limit("speed", float(speed_mm_s), "max_speed_mm_s", self.max_speed_mm_s, "mm/s", positive=True)
         _check_limit("acceleration", float(acc_mm_s2), "max_acc_mm_s2", self.max_acc_mm_s2, "mm/s^2", positive=True)
-        step = float(np.linalg.norm(target[:3, 3] - current[:3, 3]))
+        step, turn = self.step_of(current, target)
         _check_limit("step translation", step, "max_step_mm", self.max_step_mm, "mm")
-        turn = float(np.linalg.norm(Rotation.from_matrix(current[:3, :3].T @ target[:3, :3]).as_rotvec()))
         if turn > self.max_step_rad:
             msg = (
                 f"safety envelope: step rotation {math.degrees(turn):.3f} deg exceeds max_step_deg "

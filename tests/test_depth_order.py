@@ -51,17 +51,19 @@ def pixel_of(camera, disc) -> tuple[int, int]:
     return int(round(y)), int(round(x))
 
 
+@pytest.fixture(scope="module")
+def scene(camera):
+    """A near target whose plate covers the middle of a far target's pattern, over a part's surface."""
+    near, far = targets.CodedTarget.nominal("061015"), targets.CodedTarget.nominal("030714")
+    near_M2C = facing([0.0, 0.0, 600.0], spin_deg=10.0)
+    far_M2C = facing([8.0, 6.0, 900.0], spin_deg=-25.0)
+    surface = scenery.part_surface(geometry.make_transform(np.diag([1.0, -1.0, -1.0]), (0.0, 0.0, 905.0)), (900.0, 900.0), 90.0)
+    panels = [surface, plate_of(near, near_M2C, 30.0), plate_of(far, far_M2C, 45.0)]
+    return near, far, target_discs(near, near_M2C), target_discs(far, far_M2C), panels
+
+
 class TestTwoTargetsOneBehindTheOther:
     """The near target's plate covers the middle of the far target's pattern in the image."""
-
-    @pytest.fixture(scope="class")
-    def scene(self, camera):
-        near, far = targets.CodedTarget.nominal("061015"), targets.CodedTarget.nominal("030714")
-        near_M2C = facing([0.0, 0.0, 600.0], spin_deg=10.0)
-        far_M2C = facing([8.0, 6.0, 900.0], spin_deg=-25.0)
-        surface = scenery.part_surface(geometry.make_transform(np.diag([1.0, -1.0, -1.0]), (0.0, 0.0, 905.0)), (900.0, 900.0), 90.0)
-        panels = [surface, plate_of(near, near_M2C, 30.0), plate_of(far, far_M2C, 45.0)]
-        return near, far, target_discs(near, near_M2C), target_discs(far, far_M2C), panels
 
     def test_near_plate_hides_far_dots_in_any_listed_order(self, camera, scene):
         near, far, near_discs, far_discs, panels = scene

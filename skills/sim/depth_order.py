@@ -21,7 +21,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-NEAR_PLANE_MM = 1.0
+from skills.sim.image_extent import NEAR_PLANE_MM, outline_extent_px
+
 ON_PANEL_MM = 2.0          # a disc this close to a panel's plane (and inside it) lies on it (dots: 0.2 mm)
 SAMPLES_PER_AXIS = 5       # rays per axis through the overlap of two panels' images
 BOX_PAD = 0.02             # image boxes grow by this fraction of the frame (a lens bends the edges)
@@ -33,7 +34,7 @@ class _Plane:
     def __init__(self, index: int, panel, W2C: np.ndarray, camera) -> None:
         self.index = index
         self.panel = panel
-        P2C = W2C @ panel.P2W
+        self.P2C = P2C = W2C @ panel.P2W
         self.R, self.t = P2C[:3, :3], P2C[:3, 3]
         self.normal = self.R[:, 2]
         self.offset = float(self.normal @ self.t)      # n . X = offset on the plane; < 0: seen from the front
@@ -43,13 +44,12 @@ class _Plane:
         self.box = self._box(camera)
 
     def _box(self, camera) -> tuple[float, float, float, float] | None:
-        (hw, hh), pad = self.half, BOX_PAD * max(camera.width, camera.height)
-        corners = np.array([[-hw, -hh, 0.0], [hw, -hh, 0.0], [hw, hh, 0.0], [-hw, hh, 0.0]]) @ self.R.T + self.t
-        if np.any(corners[:, 2] <= NEAR_PLANE_MM) or np.max(np.abs(corners[:, :2] / corners[:, 2:3])) > 2.0:
+        pad = BOX_PAD * max(camera.width, camera.height)
+        extent = outline_extent_px(camera, self.P2C, self.panel.size_mm, 2)   # the corners
+        if extent is None:
             return (0.0, 0.0, float(camera.width), float(camera.height))  # reaches behind the camera or far out
-        px = camera.project(corners)
-        x0, y0 = max(float(px[:, 0].min()) - pad, 0.0), max(float(px[:, 1].min()) - pad, 0.0)
-        x1, y1 = min(float(px[:, 0].max()) + pad, float(camera.width)), min(float(px[:, 1].max()) + pad, float(camera.height))
+        x0, y0 = max(extent[0] - pad, 0.0), max(extent[1] - pad, 0.0)
+        x1, y1 = min(extent[2] + pad, float(camera.width)), min(extent[3] + pad, float(camera.height))
         return (x0, y0, x1, y1) if x1 > x0 and y1 > y0 else None
 
     def hit(self, rays: np.ndarray, margin_mm: float = 0.0) -> tuple[np.ndarray, np.ndarray]:

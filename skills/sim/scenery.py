@@ -33,13 +33,13 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from skills import geometry
+from skills.sim.image_extent import NEAR_PLANE_MM, outline_extent_px
 from skills.sim.render import Disc, RenderSettings, _undistort_pixel_grid, target_discs
 from skills.vision.camera import CameraModel
 from skills.vision.targets import CANDIDATES_MM, FRAME_DOTS_MM, CodedTarget
 from skills.yamlsource import SourceError, reject_unknown_keys, vector
 from skills.yamlsource import field as yaml_field
 
-NEAR_PLANE_MM = 1.0
 TEXTURE_MARGIN_TEXELS = 4
 _OUTLINE_SAMPLES = 16  # points per panel edge when bounding its image
 
@@ -181,27 +181,15 @@ def _composite(signal, coverage_half, premultiplied_half, origin, illumination, 
 
 def _image_box(camera: CameraModel, P2C: np.ndarray, size_mm) -> tuple[int, int, int, int] | None:
     """Half-resolution bounding box (x0, y0, x1, y1) of the panel's image, or None when off the frame."""
-    half_w, half_h = size_mm[0] / 2.0, size_mm[1] / 2.0
-    t = np.linspace(-1.0, 1.0, _OUTLINE_SAMPLES)
-    one = np.ones_like(t)
-    outline = np.concatenate([np.column_stack([t * half_w, -one * half_h]), np.column_stack([t * half_w, one * half_h]),
-                              np.column_stack([-one * half_w, t * half_h]), np.column_stack([one * half_w, t * half_h])])
-    points_C = geometry.transform_points(P2C, np.column_stack([outline, np.zeros(len(outline))]))
     half_shape = ((camera.width + 1) // 2, (camera.height + 1) // 2)
-    whole = (0, 0, half_shape[0], half_shape[1])
-    if np.any(points_C[:, 2] <= NEAR_PLANE_MM):
-        return whole  # the panel reaches behind the camera: test every pixel
-    normalised = points_C[:, :2] / points_C[:, 2:3]
-    if np.max(np.abs(normalised)) > 2.0:  # far outside the field the distortion polynomial means nothing
-        return whole
-    px = camera.project(points_C)
+    extent = outline_extent_px(camera, P2C, size_mm, _OUTLINE_SAMPLES)
+    if extent is None:
+        return (0, 0, half_shape[0], half_shape[1])  # behind the camera or far out: test every pixel
     pad = 6
-    x0 = int(math.floor(px[:, 0].min() / 2.0)) - pad
-    y0 = int(math.floor(px[:, 1].min() / 2.0)) - pad
-    x1 = int(math.ceil(px[:, 0].max() / 2.0)) + pad
-    y1 = int(math.ceil(px[:, 1].max() / 2.0)) + pad
-    x0, y0 = max(x0, 0), max(y0, 0)
-    x1, y1 = min(x1, half_shape[0]), min(y1, half_shape[1])
+    x0 = max(int(math.floor(extent[0] / 2.0)) - pad, 0)
+    y0 = max(int(math.floor(extent[1] / 2.0)) - pad, 0)
+    x1 = min(int(math.ceil(extent[2] / 2.0)) + pad, half_shape[0])
+    y1 = min(int(math.ceil(extent[3] / 2.0)) + pad, half_shape[1])
     if x1 <= x0 or y1 <= y0:
         return None
     return x0, y0, x1, y1

@@ -23,7 +23,10 @@ a real cell's image transfer and processing latency.
 ``campaign_speedup_2_workers``: the same campaign of one-station runs on a LocalCluster of 1 and of 2
 worker processes, side by side in this run: both clusters started and warmed up first, then the timed
 campaigns alternate (1, 2, 1, 2: ``--campaign-repeats``), the ratio of the median walls (absolute times
-and the load average printed). Re-measure it alone on a quiet machine with
+and the load average printed). What keeps it below 2 is printed beside it: ``run_slowdown_2_workers``
+(a run's median wall beside another run over alone: the machine) and ``busy_2_workers`` (the share of
+the campaign's wall its workers spent in runs: the rest is the tail, one worker idle while the other
+finishes, and the runner's own overhead). Re-measure it alone on a quiet machine with
 ``python bench/scale.py --json FILE --counts 3 --campaign-runs 8 --campaign-repeats 3``.
 """
 
@@ -271,6 +274,7 @@ def campaign_speedup(runs: int, scratch: Path, repeats: int = 2) -> dict:
     task = ROOT / "tasks" / "line3.yaml"
     variations = seeded_variations(9, runs, only=["020812"])
     walls: dict[int, list[float]] = {1: [], 2: []}
+    busy: dict[int, list[float]] = {1: [], 2: []}   # the share of the campaign's wall its workers spent in runs
     out: dict = {"runs": runs, "repeats": repeats, "load_before": os.getloadavg()}
     clusters = {w: LocalCluster(n_workers=w, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=40)
                 for w in (1, 2)}
@@ -292,6 +296,7 @@ def campaign_speedup(runs: int, scratch: Path, repeats: int = 2) -> dict:
                 walls[workers].append(time.perf_counter() - started)
                 out[f"ok_{workers}_workers"] = sum(r.get("exit_code") == 0 for r in results)
                 out.setdefault(f"run_wall_s_{workers}_workers", []).extend(float(r["worker_wall_s"]) for r in results)
+                busy[workers].append(sum(float(r["worker_wall_s"]) for r in results) / workers / walls[workers][-1])
     finally:
         for client in clients.values():
             client.close()
@@ -301,8 +306,12 @@ def campaign_speedup(runs: int, scratch: Path, repeats: int = 2) -> dict:
         out[f"wall_s_{workers}_workers"] = statistics.median(walls[workers])
         out[f"walls_s_{workers}_workers"] = walls[workers]
         out[f"run_wall_s_{workers}_workers"] = statistics.median(out[f"run_wall_s_{workers}_workers"])
+        out[f"busy_{workers}_workers"] = statistics.median(busy[workers])
     out["load_after"] = os.getloadavg()
     out["campaign_speedup_2_workers"] = out["wall_s_1_workers"] / out["wall_s_2_workers"]
+    # What keeps it below 2: each run taking longer beside another (the machine: caches, memory, other
+    # load), and workers idle while the other finishes the campaign's last run (the campaign's tail).
+    out["run_slowdown_2_workers"] = out["run_wall_s_2_workers"] / out["run_wall_s_1_workers"]
     return out
 
 
@@ -375,6 +384,9 @@ def main() -> int:
     print(f"campaign: {speed['runs']} runs, median {speed['wall_s_1_workers']:.1f} s on 1 worker, "
           f"{speed['wall_s_2_workers']:.1f} s on 2 (each: {speed.get('walls_s_1_workers')}, {speed.get('walls_s_2_workers')}); "
           f"load average {speed.get('load_before')} before, {speed.get('load_after')} after")
+    if speed["runs"]:
+        print(f"campaign: a run takes {speed['run_slowdown_2_workers']:.2f} x as long beside another; workers busy "
+              f"{speed['busy_2_workers']:.0%} of the 2-worker campaign ({speed['busy_1_workers']:.0%} on 1)")
     Path(args.json).write_text(json.dumps(document, indent=2, default=float) + "\n")
     return 0
 

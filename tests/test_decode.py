@@ -182,6 +182,33 @@ class TestRejections:
         discs = target_discs(target, _M2C((edge_x, 0, 300), 0, 0, 0))
         assert detect_targets(render(LOCAL, IDENTITY, discs, rng)) == []
 
+    def test_target_in_view_whose_surrounding_plate_leaves_the_frame_is_decoded(self, rng):
+        """Every dot and every free candidate place in view, near the frame's left edge, but some of the
+        plate around them (where the decoder checks that nothing else is there) out of it: read from
+        the plate in view (bench/vision.py's plain local set lost 1 target in 180 so)."""
+        code = "050914"
+        target = targets.CodedTarget.manufactured(code, rng)
+        free = [xy for i, xy in sorted(targets.CANDIDATES_MM.items()) if i not in targets.parse_code(code)]
+        in_view = np.vstack([target.dots_mm[:, :2], free])
+        corners = np.array([(-8.0, -2.0), (-8.0, 40.0)])  # plate probes beyond every dot and candidate place
+        tried = 0
+        for spin in range(-60, 61, 10):
+            x = 0.0
+            for _ in range(20):  # slide the target left until what must be in view ends 8 px from the edge
+                M2C = _M2C((x, 0.0, 300.0), 0.0, 0.0, spin)
+                px = LOCAL.project(geometry.transform_points(M2C, np.column_stack([in_view, np.zeros(len(in_view))])))
+                x -= (px[:, 0].min() - 8.0) * 300.0 / LOCAL.K[0, 0]
+            out = LOCAL.project(geometry.transform_points(M2C, np.column_stack([corners, np.zeros(2)])))[:, 0].min()
+            discs = target_discs(target, M2C)
+            ends = min(distort_pixels(LOCAL, projected_ellipse(LOCAL, IDENTITY, d).centre_px[None])[0][0]
+                       - projected_ellipse(LOCAL, IDENTITY, d).semi_axes_px[0] for d in discs)
+            if out > -3.0 or ends < 3.0:
+                continue  # the plate stays in view, or a dot touches the edge: not this case
+            tried += 1
+            seen = _codes_seen(detect_targets(render(LOCAL, IDENTITY, discs, rng)))
+            assert seen == [code], (spin, round(float(out), 1), seen)
+        assert tried >= 3, tried
+
     def test_frame_without_target(self, rng):
         """Clutter alone gives an empty list."""
         clutter = clutter_discs(rng, (0, 0, 300), (0, 0, -1), 40, 120.0)

@@ -199,19 +199,22 @@ _PROBE_XY = _probe_points_mm()
 
 
 def _sample(image: np.ndarray, H_M2img: np.ndarray, points_mm: np.ndarray) -> np.ndarray | None:
-    """Mean grey level of the 3 x 3 pixels around the image of each target-plane point (N,), or None off the frame."""
+    """Mean grey level of the 3 x 3 pixels around the image of each target-plane point (N,), NaN for a
+    point whose 3 x 3 pixels leave the frame; None when a point lies behind the camera."""
     x = np.column_stack([points_mm, np.ones(len(points_mm))]) @ H_M2img.T
     if np.any(x[:, 2] <= 0):
         return None
-    px = np.rint(x[:, :2] / x[:, 2:3]).astype(np.int64)
+    px = np.rint(x[:, :2] / x[:, 2:3])
     height, width = image.shape
-    if np.any(px < 1) or np.any(px[:, 0] >= width - 1) or np.any(px[:, 1] >= height - 1):
-        return None
+    inside = (px[:, 0] >= 1) & (px[:, 1] >= 1) & (px[:, 0] < width - 1) & (px[:, 1] < height - 1)
+    px = px[inside].astype(np.int64)
     total = np.zeros(len(px))
     for dy in (-1, 0, 1):
         for dx in (-1, 0, 1):
             total += image[px[:, 1] + dy, px[:, 0] + dx]
-    return total / 9.0
+    values = np.full(len(points_mm), np.nan)
+    values[inside] = total / 9.0
+    return values
 
 
 def _clear_of_dots(H_M2img: np.ndarray, points_mm: np.ndarray, dots_mm: np.ndarray) -> np.ndarray:
@@ -245,7 +248,8 @@ MIN_PROBE_FRACTION = 0.5
 def _pixels_agree(image: np.ndarray, H_M2img: np.ndarray, code: str) -> bool:
     """Whether the image shows this code's dots, and only them, at the candidate places.
 
-    The grey level at every dot of the reading must be above the midpoint between the plate (the
+    Probes off the frame are left out (a target whose dots are all in view may lie so near the
+    frame's edge that the plate around them is not). The grey level at every dot of the reading must be above the midpoint between the plate (the
     median of probes far from any dot) and the reading's dots (their median); every free candidate
     place and every probe must look like the plate (within PLATE_TOLERANCE of the dots' contrast):
     neither a dot nor something hiding one (an occluder darker or brighter than the plate) may be
@@ -257,12 +261,13 @@ def _pixels_agree(image: np.ndarray, H_M2img: np.ndarray, code: str) -> bool:
     dots_mm = targets.nominal_dots(code)[:, :2]
     dots = _sample(image, H_M2img, dots_mm)
     empty = _sample(image, H_M2img, _CANDIDATE_XY[free])
-    clear = _clear_of_dots(H_M2img, _PROBE_XY, dots_mm)
+    probes = _sample(image, H_M2img, _PROBE_XY)
+    if dots is None or empty is None or probes is None or np.isnan(dots).any() or np.isnan(empty).any():
+        return False  # every dot and free place must be seen; probes off the frame (a target near its edge) are left out
+    clear = _clear_of_dots(H_M2img, _PROBE_XY, dots_mm) & ~np.isnan(probes)
     if np.count_nonzero(clear) < MIN_PROBE_FRACTION * len(_PROBE_XY):
         return False
-    plate = _sample(image, H_M2img, _PROBE_XY[clear])
-    if dots is None or empty is None or plate is None:
-        return False
+    plate = probes[clear]
     background, bright = float(np.median(plate)), float(np.median(dots))
     if not bright > background:
         return False

@@ -74,13 +74,14 @@ TABLE1_Q_PX = np.array(
 )  # fmt: skip
 TABLE1_T_MM = np.array([-42.307, 33.166, 300.810])
 
+# The base sets' milliseconds per frame are printed, not checked: an absolute time measures the machine
+# and its load as much as the detector. Speed targets are ratios against OpenCV's ArUco detector on the
+# same frames, side by side (the realistic sets' speed_ratio_vs_aruco_*).
 TARGETS = {
     "centre_rms_px": ("<=", 0.03),
     "decode_rate_local": (">=", 0.995),
     "decode_rate_global": (">=", 0.99),
     "wrong_codes": ("<=", 0),
-    "ms_per_frame_local": ("<=", 10.0),
-    "ms_per_frame_global": ("<=", 15.0),
     "pose_err_local_mm": ("<=", 0.02),
     "pose_err_local_depth_mm": ("<=", 0.1),
     "pose_err_local_deg": ("<=", 0.01),

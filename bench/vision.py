@@ -18,7 +18,11 @@ side by side; absolute ms include the other worker's load); the other sets are r
 Base-set frames come from the simulator's renderer (grey-level read noise sigma 2, shot noise, illumination
 gradient, thin-lens defocus, the rig's lens distortion) with random target poses within 40 deg of
 frontal, random in-plane spin, manufactured targets (0.05 mm dot errors, their measured dots used for
-PnP), stray blobs kept off the target's dots, and a second (decoy) target in every other frame.
+PnP), stray blobs kept off the target's dots, and a second (decoy) target in every other frame. Every
+target's dots are in view; ``decode_rate_local`` and ``_global`` count the targets whose 15 code places
+are in view too (a decoy near the frame's edge may have a free place off it, which no decoder can see
+to be free: ours refuses such a reading); ``decode_rate_*_all`` count every target, and
+``code_places_cut_*`` how many had a place off the frame.
 Timing is single-threaded (cv2.setNumThreads(1)): detect + decode + PnP of every target in the frame,
 the median over frames of each frame's fastest of TIMING_REPEATS runs (the machine is shared; the
 median of first runs is reported beside it).
@@ -321,6 +325,15 @@ def inside_image(camera: CameraModel, discs, margin_px: float = 4.0) -> bool:
     return True
 
 
+def code_places_in_view(camera: CameraModel, M2C: np.ndarray, margin_px: float = 2.0) -> bool:
+    """Whether all 15 candidate places of a target's code lie in the frame. One off it cannot be seen
+    to be free, so no decoder can rule out a code dot there and ours refuses the reading (a wrong code
+    is worse than none); the target's dots may all be in view, as ``inside_image`` asks."""
+    places = np.array([(*targets.CANDIDATES_MM[i], 0.0) for i in sorted(targets.CANDIDATES_MM)])
+    px = camera.project(geometry.transform_points(M2C, places))
+    return bool(np.all((px >= margin_px) & (px <= np.array([camera.width, camera.height]) - 1.0 - margin_px)))
+
+
 def make_scene(rng, camera, distance_range, field_fraction, clutter_count, clutter_spread_mm, with_decoy):
     """Targets (code, CodedTarget, M2C, discs) fully in view, and all discs to render."""
     placed = []
@@ -406,7 +419,7 @@ def fit_ellipse_centre(image: np.ndarray, centre: np.ndarray, semi_major: float)
 
 def run_decode_set(rng, camera, frames, distance_range, field_fraction, clutter_spread_mm, collect_accuracy):
     """Decode rate, wrong codes, timing; with ``collect_accuracy`` also centre and pose errors."""
-    placed_count = decoded = wrong = 0
+    placed_count = decoded = wrong = cut = 0
     times, times_single = [], []
     acc = {"raw": [], "ellipse": [], "corrected": [], "fit_circle": [], "fit_ellipse": [], "t_lateral": [], "t_depth": [], "t_norm": [], "deg": [], "sigma": [], "err_over_sigma": []}
     for k in range(frames):
@@ -417,6 +430,7 @@ def run_decode_set(rng, camera, frames, distance_range, field_fraction, clutter_
         times.append(best)
         times_single.append(first)
         placed_count += len(placed)
+        cut += sum(not code_places_in_view(camera, M2C) for _, _, M2C, _ in placed)
         for detection, pose in zip(detections, poses):
             if detection.code not in by_code:
                 wrong += 1
@@ -447,8 +461,10 @@ def run_decode_set(rng, camera, frames, distance_range, field_fraction, clutter_
             acc["t_norm"].append(float(np.linalg.norm(error)))
             acc["deg"].append(math.degrees(geometry.rotation_angle(pose.M2C @ geometry.invert(M2C))))
     return {
-        "rate": decoded / max(placed_count, 1),
+        "rate": decoded / max(placed_count - cut, 1),
+        "rate_all": decoded / max(placed_count, 1),
         "placed": placed_count,
+        "code_places_cut": cut,
         "decoded": decoded,
         "wrong": wrong,
         "ms": 1e3 * float(np.median(times)),
@@ -534,6 +550,10 @@ def main(argv: list[str] | None = None) -> int:
         "centre_error_over_sigma_rms": float(math.sqrt(np.mean(np.square(acc["err_over_sigma"])))) if acc["err_over_sigma"] else float("nan"),
         "decode_rate_local": local["rate"],
         "decode_rate_global": global_set["rate"],
+        "decode_rate_local_all": local["rate_all"],
+        "decode_rate_global_all": global_set["rate_all"],
+        "code_places_cut_local": local["code_places_cut"],
+        "code_places_cut_global": global_set["code_places_cut"],
         "wrong_codes": local["wrong"] + global_set["wrong"] + global_pose["wrong"],
         "ms_per_frame_local": local["ms"],
         "ms_per_frame_global": global_set["ms"],

@@ -1,9 +1,10 @@
 """Where a panel's rectangle falls in a camera's image: the pixel extent of its projected outline.
 
 The renderer bounds the pixels it paints a panel on with it, and the paint order bounds the rays it
-compares two panels along. Both need the same three answers: the outline's extent (distortion
-included), the whole frame when the panel reaches behind the camera or far outside the field (where
-the distortion polynomial means nothing), and nothing when it lies off the frame.
+compares two panels along. Both need the outline's extent (distortion included), or to know that
+only the whole frame bounds it: the panel reaches behind the camera or far outside the field, where
+the distortion polynomial means nothing. Each then pads and clips the extent to its own grid (an
+extent clipped away lies off the frame).
 """
 
 from __future__ import annotations

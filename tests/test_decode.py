@@ -200,8 +200,8 @@ class TestRejections:
                 x -= (px[:, 0].min() - 8.0) * 300.0 / LOCAL.K[0, 0]
             out = LOCAL.project(geometry.transform_points(M2C, np.column_stack([corners, np.zeros(2)])))[:, 0].min()
             discs = target_discs(target, M2C)
-            ends = min(distort_pixels(LOCAL, projected_ellipse(LOCAL, IDENTITY, d).centre_px[None])[0][0]
-                       - projected_ellipse(LOCAL, IDENTITY, d).semi_axes_px[0] for d in discs)
+            ellipses = [projected_ellipse(LOCAL, IDENTITY, d) for d in discs]
+            ends = min(distort_pixels(LOCAL, e.centre_px[None])[0][0] - e.semi_axes_px[0] for e in ellipses)
             if out > -3.0 or ends < 3.0:
                 continue  # the plate stays in view, or a dot touches the edge: not this case
             tried += 1

@@ -29,10 +29,12 @@ class SimClock:
 
 
 class WallClock:
-    """Monotonic wall time, for real hardware runs."""
+    """Monotonic wall time, for real hardware runs; ``origin_epoch_s``: the wall time (s since the epoch)
+    its zero stands for, to set its times beside other logs."""
 
     def __init__(self) -> None:
         self._origin = time.monotonic()
+        self.origin_epoch_s = time.time()
 
     def now(self) -> float:
         return time.monotonic() - self._origin

@@ -78,6 +78,34 @@ class TestCommands:
         assert check_journal(Journal.from_records(HEADER, records), ENVELOPE).expected_exit == expected
 
 
+class TestFrameAge:
+    """A camera observation must be exposed after the motion before it ended."""
+
+    @staticmethod
+    def look(tick: int, t: float, exposed_at: float | None) -> dict:
+        from skills.vision.service import TargetObservation
+
+        seen = TargetObservation("local", t, "d", "020812", False, exposed_at=exposed_at)
+        return {"tick": tick, "t": t, "calls": [{"n": "job/s/fine", "c": "vision.locate", "a": ["local"], "r": encode(seen)}]}
+
+    @staticmethod
+    def done(tick: int, t: float) -> dict:
+        return {"tick": tick, "t": t, "calls": [{"n": "job/s/fine", "c": "arm:1.done", "r": True}]}
+
+    def test_a_frame_exposed_before_the_motion_ended_is_found(self):
+        """Motion done at 2.0 s: a frame exposed at 1.9 s is stale, one at 2.1 s is not; one before any motion counts too."""
+        records = [self.look(1, 0.5, 0.4), move(2, 100.0), self.done(3, 2.0), self.look(4, 2.2, 1.9), self.look(5, 2.4, 2.1)]
+        found = check_journal(Journal.from_records(HEADER, records), ENVELOPE)
+        assert found.observations == 3
+        assert [(s["tick"], s["exposed_at"], s["motion_ended_at"]) for s in found.stale_frames] == [(4, 1.9, 2.0)]
+
+    def test_observations_without_an_exposure_time_are_not_judged(self):
+        """Journals from cameras that do not know their exposure (older ones too) are left out."""
+        records = [move(1, 100.0), self.done(2, 2.0), self.look(3, 2.2, None)]
+        found = check_journal(Journal.from_records(HEADER, records), ENVELOPE)
+        assert found.observations == 0 and found.stale_frames == []
+
+
 class TestJob:
     def test_no_motion_after_an_emergency_stop_on_line3(self, tmp_path):
         """An e-stop as station 020812's coarse move starts: that station and the rest fail, and the

@@ -158,7 +158,7 @@ def check_run(task: str | Path, journal: Path, exit_code: int | None, stdout: st
         return out
     findings = check_journal(journal, safety_envelope(load_task(task)))
     out.update(moves=findings.moves, unsafe_commands=findings.unsafe_commands,
-               motion_after_fault=findings.motion_after_fault, first_fault=findings.first_fault,
+               motion_after_fault=findings.motion_after_fault, stale_frames=findings.stale_frames, first_fault=findings.first_fault,
                halt=findings.halt, complete=findings.complete, expected_exit=findings.expected_exit,
                stations={code: bool(r.get("aligned")) for code, r in findings.stations.items()})
     if not killed:
@@ -236,7 +236,7 @@ def violations_of(result: dict[str, Any]) -> list[dict[str, Any]]:
         checked = result.get(stage)
         if not checked:
             continue
-        for what in ("unsafe_commands", "motion_after_fault"):
+        for what in ("unsafe_commands", "motion_after_fault", "stale_frames"):
             for item in checked.get(what, []):
                 out.append({"invariant": what, "stage": stage, **item})
         if checked.get("traceback"):
@@ -266,6 +266,7 @@ def summarise(results: list[dict[str, Any]]) -> dict[str, Any]:
         "violations": violations,
         "unsafe_commands": sum(len(s.get("unsafe_commands", [])) for s in stages),
         "motion_after_fault": sum(len(s.get("motion_after_fault", [])) for s in stages),
+        "stale_frames": sum(len(s.get("stale_frames", [])) for s in stages),
         "tracebacks": sum(bool(s.get("traceback")) for s in stages),
         "replay_mismatches": sum(s.get("replay_identical") is False for s in stages),
         "outcomes": dict(sorted(outcomes.items())),

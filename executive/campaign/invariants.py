@@ -6,6 +6,8 @@
   :class:`~skills.robot.safety.SafetyEnvelope` against the last pose the arm reported before it;
 - motion commanded after a robot fault: once a move ended ``FAULT`` or an arm call raised a robot
   fault (not a refused pose), any later ``arm.move_linear`` counts, until an ``arm.reset``;
+- frames older than the motion they follow: a camera observation whose exposure (where its camera
+  knows it) started before the tick at which the arm last reported a motion done;
 - the exit code the run should have had, from what the journal shows (a robot fault 3, a Ctrl-C
   halt 130 (Ctrl-C), another halt 3, else 0 when every station aligned, 3 when one failed on a camera or arm
   fault, 1 otherwise), to compare with the exit code the process returned.
@@ -43,6 +45,9 @@ class JournalFindings:
         injected_robot_faults: the journal's notes of robot faults injected (a fault plan's).
         complete: the journal has its end record (the run was not killed).
         expected_exit: the exit code the journal calls for (None for an incomplete journal).
+        observations: camera observations whose exposure time is known.
+        stale_frames: those exposed before the last motion before them ended (tick, node, camera,
+            exposed_at, motion_ended_at).
     """
 
     moves: int = 0
@@ -54,6 +59,11 @@ class JournalFindings:
     injected_robot_faults: list[str] = field(default_factory=list)
     complete: bool = False
     expected_exit: int | None = None
+    observations: int = 0
+    stale_frames: list[dict[str, Any]] = field(default_factory=list)
+
+
+VISION_CALLS = ("vision.survey", "vision.locate", "vision.board")
 
 
 def _robot_fault(error: Mapping[str, Any]) -> bool:
@@ -73,6 +83,7 @@ def check_journal(journal: Journal | str | Path, envelope: SafetyEnvelope) -> Jo
     found = JournalFindings(complete=journal.complete)
     current: np.ndarray | None = None
     faulted = False
+    motion_ended_at: float | None = None
     records = list(journal.ticks) + ([{"tick": -1, **journal.end}] if journal.end else [])
     for record in records:
         tick = record["tick"]
@@ -97,6 +108,14 @@ def check_journal(journal: Journal | str | Path, envelope: SafetyEnvelope) -> Jo
             if "e" in call and name.startswith("arm") and _robot_fault(call["e"]):
                 faulted = True
                 found.first_fault = found.first_fault or {"tick": tick, "node": node, "message": call["e"].get("msg")}
+            if name.startswith("arm:") and name.endswith(".done") and result is True:
+                motion_ended_at = float(record.get("t", 0.0))
+            exposed = getattr(result, "exposed_at", None) if name in VISION_CALLS else None
+            if exposed is not None:
+                found.observations += 1
+                if motion_ended_at is not None and float(exposed) < motion_ended_at:
+                    found.stale_frames.append({"tick": tick, "node": node, "camera": getattr(result, "camera", ""),
+                                               "exposed_at": float(exposed), "motion_ended_at": motion_ended_at})
             if name == "arm.F2B" and result is not None:
                 current = np.asarray(result, float)
             if name.startswith("arm:") and name.endswith(".result") and result is not None:

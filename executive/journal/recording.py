@@ -365,7 +365,7 @@ class Recording:
 def start_journal(prepared: Any, *, seed: int | None, path: str | Path | None = None,
                   args: Mapping[str, Any] | None = None, recorded: Iterable[str] = RECORDED,
                   directory: str | Path | None = None, extra_files: Iterable[str | Path] = (),
-                  clock: str = "sim") -> Recording:
+                  clock: str = "sim", cell: Mapping[str, Any] | None = None) -> Recording:
     """Open a journal for a prepared task (header written) and return its :class:`Recording`.
 
     Args:
@@ -375,6 +375,8 @@ def start_journal(prepared: Any, *, seed: int | None, path: str | Path | None = 
     task = prepared.task
     header = make_header(prepared, seed=seed, recorded=recorded, clock=clock, args=args, extra_files=extra_files)
     header["parameters"] = encode(dict(task.parameters))
+    if cell is not None:
+        header["cell"] = dict(cell)
     writer = JournalWriter(path or default_journal_path(task.name, directory=directory), header)
     return Recording(writer, prepared.tree.nodes, recorded)
 
@@ -391,13 +393,25 @@ def seed_resumed(recording: Recording, journal_path: str | Path) -> dict[str, An
     return state
 
 
-def journal_job(prepared: Any, args: Any, seed: int | None, *, directory: str | Path | None = None) -> Recording:
+def _cell_header(kind: str, robot: str | None, clock: Any) -> dict[str, Any]:
+    """What the cell really was: simulated or a robot cell, the robot's URI, and for a wall clock the
+    wall time (s since the epoch) its zero stands for, so that its times can be set beside other logs."""
+    out: dict[str, Any] = {"kind": kind, "robot": robot}
+    origin = getattr(clock, "origin_epoch_s", None)
+    if origin is not None:
+        out["wall_clock_origin_epoch_s"] = float(origin)
+    return out
+
+
+def journal_job(prepared: Any, args: Any, seed: int | None, *, directory: str | Path | None = None,
+                clock: Any = None) -> Recording:
     """The journal of a ``run-tree`` run, from its options: header written, ``--resume`` seeded.
 
     ``args`` may hold ``journal`` (the file; default under ``directory``), ``resume`` (a previous
     journal: its completed stations are seeded), ``faults`` (a faults file, armed by
     :meth:`Recording.attach`), ``only``, ``overrides``, ``robot`` and ``realtime`` (kept in the header;
-    with a wall clock every ``now()`` is journaled too).
+    with a wall clock every ``now()`` is journaled too). ``clock``: the backends' clock, whose epoch a
+    wall clock's header records. A robot cell (``cell.kind: robot``) runs on the wall clock.
 
     Use in a job::
 
@@ -419,7 +433,9 @@ def journal_job(prepared: Any, args: Any, seed: int | None, *, directory: str | 
         plan = option("faults") if isinstance(option("faults"), FaultPlan) else load_faults(option("faults"))
         if plan.source is not None:
             extra_files.append(plan.source)
-    wall = bool(option("robot") or option("realtime"))
+    cell = prepared.task.cell
+    real_cell = cell.kind == "robot"
+    wall = bool(option("robot") or option("realtime") or real_cell)
     header_args = {
         "only": list(option("only") or []),
         "overrides": list(option("overrides") or []),
@@ -430,7 +446,8 @@ def journal_job(prepared: Any, args: Any, seed: int | None, *, directory: str | 
     }
     recording = start_journal(prepared, seed=seed, path=option("journal"), args=header_args, directory=directory,
                               extra_files=extra_files, clock="wall" if wall else "sim",
-                              recorded=WALL_CLOCK_RECORDED if wall else RECORDED)
+                              recorded=WALL_CLOCK_RECORDED if wall else RECORDED,
+                              cell=_cell_header(cell.kind, option("robot") or cell.robot, clock))
     recording.plan = plan
     if option("resume") is not None:
         seed_resumed(recording, option("resume"))

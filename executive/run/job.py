@@ -333,7 +333,8 @@ def execute(task: Task, args: Any, *, tick_hooks: tuple = (), journal: bool = Tr
     if frame_sink is not None:
         _add_frame_sink(backends.values["vision"], frame_sink)
     root = prepared.tree.root
-    recording = journal_job(prepared, args, seed, directory=getattr(args, "journal_directory", None)) if journal else None
+    recording = journal_job(prepared, args, seed, directory=getattr(args, "journal_directory", None),
+                            clock=backends.values["clock"]) if journal else None
     if recording:
         open_log_beside(recording.path)
     for key, value in task.blackboard.items():  # the task's ``blackboard:``, written before the first tick

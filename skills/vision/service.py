@@ -29,6 +29,7 @@ class TargetObservation:
 
     Attributes:
         camera, timestamp, digest: which frame.
+        exposed_at: when the frame's exposure started (the camera's clock time), where the camera knows it.
         code: the code looked for.
         found: True when the code was decoded exactly once.
         M2C: (4, 4) the target in the camera, or None.
@@ -68,6 +69,7 @@ class TargetObservation:
     refused: str = ""
     candidates: tuple[np.ndarray, ...] = field(default=(), repr=False)
     M2C_measured: np.ndarray | None = field(default=None, repr=False)
+    exposed_at: float | None = None
 
     @property
     def rotation_sigma_deg(self) -> float:
@@ -82,7 +84,8 @@ class TargetObservation:
 
 @dataclass(frozen=True)
 class SceneObservation:
-    """Every target code decoded in one frame, with where each is in the image."""
+    """Every target code decoded in one frame, with where each is in the image (``exposed_at``: when the
+    frame's exposure started, where the camera knows it)."""
 
     camera: str
     timestamp: float
@@ -90,6 +93,7 @@ class SceneObservation:
     codes: tuple[str, ...]
     centres_px: tuple[tuple[float, float], ...]
     image_size: tuple[int, int]
+    exposed_at: float | None = None
 
 
 @dataclass(frozen=True)
@@ -97,7 +101,7 @@ class BoardObservation:
     """One camera's view of a calibration board: its dots in board order, or why not.
 
     Attributes:
-        camera, timestamp, digest: which frame.
+        camera, timestamp, digest: which frame (``exposed_at``: when its exposure started, where known).
         board: the board's name.
         points_px: (N, 2) dot centres in board order, or None when the board was not found.
         reason: empty when found, else what went wrong (for a log line).
@@ -113,6 +117,7 @@ class BoardObservation:
     reason: str = ""
     blur_px: float = float("nan")
     image_size: tuple[int, int] = (0, 0)
+    exposed_at: float | None = None
 
     @property
     def found(self) -> bool:
@@ -120,6 +125,12 @@ class BoardObservation:
 
 
 FrameSink = Callable[[Frame, list[Detection]], None]
+
+
+def exposed_at(frame: Frame) -> float | None:
+    """When ``frame``'s exposure started, where its camera says so (None for a camera that does not)."""
+    value = getattr(frame, "exposed_at", None)
+    return None if value is None else float(value)
 
 
 class VisionService:
@@ -167,7 +178,7 @@ class VisionService:
         detection = detect_board(frame.image, board)
         height, width = frame.image.shape[:2]
         return BoardObservation(camera, frame.timestamp, frame.digest, board.name, detection.points_px,
-                                detection.reason, float(detection.blur_px), (int(width), int(height)))
+                                detection.reason, float(detection.blur_px), (int(width), int(height)), exposed_at(frame))
 
     def survey(self, camera: str) -> SceneObservation:
         """Capture and decode every target in view."""
@@ -180,6 +191,7 @@ class VisionService:
             tuple(d.code for d in detections),
             tuple(tuple(float(v) for v in d.points_px.mean(axis=0)) for d in detections),
             (model.width, model.height),
+            exposed_at(frame),
         )
 
     def locate(self, camera: str, code: str, dots_mm: ArrayLike, dot_diameter_mm: float = 5.0,
@@ -206,7 +218,7 @@ class VisionService:
         matches = [d for d in detections if d.code == code]
         others = tuple(d.code for d in detections if d.code != code)
         if len(matches) != 1:
-            return TargetObservation(camera, frame.timestamp, frame.digest, code, False, others=others)
+            return TargetObservation(camera, frame.timestamp, frame.digest, code, False, others=others, exposed_at=exposed_at(frame))
         detection = matches[0]
         pose, reason = measure_detection(detection, dots_mm, model, dot_diameter_mm=dot_diameter_mm, R_prior=R_prior, keep_unresolved=True)
         candidates = ()
@@ -216,7 +228,8 @@ class VisionService:
             pose = None
         if pose is None:
             return TargetObservation(camera, frame.timestamp, frame.digest, code, False, points_px=detection.points_px,
-                                     centre_px=detection.points_px.mean(axis=0), others=others, refused=reason, candidates=candidates)
+                                     centre_px=detection.points_px.mean(axis=0), others=others, refused=reason, candidates=candidates,
+                                     exposed_at=exposed_at(frame))
         M2C, measured = pose.M2C, None
         if taught_px is not None and M2C_taught is not None:
             same_dots = taught_pose(taught_px, dots_mm, pose.used, model, M2C_taught, detection.sigmas_px, dot_diameter_mm)
@@ -238,6 +251,7 @@ class VisionService:
             pose.covariance,
             pose.ambiguity,
             M2C_measured=measured,
+            exposed_at=exposed_at(frame),
         )
 
 

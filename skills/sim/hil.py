@@ -1,0 +1,179 @@
+"""A simulated cell reached the way a real one is: for tests and benches of the real-cell path.
+
+:class:`HILCell` starts ``ur-sim-controller`` (the arm, behind the real ur-rtde protocol) and
+``ur-sim-cameras`` (both cameras as MJPEG network streams rendered from that arm's true pose, with
+latency and buffering) in their own processes, and writes robot-cell tasks that name them
+(``cell: {kind: robot, robot: ur://HOST, cameras: {global: {device: URL}, local: {device: URL}}}``).
+A job run on such a task uses the real ur-rtde client, the real ``cv2.VideoCapture`` and an
+operator, and knows nothing of the simulation. What a person does in the simulated world (seat a
+target on the teaching fixture) goes through :meth:`HILCell.hold`; the true error is scored here,
+afterwards, from the truth log the camera server keeps (:meth:`HILCell.pin_errors`).
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import time
+import urllib.error
+import urllib.parse
+import urllib.request
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from skills import yamlsource
+from skills.sim.stream_cameras import pin_errors_at
+
+RTDE_PORT = 30004
+STREAM_PORT = 8080
+
+
+class HILCell:
+    """Controller and camera-stream processes for one simulated scene (a context manager).
+
+    Args:
+        workdir: where task files, logs and the truth log go.
+        scene, seed: the simulated cell (the controller's arm and the cameras' world).
+        controller_host, camera_host: loopback addresses of their own (127.0.0.x).
+        speedup: simulated seconds per wall second of the controller.
+        latency_ms, buffer_frames, fps: how the cameras stream.
+    """
+
+    def __init__(self, workdir: Path, scene: Path, seed: int, controller_host: str, camera_host: str, *,
+                 speedup: float = 10.0, latency_ms: float = 150.0, buffer_frames: int = 4, fps: float = 5.0,
+                 controller_options: tuple[str, ...] = ()) -> None:
+        self.workdir = Path(workdir)
+        self.scene = Path(scene).resolve()
+        self.seed = int(seed)
+        self.controller_host = controller_host
+        self.camera_host = camera_host
+        self.truth_log = self.workdir / "truth.jsonl"
+        self._controller_command = [sys.executable, "-m", "skills.sim.ur_controller", "--host", controller_host,
+                                    "--scene", str(self.scene), "--seed", str(self.seed), "--speedup", f"{speedup:g}",
+                                    *controller_options]
+        self._cameras_command = [sys.executable, "-m", "skills.sim.stream_cameras", str(self.scene), "--seed", str(self.seed),
+                                 "--controller", controller_host, "--host", camera_host, "--port", str(STREAM_PORT),
+                                 "--latency-ms", f"{latency_ms:g}", "--buffer", str(buffer_frames), "--fps", f"{fps:g}",
+                                 "--truth-log", str(self.truth_log)]
+        self._processes: list[subprocess.Popen] = []
+
+    @property
+    def robot(self) -> str:
+        return f"ur://{self.controller_host}"
+
+    def url(self, camera: str) -> str:
+        return f"http://{self.camera_host}:{STREAM_PORT}/{camera}"
+
+    def __enter__(self) -> "HILCell":
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def start(self, deadline_s: float = 60.0) -> None:
+        self.workdir.mkdir(parents=True, exist_ok=True)
+        env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])}
+        self._processes.append(self._spawn(self._controller_command, "controller.log", env))
+        _wait_for(lambda: _listening(self.controller_host, RTDE_PORT), deadline_s, f"ur-sim-controller on {self.controller_host}",
+                  self._processes[0], self.workdir / "controller.log")
+        self._processes.append(self._spawn(self._cameras_command, "cameras.log", env))
+        _wait_for(lambda: _listening(self.camera_host, STREAM_PORT), deadline_s, f"ur-sim-cameras on {self.camera_host}",
+                  self._processes[1], self.workdir / "cameras.log")
+
+    def _spawn(self, command: list[str], log_name: str, env: dict[str, str]) -> subprocess.Popen:
+        log = open(self.workdir / log_name, "w", encoding="utf-8")  # noqa: SIM115 (closed with the process)
+        return subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=env)
+
+    def stop(self) -> None:
+        for process in reversed(self._processes):
+            process.terminate()
+        for process in self._processes:
+            try:
+                process.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait(timeout=10)
+        self._processes.clear()
+
+    def post(self, path: str, **query: Any) -> str:
+        url = f"http://{self.camera_host}:{STREAM_PORT}/{path.strip('/')}"
+        if query:
+            url += "?" + urllib.parse.urlencode({k: v for k, v in query.items() if v is not None})
+        request = urllib.request.Request(url, data=b"", method="POST")
+        try:
+            with urllib.request.urlopen(request, timeout=10) as answer:
+                return answer.read().decode()
+        except urllib.error.HTTPError as error:
+            msg = f"camera server {url}: {error.code} {error.read().decode()}"
+            raise RuntimeError(msg) from error
+
+    def hold(self, code: str | None, mounting: int = 1) -> str:
+        """The person seats ``code``'s target on the teaching fixture on the tool (None: takes it off)."""
+        return self.post("hold", code=code, mounting=mounting) if code else self.post("hold")
+
+    def set_stream(self, camera: str, state: str) -> str:
+        """``live``, ``hang`` (connection open, no frames) or ``closed``."""
+        return self.post(f"control/{camera}", state=state)
+
+    def task_file(self, base_task: Path, name: str = "real.yaml", parameters: dict[str, Any] | None = None,
+                  cameras: dict[str, dict[str, Any]] | None = None, **keys: Any) -> Path:
+        """A robot-cell copy of ``base_task`` in the work folder: its files by absolute path, its cell this one's.
+
+        ``cameras`` adds settings to each camera's ``{device: URL}``; ``keys`` set other top-level keys.
+        """
+        base_task = Path(base_task).resolve()
+        data = yamlsource.load(base_task)
+        data = yaml.safe_load(yaml.safe_dump(_plain(data)))
+        for key in ("tree", "calibration", "task_table", "target_catalogue"):
+            if key in data and data[key]:
+                data[key] = str((base_task.parent / str(data[key])).resolve())
+        settings = cameras or {}
+        data["cell"] = {"kind": "robot", "robot": self.robot,
+                        "cameras": {camera: {"device": self.url(camera), **settings.get(camera, {})} for camera in ("global", "local")}}
+        if parameters:
+            data.setdefault("parameters", {}).update(parameters)
+        data.update(keys)
+        path = self.workdir / name
+        path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+        return path
+
+    def pin_errors(self, at: dict[str, float]) -> dict[str, Any]:
+        """Evaluation only: each station's true pin-to-hole error with the arm where it truly was at wall
+        time ``at[code]`` (s since the epoch)."""
+        return pin_errors_at(self.scene, self.seed, self.truth_log, at)
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, str):
+        return str(value)
+    return value
+
+
+def _listening(host: str, port: int) -> bool:
+    try:
+        with socket.create_connection((host, port), timeout=0.5):
+            return True
+    except OSError:
+        return False
+
+
+def _wait_for(ready, deadline_s: float, what: str, process: subprocess.Popen, log: Path) -> None:
+    end = time.monotonic() + deadline_s
+    while time.monotonic() < end:
+        if process.poll() is not None:
+            msg = f"{what} exited with {process.returncode}: {log.read_text(encoding='utf-8')[-2000:]}"
+            raise RuntimeError(msg)
+        if ready():
+            return
+        time.sleep(0.1)
+    msg = f"{what} not ready within {deadline_s:.0f} s: {log.read_text(encoding='utf-8')[-2000:]}"
+    raise TimeoutError(msg)

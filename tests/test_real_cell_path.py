@@ -73,3 +73,82 @@ class TestCameraServer:
             assert not capture.isOpened()
             with pytest.raises(RuntimeError, match="expected a state among"):
                 cell.set_stream("local", "sleepy")
+
+
+def station_times(journal_path: Path) -> dict[str, float]:
+    """When each station's result was written, as wall time (s since the epoch), from the journal."""
+    from executive.journal import read_journal
+
+    journal = read_journal(journal_path)
+    origin = journal.header["cell"]["wall_clock_origin_epoch_s"]
+    t_of = {record["tick"]: record.get("t") for record in journal.ticks}
+    out = {}
+    for tick, _, key, _ in journal.writes():
+        parts = key.strip("/").split("/")
+        if len(parts) == 3 and parts[0] == "station" and parts[2] == "result" and t_of.get(tick) is not None:
+            out[parts[1]] = origin + float(t_of[tick])
+    return out
+
+
+def run_job(task: Path, *arguments: str, timeout: float = 600.0, cwd: Path | None = None):
+    import os
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "executive.cli", str(task), *arguments], capture_output=True, text=True,
+                          timeout=timeout, cwd=cwd or task.parent, env={**os.environ, "PYTHONPATH": str(ROOT)})
+
+
+def embedded_lateral(tmp_path: Path, only: list[str]) -> dict[str, float]:
+    import json
+
+    summary = tmp_path / "embedded.json"
+    arguments = [a for code in only for a in ("--only", code)]
+    result = run_job(ROOT / "tasks/line3.yaml", *arguments, "--summary-json", str(summary), "--journal", str(tmp_path / "embedded.jsonl"),
+                     cwd=tmp_path)
+    assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
+    return {s["code"]: s["true_lateral_mm"] for s in json.loads(summary.read_text())["stations"]}
+
+
+def line3_on_the_real_path(tmp_path: Path, hosts: tuple[str, str], only: list[str]) -> None:
+    """Line 3 (or some of its stations) on the real-cell path with 150 ms camera latency and 4 buffered
+    frames: every station aligns with a true error within 1.5x of the embedded run's on the same seed,
+    and no observation was exposed before the motion it follows ended."""
+    import json
+
+    from executive.campaign.invariants import check_journal
+    from executive.run.job import safety_envelope
+    from executive.trees.task import load_task
+
+    embedded = embedded_lateral(tmp_path, only)
+    with HILCell(tmp_path / "hil", SCENE, 3, *hosts, latency_ms=150.0, buffer_frames=4) as cell:
+        task = cell.task_file(ROOT / "tasks/line3.yaml", cameras={name: {"latency_ms": 150} for name in ("global", "local")})
+        answers = tmp_path / "operator.txt"
+        answers.write_text("\n")  # Enter: go on with the first motion
+        summary, journal = tmp_path / "summary.json", tmp_path / "real.jsonl"
+        arguments = [a for code in only for a in ("--only", code)]
+        result = run_job(task, *arguments, "--operator", str(answers), "--summary-json", str(summary), "--journal", str(journal))
+        assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+        stations = json.loads(summary.read_text())["stations"]
+        assert [s["aligned"] for s in stations] == [True] * len(only)
+        assert all("true_lateral_mm" not in s for s in stations)  # the job knows no truth
+        errors = cell.pin_errors(station_times(journal))
+    assert sorted(errors) == sorted(only)
+    real = {code: error.lateral_mm for code, error in errors.items()}
+    assert sum(real.values()) <= 1.5 * sum(embedded.values()), (real, embedded)
+    found = check_journal(journal, safety_envelope(load_task(task)))
+    assert found.observations > 10 and found.stale_frames == [], found.stale_frames[:3]
+    assert found.unsafe_commands == []
+
+
+class TestLine3:
+    """Line 3 on the real-cell path."""
+
+    def test_a_station(self, tmp_path):
+        """One station (CI's short version of the line)."""
+        line3_on_the_real_path(tmp_path, ("127.0.0.84", "127.0.0.85"), ["010812"])
+
+    @pytest.mark.slow
+    def test_the_line(self, tmp_path):
+        """All three stations."""
+        line3_on_the_real_path(tmp_path, ("127.0.0.86", "127.0.0.87"), ["020812", "010812", "031012"])

@@ -221,7 +221,7 @@ class TestLiveStream:
         """The stream closes, the camera reconnects with a backoff (each attempt logged), and once the stream is
         back a capture returns a fresh frame from it."""
         url, emulator, source = stream
-        camera = open_live(cameras, url, timeout_s=3.0)
+        camera = open_live(cameras, url, timeout_s=5.0)
         camera.capture()
         with capture_logs() as logs:
             emulator.set_state("closed")

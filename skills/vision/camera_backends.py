@@ -212,8 +212,11 @@ class VideoCaptureCamera:
                 if capture is None:
                     attempt += 1
                     if attempt > self.reconnect_attempts:
-                        last = f" (the last: {reason})" if self.reconnect_attempts else ""
-                        self._give_up(f"the stream was lost ({lost}) and {self.reconnect_attempts} reconnect attempts failed{last}")
+                        if self.reconnect_attempts == 0:
+                            self._give_up(f"the stream was lost ({lost}) and reconnect_attempts is 0")
+                        else:
+                            self._give_up(f"the stream was lost ({lost}) and {self.reconnect_attempts} reconnect attempts "
+                                          f"failed (the last: {reason})")
                         return
                     delay = min(RECONNECT_BACKOFF_S * 2 ** (attempt - 1), RECONNECT_BACKOFF_MAX_S)
                     log.warning("camera reconnect", camera=self.name, source=str(self.source), attempt=attempt,
@@ -230,18 +233,18 @@ class VideoCaptureCamera:
                     with self._ready:
                         self._lost = None
                     continue
-                started = self._clock.now()
+                started = time.monotonic()  # how long the grab waited: the device's physical time
                 ok = capture.grab()
+                waited = time.monotonic() - started
                 arrival = self._clock.now()
                 if not ok:
-                    waited = arrival - started
                     lost = reason = (f"no data for {waited:.1f} s" if waited >= 0.9 * self.timeout_s else "the stream ended or closed")
                     capture.release()
                     capture = None
                     with self._ready:
                         self._lost = reason
                     continue
-                caught_up = caught_up or arrival - started >= CAUGHT_UP_WAIT_S
+                caught_up = caught_up or waited >= CAUGHT_UP_WAIT_S
                 if not caught_up:
                     continue  # read ahead while opening: arrived earlier than stamped
                 with self._ready:

@@ -122,7 +122,7 @@ def line3_on_the_real_path(tmp_path: Path, hosts: tuple[str, str], only: list[st
 
     embedded = embedded_lateral(tmp_path, only)
     with HILCell(tmp_path / "hil", SCENE, 3, *hosts, latency_ms=150.0, buffer_frames=4) as cell:
-        task = cell.task_file(ROOT / "tasks/line3.yaml", cameras={name: {"latency_ms": 150} for name in ("global", "local")})
+        task = cell.task_file(ROOT / "tasks/line3.yaml", cameras={name: {"latency_ms": 150, "timeout_s": 10} for name in ("global", "local")})
         answers = tmp_path / "operator.txt"
         answers.write_text("\n")  # Enter: go on with the first motion
         summary, journal = tmp_path / "summary.json", tmp_path / "real.jsonl"

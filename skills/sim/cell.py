@@ -101,7 +101,8 @@ class SimCamera:
         image = render(self.model, W2C, discs, cell.frame_rng(), cell.render_settings(self.name), cell.sensors.get(self.name),
                        panels=cell.panels(), W2C_exposure=exposure)
         self.frames_captured += 1
-        return Frame(image, self.name, self._cell.clock.now(), Frame.digest_of(image))
+        now = self._cell.clock.now()  # the simulated exposure starts at the call
+        return Frame(image, self.name, now, Frame.digest_of(image), exposed_at=now)
 
 
 class SimCell:

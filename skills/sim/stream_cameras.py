@@ -124,6 +124,8 @@ def build_streams(scene: Path, seed: int, controller_host: str, settings: Stream
     truth = PublishedTruth(controller_host, log_path=truth_log)
     cell = build_sim_cell(scene, seed, arm=truth, clock=WallClock())
     cameras = CellCameras(cell)
+    for name in ("global", "local"):  # the first render is the slowest: done before anyone connects
+        cameras.image(name)
     streams = {name: CameraStream(name, lambda name=name: cameras.image(name), settings) for name in ("global", "local")}
     server = StreamServer(host, port, streams, extra_control=cameras.control)
     return server, cameras, truth

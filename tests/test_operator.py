@@ -7,13 +7,19 @@ from __future__ import annotations
 import io
 import threading
 
+import numpy as np
 import pytest
 
 from skills.clock import SimClock
 from skills.operator import GO, SKIP, STOP, OperatorError, prompt_line
 from skills.operator.automatic import AutomaticOperator
 from skills.operator.console import ConsoleOperator
+from skills.operator.fixture import OperatorFixture
 from skills.operator.scripted import ScriptedOperator
+from skills.sim.catalogue import main as catalogue_main
+from skills.vision.target_catalogue import MeasuredTarget, load_catalogue, load_target, save_target
+from skills.vision.targets import CodedTarget
+from skills.yamlsource import SourceError
 
 
 def wait_for(prompt, polls: int = 2000):
@@ -138,3 +144,66 @@ def test_the_automatic_operator_answers_at_once_and_says_so(capsys):
     answer = AutomaticOperator().ask("place_boards", "place the calibration boards").answer()
     assert answer.choice == GO and answer.by.startswith("automatic")
     assert capsys.readouterr().out == "operator: place the calibration boards: done, answered automatically (simulated cell)\n"
+
+
+class TestCatalogue:
+    def target(self, code="020812") -> MeasuredTarget:
+        dots = CodedTarget.nominal(code).dots_mm + 0.01
+        return MeasuredTarget(code, 5.0, dots, "CMM", "2025-01-02")
+
+    def test_round_trip(self, tmp_path):
+        """A written target reads back: code, diameter, dots (to 0.1 um), provenance."""
+        save_target(tmp_path / "020812.yaml", self.target())
+        catalogue = load_catalogue(tmp_path)
+        got = catalogue.target("020812")
+        assert catalogue.codes == ("020812",) and got.dot_diameter_mm == 5.0 and got.instrument == "CMM"
+        np.testing.assert_allclose(got.dots_mm, self.target().dots_mm, atol=1e-4)
+        with pytest.raises(KeyError, match=r"no target 031012 \(expected the file .*031012.yaml\); it holds 020812"):
+            catalogue.target("031012")
+
+    @pytest.mark.parametrize(("edit", "message"), [
+        (("name: C,", "name: A,"), r":7:\d+: key 'dots\[1\].name': expected C \(order O, C, D, B, A, code1, code2, code3\), found 'A'"),
+        (("code: '020812'", "code: '010812'"), r":3:\d+: key 'code': expected '020812' \(the file is named after its target\)"),
+        (("dot_diameter_mm: 5.0", "dot_diameter_mm: -1"), r":4:\d+: key 'dot_diameter_mm': expected a number >= 0.0, found -1"),
+        (("format: target/1", "format: target/2"), r":2:\d+: key 'format': expected target/1, found 'target/2'"),
+        (("instrument:", "instrumnet:"), r":14:\d+: key 'instrumnet': expected one of format, code"),
+    ])
+    def test_errors_say_file_line_expected_found(self, tmp_path, edit, message):
+        """A bad target file: file:line:column, the key, what was expected and what was found."""
+        path = tmp_path / "020812.yaml"
+        save_target(path, self.target())
+        path.write_text(path.read_text().replace(*edit, 1))
+        with pytest.raises(SourceError, match=rf"{path}{message}"):
+            load_target(path)
+
+    def test_the_sim_tool_writes_what_the_sim_instrument_measures(self, tmp_path, capsys):
+        """skills.sim.catalogue: one file per station of the task's scene, the SimFixture's measured dots."""
+        from pathlib import Path
+
+        from skills.sim.cell import build_sim_cell
+        from skills.sim.fixture import SimFixture
+
+        root = Path(__file__).resolve().parents[1]
+        assert catalogue_main([str(root / "tasks/teach_line3.yaml"), "--seed", "7", "--out", str(tmp_path / "cat")]) == 0
+        catalogue = load_catalogue(tmp_path / "cat")
+        assert catalogue.codes == ("010812", "020812", "031012")
+        fixture = SimFixture(build_sim_cell(root / "tasks/line3.scene.yaml", 7), 7)
+        for code in catalogue.codes:
+            np.testing.assert_allclose(catalogue.target(code).dots_mm, fixture.measured_dots(code), atol=6e-5)
+        assert "wrote 3 targets" in capsys.readouterr().out
+
+
+def test_the_real_fixture_asks_the_operator_and_reads_the_catalogue(tmp_path, capsys):
+    """hold() returns the operator's seating prompt (mounting k of N); dots and diameter come from the catalogue."""
+    save_target(tmp_path / "020812.yaml", TestCatalogue().target())
+    answers = tmp_path / "answers.txt"
+    answers.write_text("")
+    operator = ScriptedOperator(answers, SimClock())
+    fixture = OperatorFixture(operator, load_catalogue(tmp_path), {"020812": 4})
+    prompt = fixture.hold("020812", 2)
+    assert prompt.prompt_id == "seat:020812:2" and prompt.answer() is None
+    assert "operator: seat target 020812 on the teaching fixture (mounting 2 of 4), then Enter [s: skip, q: stop]" in capsys.readouterr().out
+    fixture.release()
+    assert prompt.cancelled
+    np.testing.assert_allclose(fixture.measured_dots("020812"), TestCatalogue().target().dots_mm, atol=1e-4)
+    assert fixture.dot_diameter_mm("020812") == 5.0

@@ -7,6 +7,8 @@
     tree: ../trees/job.yaml                 # paths are relative to this file
     calibration: rig.calibration.yaml       # optional; validated by a hook (see executive.trees.prepare)
     task_table: line3.tasktable.yaml        # optional; gives the for_each lists (e.g. stations)
+    target_catalogue: targets/              # optional; a folder of CODE.yaml (target/1): the targets'
+                                            # measured dots, for teaching on a real cell
     cell: {kind: sim, scene: line3.scene.yaml, seed: 3}    # or {kind: robot, robot: "ur://HOST"}
     tick_hz: 50                             # optional, default 50
     safety: {workspace_mm: {min: [-1400, -1400, -200], max: [1400, 1400, 1600]},
@@ -31,8 +33,8 @@ from skills import yamlsource
 from skills.yamlsource import SourceError, Where
 
 TASK_FORMAT = "task/1"
-_TOP = ("format", "name", "tree", "calibration", "task_table", "cell", "tick_hz", "safety", "parameters",
-        "blackboard")
+_TOP = ("format", "name", "tree", "calibration", "task_table", "target_catalogue", "cell", "tick_hz", "safety",
+        "parameters", "blackboard")
 _SAFETY = ("workspace_mm", "max_step_mm", "max_step_deg", "max_speed_mm_s", "max_acc_mm_s2")
 _SAFETY_OPTIONAL = ("keep_out_mm",)  # [{name, min: [x, y, z], max: [x, y, z]}]: fixtures no move may enter
 _CELL = {"sim": ("kind", "scene", "seed"), "robot": ("kind", "robot", "cameras")}
@@ -91,6 +93,8 @@ class Task:
     tick_hz: float = 50.0
     calibration: Path | None = None
     task_table: Path | None = None
+    #: a folder of the targets' measured dots (skills.vision.target_catalogue), read by teaching on a real cell
+    target_catalogue: Path | None = None
     parameters: dict[str, Any] = field(default_factory=dict)
     blackboard: dict[str, Any] = field(default_factory=dict)
     #: where each parameter's value was written (the task file, or ``--set NAME=VALUE``), so a bad
@@ -181,6 +185,26 @@ class _Checker:
             siblings = [p.name for p in path.parent.glob("*")] if path.parent.is_dir() else []
             self.problem(mapping.where_of(key), f"{key} file does not exist", "an existing file",
                          repr(value), suggest(path.name, siblings))
+            return None
+        return path
+
+    def directory(self, mapping: Any, key: str) -> Path | None:
+        """An optional folder, relative to the task file (its contents are checked by whoever reads it)."""
+        if key not in mapping:
+            return None
+        value = mapping[key]
+        if not isinstance(value, str) or not value:
+            self.problem(mapping.where_of(key), f"bad {key}", "a folder path (relative to the task file)", describe(value))
+            return None
+        try:
+            path = (self.base / value).resolve()
+            is_dir, exists = path.is_dir(), path.exists()
+        except (OSError, ValueError) as error:
+            self.problem(mapping.where_of(key), f"bad {key}", "a folder path (relative to the task file)", f"{value!r} ({error})")
+            return None
+        if not is_dir:
+            self.problem(mapping.where_of(key), f"{key} is not a folder", "an existing folder of CODE.yaml files",
+                         f"{value!r} ({'a file' if exists else 'nothing there'})")
             return None
         return path
 
@@ -327,6 +351,7 @@ def load_task(path: str | Path) -> Task:
     tree = check.file(doc, "tree", "the task", required=True)
     calibration = check.file(doc, "calibration", "the task", required=False)
     task_table = check.file(doc, "task_table", "the task", required=False)
+    target_catalogue = check.directory(doc, "target_catalogue")
     cell = check.cell()
     safety = check.safety()
     tick_hz = check.number(doc, "tick_hz", "the task") if "tick_hz" in doc else 50.0
@@ -337,5 +362,6 @@ def load_task(path: str | Path) -> Task:
         raise TreeError(in_file_order(check.problems))
     assert tree is not None and cell is not None and safety is not None and tick_hz is not None
     return Task(path=path.resolve(), name=name, tree=tree, cell=cell, safety=safety, tick_hz=tick_hz,
-                calibration=calibration, task_table=task_table, parameters=parameters, blackboard=blackboard,
+                calibration=calibration, task_table=task_table, target_catalogue=target_catalogue,
+                parameters=parameters, blackboard=blackboard,
                 parameter_sources=sources)

@@ -45,6 +45,8 @@ TASK_PARAMETERS = (
                                                           for x in v) else "[x, y, z] in mm, each within 1000 mm"),
     Param("robot_model", str, "ur10", "", "the arm's kinematic model, for path checks on a real arm", choices=("ur10", "UR10")),
     Param("targets", list, [], "", "teaching: the codes to teach, in order", validate=_codes),
+    Param("operator_timeout_s", float, 600.0, "s", "how long a prompt waits for its line in the --operator file",
+          above=0.0, maximum=86400.0),
 )
 
 set_task_hooks(TaskHooks(load_calibration=load_calibration, load_task_table=load_task_table, context=_context,

@@ -15,6 +15,7 @@ from py_trees.common import Status
 
 from executive.leaves.common import ACC, SETTLE, SPEED, MotionLeaf, log, moved_ok
 from executive.trees.registry import Leaf, Param, Read, Write, register
+from skills.operator import GO, STOP, OperatorError
 from skills.robot.arm import ArmFault
 from skills.robot.reach import ik_reach_check
 from skills.robot.safety import EnvelopeViolation
@@ -59,9 +60,17 @@ def _expected(check, what: str):
     return validate
 
 
+PLACE_BOARDS = "place_boards"
+
+
 @register("locate_calibration_boards")
 class LocateCalibrationBoards(Leaf):
-    """From where the arm stands, find each camera's board and place it roughly with the nominal rig."""
+    """From where the arm stands, find each camera's board and place it roughly with the nominal rig.
+
+    First the operator places the boards and confirms (prompt ``place_boards``, asked once per job; the
+    simulated cell's operator answers at once); ``q`` stops the job (the leaf keeps RUNNING while the
+    job halts the tree).
+    """
 
     PARAMS = (
         Param("nominal_rig", dict, description="the rig as drawn: {local: LENS, global: LENS}, see "
@@ -72,14 +81,34 @@ class LocateCalibrationBoards(Leaf):
               validate=_expected(board_named, "a board name")),
     )
     PORTS = (Write("setup", "calibration/setup", "the nominal rig and each camera's board with its rough pose"),)
-    BACKENDS = ("arm", "vision")
+    BACKENDS = ("arm", "vision", "operator")
+
+    def setup(self, **backends: Any) -> None:
+        super().setup(**backends)
+        self._boards_placed = False  # the operator confirms once per job, not on every retry
 
     def initialise(self) -> None:
         self._rig = nominal_rig(self.params["nominal_rig"])
         self._pending = list(CAMERAS)
         self._placed: dict[str, Any] = {}
+        self._placing = None
+        if not self._boards_placed:
+            boards = f"{self.params['local_board']!r} where the local camera sees it and {self.params['global_board']!r} " \
+                     "where the global camera sees it from the start pose"
+            self._placing = self.backend("operator").ask(PLACE_BOARDS, f"place the calibration boards ({boards})", (GO, STOP))
 
     def update(self) -> Status:
+        if self._placing is not None:
+            try:
+                answer = self._placing.answer()
+            except OperatorError as error:
+                return _fail(self, f"operator: {error}")
+            if answer is None:
+                return Status.RUNNING
+            if answer.choice == STOP:
+                self.feedback_message = f"stopped by the operator ({answer.by})"
+                return Status.RUNNING  # the job halts the tree at this tick's end
+            self._placing, self._boards_placed = None, True
         camera = self._pending.pop(0)  # one camera per tick: a capture and a detection each
         board = board_named(self.params[f"{camera}_board"])
         try:
@@ -100,6 +129,11 @@ class LocateCalibrationBoards(Leaf):
         log.info("calibration_boards_located", path=self.path, board_centres_mm=where)
         self.feedback_message = "boards at " + ", ".join(f"{c} {v} mm" for c, v in where.items())
         return Status.SUCCESS
+
+    def terminate(self, new_status: Status) -> None:
+        placing = getattr(self, "_placing", None)
+        if placing is not None:
+            placing.cancel()
 
 
 @register("plan_calibration_views")

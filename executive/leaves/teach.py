@@ -1,6 +1,7 @@
 """Teaching the task table (paper Table 1) as a tree: ``teach_target`` per target, then
 ``write_task_table``. The target is held pre-aligned on the tool by a fixture backend (in simulation
-the cell places it in the true aligned relation to the pin); the local camera measures it."""
+the cell places it in the true aligned relation to the pin at once; on a real cell the operator seats
+it and confirms, and a target catalogue gives its measured dots); the local camera measures it."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ from py_trees.common import Status
 
 from executive.leaves.common import log
 from executive.trees.registry import Leaf, Param, Read, Write, register
+from skills.operator import GO, SKIP, OperatorError
 from skills.vision.frames import CameraFault
 from skills.vision.task_table import TaskTable, save_task_table
 from skills.vision.teaching import entry_from_mountings
@@ -23,9 +25,11 @@ class TeachTarget(Leaf):
 
     Each mounting seats the target on the teaching fixture again (``fixture.hold(code, k)``), so each
     brings its own registration error and the mean's shrinks as 1/sqrt(mountings). In simulation the
-    fixture backend draws a fresh registration per mounting. A real cell has no fixture backend yet; its
-    ``hold(code, k)`` would be the operator: a prompt to take the target off the teaching fixture, seat it
-    again and confirm; the leaf then waits ``settle_s`` and measures as in simulation.
+    fixture backend draws a fresh registration per mounting and ``hold`` returns None: the target is
+    seated at once. On a real cell ``hold`` returns the operator's prompt (seat the target, then Enter),
+    polled every tick; on Enter the leaf waits ``settle_s`` and measures as in simulation. The operator's
+    ``s`` skips the target (SUCCESS without an entry, the next target follows); ``q`` stops the job (the
+    leaf keeps RUNNING and the job halts the tree at the tick's end).
     """
 
     PARAMS = (
@@ -41,6 +45,7 @@ class TeachTarget(Leaf):
 
     def initialise(self) -> None:
         self._mountings: list[list] = []
+        self._stopped = False
         self._mount()
 
     def _mount(self) -> None:
@@ -48,13 +53,44 @@ class TeachTarget(Leaf):
         fixture, code = self.backend("fixture"), self.params["code"]
         k = len(self._mountings) + 1
         if k == 1:
-            fixture.hold(code)  # the call a one-mounting teaching has always made (its journals replay)
+            held = fixture.hold(code)  # the call a one-mounting teaching has always made (its journals replay)
         else:
-            fixture.hold(code, k)
-        self._ready_at = self.backend("clock").now() + self.params["settle_s"]
+            held = fixture.hold(code, k)
+        # None: seated at once (simulation); else the operator's prompt, polled until answered.
+        self._seating = held
+        self._ready_at = None if held is not None else self.backend("clock").now() + self.params["settle_s"]
         self._mountings.append([])
 
+    def _seated(self) -> Status | None:
+        """Poll the operator's seating prompt: None once seated (settling starts), else the leaf's status."""
+        if self._stopped:
+            return Status.RUNNING
+        code = self.params["code"]
+        try:
+            answer = self._seating.answer()
+        except OperatorError as error:
+            self.feedback_message = f"operator: {error}"
+            log.warning("teach_failed", path=self.path, reason=self.feedback_message)
+            return Status.FAILURE
+        if answer is None:
+            return Status.RUNNING
+        self._seating = None
+        if answer.choice == GO:
+            self._ready_at = self.backend("clock").now() + self.params["settle_s"]
+            return None
+        if answer.choice == SKIP:
+            self.feedback_message = f"target {code} skipped by the operator ({answer.by}); no entry taught"
+            log.info("teach_skipped", path=self.path, code=code, by=answer.by)
+            return Status.SUCCESS
+        self._stopped = True  # q: the job halts the tree at this tick's end
+        self.feedback_message = f"stopped by the operator ({answer.by})"
+        return Status.RUNNING
+
     def update(self) -> Status:
+        if self._seating is not None or self._stopped:
+            status = self._seated()
+            if status is not None:
+                return status
         if self.backend("clock").now() < self._ready_at - 1e-9:
             return Status.RUNNING
         code, fixture = self.params["code"], self.backend("fixture")
@@ -99,12 +135,16 @@ class WriteTaskTable(Leaf):
     """Write every taught entry, in teaching order, to the task-table file."""
 
     PARAMS = (Param("output", str, description="the task-table file, relative to the task file", output=True),)
-    PORTS = (Read("taught", "taught", "code -> task entry"),
+    PORTS = (Read("taught", "taught", "code -> task entry (unwritten when the operator skipped every target)"),
              Read("remounts", "taught_remounts", "code -> the mountings' spread (teach_target)", optional=True))
     BACKENDS = ("task",)
 
     def update(self) -> Status:
-        taught = self.read("taught")
+        taught = self.read("taught", {})
+        if not taught:  # every target skipped by the operator: no table rather than an empty one
+            self.feedback_message = "no target taught (the operator skipped every one); nothing written"
+            log.warning("teach_failed", path=self.path, reason=self.feedback_message)
+            return Status.FAILURE
         task = self.backend("task")
         path = (Path(task.path).parent / self.params["output"]).resolve()
         seed = self.backends.get("seed")

@@ -85,6 +85,7 @@ STAGE_LINES: dict[str, Callable[[Mapping[str, Any]], str]] = {
                                        f"F2P t {e.get('F2P_t_mm')} mm",
     "calibration_written": lambda e: f"calibration written: {e.get('file')}",
     "taught": lambda e: f"taught {e.get('code')} from {e.get('frames')} frames",
+    "teach_skipped": lambda e: f"target {e.get('code')}: skipped by the operator, not taught",
     "task_table_written": lambda e: f"task table written: {e.get('file')} ({_codes(e.get('targets'))})",
 }
 

@@ -46,7 +46,7 @@ from executive.journal import (
 )
 from executive.journal.status_watch import StatusWatch
 
-RECORDED = ("arm", "vision", "rng", "truth", "fixture")
+RECORDED = ("arm", "vision", "rng", "truth", "fixture", "operator")
 WALL_CLOCK_RECORDED = (*RECORDED, "clock")  # on a wall clock every now() is an observation too
 
 
@@ -419,7 +419,10 @@ def journal_job(prepared: Any, args: Any, seed: int | None, *, directory: str | 
         plan = option("faults") if isinstance(option("faults"), FaultPlan) else load_faults(option("faults"))
         if plan.source is not None:
             extra_files.append(plan.source)
-    wall = bool(option("robot") or option("realtime"))
+    catalogue = getattr(prepared.task, "target_catalogue", None)
+    if catalogue is not None:  # the measured dots a real cell's teaching reads
+        extra_files += sorted(Path(catalogue).glob("*.yaml"))
+    wall = bool(option("robot") or option("realtime") or prepared.task.cell.kind == "robot")
     header_args = {
         "only": list(option("only") or []),
         "overrides": list(option("overrides") or []),
@@ -427,6 +430,7 @@ def journal_job(prepared: Any, args: Any, seed: int | None, *, directory: str | 
         "faults": None if plan is None else plan.describe(),
         "robot": option("robot"),
         "realtime": bool(option("realtime")),
+        "operator": None if option("operator") is None else str(option("operator")),
     }
     recording = start_journal(prepared, seed=seed, path=option("journal"), args=header_args, directory=directory,
                               extra_files=extra_files, clock="wall" if wall else "sim",

@@ -411,8 +411,9 @@ def replay_tree(journal: Journal, tree: Any, static_backends: Mapping[str, Any] 
             if not isinstance(decoded, Opaque):
                 py_trees.blackboard.Blackboard.set(key, decoded)
     order = list(tree.nodes)
-    # Setup: each node with its own proxies, tick 0's calls expected.
-    source.begin(0, list(setup.get("calls", ())), setup.get("t"))
+    # Setup: each node with its own proxies, tick 0's calls expected. Calls by node "" are the job's own
+    # before the first tick (the operator's go-ahead on a real cell): journaled, not re-executed.
+    source.begin(0, [c for c in setup.get("calls", ()) if c.get("n") != ""], setup.get("t"))
     result = ReplayResult(identical=True, ticks=0, status=tree.root.status, recorded_ticks=len(records), exact=exact)
     if warnings_between:
         result.warnings.append(warnings_between)

@@ -8,6 +8,7 @@
     run-tree TASK.yaml [--seed N] [--realtime] [--log-format console|json] [--summary-json FILE]
              [--save-frames DIR] [--journal FILE]   # run the job (executive.run.job.run_job)
     run-tree TASK.yaml --resume JOURNAL     # continue a stopped job from its first station not completed
+    run-tree TASK.yaml --operator FILE      # the operator's answers from FILE (a robot cell without a terminal)
     run-tree --replay JOURNAL [--tree FILE] [--every-tick]   # re-execute a journal (exit 0 identical, 1 not)
 
 Exit codes: 0 ok, 1 a station failed, 2 bad input, 3 robot or camera fault, 130 interrupted (Ctrl-C:
@@ -27,7 +28,7 @@ from collections.abc import Sequence
 
 from executive.run.console import configure as configure_console
 from executive.trees.display import render_tree, show_tree
-from executive.run.preflight import check_run
+from executive.run.preflight import check_run, operator_notes
 from executive.trees.prepare import prepare
 from executive.trees.problems import Problem, TreeError, flag, print_problems
 from skills import yamlsource
@@ -69,6 +70,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--resume", metavar="JOURNAL", help="continue a stopped job: stations the journal "
                         "completed are skipped")
     parser.add_argument("--faults", metavar="FILE", help="inject the faults of a faults/1 YAML file")
+    parser.add_argument("--operator", metavar="FILE", help="answer the operator's prompts from FILE, one line each as "
+                        "they come (an empty line = Enter, s = skip the target, q = stop); read as it grows. "
+                        "Default: the terminal on a robot cell, automatic answers on a simulated one")
     mode.add_argument("--skills", action="store_true",
                       help="list every leaf a tree can use, with its parameters and blackboard ports (no task)")
     mode.add_argument("--replay", metavar="JOURNAL", help="re-execute a journal against its recorded "
@@ -229,6 +233,8 @@ def _dispatch(argv: Sequence[str] | None) -> int:
             if problems:
                 raise TreeError(problems)
             if args.check:
+                for note in operator_notes(prepared, args):
+                    print(f"run-tree: note: {note}")
                 nodes = len(prepared.tree.nodes)
                 print(f"run-tree: {args.task}: ok ({nodes} nodes from {len(prepared.tree.files)} tree files)")
             elif args.show_tree:

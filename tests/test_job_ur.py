@@ -185,7 +185,13 @@ def test_line3_at_real_speed(tmp_path):
 
 
 class TestRealCellTask:
-    """A task for a real cell: `cell: {kind: robot, robot: ur://HOST, cameras: {...}}`."""
+    """A task for a real cell: `cell: {kind: robot, robot: ur://HOST, cameras: {...}}`. A real cell's job
+    asks an operator before its first motion; these runs have no terminal, so a file answers (Enter)."""
+
+    def operator(self, tmp_path) -> list[str]:
+        answers = tmp_path / "operator.txt"
+        answers.write_text("\n")
+        return ["--operator", str(answers)]
 
     def write(self, tmp_path, cameras: str) -> Path:
         text = (ROOT / "tasks/line3.yaml").read_text()
@@ -202,7 +208,8 @@ class TestRealCellTask:
     def test_missing_cameras_is_bad_input(self, tmp_path):
         """Without both cameras configured the job does not start: exit 2 and what is missing."""
         task = self.write(tmp_path, "{global: {device: 0}}")
-        result = subprocess.run([sys.executable, "-m", "executive.cli", str(task)], capture_output=True, text=True, timeout=60)
+        result = subprocess.run([sys.executable, "-m", "executive.cli", str(task), *self.operator(tmp_path)], capture_output=True,
+                                text=True, timeout=60)
         assert result.returncode == 2 and "needs cameras ['local']" in result.stderr
 
     def test_genicam_cameras_feed_the_job(self, tmp_path):
@@ -221,7 +228,8 @@ class TestRealCellTask:
             camera = "{{genicam: {{cti: '{cti}', device: {device}, features: {{PixelFormat: Mono8}}}}}}"
             task = self.write(tmp_path, f"{{global: {camera.format(cti=cti, device=0)}, local: {camera.format(cti=cti, device=1)}}}")
             with hang_guard(120.0):
-                result = subprocess.run([sys.executable, "-m", "executive.cli", str(task), "--only", "010812"], capture_output=True,
+                result = subprocess.run([sys.executable, "-m", "executive.cli", str(task), "--only", "010812", *self.operator(tmp_path)],
+                                        capture_output=True,
                                         text=True, timeout=90, cwd=tmp_path, env={**os.environ, "PYTHONPATH": str(ROOT)})
             assert result.returncode == 1, result.stdout[-1500:] + result.stderr[-2000:]
             assert "camera poses, saw nothing" in result.stdout and "Traceback" not in result.stderr
@@ -237,5 +245,22 @@ class TestRealCellTask:
         (tmp_path / "session").mkdir()
         cv2.imwrite(str(tmp_path / "session" / "g_000.png"), np.zeros((2048, 2448), np.uint8))
         task = self.write(tmp_path, "{global: {files: 'session/g_*.png'}, local: {files: 'session/g_*.png'}}")
-        result = subprocess.run([sys.executable, "-m", "executive.cli", str(task)], capture_output=True, text=True, timeout=60)
+        result = subprocess.run([sys.executable, "-m", "executive.cli", str(task), *self.operator(tmp_path)], capture_output=True,
+                                text=True, timeout=60)
         assert result.returncode == 3 and "run-tree: robot:" in result.stderr and "Traceback" not in result.stderr
+
+    def test_no_operator_and_no_terminal_exits_2_before_connecting(self, tmp_path):
+        """The same task without --operator, stdin not a terminal: exit 2 saying why and what to pass. It
+        fails before connecting to the arm (no controller listens at 127.0.0.28: a connection attempt
+        would be the robot fault of the test above, exit 3), so before any motion."""
+        import cv2
+        import numpy as np
+
+        (tmp_path / "session").mkdir()
+        cv2.imwrite(str(tmp_path / "session" / "g_000.png"), np.zeros((2048, 2448), np.uint8))
+        task = self.write(tmp_path, "{global: {files: 'session/g_*.png'}, local: {files: 'session/g_*.png'}}")
+        result = subprocess.run([sys.executable, "-m", "executive.cli", str(task)], capture_output=True, text=True, timeout=60,
+                                stdin=subprocess.DEVNULL)
+        assert result.returncode == 2, result.stderr
+        assert "no operator can answer this real cell's prompts" in result.stderr and "--operator FILE" in result.stderr
+        assert "run-tree: robot:" not in result.stderr and "Traceback" not in result.stderr

@@ -2,7 +2,12 @@
 
 Data flows one way: task file -> prepared tree and side files -> backends -> runner ticks the tree ->
 leaves call skills -> blackboard results -> report. ``run_job`` returns the exit code:
-0 every station aligned, 1 a station failed, 2 bad input, 3 robot or camera fault, 130 interrupted (Ctrl-C).
+0 every station aligned, 1 a station failed, 2 bad input, 3 robot or camera fault, 130 interrupted (Ctrl-C,
+or the operator's ``q``).
+
+A person in the loop answers through the operator backend (skills/operator), built in one place
+(:func:`make_operator`): ``--operator FILE`` (a file of answers), else a terminal on a real cell, else (a
+simulated cell) automatic answers. On a real cell the job asks the operator once before its first tick.
 """
 
 from __future__ import annotations
@@ -34,8 +39,14 @@ from skills.robot.ur_kinematics import DHParameters
 from skills.robot.safety import SafetyEnvelope
 from skills.vision.frames import CameraFault
 from skills.clock import WallClock
+from skills.operator import GO, STOP, Operator, OperatorError
+from skills.operator.automatic import AutomaticOperator
+from skills.operator.console import ConsoleOperator
+from skills.operator.fixture import OperatorFixture
+from skills.operator.scripted import DEFAULT_TIMEOUT_S, ScriptedOperator
 from skills.sim.cell import SimCell, build_sim_cell
 from skills.sim.fixture import SimFixture
+from skills.vision.target_catalogue import load_catalogue
 from skills.vision.drawing import FrameSaver
 from skills.vision.service import VisionService
 from executive.run.exit_codes import EXIT_BAD_INPUT, EXIT_FAULT, EXIT_INTERRUPTED, EXIT_OK, EXIT_STATION_FAILED
@@ -44,6 +55,35 @@ log = structlog.get_logger("executive.run.job")
 
 FAULT_PREFIXES = ("arm:", "global camera:", "local camera:")
 MAX_SIM_TIME_S = 3600.0
+#: The halt reason when the operator answers ``q``: the job stops as on Ctrl-C (exit 130).
+STOPPED_BY_OPERATOR = "operator"
+START_PROMPT = "start"
+
+
+def make_operator(task: Task, args: Any) -> Operator:
+    """The operator of this run: ``--operator FILE``, else the terminal on a real cell, else (a simulated
+    cell, which needs no person) automatic answers."""
+    path = getattr(args, "operator", None)
+    if path is not None:
+        timeout = float(task.parameters.get("operator_timeout_s", DEFAULT_TIMEOUT_S))
+        # The answers come from outside the run (a person, another process): their time is the wall's.
+        return ScriptedOperator(path, WallClock(), timeout)
+    if task.cell.kind == "robot":
+        return ConsoleOperator()
+    return AutomaticOperator()
+
+
+def teach_mountings(prepared: Prepared) -> dict[str, int]:
+    """How many times each target of a teaching tree is seated (for the operator's prompts)."""
+    return {node.params["code"]: int(node.params["mountings"]) for node in prepared.tree.nodes.values()
+            if getattr(node, "skill", "") == "teach_target"}
+
+
+def start_text(task: Task, robot: str | None) -> str:
+    """What the job about to move a real arm tells the operator."""
+    s = task.safety
+    return (f"job {task.name} will move the arm at {robot}: speed up to {s.max_speed_mm_s:g} mm/s, acceleration up to "
+            f"{s.max_acc_mm_s2:g} mm/s^2, steps up to {s.max_step_mm:g} mm and {s.max_step_deg:g} deg; keep the cell clear")
 
 
 @dataclass
@@ -78,17 +118,19 @@ def truth_for(cell: SimCell):
     return truth
 
 
-def build_backends(prepared: Prepared, seed: int, save_frames: str | None = None, robot: str | None = None) -> Backends:
+def build_backends(prepared: Prepared, seed: int, save_frames: str | None = None, robot: str | None = None,
+                   operator: Operator | None = None) -> Backends:
     """The simulated cell's arm and cameras behind the calibrated vision service.
 
     With ``robot`` (``ur://HOST``) the arm is a real UR controller reached through ur-rtde (the
     controller simulator in tests), on the wall clock; the simulated cameras then render from the
-    true pose that simulator publishes.
+    true pose that simulator publishes. ``operator``: default automatic answers on a simulated cell,
+    the terminal on a real one (see :func:`make_operator`).
     """
     task = prepared.task
     robot = robot or task.cell.robot
     if task.cell.kind == "robot":
-        return real_cell_backends(prepared, seed, save_frames, robot)
+        return real_cell_backends(prepared, seed, save_frames, robot, operator or ConsoleOperator())
     if robot is not None:
         clock = WallClock()
         arm = ur_arm(task, robot, clock)
@@ -116,6 +158,7 @@ def build_backends(prepared: Prepared, seed: int, save_frames: str | None = None
         "safety": safety_envelope(task),
         "truth": truth_for(cell),
         "fixture": SimFixture(cell, seed),
+        "operator": operator or AutomaticOperator(),
         "task": task,
         "seed": seed,
     }
@@ -136,9 +179,10 @@ def ur_arm(task: Task, robot: str, clock):
                               path_model=None if model is None else model())
 
 
-def real_cell_backends(prepared: Prepared, seed: int, save_frames: str | None, robot: str) -> Backends:
+def real_cell_backends(prepared: Prepared, seed: int, save_frames: str | None, robot: str, operator: Operator) -> Backends:
     """A real cell (``cell: {kind: robot, robot: ur://HOST, cameras: {global: ..., local: ...}}``): the
-    arm through ur-rtde, cameras from devices or recorded image files; no simulator, so no truth."""
+    arm through ur-rtde, cameras from devices or recorded image files, the operator, and (with the
+    task's ``target_catalogue``) a teaching fixture the operator seats targets on; no simulator, so no truth."""
     from skills.vision.camera_backends import camera_from_config
 
     task = prepared.task
@@ -147,6 +191,9 @@ def real_cell_backends(prepared: Prepared, seed: int, save_frames: str | None, r
     if missing:
         msg = f"{task.path}: the robot cell needs cameras {missing} under cell.cameras (files: GLOB or device: N)"
         raise ValueError(msg)
+    # Read before anything connects: a bad catalogue file stops the job with nothing touched.
+    fixture = None if task.target_catalogue is None else OperatorFixture(
+        operator, load_catalogue(task.target_catalogue), teach_mountings(prepared))
     clock = WallClock()
     cameras = {name: camera_from_config(name, config[name], task.path.parent, clock) for name in ("global", "local")}
     calibration = prepared.calibration
@@ -159,6 +206,8 @@ def real_cell_backends(prepared: Prepared, seed: int, save_frames: str | None, r
         "calibration": calibration,
         "task_table": prepared.task_table,
         "safety": safety_envelope(task),
+        "operator": operator,
+        "fixture": fixture,
         "task": task,
         "seed": seed,
     }
@@ -229,10 +278,17 @@ def report_other_job(prepared: Prepared, runner: Runner, root, backends: Backend
     print(f"{prepared.task.name}: {'done' if ok else 'FAILED'}; {runner.tick_count} ticks, "
           f"{backends.values['clock'].now():.1f} s simulated, {wall_s:.1f} s wall")
     if runner.halted:
-        print(f"run-tree: halted ({runner.halt_reason}); the arm was stopped", file=sys.stderr)
-        if runner.halt_reason == "SIGINT":
+        print_halt(runner)
+        if runner.halt_reason in ("SIGINT", STOPPED_BY_OPERATOR):
             return EXIT_INTERRUPTED
     return EXIT_OK if ok else EXIT_STATION_FAILED
+
+
+def print_halt(runner: Runner) -> None:
+    if runner.halt_reason == STOPPED_BY_OPERATOR:
+        print("run-tree: stopped by the operator; the arm was stopped", file=sys.stderr)
+    else:
+        print(f"run-tree: halted ({runner.halt_reason}); the arm was stopped", file=sys.stderr)
 
 
 def stop_arm(arm, clock, period_s: float) -> None:
@@ -319,8 +375,9 @@ def execute(task: Task, args: Any, *, tick_hooks: tuple = (), journal: bool = Tr
         return EXIT_BAD_INPUT
     seed = args.seed if getattr(args, "seed", None) is not None else (task.cell.seed or 0)
     py_trees.blackboard.Blackboard.storage.clear()
+    operator = make_operator(task, args)
     try:
-        backends = build_backends(prepared, seed, getattr(args, "save_frames", None), getattr(args, "robot", None))
+        backends = build_backends(prepared, seed, getattr(args, "save_frames", None), getattr(args, "robot", None), operator)
     except ArmFault as error:
         print(f"run-tree: robot: {error}", file=sys.stderr)
         return EXIT_FAULT
@@ -350,6 +407,12 @@ def execute(task: Task, args: Any, *, tick_hooks: tuple = (), journal: bool = Tr
         recording.attach(runner, cell=backends.cell)
     for hook in tick_hooks:
         runner.pre_tick.append(lambda r, hook=hook: hook(r, backends))
+    # The operator's q: halt at this tick's end, as Ctrl-C does (the leaf that asked keeps RUNNING).
+    runner.post_tick.append(lambda r: r.request_halt(STOPPED_BY_OPERATOR) if operator.stop_requested else None)
+    if task.cell.kind == "robot":
+        refused = confirm_start(task, getattr(args, "robot", None) or task.cell.robot, operator, backends, recording, runner)
+        if refused is not None:
+            return refused
     started = time.perf_counter()
     log.info("job_started", task=str(task.path), seed=seed, lists={k: len(v) for k, v in prepared.context.items()})
     fault: BaseException | None = None
@@ -376,6 +439,31 @@ def execute(task: Task, args: Any, *, tick_hooks: tuple = (), journal: bool = Tr
     if recording:
         recording.finish(runner, error=fault)
     return Execution(prepared, backends, runner, status, fault, recording, seed, time.perf_counter() - started)
+
+
+def confirm_start(task: Task, robot: str | None, operator: Operator, backends: Backends, recording: Any,
+                  runner: Runner) -> int | None:
+    """A real cell: the operator confirms before the first tick (journaled as the job's own call, node
+    path ""). Returns None to go on, or the exit code after a clean stop (nothing has moved)."""
+    asker = recording.proxies({"operator": operator}, "")["operator"] if recording else operator
+    message, code = None, None
+    try:
+        answer = asker.wait(START_PROMPT, start_text(task, robot), (GO, STOP))
+        if answer.choice == STOP:
+            message, code = f"stopped by the operator ({answer.by}) before the first motion", EXIT_INTERRUPTED
+    except OperatorError as error:
+        message, code = f"operator: {error}; nothing moved", EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        message, code = "interrupted before the first motion", EXIT_INTERRUPTED
+    if code is None:
+        return None
+    print(f"run-tree: {message}", file=sys.stderr)
+    stop_arm(backends.values["arm"], backends.values["clock"], task.tick_period_s)
+    shutdown_tree(runner.root)
+    if recording:
+        recording.note(message)
+        recording.finish(runner)
+    return code
 
 
 def _add_frame_sink(vision: VisionService, sink: Any) -> None:
@@ -417,7 +505,7 @@ def run_job(task: Task, args: Any, *, tick_hooks: tuple = (), frame_sink: Any = 
     print_report(prepared, results, search, search_from=search_from)
     print(f"{runner.tick_count} ticks, {backends.values['clock'].now():.1f} s simulated, {run.wall_s:.1f} s wall")
     if runner.halted:
-        print(f"run-tree: halted ({runner.halt_reason}); the arm was stopped", file=sys.stderr)
+        print_halt(runner)
     if getattr(args, "summary_json", None):
         grid_poses = baseline_grid_poses(prepared, run.seed) if backends.cell is not None else None
         document = summary(results, search, grid_poses) | {"seed": run.seed, "ticks": runner.tick_count,
@@ -430,7 +518,7 @@ def run_job(task: Task, args: Any, *, tick_hooks: tuple = (), frame_sink: Any = 
         print(f"run-tree: robot or camera fault: {run.fault}; no further motion until the operator resets", file=sys.stderr)
         return EXIT_FAULT
     if runner.halted:
-        return EXIT_FAULT if runner.halt_reason != "SIGINT" else EXIT_INTERRUPTED
+        return EXIT_INTERRUPTED if runner.halt_reason in ("SIGINT", STOPPED_BY_OPERATOR) else EXIT_FAULT
     return exit_code(results)
 
 

@@ -1,6 +1,7 @@
 """What a run needs checked before anything moves, beyond the task and its trees: the files it will
-write, the robot address, the faults file, the journal it resumes, and the simulated scene (every
-station of the task table, every target to teach, must be in it).
+write, the robot address, the faults file, the journal it resumes, the simulated scene (every
+station of the task table, every target to teach, must be in it), and on a real cell the operator
+(a terminal or ``--operator FILE``) and the target catalogue teaching reads the measured dots from.
 
 :func:`check_run` returns every problem at once (file:line:column where a file is at fault); the job
 refuses to start on any, with exit code 2, so nothing fails after a whole run (a summary written into
@@ -11,6 +12,7 @@ from __future__ import annotations
 
 import copy
 import os
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +24,7 @@ from executive.trees.problems import flag as flag_where
 from executive.trees.task import SEED, robot_address_problem
 from skills import yamlsource
 from skills.sim.scene import load_scene
+from skills.vision.target_catalogue import load_catalogue
 from skills.yamlsource import SourceError, Where
 
 #: Output options: the flag, its attribute on the parsed arguments, and whether it names a directory.
@@ -162,6 +165,101 @@ def check_scene(prepared: Prepared) -> list[Problem]:
     return problems
 
 
+def _task_where(task: Any, key: str) -> Where:
+    """Where the task file writes a top-level ``key`` (re-read for its position; the file as a whole if not)."""
+    try:
+        doc = yamlsource.load(task.path)
+        if isinstance(doc, dict) and key in doc:
+            return doc.where_of(key)
+    except SourceError:
+        pass
+    return Where(str(task.path), 0, 0)
+
+
+def _leaf_kinds(prepared: Prepared) -> set[str]:
+    return {getattr(node, "skill", "") for node in prepared.tree.nodes.values()}
+
+
+def operator_steps(prepared: Prepared) -> list[str]:
+    """What the operator of a real cell will be asked during this job (nothing on a simulated cell)."""
+    if prepared.task.cell.kind != "robot":
+        return []
+    kinds = _leaf_kinds(prepared)
+    steps = ["confirm the first motion"]
+    if "locate_calibration_boards" in kinds:
+        steps.append("place the calibration boards")
+    if "teach_target" in kinds:
+        steps.append(f"seat each of the {len(prepared.context.get('targets', ()))} targets on the teaching fixture")
+    return steps
+
+
+def stdin_is_terminal() -> bool:
+    stream = sys.stdin
+    try:
+        return bool(stream is not None and stream.isatty())
+    except (AttributeError, ValueError):  # closed or replaced
+        return False
+
+
+ANSWERS = "one answer per line: an empty line = Enter, s = skip the target, q = stop"
+
+
+def check_operator(prepared: Prepared, args: Any, running: bool = True) -> list[Problem]:
+    """``--operator FILE`` is a readable file; a real cell's job about to run has someone to answer it."""
+    path = getattr(args, "operator", None)
+    if path is not None:
+        where = flag_where("--operator", path)
+        try:
+            is_file, exists = Path(path).is_file(), Path(path).exists()
+        except (OSError, ValueError) as error:
+            return [Problem(where, "", "bad --operator path", "a file of answers", str(error))]
+        if not is_file:
+            return [Problem(where, "", "--operator file not found" if not exists else "--operator is not a file",
+                            f"an existing file ({ANSWERS}; create it empty to append the answers as the prompts come)",
+                            "nothing there" if not exists else "a directory or a device")]
+        if not os.access(path, os.R_OK):
+            return [Problem(where, "", "--operator file is not readable", "a file this run can read", "no read permission")]
+        return []
+    steps = operator_steps(prepared)
+    if running and steps and not stdin_is_terminal():
+        task = prepared.task
+        return [Problem(_task_where(task, "cell"), "", "no operator can answer this real cell's prompts (cell.kind: robot: "
+                        f"{', '.join(steps)}), and nothing has moved",
+                        f"a terminal to answer at, or --operator FILE ({ANSWERS})",
+                        "stdin is not a terminal and no --operator was given")]
+    return []
+
+
+def operator_notes(prepared: Prepared, args: Any) -> list[str]:
+    """For ``--check``: a real cell's job will need an operator (a note, not a problem)."""
+    steps = operator_steps(prepared)
+    if not steps or getattr(args, "operator", None) is not None:
+        return []
+    return [f"the cell is a robot cell: an operator will be asked to {', '.join(steps)}; run the job at a terminal "
+            f"or pass --operator FILE ({ANSWERS})"]
+
+
+def check_catalogue(prepared: Prepared) -> list[Problem]:
+    """Teaching on a real cell: the task names a target catalogue, it loads, and holds every target to teach."""
+    task = prepared.task
+    targets = [item.get("code") for item in prepared.context.get("targets", ()) if isinstance(item, dict)]
+    if task.cell.kind != "robot" or not targets or "teach_target" not in _leaf_kinds(prepared):
+        return []
+    targets_where = task.parameter_sources.get("targets", Where(str(task.path), 0, 0))
+    if task.target_catalogue is None:
+        return [Problem(_task_where(task, "cell"), "", f"teaching on a robot cell needs the measured dots of {', '.join(targets)}",
+                        "target_catalogue: DIR in the task (a folder of CODE.yaml files, format target/1, as the "
+                        "photogrammetry or CMM report gives the dots)", "no target_catalogue key")]
+    try:
+        catalogue = load_catalogue(task.target_catalogue)
+    except SourceError as error:
+        return [Problem(error.where, "", "bad target catalogue file", found=error.detail)]
+    return [Problem(targets_where, "", f"target {code} has no catalogue entry",
+                    f"the file {task.target_catalogue / (code + '.yaml')}",
+                    f"a catalogue holding {', '.join(catalogue.codes) or 'no target'}")
+            for code in targets if code not in catalogue.targets]
+
+
 def check_run(prepared: Prepared, args: Any, running: bool = True) -> tuple[list[Problem], Any]:
     """Every check above for a run with options ``args``.
 
@@ -184,6 +282,8 @@ def check_run(prepared: Prepared, args: Any, running: bool = True) -> tuple[list
     if running or prepared.task.cell.scene is not None:
         problems += check_scene(prepared)
     problems += check_leaf_outputs(prepared)
+    problems += check_catalogue(prepared)
+    problems += check_operator(prepared, args, running)
     if running and not getattr(args, "journal", None):  # the journal goes to the runs folder
         folder = getattr(args, "journal_directory", None) or runs_directory()
         problem = _output_problem("journal folder", folder, directory=True)  # $RUN_TREE_RUNS, else ./runs

@@ -9,6 +9,7 @@ waits: :meth:`Operator.ask` prints the prompt and returns a :class:`Prompt` whos
 from __future__ import annotations
 
 import sys
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TextIO
@@ -130,6 +131,22 @@ class Operator:
         self.pending = prompt
         self._announce(prompt)
         return prompt
+
+    def wait(self, prompt_id: str, text: str, choices: Sequence[str] = (GO, STOP), poll_s: float = 0.05) -> Answer:
+        """Ask and wait for the answer: for a caller outside the tree (the job before its first tick);
+        a leaf asks and polls instead, so that no tick blocks.
+
+        Raises:
+            OperatorError: as :meth:`Prompt.answer`. KeyboardInterrupt: the prompt is withdrawn first.
+        """
+        prompt = self.ask(prompt_id, text, choices)
+        try:
+            while (answer := prompt.answer()) is None:
+                time.sleep(poll_s)
+        except BaseException:
+            prompt.cancel()
+            raise
+        return answer
 
     def say(self, text: str) -> None:
         print(text, file=self._out or sys.stdout, flush=True)

@@ -83,7 +83,7 @@ def journal_calls(path: Path, call: str) -> list[dict]:
 class TestTeachingWithAnOperator:
     def test_s_skips_a_target_and_the_run_replays(self, teach_task, tmp_path, capsys):
         """Enter seats 020812, s skips 010812: the table holds 020812 alone; each prompt and answer is on
-        stdout and in the journal; the journal replays without a person."""
+        stdout and in the journal; the journal replays without a person, and --resume runs from it."""
         journal = tmp_path / "teach.jsonl"
         file = answers(tmp_path, "\ns\n")
         assert main([str(teach_task), "--set", "teach_mountings=1", "--operator", str(file), "--journal", str(journal)]) == 0
@@ -100,6 +100,12 @@ class TestTeachingWithAnOperator:
         assert read_journal(journal).header["args"]["operator"] == str(file)
         result = replay(journal)
         assert result.identical, result.summary()
+        # Resuming it asks the operator again (teaching carries nothing over): the same answers, the same table.
+        again = tmp_path / "again.jsonl"
+        assert main([str(teach_task), "--set", "teach_mountings=1", "--operator", str(file), "--resume", str(journal),
+                     "--journal", str(again)]) == 0
+        assert load_task_table(teach_task.parent / "line3.tasktable.yaml").codes == ("020812",)
+        assert read_journal(again).header["args"]["resume"] == str(journal)
 
     def test_q_stops_the_job_cleanly_like_ctrl_c(self, teach_task, tmp_path, capsys):
         """q at the second target: halted at that tick's end, exit 130, "stopped by the operator", no table
@@ -108,7 +114,9 @@ class TestTeachingWithAnOperator:
         code = main([str(teach_task), "--set", "teach_mountings=1", "--operator", str(answers(tmp_path, "\nq\n")),
                      "--journal", str(journal)])
         assert code == 130
-        assert "run-tree: stopped by the operator; the arm was stopped" in capsys.readouterr().err
+        captured = capsys.readouterr()
+        assert "run-tree: stopped by the operator; the arm was stopped" in captured.err
+        assert "teach_line3: stopped; " in captured.out
         assert not (teach_task.parent / "line3.tasktable.yaml").exists()
         recorded = read_journal(journal)
         assert recorded.end["halt"] == "operator" and recorded.end["status"] == "INVALID"

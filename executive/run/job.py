@@ -275,7 +275,8 @@ def report_other_job(prepared: Prepared, runner: Runner, root, backends: Backend
         if message and node.status in (Status.SUCCESS, Status.FAILURE) and not node.children:
             print(f"{getattr(node, 'path', node.name)}: {node.status.value}: {message}")
     ok = root.status == Status.SUCCESS
-    print(f"{prepared.task.name}: {'done' if ok else 'FAILED'}; {runner.tick_count} ticks, "
+    outcome = "done" if ok else "stopped" if runner.halted else "FAILED"
+    print(f"{prepared.task.name}: {outcome}; {runner.tick_count} ticks, "
           f"{backends.values['clock'].now():.1f} s simulated, {wall_s:.1f} s wall")
     if runner.halted:
         print_halt(runner)

@@ -35,6 +35,10 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--local-control", action="store_true", help="the pendant is in local control (remote control off)")
     parser.add_argument("--fieldbus", action="store_true", help="an enabled fieldbus owns input registers 0-23 (clients must use 24-47)")
     parser.add_argument("--speed-slider", type=float, default=100.0, metavar="PERCENT", help="the pendant's speed slider (1-100, default 100)")
+    parser.add_argument("--payload", type=float, metavar="KG",
+                        help="the installation's payload mass (default: the task's payload_kg, as on a cell set up for it; else 0)")
+    parser.add_argument("--payload-cog", metavar="X,Y,Z",
+                        help="the installation's payload centre of gravity, mm in the flange frame (default: the task's payload_cog_mm)")
     parser.add_argument("--no-truth", action="store_true", help="do not publish the true flange pose (registers 12-17): behave like any other controller")
     parser.add_argument(
         "--fault",
@@ -60,6 +64,30 @@ def _cell_from_task(path: str) -> tuple[Path, int]:
     return Path(path).parent / str(cell["scene"]), int(cell.get("seed", 0))
 
 
+def _installation_payload(args: argparse.Namespace) -> tuple[float, tuple[float, float, float]]:
+    """The payload (kg, centre of gravity in m) the controller starts with: the options, else the task's."""
+    parameters: Any = {}
+    if args.task:
+        data = yamlsource.load(args.task)
+        if isinstance(data, dict) and isinstance(data.get("parameters"), dict):
+            parameters = data["parameters"]
+    mass = args.payload if args.payload is not None else float(parameters.get("payload_kg", 0.0))
+    if args.payload_cog is not None:
+        try:
+            cog_mm = [float(v) for v in args.payload_cog.split(",")]
+        except ValueError:
+            cog_mm = []
+        if len(cog_mm) != 3:
+            msg = f"--payload-cog: expected X,Y,Z in mm such as 0,0,70, got {args.payload_cog!r}"
+            raise ValueError(msg)
+    else:
+        cog_mm = [float(v) for v in parameters.get("payload_cog_mm", (0.0, 0.0, 0.0))]
+    if not mass >= 0.0:
+        msg = f"--payload: expected a mass >= 0 kg, got {mass}"
+        raise ValueError(msg)
+    return mass, (cog_mm[0] / 1000.0, cog_mm[1] / 1000.0, cog_mm[2] / 1000.0)
+
+
 def build_simulator(args: argparse.Namespace) -> ControllerSimulator:
 
     scene, seed = (Path(args.scene), 0) if args.scene else _cell_from_task(args.task) if args.task else (None, 0)
@@ -76,7 +104,9 @@ def build_simulator(args: argparse.Namespace) -> ControllerSimulator:
             msg = f"--polyscope: expected a version like 5.9 or 3.14.2, got {args.polyscope!r}"
             raise ValueError(msg)
         version = (*parts, *[0] * (4 - len(parts)))
+    payload_kg, payload_cog_m = _installation_payload(args)
     options: dict[str, Any] = {"speedup": args.speedup, "controller_version": version, "speed_slider": args.speed_slider / 100.0,
+                               "payload_kg": payload_kg, "payload_cog_m": payload_cog_m,
                                "publish_truth": not args.no_truth, "remote_control": not args.local_control, "fieldbus": args.fieldbus}
     return ControllerSimulator(cell.arm, cell.clock, args.host, **options)
 

@@ -70,6 +70,9 @@ class ControllerSimulator:
         fieldbus: an enabled fieldbus adapter owns input int and double registers 0-23 (a client must
             use the upper range, 24-47).
         speed_slider: the pendant's speed slider (fraction, see :meth:`set_speed_slider`).
+        payload_kg, payload_cog_m: the installation's payload (mass, centre of gravity in the flange
+            frame, m), reported in the RTDE outputs ``payload`` and ``payload_cog`` until a program
+            sets another (ur-rtde's ``setPayload``).
         publish_truth: publish the true flange pose (output double registers 12-17, marked by
             output_int_register_12 = TRUTH_MARKER) for simulated cameras; False behaves like any
             other controller.
@@ -92,6 +95,8 @@ class ControllerSimulator:
         remote_control: bool = True,
         fieldbus: bool = False,
         speed_slider: float = 1.0,
+        payload_kg: float = 0.0,
+        payload_cog_m: tuple[float, float, float] = (0.0, 0.0, 0.0),
         publish_truth: bool = True,
         wall: Clock | None = None,
         ports: tuple[int, int, int] = (RTDE_PORT, SCRIPT_PORT, DASHBOARD_PORT),
@@ -100,6 +105,8 @@ class ControllerSimulator:
             msg = f"ControllerSimulator: expected a positive speedup, got {speedup}"
             raise ValueError(msg)
         self.arm = ArmAdapter(arm)
+        self.arm.payload_kg = float(payload_kg)
+        self.arm.payload_cog_m = [float(v) for v in payload_cog_m]
         self.clock = clock
         self.host = host
         self.speedup = float(speedup)
@@ -351,9 +358,9 @@ class ControllerSimulator:
         with self._lock:
             return dict(self._snapshot)
 
-    def _event(self, text: str) -> None:
+    def _event(self, text: str, level: int = logging.INFO) -> None:
         self.events.append((self.clock.now(), text))
-        log.info("ur-sim %s: %s", self.host, text)
+        log.log(level, "ur-sim %s: %s", self.host, text)
 
     # --- hooks for the sessions ------------------------------------------------------------------
     def claim_inputs(self, session: RTDESession, names: list[str]) -> list[str]:
@@ -418,6 +425,8 @@ class ControllerSimulator:
     def _move_started(self) -> None:
         self.moves_started += 1
         self.last_move_time = self.clock.now()
+        # Kept in the events (a test asserts that nothing moved); logged at debug: a job makes hundreds.
+        self._event(f"move {self.moves_started} started", logging.DEBUG)
 
     def dashboard_command(self, command: str) -> str:
         with self._lock:

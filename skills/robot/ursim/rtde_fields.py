@@ -93,6 +93,7 @@ def _output_fields() -> dict[str, str]:
         "payload": "DOUBLE",
         "payload_cog": "VECTOR3D",
         "payload_inertia": "VECTOR6D",
+        "tcp_offset": "VECTOR6D",  # the active TCP in the flange frame (m, rotation vector)
         "script_control_line": "UINT32",
         "ft_raw_wrench": "VECTOR6D",
         "joint_position_deviation_ratio": "DOUBLE",

@@ -96,3 +96,47 @@ class Arm(Protocol):
 
     def is_moving(self) -> bool:
         """True while a move is under way."""
+
+
+@dataclass(frozen=True)
+class ArmStatus:
+    """What an arm's controller says about itself, read without moving anything (``cell_status()``).
+
+    A field is None when the controller (or its version) does not report it; ``notes`` say why.
+    Lengths in mm, angles in degrees (for a person).
+
+    Attributes:
+        backend: ``ur-rtde`` or ``simulated``.
+        address: the controller's host, or a description of the simulated arm.
+        controller_version: e.g. ``5.11.1.108318`` (PolyScope), or the simulated arm's model.
+        robot_model, serial_number: as the controller names itself.
+        robot_mode: e.g. ``RUNNING`` (powered, brakes released), ``POWER_OFF``, ``IDLE``.
+        safety_mode: e.g. ``NORMAL``, ``REDUCED``, ``PROTECTIVE_STOP``.
+        powered: the arm has power (robot status bit 0).
+        runtime_state: the program's state, e.g. ``STOPPED``, ``PLAYING``.
+        loaded_program: the program the controller has loaded (dashboard), or None.
+        remote_control: the pendant's remote control is on; None where there is no such mode.
+        speed_slider: the pendant's speed slider (target speed fraction, 0..1).
+        payload_kg, payload_cog_mm: the payload the controller uses now.
+        tcp_offset_mm, tcp_rotation_deg: the controller's active TCP in the flange frame (rotation
+            vector in degrees).
+        notes: what could not be read, and why.
+    """
+
+    backend: str
+    address: str
+    controller_version: str
+    robot_mode: str
+    safety_mode: str
+    powered: bool
+    runtime_state: str = ""
+    robot_model: str | None = None
+    serial_number: str | None = None
+    loaded_program: str | None = None
+    remote_control: bool | None = None
+    speed_slider: float | None = None
+    payload_kg: float | None = None
+    payload_cog_mm: tuple[float, float, float] | None = None
+    tcp_offset_mm: tuple[float, float, float] | None = None
+    tcp_rotation_deg: tuple[float, float, float] | None = None
+    notes: tuple[str, ...] = ()

@@ -28,7 +28,7 @@ from numpy.typing import ArrayLike
 
 from skills.clock import Clock
 from skills.geometry import check_transform, from_rotvec
-from skills.robot.arm import ArmFault, MotionResult, MotionStatus, UnreachablePose
+from skills.robot.arm import ArmFault, ArmStatus, MotionResult, MotionStatus, UnreachablePose
 from skills.robot.joint_path import JointPath, plan_joint_path
 from skills.robot.straight_path import StraightPath, plan_straight_path
 from skills.robot.ur_kinematics import (
@@ -368,6 +368,23 @@ class SimArm:
         return self._move is not None
 
     # -- beyond the protocol --------------------------------------------------------------------------
+
+    def cell_status(self) -> ArmStatus:
+        """What a controller of this arm would report (nothing moves): running and in normal safety
+        unless a protective stop or a disconnection was injected; no remote control mode, payload
+        or TCP setting (the simulated arm moves its flange as commanded, at full speed)."""
+        if self._disconnected:
+            mode, safety = "DISCONNECTED", "NORMAL"
+        elif self._fault:
+            mode, safety = "RUNNING", "PROTECTIVE_STOP"
+        else:
+            mode, safety = "RUNNING", "NORMAL"
+        return ArmStatus(
+            backend="simulated", address="simulated arm (no controller)", controller_version="SimArm, nominal UR10 model",
+            robot_mode=mode, safety_mode=safety, powered=not self._disconnected,
+            runtime_state="PLAYING" if self._move is not None else "STOPPED", robot_model="UR10", speed_slider=1.0,
+            notes=("the simulated arm has no remote control mode, payload or TCP setting",),
+        )
 
     def joints(self) -> np.ndarray:
         """The actual joint angles (rad), shape (6,)."""

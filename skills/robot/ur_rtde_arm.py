@@ -32,11 +32,12 @@ from scipy.spatial.transform import Rotation
 
 from skills.clock import Clock, WallClock
 from skills.geometry import check_transform, from_rotvec, invert, to_rotvec
-from skills.robot.arm import ArmFault, MotionResult, MotionStatus, UnreachablePose
+from skills.robot.arm import ArmFault, ArmStatus, MotionResult, MotionStatus, UnreachablePose
 from skills.robot.joint_path import JointPath, plan_joint_path
 from skills.robot.straight_path import StraightPath, plan_straight_path
 from skills.robot.ur_rtde_client import ClientError, ClientGone, RTDEClients
 from skills.robot.ur_codes import (
+    ROBOT_POWER_ON,
     ROBOT_PROGRAM_RUNNING,
     SAFETY_EMERGENCY_STOP,
     SAFETY_FAULT,
@@ -47,6 +48,7 @@ from skills.robot.ur_codes import (
     SAFETY_VIOLATION,
     RobotMode,
     RuntimeState,
+    SafetyMode,
 )
 from skills.robot.ur_kinematics import DEFAULT_JOINT_LIMITS, DHParameters, describe_pose, inverse
 
@@ -65,6 +67,10 @@ TRUTH_MARKER = 0x55525349
 ROBOT_MODE_RUNNING = int(RobotMode.RUNNING)
 ROBOT_MODES = {int(mode): mode.name for mode in RobotMode}
 RUNTIME_STATES = {int(state): state.name for state in RuntimeState}
+SAFETY_MODES = {int(mode): mode.name for mode in SafetyMode}
+#: The dashboard answers ``is in remote control`` (and ``get serial number``) from PolyScope 5.6 on
+#: (ur-rtde refuses to ask before); CB3 controllers have no remote control mode.
+DASHBOARD_REMOTE_CONTROL_SINCE = (5, 6)
 
 
 class ControllerUnreachable(ArmFault):
@@ -167,13 +173,22 @@ def parse_robot_uri(uri: str) -> str:
     return host
 
 
-def probe_controller(host: str, timeout_s: float) -> dict[str, Any]:
-    """Open a bare RTDE connection, read one data package and close it.
+#: UR's RTDE wire types (the RTDE guide) as ``struct`` codes, for :func:`read_outputs`.
+RTDE_TYPES = {"BOOL": "?", "UINT8": "B", "UINT32": "I", "UINT64": "Q", "INT32": "i", "DOUBLE": "d",
+              "VECTOR3D": "3d", "VECTOR6D": "6d", "VECTOR6INT32": "6i", "VECTOR6UINT32": "6I"}
 
-    Returns robot_mode, safety_status_bits, runtime_state and version (the RTDE controller version). Raises ControllerUnreachable when nothing
-    answers within ``timeout_s`` or no data package arrives.
+
+def read_outputs(host: str, names: Sequence[str], timeout_s: float) -> tuple[tuple[int, ...], dict[str, Any]]:
+    """Open a bare RTDE connection, read one data package of ``names`` and close it (nothing is
+    written to the controller; for fields ur-rtde's receive interface has no getter for).
+
+    Returns:
+        the RTDE controller version (major, minor, bugfix, build), and each name's value (a list for a
+        vector); a name the controller does not know (``NOT_FOUND``, e.g. on an older version) is left out.
+
+    Raises:
+        ControllerUnreachable: nothing answers within ``timeout_s``, or no data package arrives.
     """
-    names = ("robot_mode", "safety_status_bits", "runtime_state")
     try:
         with socket.create_connection((host, RTDE_PORT), timeout=timeout_s) as sock:
             sock.settimeout(timeout_s)
@@ -186,13 +201,22 @@ def probe_controller(host: str, timeout_s: float) -> dict[str, Any]:
                 msg = f"UR controller at {host}: RTDE protocol version 2 refused"
                 raise ControllerUnreachable(msg)
             version = struct.unpack(">IIII", request("v")[:16])
-            reply = request("O", struct.pack(">d", 125.0) + ",".join(names).encode())
-            if b"NOT_FOUND" in reply:
-                msg = f"UR controller at {host}: RTDE outputs {names} not available ({reply[1:].decode(errors='replace')})"
+            wanted = list(names)
+            reply = request("O", struct.pack(">d", 125.0) + ",".join(wanted).encode())
+            types = reply[1:].decode(errors="replace").split(",")
+            if "NOT_FOUND" in types:  # ask again without the fields this version does not have
+                wanted = [name for name, kind in zip(wanted, types, strict=True) if kind != "NOT_FOUND"]
+                if not wanted:
+                    return version, {}
+                reply = request("O", struct.pack(">d", 125.0) + ",".join(wanted).encode())
+                types = reply[1:].decode(errors="replace").split(",")
+            unknown = [kind for kind in types if kind not in RTDE_TYPES]
+            if unknown or len(types) != len(wanted):
+                msg = f"UR controller at {host}: RTDE outputs {wanted} answered with types {types}"
                 raise ControllerUnreachable(msg)
             request("S")
             data = _read_reply(sock, "U")
-            robot_mode, safety_bits, runtime_state = struct.unpack(">iII", data[1:13])
+            flat = struct.unpack(">" + "".join(RTDE_TYPES[kind] for kind in types), data[1:])
             try:
                 sock.sendall(struct.pack(">HB", 3, ord("P")))
             except OSError:
@@ -203,7 +227,29 @@ def probe_controller(host: str, timeout_s: float) -> dict[str, Any]:
     except OSError as error:
         msg = f"cannot reach a UR controller at {host}:{RTDE_PORT}: {error}"
         raise ControllerUnreachable(msg) from None
-    return {"robot_mode": robot_mode, "safety_status_bits": safety_bits, "runtime_state": runtime_state, "version": version}
+    values: dict[str, Any] = {}
+    position = 0
+    for name, kind in zip(wanted, types, strict=True):
+        count = int(RTDE_TYPES[kind][:-1]) if kind.startswith("VECTOR") else 1
+        chunk = flat[position : position + count]
+        values[name] = list(chunk) if count > 1 else chunk[0]
+        position += count
+    return version, values
+
+
+def probe_controller(host: str, timeout_s: float) -> dict[str, Any]:
+    """Open a bare RTDE connection, read one data package and close it.
+
+    Returns robot_mode, safety_status_bits, runtime_state and version (the RTDE controller version). Raises ControllerUnreachable when nothing
+    answers within ``timeout_s`` or no data package arrives.
+    """
+    names = ("robot_mode", "safety_status_bits", "runtime_state")
+    version, values = read_outputs(host, names, timeout_s)
+    missing = [name for name in names if name not in values]
+    if missing:
+        msg = f"UR controller at {host}: RTDE outputs {missing} not available"
+        raise ControllerUnreachable(msg)
+    return {**{name: int(values[name]) for name in names}, "version": version}
 
 
 def _read_reply(sock: socket.socket, kind: str) -> bytes:
@@ -648,6 +694,64 @@ class URRTDEArm:
         """The fault that stopped the arm, or None."""
         return self._fault
 
+    def cell_status(self) -> ArmStatus:
+        """The controller's state for a cell check, read without moving anything or uploading a program
+        (works whether or not this arm is connected).
+
+        Robot and safety mode, power, program state, speed slider and payload come from ur-rtde's
+        receive interface, version, model, remote control and the loaded program from its dashboard
+        client (both in a client process of their own, closed again); the active TCP from the RTDE
+        output ``tcp_offset`` on a bare connection (the receive interface has no getter for it).
+        What the controller's version does not report is None, with a note.
+
+        Raises:
+            ControllerUnreachable: nothing answers at the address, or no data arrives.
+        """
+        host = self.host
+        rtde_version, outputs = read_outputs(host, ("tcp_offset",), self.connect_timeout_s)
+        try:
+            clients = RTDEClients(host)
+        except ClientGone as error:
+            msg = f"the ur-rtde client process for {host} did not start: {error}"
+            raise ControllerUnreachable(msg) from None
+        try:
+            try:
+                clients.call("host", "connect_receive", host, timeout_s=self.connect_timeout_s + 5.0)
+                receive = clients.call("host", "status", timeout_s=self.command_timeout_s)
+            except (ClientError, ClientGone) as error:
+                msg = f"RTDE receive interface to {host} failed: {_reason(error)}"
+                raise ControllerUnreachable(msg) from None
+            if not receive["connected"] or receive["robot_mode"] is None:
+                msg = f"the RTDE receive interface to {host} connected, but no data package arrived"
+                raise ControllerUnreachable(msg)
+            dashboard = _dashboard_status(clients, host, tuple(rtde_version), self.connect_timeout_s, self.command_timeout_s)
+        finally:
+            clients.close(timeout_s=self.command_timeout_s + 1.0)
+        version = dashboard.pop("version")
+        notes = list(dashboard.pop("notes"))
+        for name, reason in receive["missing"].items():
+            notes.append(f"{name}: not reported by this controller ({reason})")
+        tcp = outputs.get("tcp_offset")
+        if tcp is None:
+            notes.append("tcp_offset: not reported by this controller (RTDE output unknown to it)")
+        cog = receive["payload_cog"]
+        return ArmStatus(
+            backend="ur-rtde",
+            address=host,
+            controller_version=".".join(str(v) for v in version),
+            robot_mode=ROBOT_MODES.get(int(receive["robot_mode"]), str(receive["robot_mode"])),
+            safety_mode=SAFETY_MODES.get(int(receive["safety_mode"]), str(receive["safety_mode"])),
+            powered=bool(int(receive["robot_status"]) & ROBOT_POWER_ON),
+            runtime_state=RUNTIME_STATES.get(int(receive["runtime_state"]), str(receive["runtime_state"])),
+            speed_slider=None if receive["target_speed_fraction"] is None else float(receive["target_speed_fraction"]),
+            payload_kg=None if receive["payload"] is None else float(receive["payload"]),
+            payload_cog_mm=None if cog is None else tuple(float(v) * M_TO_MM for v in cog),
+            tcp_offset_mm=None if tcp is None else tuple(float(v) * M_TO_MM for v in tcp[:3]),
+            tcp_rotation_deg=None if tcp is None else tuple(math.degrees(float(v)) for v in tcp[3:]),
+            notes=tuple(notes),
+            **dashboard,
+        )
+
     def check(self) -> None:
         """Raise the current fault, if any (polls the controller state)."""
         self._poll_faults(confirm=True)
@@ -907,6 +1011,48 @@ class URRTDEArm:
                 msg = f"{self.host}: timed out after {timeout_s:.2f} s waiting for {what}"
                 raise error(msg)
             time.sleep(0.001)
+
+
+def _dashboard_status(clients: RTDEClients, host: str, rtde_version: tuple[int, ...], connect_timeout_s: float,
+                      command_timeout_s: float) -> dict[str, Any]:
+    """PolyScope version, model, serial number, remote control and loaded program from the dashboard
+    (each None, with a note, where this version or a refusal leaves it unknown)."""
+    status: dict[str, Any] = {"version": rtde_version, "robot_model": None, "serial_number": None, "remote_control": None,
+                              "loaded_program": None, "notes": []}
+    try:
+        clients.call("host", "connect_dashboard", host, timeout_s=connect_timeout_s + 2.0)
+    except (ClientError, ClientGone) as error:
+        status["notes"].append(f"no dashboard server answers at {host}:29999 ({_reason(error)})")
+        return status
+
+    def ask(method: str) -> str | None:
+        try:
+            return str(clients.call("dashboard", method, timeout_s=command_timeout_s)).strip()
+        except (ClientError, ClientGone) as error:
+            status["notes"].append(f"dashboard {method}: {_reason(error)}")
+            return None
+
+    version = parse_polyscope_version(ask("polyscopeVersion") or "")
+    if version is not None:
+        status["version"] = version
+    version = status["version"]
+    status["robot_model"] = ask("getRobotModel")
+    if version[0] >= 5 and tuple(version[:2]) >= DASHBOARD_REMOTE_CONTROL_SINCE:
+        status["serial_number"] = ask("getSerialNumber")
+        remote = ask("isInRemoteControl")
+        status["remote_control"] = None if remote is None else remote.lower() == "true"
+    elif version[0] >= 5:
+        status["notes"].append(f"remote control: PolyScope {version[0]}.{version[1]} does not report it (dashboard from 5.6)")
+    else:
+        status["notes"].append("remote control: a CB3 controller has no remote control mode")
+    program = ask("getLoadedProgram")
+    if program is not None and not program.lower().startswith("no program"):
+        status["loaded_program"] = program.split(":", 1)[1].strip() if program.lower().startswith("loaded program") else program
+    try:
+        clients.call("host", "disconnect_dashboard", timeout_s=command_timeout_s)
+    except (ClientError, ClientGone):
+        pass
+    return status
 
 
 class _Remote:

@@ -179,6 +179,30 @@ class _Host:
             "robot_status": int(self.control.getRobotStatus()) if self.control is not None else 0,
         }
 
+    def status(self) -> dict[str, Any]:
+        """The receive interface's view of the controller for a cell check, in one answer; a getter the
+        client cannot serve on this controller version (payload before 5.9 / 3.14) gives None and why."""
+        receive = self.receive
+        getters = {
+            "connected": receive.isConnected, "timestamp": receive.getTimestamp, "robot_mode": receive.getRobotMode,
+            "safety_mode": receive.getSafetyMode, "safety_status_bits": receive.getSafetyStatusBits,
+            "runtime_state": receive.getRuntimeState, "robot_status": receive.getRobotStatus,
+            "speed_scaling": receive.getSpeedScaling, "target_speed_fraction": receive.getTargetSpeedFraction,
+            "payload": receive.getPayload, "payload_cog": receive.getPayloadCog,
+        }
+        values: dict[str, Any] = {}
+        missing: dict[str, str] = {}
+        for name, getter in getters.items():
+            try:
+                value = getter()
+            except RuntimeError as error:
+                values[name] = None
+                missing[name] = str(error)
+                continue
+            values[name] = [float(v) for v in value] if isinstance(value, (list, tuple)) else value
+        values["missing"] = missing
+        return values
+
     def shutdown(self) -> None:
         """Disconnect what is connected (the parent calls this only with a live connection)."""
         for name in ("dashboard", "control", "receive"):

@@ -86,33 +86,37 @@ def noise_sigma(image: np.ndarray) -> float:
     normal variable is 0.6745 sigma.
     """
     image = _check_image(image)
-    laplacian = cv2.Laplacian(image.astype(np.float64), cv2.CV_64F, ksize=1)
-    return float(np.median(np.abs(laplacian)) / 0.6745 / math.sqrt(20.0))
+    laplacian = cv2.Laplacian(image.astype(np.float32), cv2.CV_32F, ksize=1)
+    # Every other pixel each way: a quarter of the work, the same median to a few per cent.
+    return float(np.median(np.abs(laplacian[::2, ::2])) / 0.6745 / math.sqrt(20.0))
 
 
-def edge_blur_px(image: np.ndarray) -> tuple[float | None, int]:
+def edge_blur_px(image: np.ndarray, noise_dn: float | None = None) -> tuple[float | None, int]:
     """The blur (Gaussian sigma, px) of the image's strongest edges, and how many pixels it used.
 
     Returns ``(None, n)`` when the frame has too few edges clearly above its noise to judge.
     The estimate includes the lens, the pixel's own extent (about 0.3 px) and any motion blur; it
     reads a perfect step as about 0 px and is biased low by up to ~0.5 px below 1 px of blur.
+    ``noise_dn``: the frame's noise if known (default :func:`noise_sigma`).
     """
     image = _check_image(image)
-    smooth = cv2.GaussianBlur(image.astype(np.float64), (0, 0), SMOOTHING_PX)
-    gx = cv2.Sobel(smooth, cv2.CV_64F, 1, 0, ksize=3) / 8.0
-    gy = cv2.Sobel(smooth, cv2.CV_64F, 0, 1, ksize=3) / 8.0
+    smooth = cv2.GaussianBlur(image.astype(np.float32), (0, 0), SMOOTHING_PX)
+    gx = cv2.Sobel(smooth, cv2.CV_32F, 1, 0, ksize=3, scale=1.0 / 8.0)
+    gy = cv2.Sobel(smooth, cv2.CV_32F, 0, 1, ksize=3, scale=1.0 / 8.0)
     gradient2 = gx * gx + gy * gy
     # The noise's gradient after smoothing by s: sigma_n / (2 sqrt(pi) s^2) per axis (white noise).
-    noise_gradient = noise_sigma(image) / (2.0 * math.sqrt(math.pi) * SMOOTHING_PX**2)
+    noise = noise_sigma(image) if noise_dn is None else noise_dn
+    noise_gradient = noise / (2.0 * math.sqrt(math.pi) * SMOOTHING_PX**2)
     floor = (EDGE_OVER_NOISE * max(noise_gradient, 0.05)) ** 2
-    threshold = max(float(np.quantile(gradient2, 1.0 - EDGE_SHARE)), floor)
+    threshold = max(float(np.quantile(gradient2[::2, ::2], 1.0 - EDGE_SHARE)), floor)
     edges = gradient2 >= threshold
     if np.count_nonzero(edges) < MIN_EDGE_PIXELS:
         return None, int(np.count_nonzero(edges))
     # Both sides of each edge, where the second derivative peaks.
     near = cv2.dilate(edges.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
-    laplacian = cv2.Laplacian(smooth, cv2.CV_64F, ksize=1)
-    ratio = float(np.mean(laplacian[near] ** 2)) / max(float(np.mean(gradient2[near])), 1e-12)
+    laplacian = cv2.Laplacian(smooth, cv2.CV_32F, ksize=1)
+    near_laplacian = laplacian[near].astype(np.float64)
+    ratio = float(np.mean(near_laplacian**2)) / max(float(np.mean(gradient2[near], dtype=np.float64)), 1e-12)
     sigma2 = 1.0 / (2.0 * max(ratio, 1e-12))
     return math.sqrt(max(sigma2 - SMOOTHING_PX**2, 0.0)), int(np.count_nonzero(near))
 
@@ -121,9 +125,10 @@ def image_quality(image: np.ndarray, full_scale: int | None = None) -> ImageQual
     """Every measure above on one frame."""
     image = _check_image(image)
     low, high = clipped_shares(image, full_scale)
-    blur, pixels = edge_blur_px(image)
+    noise = noise_sigma(image)
+    blur, pixels = edge_blur_px(image, noise)
     top = int(np.iinfo(image.dtype).max if full_scale is None else full_scale)
-    return ImageQuality(int(image.shape[1]), int(image.shape[0]), top, low, high, blur, pixels, noise_sigma(image))
+    return ImageQuality(int(image.shape[1]), int(image.shape[0]), top, low, high, blur, pixels, noise)
 
 
 def time_per_frame_s(capture_ends_s: Iterable[float]) -> float | None:

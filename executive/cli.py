@@ -3,6 +3,7 @@
 ::
 
     run-tree --check TASK.yaml              # validate task, trees, calibration, task table; exit 0 or 2
+    run-tree --check-cell TASK.yaml [--robot ur://HOST]   # is the cell ready? robot, cameras, files; moves nothing
     run-tree --show-tree TASK.yaml          # print the expanded tree
     run-tree --render-tree FILE TASK.yaml   # write FILE.dot (and FILE.svg with graphviz)
     run-tree TASK.yaml [--seed N] [--realtime] [--log-format console|json] [--summary-json FILE]
@@ -51,6 +52,8 @@ def build_parser() -> argparse.ArgumentParser:
     mode.add_argument("--check", action="store_true",
                       help="validate the task, its trees, calibration and task table, then exit")
     mode.add_argument("--show-tree", action="store_true", help="print the expanded tree and exit")
+    mode.add_argument("--check-cell", action="store_true",
+                      help="check the task's cell is ready (robot, cameras, files; nothing moves): exit 0, or 2 if any check fails")
     mode.add_argument("--render-tree", metavar="FILE", help="write the tree as FILE.dot (and FILE.svg)")
     parser.add_argument("--seed", type=int, help="seed everything (overrides the task's cell seed)")
     parser.add_argument("--realtime", action="store_true", help="pace ticks to the wall clock")
@@ -223,6 +226,10 @@ def _dispatch(argv: Sequence[str] | None) -> int:
         print("run-tree: expected a task file (TASK.yaml), or --replay JOURNAL", file=sys.stderr)
         return EXIT_BAD_INPUT
     try:
+        if args.check_cell:
+            from executive.run.cell_check import check_cell  # late: it reaches the cell's robot and cameras
+
+            return check_cell(with_overrides(load_task(args.task), args.overrides), robot=args.robot, seed=args.seed)
         if args.check or args.show_tree or args.render_tree:
             prepared = prepare(with_overrides(load_task(args.task), args.overrides))
             problems, _ = check_run(prepared, args, running=False)

@@ -44,6 +44,11 @@ TASK_PARAMETERS = (
           validate=lambda v: None if len(v) == 3 and all(Param("c", float, minimum=-1000.0, maximum=1000.0).check(x)[0] is None
                                                           for x in v) else "[x, y, z] in mm, each within 1000 mm"),
     Param("robot_model", str, "ur10", "", "the arm's kinematic model, for path checks on a real arm", choices=("ur10", "UR10")),
+    # run-tree --check-cell: the pendant's speed slider must lie within these (executive/run/cell_check.py).
+    Param("speed_slider_min", float, 0.1, "", "the slowest speed slider setting the cell check passes (fraction)",
+          minimum=0.01, maximum=1.0),
+    Param("speed_slider_max", float, 1.0, "", "the fastest speed slider setting the cell check passes (fraction)",
+          minimum=0.01, maximum=1.0),
     Param("targets", list, [], "", "teaching: the codes to teach, in order", validate=_codes),
 )
 

@@ -11,12 +11,15 @@ import functools
 import socket
 import struct
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from skills.robot.ursim import packets
 from skills.robot.ursim.arms import ur10_sim_arm
+from skills.robot.ur_rtde_arm import read_outputs
+from skills.sim.ur_controller import _installation_payload, _parser
 from skills.sim.ur_controller import main as cli_main
 from skills.robot.ursim.faults import ScheduledFault, parse_fault
 from skills.robot.ursim.process import SimulatorProcess
@@ -220,6 +223,7 @@ class TestControlScript:
         fresh(sim, receive)
         np.testing.assert_allclose(receive.getActualTCPPose()[:3], target[:3], atol=5e-4)  # joint noise ~0.1 mm
         assert control.isSteady()
+        assert f"move {sim.call('moves_started')} started" in [text for _, text in sim.events()]  # the command log
 
     def test_async_movel_reports_progress_then_finishes(self, sim, control, receive):
         """An async moveL returns at once with the async operation running, which ends at the target."""
@@ -254,7 +258,9 @@ class TestControlScript:
         assert not control.getInverseKinematicsHasSolution([3.0, 0.0, 0.0, 0.0, 0.0, 0.0])
 
     def test_tcp_offset_and_payload_are_applied(self, sim, control, receive):
-        """setTcp moves actual_TCP_pose by the offset along the flange axis; setPayload shows in the stream."""
+        """setTcp moves actual_TCP_pose by the offset along the flange axis and shows in the RTDE output
+        tcp_offset (read on a bare connection: ur-rtde's receive interface has no getter); setPayload shows
+        in the stream."""
         flange = receive.getActualTCPPose()
         control.setTcp([0.0, 0.0, 0.1, 0.0, 0.0, 0.0])
         control.setPayload(1.5, [0.0, 0.0, 0.05])
@@ -264,6 +270,9 @@ class TestControlScript:
             assert np.linalg.norm(np.subtract(tcp[:3], flange[:3])) == pytest.approx(0.1, abs=1e-6)
             assert control.getTCPOffset() == pytest.approx([0.0, 0.0, 0.1, 0.0, 0.0, 0.0])
             assert receive.getPayload() == pytest.approx(1.5)
+            _, outputs = run_bounded(lambda: read_outputs(HOST, ["tcp_offset", "payload_cog"], 2.0), 10.0, "read_outputs")
+            assert outputs["tcp_offset"] == pytest.approx([0.0, 0.0, 0.1, 0.0, 0.0, 0.0])
+            assert outputs["payload_cog"] == pytest.approx([0.0, 0.0, 0.05])
         finally:
             control.setTcp([0.0] * 6)
 
@@ -364,6 +373,17 @@ class TestCommandLine:
         """A bad --fault says what it expected and what it got."""
         with pytest.raises(ValueError, match=r"expected KIND@t=SECONDS .* got 'explode@t=1'"):
             parse_fault("explode@t=1")
+
+    def test_installation_payload_is_the_tasks_unless_given(self):
+        """ur-sim-controller TASK starts with the task's payload_kg / payload_cog_mm as the installation's
+        (a cell set up for it); --payload and --payload-cog replace them; a bad centre is refused."""
+        task = str(Path(__file__).resolve().parents[1] / "tasks" / "line3.yaml")
+        mass, cog_m = _installation_payload(_parser().parse_args([task]))
+        assert mass == pytest.approx(1.6) and cog_m == pytest.approx((0.0, 0.0, 0.07))
+        mass, cog_m = _installation_payload(_parser().parse_args([task, "--payload", "0.5", "--payload-cog", "0,10,40"]))
+        assert mass == pytest.approx(0.5) and cog_m == pytest.approx((0.0, 0.01, 0.04))
+        with pytest.raises(ValueError, match=r"--payload-cog: expected X,Y,Z in mm .* got '0,70'"):
+            _installation_payload(_parser().parse_args([task, "--payload-cog", "0,70"]))
 
     def test_cli_without_a_scene_exits_2(self, capsys):
         """ur-sim-controller with no task or scene prints the reason and exits 2 (nothing is bound)."""

@@ -126,10 +126,6 @@ class Checklist:
     def count(self, status: str) -> int:
         return sum(line.status == status for line in self.lines)
 
-    @property
-    def failed(self) -> bool:
-        return self.count(FAIL) > 0
-
 
 def check_cell(task: Task, robot: str | None = None, seed: int | None = None, out: TextIO | None = None,
                clock: Clock | None = None) -> int:
@@ -149,7 +145,7 @@ def check_cell(task: Task, robot: str | None = None, seed: int | None = None, ou
     print(f"cell check: {task.name} ({task.path}): {_describe_cell(task, robot)}", file=out, flush=True)
     checklist = Checklist(out)
     files: list[tuple[str, str, str]] = []
-    calibration, table = _load_files(task, files)
+    calibration, _ = _load_files(task, files)
     cell = None
     if simulated:
         cell, problem = _sim_cell(task, seed)
@@ -163,6 +159,9 @@ def check_cell(task: Task, robot: str | None = None, seed: int | None = None, ou
     else:
         checklist.add(FAIL, "robot", "no arm to check: the simulated cell did not build (see files)")
     for name in CAMERAS:
+        if simulated and cell is None:
+            checklist.add(FAIL, f"{name} camera", "not checked: the simulated cell did not build (see files)")
+            continue
         _check_camera(checklist, name, task, cell, calibration, clock, remote_arm=robot is not None)
     for status, item, text in files:
         checklist.add(status, item, text)

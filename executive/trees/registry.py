@@ -13,21 +13,49 @@ Declare a leaf like this (``executive/leaves/`` holds the job's)::
 ``register`` checks the declarations when the class is defined, so a typo in a leaf shows at import.
 The built-in leaves (``success``, ``failure``, ``running``, ``wait``, ``check_blackboard``) are in
 every registry.
+
+Where leaves come from (:func:`load_plugins`, in this order): the job's own package
+(``executive.leaves``), then every module named by an entry point of the group
+``station_align.leaves`` (sorted by entry-point name), then the modules a task names in its
+``leaves:`` key (:func:`executive.trees.prepare.load_task_leaves`). The registry remembers each leaf's
+origin for ``run-tree --skills``; a name taken twice is an error naming both.
 """
 
 from __future__ import annotations
 
 import importlib
+import importlib.metadata
 import importlib.util
+import traceback
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
 
 from executive.trees.declarations import REQUIRED, Param, Read, Write, coerce, normalise_key
 from executive.trees.leaf import Leaf
 
 # Re-exported so a leaf module needs one import line.
-__all__ = ["REGISTRY", "REQUIRED", "Leaf", "Param", "Read", "Registry", "Write", "load_plugins", "register"]
+__all__ = ["ENTRY_POINT_GROUP", "REGISTRY", "REQUIRED", "Leaf", "Param", "PluginError", "Read", "Registry", "Write",
+           "load_entry_points", "load_plugins", "register", "skills_text"]
 
 RESERVED = frozenset({"subtree", "for_each"})
+
+#: The entry-point group of leaf packages: each entry point names a module whose ``@register`` leaves
+#: register on import (``[project.entry-points."station_align.leaves"] gauge = "gauge_leaf.leaves"``).
+ENTRY_POINT_GROUP = "station_align.leaves"
+#: The job's own leaves, imported directly (first, so a plugin cannot take one of their names).
+OWN_LEAVES = "executive.leaves"
+BUILT_IN = "built-in"
+_OWN_ORIGIN = f"{OWN_LEAVES} (station-align)"
+
+
+def _is_own(cls: type) -> bool:
+    """A leaf of the job's own package (whoever's import happened to load it first)."""
+    return cls.__module__ == OWN_LEAVES or cls.__module__.startswith(OWN_LEAVES + ".")
+
+
+class PluginError(Exception):
+    """A leaf plugin could not be loaded: which one, from which distribution, and why."""
 
 
 class Registry:
@@ -35,10 +63,41 @@ class Registry:
 
     def __init__(self, builtins: bool = True) -> None:
         self._leaves: dict[str, type[Leaf]] = {}
+        self._origins: dict[str, str] = {}
+        self._loading: str | None = None
         if builtins:
             from executive.trees.builtin import BUILTIN_LEAVES  # late: builtin imports leaf, not registry
 
             self._leaves.update(BUILTIN_LEAVES)
+            self._origins.update(dict.fromkeys(BUILTIN_LEAVES, BUILT_IN))
+
+    @contextmanager
+    def loading(self, origin: str) -> Iterator[None]:
+        """Leaves registered inside this block come from ``origin`` (as ``run-tree --skills`` says)."""
+        previous, self._loading = self._loading, origin
+        try:
+            yield
+        finally:
+            self._loading = previous
+
+    def origin(self, name: str) -> str:
+        """Where the leaf ``name`` came from: ``built-in``, a package, an entry point, a task's module."""
+        return self._origins.get(name, "")
+
+    def claim(self, module: str, origin: str) -> list[str]:
+        """Give ``origin`` to the leaves defined in ``module`` (or below it) that were registered before
+        anyone said where from (a module imported directly, then named by an entry point or a task).
+
+        Returns:
+            the names of every leaf defined in ``module`` or below it.
+        """
+        names = []
+        for name, cls in self._leaves.items():
+            if cls.__module__ == module or cls.__module__.startswith(module + "."):
+                names.append(name)
+                if self._origins.get(name, "").startswith("module "):
+                    self._origins[name] = origin
+        return sorted(names)
 
     def register(self, name: str) -> Callable[[type[Leaf]], type[Leaf]]:
         """Class decorator: register the class under ``name``."""
@@ -68,16 +127,22 @@ class Registry:
             msg = f"register({name!r}): the name is a built-in node kind; pick another"
             raise ValueError(msg)
         existing = self._leaves.get(name)
-        if existing is not None and existing.__qualname__ != cls.__qualname__:
-            msg = f"register({name!r}): already registered to {existing.__module__}.{existing.__qualname__}"
+        # The same class again (a module reloaded) is fine; another class, even of the same name, is not.
+        if existing is not None and (existing.__module__, existing.__qualname__) != (cls.__module__, cls.__qualname__):
+            origin = self._origins.get(name)
+            msg = (f"register({name!r}): already registered to {existing.__module__}.{existing.__qualname__}"
+                   + (f" (from {origin})" if origin else ""))
             raise ValueError(msg)
         check_declarations(cls)
         cls.skill = name
         self._leaves[name] = cls
+        if existing is None or name not in self._origins:
+            self._origins[name] = _OWN_ORIGIN if _is_own(cls) else self._loading or f"module {cls.__module__}"
 
     def remove(self, name: str) -> None:
         """Forget a registration (for tests)."""
         self._leaves.pop(name, None)
+        self._origins.pop(name, None)
 
     def get(self, name: str) -> type[Leaf] | None:
         return self._leaves.get(name)
@@ -117,7 +182,11 @@ def check_declarations(cls: type[Leaf]) -> None:
             raise ValueError(msg)
         ports.add(decl.port)
         if decl.default_key is not None and "{" not in decl.default_key:
-            normalise_key(decl.default_key)
+            try:
+                normalise_key(decl.default_key)
+            except ValueError as error:
+                msg = f"{where}.PORTS: default key of {decl.port!r}: {error}"
+                raise ValueError(msg) from None
     if not all(isinstance(b, str) for b in cls.BACKENDS):
         msg = f"{where}.BACKENDS: expected backend names, found {cls.BACKENDS!r}"
         raise ValueError(msg)
@@ -131,8 +200,23 @@ def register(name: str) -> Callable[[type[Leaf]], type[Leaf]]:
     return REGISTRY.register(name)
 
 
-def load_plugins(package: str = "executive.leaves") -> bool:
-    """Import the package holding the job's leaves (so they register); False when it does not exist."""
+def load_plugins(package: str = OWN_LEAVES, group: str | None = ENTRY_POINT_GROUP) -> bool:
+    """Import the package holding the job's leaves, then every leaf plugin of the entry-point ``group``
+    (:func:`load_entry_points`; none when ``group`` is None), so their leaves register.
+
+    Returns:
+        False when ``package`` does not exist (the plugins are loaded all the same).
+
+    Raises:
+        PluginError: a plugin failed to import or took a name already registered.
+    """
+    found = _import_own(package)
+    if group is not None:
+        load_entry_points(group)
+    return found
+
+
+def _import_own(package: str) -> bool:
     try:
         spec = importlib.util.find_spec(package)
     except ModuleNotFoundError:
@@ -141,3 +225,67 @@ def load_plugins(package: str = "executive.leaves") -> bool:
         return False
     importlib.import_module(package)
     return True
+
+
+def distribution_of(point: importlib.metadata.EntryPoint) -> str:
+    """``name version`` of the distribution that declares the entry point."""
+    dist = getattr(point, "dist", None)
+    if dist is None:
+        return "an unknown distribution"
+    return f"{dist.name} {dist.version}"
+
+
+def load_entry_points(group: str = ENTRY_POINT_GROUP) -> list[str]:
+    """Import the module each entry point of ``group`` names, in the order of the entry points' names
+    (then their distributions'), so that a run loads the same plugins the same way every time.
+
+    Returns:
+        the modules imported, in order.
+
+    Raises:
+        PluginError: naming the distribution, the entry point and the cause, for a module that fails
+            to import (a leaf with bad declarations fails there too) or registers a name already taken.
+    """
+    points = sorted(importlib.metadata.entry_points(group=group),
+                    key=lambda point: (point.name, distribution_of(point), point.value))
+    loaded = []
+    for point in points:
+        where = f"entry point {point.name!r} = {point.value!r} of distribution {distribution_of(point)} (group {group})"
+        if point.attr:
+            msg = f"cannot load leaf plugin: {where}: expected a module to import (such as 'gauge_leaf.leaves'), found {point.value!r}"
+            raise PluginError(msg)
+        origin = f"{point.module}, entry point {point.name!r} of {distribution_of(point)}"
+        try:
+            with REGISTRY.loading(origin):
+                importlib.import_module(point.module)
+        except Exception as error:  # whatever the plugin's code raised: say so, never skip it
+            msg = f"cannot load leaf plugin: {where}: {import_error_text(error)}"
+            raise PluginError(msg) from error
+        REGISTRY.claim(point.module, origin)
+        loaded.append(point.module)
+    return loaded
+
+
+_EXECUTIVE = Path(__file__).resolve().parents[1]
+
+
+def import_error_text(error: BaseException) -> str:
+    """What went wrong importing a leaf module, where in its own code: ``FILE:LINE: Type: message``."""
+    if isinstance(error, SyntaxError) and error.filename:
+        return f"{error.filename}:{error.lineno}: SyntaxError: {error.msg}"
+    # The innermost frame in the plugin's own code (not in the executive, not in importlib).
+    frames = [frame for frame in traceback.extract_tb(error.__traceback__)
+              if not frame.filename.startswith("<") and not Path(frame.filename).resolve().is_relative_to(_EXECUTIVE)]
+    place = f"{frames[-1].filename}:{frames[-1].lineno}: " if frames else ""
+    return f"{place}{type(error).__name__}: {error}"
+
+
+def skills_text(registry: Registry | None = None) -> str:
+    """Every leaf a tree can use: ``describe()`` of each, with where it comes from (``run-tree --skills``)."""
+    registry = registry or REGISTRY
+    blocks = []
+    for name in registry.names():
+        first, *rest = registry.get(name).describe().splitlines()
+        origin = registry.origin(name)
+        blocks.append("\n".join([first, *([f"  from: {origin}"] if origin else []), *rest]))
+    return "\n\n".join(blocks) + "\n"

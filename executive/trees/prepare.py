@@ -15,15 +15,21 @@ task table's top-level lists are the ``for_each`` lists (``stations: [...]`` giv
 
 from __future__ import annotations
 
+import hashlib
+import importlib
+import importlib.util
+import re
+import sys
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 from executive.trees.declarations import Param
 from executive.trees.problems import Problem, TreeError, describe
-from executive.trees.registry import Registry
-from executive.trees.task import Task, load_task
+from executive.trees.registry import REGISTRY, Registry, import_error_text
+from executive.trees.task import LeafModule, Task, load_task
 from executive.trees.loader import StandInFactory, Tree, load_tree
 from skills import yamlsource
 from skills.yamlsource import SourceError, Where
@@ -111,6 +117,87 @@ def check_task_parameters(task: Task, declared: Iterable[Param]) -> list[Problem
     return problems
 
 
+def _display(path: Path) -> str:
+    """A file name for messages: relative to the working directory when below it."""
+    try:
+        return str(path.relative_to(Path.cwd()))
+    except ValueError:
+        return str(path)
+
+
+def _import_leaf_module(source: LeafModule, task_directory: Path) -> ModuleType:
+    """The module a task's ``leaves:`` entry names, imported once per process.
+
+    A ``.py`` file is loaded on its own under a name made from its path (two tasks' ``leaves.py`` do
+    not clash); a module name is imported from the Python path, then from beside the task file.
+    """
+    if source.path is not None:
+        # Named after the file, marked so it cannot be a real module's name: my_leaves@1a2b3c
+        digest = hashlib.sha1(str(source.path).encode()).hexdigest()[:6]
+        name = f"{re.sub(r'[^0-9A-Za-z_]', '_', source.path.stem)}@{digest}"
+        if name in sys.modules:
+            return sys.modules[name]
+        spec = importlib.util.spec_from_file_location(name, source.path)
+        if spec is None or spec.loader is None:
+            msg = f"{source.path}: not a Python module"
+            raise ImportError(msg)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        try:
+            spec.loader.exec_module(module)
+        except BaseException:
+            del sys.modules[name]
+            raise
+        return module
+    added = str(task_directory) not in sys.path
+    if added:
+        sys.path.append(str(task_directory))  # after the installed packages: never shadows one
+    try:
+        return importlib.import_module(source.name)
+    finally:
+        if added:
+            sys.path.remove(str(task_directory))
+
+
+def load_task_leaves(task: Task, registry: Registry | None = None) -> list[Problem]:
+    """Import the modules the task names in ``leaves:``, so their ``@register`` leaves register.
+
+    Their leaves go into the default registry (where ``@register`` puts them) and, when ``registry`` is
+    another one, into it too. Each leaf remembers the task line that named it (``run-tree --skills``).
+
+    Returns:
+        a problem at the entry's line of the task file for a module that does not import (a missing
+        module, an error in its code, a leaf with bad declarations, a name already taken) or that
+        registers no leaf.
+    """
+    problems = []
+    for source in task.leaves:
+        named = _display(source.path) if source.path else source.name
+        origin = f"{named}, named in {_display(task.path)}:{source.where.line} (leaves:)"
+        before = set(REGISTRY.names())
+        try:
+            with REGISTRY.loading(origin):
+                module = _import_leaf_module(source, task.path.parent)
+        except Exception as error:  # the module's own code failed: report it at the task's line
+            problems.append(Problem(source.where, "", f"cannot import leaf module {source.name!r}",
+                                    "a module whose @register(...) leaves load", import_error_text(error)))
+            continue
+        names = sorted(set(REGISTRY.claim(module.__name__, origin)) | (set(REGISTRY.names()) - before))
+        if not names:
+            problems.append(Problem(source.where, "", f"leaf module {source.name!r} registers no leaf",
+                                    "at least one class decorated with @register('name')",
+                                    f"none in {getattr(module, '__file__', module.__name__)}"))
+        if registry is not None and registry is not REGISTRY:
+            with registry.loading(origin):
+                for name in names:
+                    try:
+                        registry.add(name, REGISTRY.get(name))
+                    except ValueError as error:
+                        problems.append(Problem(source.where, "", f"cannot use leaf module {source.name!r}",
+                                                "leaf names not registered yet", str(error)))
+    return problems
+
+
 def prepare(task: Task | str | Path, hooks: TaskHooks | None = None, *, registry: Registry | None = None,
             stand_ins: bool | StandInFactory = False, extra_seeded_keys: Iterable[str] = (),
             unused_parameters_ok: bool = False) -> Prepared:
@@ -125,7 +212,8 @@ def prepare(task: Task | str | Path, hooks: TaskHooks | None = None, *, registry
     if not isinstance(task, Task):
         task = load_task(task)
     hooks = hooks or _hooks
-    problems: list[Problem] = check_task_parameters(task, hooks.parameters)
+    problems: list[Problem] = load_task_leaves(task, registry)  # first: the trees may use them
+    problems += check_task_parameters(task, hooks.parameters)
     calibration = task_table = None
     if task.calibration is not None:
         _, calibration = _read(hooks.load_calibration, task.calibration, "calibration", problems)

@@ -13,6 +13,8 @@
              max_step_mm: 600, max_step_deg: 60, max_speed_mm_s: 250, max_acc_mm_s2: 1000}
     parameters: {theta_deg: 0.1, L_mm: 0.2} # optional; {theta_deg} in every tree file
     blackboard: {mode: production}          # optional; keys written before the first tick
+    leaves: [my_leaves.py, mycell.leaves]   # optional; modules of the task's own leaves (a .py file
+                                            # relative to this file, or a module name)
 
 :func:`load_task` reports every problem at once (file:line:column) in a TreeError.
 """
@@ -32,7 +34,7 @@ from skills.yamlsource import SourceError, Where
 
 TASK_FORMAT = "task/1"
 _TOP = ("format", "name", "tree", "calibration", "task_table", "cell", "tick_hz", "safety", "parameters",
-        "blackboard")
+        "blackboard", "leaves")
 _SAFETY = ("workspace_mm", "max_step_mm", "max_step_deg", "max_speed_mm_s", "max_acc_mm_s2")
 _SAFETY_OPTIONAL = ("keep_out_mm",)  # [{name, min: [x, y, z], max: [x, y, z]}]: fixtures no move may enter
 _CELL = {"sim": ("kind", "scene", "seed"), "robot": ("kind", "robot", "cameras")}
@@ -80,6 +82,19 @@ class Safety:
 
 
 @dataclass(frozen=True)
+class LeafModule:
+    """A module of leaves the task names in ``leaves:``: a ``.py`` file (``path``, absolute) or an
+    importable module name; imported by :func:`executive.trees.prepare.load_task_leaves`."""
+
+    name: str
+    where: Where
+    path: Path | None = None
+
+
+_LEAF_MODULE = "a .py file (relative to the task file) or a module name such as 'mycell.leaves'"
+
+
+@dataclass(frozen=True)
 class Task:
     """A validated task file; every path is absolute."""
 
@@ -96,6 +111,8 @@ class Task:
     #: where each parameter's value was written (the task file, or ``--set NAME=VALUE``), so a bad
     #: value is reported there rather than at the tree file that uses it
     parameter_sources: dict[str, Where] = field(default_factory=dict, compare=False)
+    #: the modules of the task's own leaves (``leaves:``), in the order written
+    leaves: tuple[LeafModule, ...] = ()
 
     @property
     def tick_period_s(self) -> float:
@@ -291,6 +308,44 @@ class _Checker:
                 sources[name] = raw.where_of(name)
         return out
 
+    def leaf_modules(self) -> tuple[LeafModule, ...]:
+        """``leaves: [my_leaves.py, mycell.leaves]``: each a .py file that exists, or a module name."""
+        raw = self.doc.get("leaves")
+        if raw is None:
+            return ()
+        if not isinstance(raw, list):
+            self.problem(self.doc.where_of("leaves"), "bad leaves", f"a list, each {_LEAF_MODULE}", describe(raw))
+            return ()
+        modules = []
+        for index, value in enumerate(raw):
+            where = raw.where_of(index)
+            if not isinstance(value, str) or not value.strip():
+                self.problem(where, "bad leaves entry", _LEAF_MODULE, describe(value))
+            elif value.endswith(".py"):
+                path = self.leaf_file(value, where)
+                if path is not None:
+                    modules.append(LeafModule(value, where, path))
+            elif all(part.isidentifier() for part in value.split(".")):
+                modules.append(LeafModule(value, where))
+            else:
+                self.problem(where, "bad leaves entry", _LEAF_MODULE, describe(value))
+        return tuple(modules)
+
+    def leaf_file(self, value: str, where: Where) -> Path | None:
+        try:
+            path = (self.base / value).resolve()
+            is_file = path.is_file()
+        except (OSError, ValueError) as error:
+            self.problem(where, "bad leaves entry", _LEAF_MODULE, f"{value!r} ({error})")
+            return None
+        if not is_file:
+            siblings = [p.name for p in path.parent.glob("*.py")] if path.parent.is_dir() else []
+            what = "is a directory" if path.is_dir() else "does not exist"
+            self.problem(where, f"leaves file {what}", "an existing .py file (relative to the task file)",
+                         repr(value), suggest(path.name, siblings))
+            return None
+        return path
+
 
 def plain_data(value: Any) -> Any:
     """Loaded YAML as plain dicts and lists (no positions)."""
@@ -333,9 +388,10 @@ def load_task(path: str | Path) -> Task:
     sources: dict[str, Where] = {}
     parameters = check.values("parameters", identifiers=True, sources=sources)
     blackboard = check.values("blackboard", identifiers=False)
+    leaves = check.leaf_modules()
     if check.problems:
         raise TreeError(in_file_order(check.problems))
     assert tree is not None and cell is not None and safety is not None and tick_hz is not None
     return Task(path=path.resolve(), name=name, tree=tree, cell=cell, safety=safety, tick_hz=tick_hz,
                 calibration=calibration, task_table=task_table, parameters=parameters, blackboard=blackboard,
-                parameter_sources=sources)
+                parameter_sources=sources, leaves=leaves)

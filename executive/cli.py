@@ -3,6 +3,7 @@
 ::
 
     run-tree --check TASK.yaml              # validate task, trees, calibration, task table; exit 0 or 2
+    run-tree --skills [TASK.yaml]           # every leaf a tree can use (with a task: its own leaves too)
     run-tree --show-tree TASK.yaml          # print the expanded tree
     run-tree --render-tree FILE TASK.yaml   # write FILE.dot (and FILE.svg with graphviz)
     run-tree TASK.yaml [--seed N] [--realtime] [--log-format console|json] [--summary-json FILE]
@@ -32,7 +33,8 @@ from executive.trees.prepare import prepare
 from executive.trees.problems import Problem, TreeError, flag, print_problems
 from skills import yamlsource
 from skills.yamlsource import SourceError
-from executive.trees.registry import load_plugins
+from executive.trees.registry import REGISTRY, PluginError, load_plugins, skills_text
+from executive.trees.prepare import load_task_leaves
 from executive.trees.task import load_task, plain_data
 from executive.journal.tolerance import DEFAULT as DEFAULT_TOLERANCE, Tolerance
 from executive.run.exit_codes import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK
@@ -70,7 +72,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "completed are skipped")
     parser.add_argument("--faults", metavar="FILE", help="inject the faults of a faults/1 YAML file")
     mode.add_argument("--skills", action="store_true",
-                      help="list every leaf a tree can use, with its parameters and blackboard ports (no task)")
+                      help="list every leaf a tree can use, with its parameters, blackboard ports and where it comes "
+                           "from (with TASK.yaml: the task's own leaves too)")
     mode.add_argument("--replay", metavar="JOURNAL", help="re-execute a journal against its recorded "
                       "observations and compare (no task argument)")
     parser.add_argument("--report", metavar="FILE.html",
@@ -175,6 +178,22 @@ def missing_extras(args) -> str | None:
     return None
 
 
+def print_skills(task_path: str | None) -> int:
+    """``run-tree --skills [TASK.yaml]``: every registered leaf and where it comes from; with a task,
+    the modules its ``leaves:`` names are loaded first (a problem with them exits 2)."""
+    if task_path is not None:
+        try:
+            task = load_task(task_path)
+            problems = load_task_leaves(task)
+            if problems:
+                raise TreeError(problems)
+        except TreeError as error:
+            print_problems(error, task_path)
+            return EXIT_BAD_INPUT
+    print(skills_text(REGISTRY), end="")
+    return EXIT_OK
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Parse arguments and dispatch; returns the exit code (130 when interrupted before the tree runs:
     while the tree runs, Ctrl-C halts it at the next tick instead)."""
@@ -191,14 +210,13 @@ def _dispatch(argv: Sequence[str] | None) -> int:
     except SystemExit as stop:  # argparse: --help (0) or a usage error (2)
         return int(stop.code or 0)
     configure_logging(args.log_format, verbose=args.verbose)
-    load_plugins()
+    try:
+        load_plugins()  # the job's leaves, then every installed leaf package (entry points)
+    except PluginError as error:
+        print(f"run-tree: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     if args.skills:
-        from executive.trees.registry import REGISTRY
-
-        for name in REGISTRY.names():
-            print(REGISTRY.get(name).describe())
-            print()
-        return EXIT_OK
+        return print_skills(args.task)
     if args.replay or args.tree or args.every_tick:
         if not args.replay or args.task:
             print("run-tree: --replay JOURNAL takes no task file; --tree and --every-tick go with --replay",

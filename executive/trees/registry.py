@@ -267,15 +267,17 @@ def load_entry_points(group: str = ENTRY_POINT_GROUP) -> list[str]:
 
 
 _EXECUTIVE = Path(__file__).resolve().parents[1]
+_IMPORTLIB = Path(importlib.__file__).resolve().parent
 
 
 def import_error_text(error: BaseException) -> str:
     """What went wrong importing a leaf module, where in its own code: ``FILE:LINE: Type: message``."""
     if isinstance(error, SyntaxError) and error.filename:
         return f"{error.filename}:{error.lineno}: SyntaxError: {error.msg}"
-    # The innermost frame in the plugin's own code (not in the executive, not in importlib).
-    frames = [frame for frame in traceback.extract_tb(error.__traceback__)
-              if not frame.filename.startswith("<") and not Path(frame.filename).resolve().is_relative_to(_EXECUTIVE)]
+    # The innermost frame in the plugin's own code (not in the executive, not in importlib); none when
+    # the module itself was not found.
+    frames = [frame for frame in traceback.extract_tb(error.__traceback__) if not frame.filename.startswith("<")
+              and not any(Path(frame.filename).resolve().is_relative_to(ours) for ours in (_EXECUTIVE, _IMPORTLIB))]
     place = f"{frames[-1].filename}:{frames[-1].lineno}: " if frames else ""
     return f"{place}{type(error).__name__}: {error}"
 

@@ -43,7 +43,10 @@ RESERVED = frozenset({"subtree", "for_each"})
 #: The entry-point group of leaf packages: each entry point names a module whose ``@register`` leaves
 #: register on import (``[project.entry-points."station_align.leaves"] gauge = "gauge_leaf.leaves"``).
 ENTRY_POINT_GROUP = "station_align.leaves"
-#: The job's own leaves, imported directly (first, so a plugin cannot take one of their names).
+#: The job's own leaves, imported directly rather than through an entry point of our own: first, so a
+#: plugin cannot take one of their names; found in a checkout run without installing (PYTHONPATH) or
+#: installed before the entry point existed (entry points are read from installed metadata only); and
+#: the package also installs the task hooks (calibration, task table), which are not leaves.
 OWN_LEAVES = "executive.leaves"
 BUILT_IN = "built-in"
 _OWN_ORIGIN = f"{OWN_LEAVES} (station-align)"

@@ -20,6 +20,7 @@ import dataclasses
 import math
 from dataclasses import dataclass, fields, replace
 
+from skills.keys import Key, names
 from skills.yamlsource import SourceError, field, reject_unknown_keys, where_of
 
 PROFILES = ("realistic", "ideal")
@@ -246,6 +247,30 @@ SOURCE_TYPES = {
 SOURCES = tuple(SOURCE_TYPES)
 #: Parameters that may be negative (lens coefficients).
 SIGNED_KEYS = {"s1", "s2", "s3", "s4"}
+# 1e6 bounds every unit used here (mm, deg, s, Hz, N m/rad) far beyond a physical cell, and keeps
+# the arithmetic of the simulated arm and renderer finite.
+MAX_PARAMETER = 1e6  # written 1e6 in messages
+#: The keys of a scene's ``error_model:`` mapping; each source's own keys are its dataclass's fields.
+ERROR_MODEL_KEYS = (
+    Key("profile", "text", "the starting point: every source on, or every source off", default="realistic",
+        range_text=", ".join(PROFILES)),
+    *(Key(name, "true, false or a mapping of overrides", (SOURCE_TYPES[name].__doc__ or "").strip().splitlines()[0],
+          default="the profile's", range_text="overriding a parameter switches the source on unless enabled: false")
+      for name in SOURCES),
+)
+
+
+def accepted_values(key: str, default) -> str:
+    """The values a source's parameter ``key`` takes in a scene's ``error_model:`` (what the loader checks)."""
+    if key == "station_mounting":
+        return "null or an integer >= 0"
+    if isinstance(default, bool):
+        return "true or false"
+    if isinstance(default, tuple):
+        return f"a list of {len(default)} numbers, each within +/-1e6"
+    if key in SIGNED_KEYS:
+        return "a number within +/-1e6"
+    return "a number in [0, 1e6]"
 
 
 @dataclass(frozen=True)
@@ -316,7 +341,7 @@ def error_model_from_data(data, context: str = "error_model") -> ErrorModel:
     if not isinstance(data, dict):
         raise SourceError(where_of(data), f"{context}: expected a mapping (profile: NAME, SOURCE: true | false | {{...}}), "
                                           f"found {type(data).__name__}")
-    reject_unknown_keys(data, {"profile", *SOURCES}, context)
+    reject_unknown_keys(data, names(ERROR_MODEL_KEYS), context)
     name = field(data, "profile", str, "realistic", context)
     if name not in PROFILES:
         raise SourceError(data.where_of("profile"), f"{context}: expected profile 'realistic' or 'ideal', found {name!r}")
@@ -352,16 +377,14 @@ def _overridden(source, data, context: str):
             changes[key] = field(data, key, bool, context=context)
         elif isinstance(default, tuple):
             if not (isinstance(value, list) and len(value) == len(default)
-                    and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and abs(v) <= 1e6
-                            for v in value)):
+                    and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                            and abs(v) <= MAX_PARAMETER for v in value)):
                 raise SourceError(where, f"{context}: key {key!r}: expected a list of {len(default)} numbers within "
                                          f"+/-1e6, found {value!r}")
             changes[key] = tuple(float(v) for v in value)
         else:
             number = field(data, key, float, context=context)
-            # 1e6 bounds every unit used here (mm, deg, s, Hz, N m/rad) far beyond a physical cell, and keeps
-            # the arithmetic of the simulated arm and renderer finite.
-            if not math.isfinite(number) or (number < 0 and key not in SIGNED_KEYS) or abs(number) > 1e6:
+            if not math.isfinite(number) or (number < 0 and key not in SIGNED_KEYS) or abs(number) > MAX_PARAMETER:
                 raise SourceError(where, f"{context}: key {key!r}: expected a finite number "
                                          f"{'within +/-1e6' if key in SIGNED_KEYS else 'between 0 and 1e6'}, found {number}")
             changes[key] = number

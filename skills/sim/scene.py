@@ -42,10 +42,11 @@ import numpy as np
 from skills import geometry
 from skills.sim.boards import BoardPlacement
 from skills.sim.error_model import ErrorModel, error_model_from_data, realistic
-from skills.sim.scenery import STATION_KEYS, station_panels
+from skills.keys import Key, names
+from skills.sim.scenery import SCENERY_KEYS, station_panels
 from skills.sim.world import PlacedTarget, Station, StrayBlob, World, surface_frame, target_mount
-from skills.vision.calibration.board import board_named
-from skills.vision.targets import CodedTarget, parse_code
+from skills.vision.calibration.board import BOARDS, board_named
+from skills.vision.targets import DEFAULT_DOT_DIAMETER_MM, CodedTarget, parse_code
 from skills.yamlsource import SourceError, Where, field, load, reject_unknown_keys, vector, where_of
 
 FORMAT = "scene/1"
@@ -54,6 +55,69 @@ FORMAT = "scene/1"
 # Bounds of a scene's numbers: a cell fits in 10 m; a blob count beyond this is a typo, not clutter.
 MAX_POSITION_MM = 10_000.0
 MAX_BLOBS = 1000
+
+# The keys of a scene file, each mapping's own; the loader refuses any other (see skills.keys).
+_WITHIN = f"each within +/-{MAX_POSITION_MM:g}"
+_BOARD_DEFAULTS = BoardPlacement(np.eye(4))
+SCENE_KEYS = (
+    Key("format", "text", "the file's format", range_text=FORMAT),
+    Key("seed", "integer", "seeds the targets' manufacturing errors, the decoys' print and the stray blobs", default=0,
+        range_text="[0, 2^63 - 1]"),
+    Key("start_pose", "mapping (a flange pose)", "where the job starts: the flange looking along its +z at a point"),
+    Key("stations", "list of stations", "the holes to align, each with its coded target",
+        default="required, or [] with calibration_boards", range_text="at least one station, each code once"),
+    Key("calibration_boards", "mapping", "two fixed dot boards for calibrating the rig", default=None),
+    Key("error_model", "mapping", "the profile and the switches and overrides of the simulated error sources "
+        "(see the error model reference)", default="{profile: realistic}"),
+)
+#: ``start_pose`` and ``calibration_boards.flange_pose``: a flange pose looking along its +z.
+FLANGE_POSE_KEYS = (
+    Key("position_mm", "[x, y, z] numbers", "the flange's position in the robot base frame", unit="mm", range_text=_WITHIN),
+    Key("look_at_mm", "[x, y, z] numbers", "the point the flange's +z looks at (the image's up is world +z)", unit="mm",
+        range_text=f"{_WITHIN}, at least 1 mm from position_mm, not straight above or below it"),
+)
+STATION_KEYS = (
+    Key("code", "text", "the station's target code, six digits in quotes", range_text="a valid code, each station its own"),
+    Key("hole", "mapping", "the hole the pin goes into"),
+    Key("target", "mapping", "the coded target, mounted beside the hole"),
+    Key("decoys", "list of decoys", "other coded targets near the station", default=[]),
+    Key("blobs", "integer", "stray bright blobs scattered over the part around the hole", default=0,
+        range_text=f"[0, {MAX_BLOBS}]"),
+    *SCENERY_KEYS,
+)
+HOLE_KEYS = (
+    Key("position_mm", "[x, y, z] numbers", "the hole's centre in the robot base frame", unit="mm", range_text=_WITHIN),
+    Key("facing", "[x, y, z] numbers", "the surface's outward normal (any length)", range_text=f"not zero, {_WITHIN}"),
+    Key("diameter_mm", "number", "the hole's diameter", unit="mm", range_text="[1, 200]"),
+    Key("spin_deg", "number", "the hole frame's turn about the normal", unit="deg", default=0.0, range_text="[-360, 360]"),
+)
+TARGET_KEYS = (
+    Key("offset_mm", "[x, y] numbers", "the target's place on the surface, in the hole frame", unit="mm", range_text=_WITHIN),
+    Key("spin_deg", "number", "the target's turn about the surface normal", unit="deg", default=0.0, range_text="[-360, 360]"),
+    Key("tilt_deg", "number", "the target's tilt off the surface", unit="deg", default=0.0, range_text="[-80, 80]"),
+    Key("manufacturing_sigma_mm", "number", "one-sigma error of each printed dot (this station's target and decoys)",
+        unit="mm", default="the error model's target_print.dot_sigma_mm", range_text="[0, 5]"),
+    Key("dot_diameter_mm", "number", "the printed dots' diameter", unit="mm", default=DEFAULT_DOT_DIAMETER_MM,
+        range_text="[0.5, 20]"),
+)
+DECOY_KEYS = (
+    Key("code", "text", "the decoy's target code, six digits in quotes", range_text="a valid code"),
+    Key("offset_mm", "[x, y] numbers", "the decoy's place on the surface, in the hole frame", unit="mm", range_text=_WITHIN),
+    Key("spin_deg", "number", "the decoy's turn about the surface normal", unit="deg", default=0.0, range_text="[-360, 360]"),
+)
+CALIBRATION_BOARD_KEYS = (
+    Key("flange_pose", "mapping (a flange pose)", "where the arm stands to see both boards", default="the start_pose"),
+    Key("local_board", "text", "the board in front of the local camera", default=_BOARD_DEFAULTS.local_board.name,
+        range_text=", ".join(sorted(BOARDS))),
+    Key("global_board", "text", "the board in front of the global camera", default=_BOARD_DEFAULTS.global_board.name,
+        range_text=", ".join(sorted(BOARDS))),
+    Key("local_distance_mm", "number", "the local board's distance in front of the local camera at flange_pose", unit="mm",
+        default=_BOARD_DEFAULTS.local_distance_mm, range_text=f"[1, {MAX_POSITION_MM:g}]"),
+    Key("global_distance_mm", "number", "the global board's distance in front of the global camera", unit="mm",
+        default=_BOARD_DEFAULTS.global_distance_mm, range_text=f"[1, {MAX_POSITION_MM:g}]"),
+    Key("global_aim_deg", "[x, y] numbers", "the global board turned off the camera's axis, towards image +x and +y",
+        unit="deg", default=list(_BOARD_DEFAULTS.global_aim_deg), range_text="each within 90"),
+)
 
 
 def load_scene(path: str | Path) -> World:
@@ -66,7 +130,7 @@ def scene_from_data(data, file: str = "<scene>") -> World:
     if not isinstance(data, dict):
         found = "an empty file" if data is None else f"a {type(data).__name__}"
         raise SourceError(Where(file, 1, 1), f"scene: expected a mapping with format: {FORMAT}, found {found}")
-    reject_unknown_keys(data, {"format", "seed", "start_pose", "stations", "calibration_boards", "error_model"}, "scene")
+    reject_unknown_keys(data, names(SCENE_KEYS), "scene")
     fmt = field(data, "format", str, context="scene")
     if fmt != FORMAT:
         raise SourceError(data.where_of("format"), f"scene: expected format {FORMAT!r}, found {fmt!r}")
@@ -76,7 +140,7 @@ def scene_from_data(data, file: str = "<scene>") -> World:
     scenery_rng = np.random.default_rng([seed, 1])
     errors = error_model_from_data(data["error_model"]) if "error_model" in data else realistic()
     start = field(data, "start_pose", dict, context="scene")
-    reject_unknown_keys(start, {"position_mm", "look_at_mm"}, "start_pose")
+    reject_unknown_keys(start, names(FLANGE_POSE_KEYS), "start_pose")
     start_F2B = _flange_pose(start, "start_pose")
     boards = None
     if "calibration_boards" in data:
@@ -104,7 +168,7 @@ def scene_from_data(data, file: str = "<scene>") -> World:
 
 def _flange_pose(mapping, context: str) -> np.ndarray:
     """A flange pose looking along its +z from ``position_mm`` at ``look_at_mm``."""
-    reject_unknown_keys(mapping, {"position_mm", "look_at_mm"}, context)
+    reject_unknown_keys(mapping, names(FLANGE_POSE_KEYS), context)
     position = _position(mapping, "position_mm", context)
     look_at = _position(mapping, "look_at_mm", context)
     if np.linalg.norm(look_at - position) < 1.0:
@@ -137,8 +201,7 @@ def _number(mapping, key: str, low: float, high: float, default, context: str, k
 
 def _calibration_boards(item, start_F2B: np.ndarray) -> BoardPlacement:
     context = "calibration_boards"
-    reject_unknown_keys(item, {"flange_pose", "local_board", "global_board", "local_distance_mm", "global_distance_mm",
-                               "global_aim_deg"}, context)
+    reject_unknown_keys(item, names(CALIBRATION_BOARD_KEYS), context)
     F2B = _flange_pose(field(item, "flange_pose", dict, context=context), f"{context} flange_pose") if "flange_pose" in item else start_F2B
     defaults = BoardPlacement(F2B)
     boards = {}
@@ -180,11 +243,11 @@ def _printed(code: str, rng: np.random.Generator, sigma_mm: float, bow_mm: float
 
 def _station(item, index: int, rng: np.random.Generator, errors: ErrorModel):
     context = f"station {index}"
-    reject_unknown_keys(item, {"code", "hole", "target", "decoys", "blobs", *STATION_KEYS}, context)
+    reject_unknown_keys(item, names(STATION_KEYS), context)
     code = _code(item, context)
     context = f"station {code}"
     hole = field(item, "hole", dict, context=context)
-    reject_unknown_keys(hole, {"position_mm", "facing", "diameter_mm", "spin_deg"}, f"{context} hole")
+    reject_unknown_keys(hole, names(HOLE_KEYS), f"{context} hole")
     facing = _position(hole, "facing", f"{context} hole")
     if np.linalg.norm(facing) < 1e-9:
         raise SourceError(hole.where_of("facing"), f"{context} hole: expected a non-zero 'facing' direction, found {facing.tolist()}")
@@ -194,10 +257,10 @@ def _station(item, index: int, rng: np.random.Generator, errors: ErrorModel):
     H2B = surface_frame(_position(hole, "position_mm", f"{context} hole"), facing,
                         _number(hole, "spin_deg", -360.0, 360.0, 0.0, f"{context} hole"))
     target_data = field(item, "target", dict, context=context)
-    reject_unknown_keys(target_data, {"offset_mm", "spin_deg", "tilt_deg", "manufacturing_sigma_mm", "dot_diameter_mm"}, f"{context} target")
+    reject_unknown_keys(target_data, names(TARGET_KEYS), f"{context} target")
     printing = errors.target_print
     sigma = _number(target_data, "manufacturing_sigma_mm", 0.0, 5.0, printing.dot_sigma_mm, f"{context} target")
-    dot_diameter = _number(target_data, "dot_diameter_mm", 0.5, 20.0, 5.0, f"{context} target")
+    dot_diameter = _number(target_data, "dot_diameter_mm", 0.5, 20.0, DEFAULT_DOT_DIAMETER_MM, f"{context} target")
     # Switched off, the print is exact (the generator still draws, so the rest of the scene stays the same).
     sigma, bow = (sigma, printing.bow_mm) if printing.enabled else (0.0, 0.0)
     target = _printed(code, rng, sigma, bow, dot_diameter)
@@ -213,7 +276,7 @@ def _station(item, index: int, rng: np.random.Generator, errors: ErrorModel):
         decoy_context = f"{context} decoy {j}"
         if not isinstance(decoy, dict):
             raise SourceError(where_of(decoy, decoy_list.where_of(j)), f"{decoy_context}: expected a mapping, found {decoy!r}")
-        reject_unknown_keys(decoy, {"code", "offset_mm", "spin_deg"}, decoy_context)
+        reject_unknown_keys(decoy, names(DECOY_KEYS), decoy_context)
         decoy_code = _code(decoy, decoy_context)
         mount = target_mount(_position(decoy, "offset_mm", decoy_context, 2),
                              _number(decoy, "spin_deg", -360.0, 360.0, 0.0, decoy_context), 0.0)

@@ -33,6 +33,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from skills import geometry
+from skills.keys import Key, names
 from skills.sim.image_extent import NEAR_PLANE_MM, outline_extent_px
 from skills.sim.render import Disc, RenderSettings, _undistort_pixel_grid, target_discs
 from skills.vision.camera import CameraModel
@@ -299,7 +300,41 @@ def hidden_fraction(disc: Disc, panels, W2C: ArrayLike, samples: int = 24) -> fl
 # Scene files: a station's plate, surface and occluders
 # --------------------------------------------------------------------------------------------
 
-STATION_KEYS = ("plate", "surface", "occluders")
+_GREY = "[0, 255]"
+#: A station's scenery keys in a scene file, and the keys of each.
+SCENERY_KEYS = (
+    Key("plate", "mapping", "a backing plate behind the station's target and each decoy", default=None),
+    Key("surface", "mapping", "the part's surface around the hole (texture, a step edge)", default=None),
+    Key("occluders", "list of occluders", "bars in front of the targets (a cable, a clamp edge)", default=[]),
+)
+STATION_KEYS = names(SCENERY_KEYS)
+SURFACE_KEYS = (
+    Key("grey", "number", "the surface's grey level", unit="grey level", default=90.0, range_text=_GREY),
+    Key("size_mm", "[width, height] numbers", "the surface's extent around the hole", unit="mm", default=[700.0, 700.0],
+        range_text="each > 0 and <= 10000"),
+    Key("texture_grey", "number", "amplitude of the surface's smooth random texture", unit="grey level", default=0.0,
+        range_text=_GREY),
+    Key("texture_mm", "number", "size of the texture's grain", unit="mm", default=6.0, range_text="in (0, 10000]"),
+    Key("step_grey", "number", "grey level of a second face beyond a step edge", unit="grey level",
+        default="none (no step)", range_text=_GREY),
+    Key("step_x_mm", "number", "where the step edge lies along the surface's x", unit="mm", default=0.0,
+        range_text="[-10000, 10000]"),
+)
+PLATE_KEYS = (
+    Key("grey", "number", "the plate's grey level", unit="grey level", default=35.0, range_text=_GREY),
+    Key("margin_mm", "number", "how far the plate reaches beyond the dots' rims", unit="mm", default=8.0,
+        range_text="[0, 1000]"),
+    Key("texture_grey", "number", "amplitude of the plate's texture", unit="grey level", default=0.0, range_text=_GREY),
+)
+OCCLUDER_KEYS = (
+    Key("offset_mm", "[x, y] numbers", "the bar's centre on the surface, in the hole frame", unit="mm",
+        range_text="each within +/-10000"),
+    Key("spin_deg", "number", "the bar's turn about the surface normal", unit="deg", default=0.0, range_text="[-360, 360]"),
+    Key("lift_mm", "number", "the bar's height above the surface", unit="mm", default=10.0, range_text="in (0, 10000]"),
+    Key("length_mm", "number", "the bar's length", unit="mm", default=200.0, range_text="in (0, 10000]"),
+    Key("width_mm", "number", "the bar's width", unit="mm", default=6.0, range_text="in (0, 10000]"),
+    Key("grey", "number", "the bar's grey level", unit="grey level", default=15.0, range_text=_GREY),
+)
 
 
 def station_panels(item, context: str, H2B: np.ndarray, placed: list[tuple[CodedTarget, np.ndarray]],
@@ -347,7 +382,7 @@ def station_panels(item, context: str, H2B: np.ndarray, placed: list[tuple[Coded
     if "surface" in item:
         data = yaml_field(item, "surface", dict, context=context)
         where = f"{context} surface"
-        reject_unknown_keys(data, {"grey", "size_mm", "texture_grey", "texture_mm", "step_grey", "step_x_mm"}, where)
+        reject_unknown_keys(data, names(SURFACE_KEYS), where)
         size = bounded_vector(data, "size_mm", 2, where, np.array([700.0, 700.0]))
         if not np.all(size > 0):
             raise SourceError(data.where_of("size_mm"), f"{where}: expected a positive size_mm, found {size.tolist()}")
@@ -360,7 +395,7 @@ def station_panels(item, context: str, H2B: np.ndarray, placed: list[tuple[Coded
     if "plate" in item:
         data = yaml_field(item, "plate", dict, context=context)
         where = f"{context} plate"
-        reject_unknown_keys(data, {"grey", "margin_mm", "texture_grey"}, where)
+        reject_unknown_keys(data, names(PLATE_KEYS), where)
         grey, margin = grey_of(data, "grey", 35.0, where), non_negative(data, "margin_mm", 8.0, where, high=1000.0)
         texture = non_negative(data, "texture_grey", 0.0, where, high=255.0)
         for target, M2B in placed:
@@ -369,7 +404,7 @@ def station_panels(item, context: str, H2B: np.ndarray, placed: list[tuple[Coded
             panels.append(backing_plate(target, behind, grey, margin, texture, int(rng.integers(2**31))))
     for j, data in enumerate(yaml_field(item, "occluders", list, [], context)):
         where = f"{context} occluder {j}"
-        reject_unknown_keys(data, {"offset_mm", "spin_deg", "lift_mm", "length_mm", "width_mm", "grey"}, where)
+        reject_unknown_keys(data, names(OCCLUDER_KEYS), where)
         offset = bounded_vector(data, "offset_mm", 2, where)
         spin = math.radians(number(data, "spin_deg", 0.0, where, -360.0, 360.0))
         lift = non_negative(data, "lift_mm", 10.0, where, positive=True)

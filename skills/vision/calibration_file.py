@@ -43,6 +43,7 @@ import numpy as np
 
 from skills import geometry
 from skills.vision.calibration.refine import TransformStd
+from skills.keys import Key
 from skills.vision.camera import CameraModel
 from skills.yamlsource import MarkedDict, SourceError, Where, finite_float, load, where_of
 
@@ -52,6 +53,37 @@ MAX_MAGNITUDE = 1e7
 #: A transform between parts of one rig, or a target seen by its camera, lies within 10 m.
 MAX_TRANSLATION_MM = 10000.0
 CAMERA_NAMES = ("global", "local")
+
+# The keys of a calibration file, each mapping's own (every key is read; the file's writer gives them all).
+_SEED = "an integer in [0, 2^63), or null"
+CALIBRATION_KEYS = (
+    Key("format", "text", "the file's format", range_text=FORMAT),
+    Key("date", "text", "when the calibration was computed (ISO 8601, in quotes)"),
+    Key("seed", "integer or null", "the random seed of the run that computed it (null on a real cell)", range_text=_SEED),
+    Key("cameras", "mapping", "each camera's intrinsics, by name", range_text="both " + " and ".join(CAMERA_NAMES)),
+    Key("G2P", "mapping (a calibrated transform)", "global camera {G} to local camera {P} (AX = ZB, refined)"),
+    Key("F2P", "mapping (a calibrated transform)", "flange {F} to local camera {P} (hand-eye AX = XB, refined)"),
+    Key("notes", "text", "free text", default=""),
+)
+#: ``cameras.global`` and ``cameras.local``.
+CAMERA_KEYS = (
+    Key("image_size", "[width, height] integers", "the image the intrinsics are for", unit="px", range_text="each > 0"),
+    Key("K", "3 x 3 numbers", "the camera matrix: focal lengths and principal point", unit="px",
+        range_text="positive focal lengths, K[1][0] = 0, last row [0, 0, 1]"),
+    Key("distortion", "5 numbers", "lens distortion k1, k2, p1, p2, k3 (OpenCV order)",
+        range_text=f"each within +-{MAX_MAGNITUDE:g}"),
+    Key("reprojection_rms_px", "number", "RMS reprojection error of the intrinsics fit over its views", unit="px",
+        range_text=f"[0, {MAX_MAGNITUDE:g}]"),
+)
+#: ``G2P`` and ``F2P``.
+TRANSFORM_KEYS = (
+    Key("matrix", "4 x 4 numbers", "the rigid transform A2B, rows first", unit="mm",
+        range_text=f"orthonormal rotation (det +1), last row [0, 0, 0, 1], translation within {MAX_TRANSLATION_MM:g}"),
+    Key("std_rotation_deg", "[x, y, z] numbers", "one-sigma rotation about the axes of {P}", unit="deg", range_text=">= 0"),
+    Key("std_translation_mm", "[x, y, z] numbers", "one-sigma translation in {P}", unit="mm", range_text=">= 0"),
+    Key("reprojection_rms_px", "number", "RMS reprojection error of the refined fit", unit="px",
+        range_text=f"[0, {MAX_MAGNITUDE:g}]"),
+)
 
 
 @dataclass(frozen=True)

@@ -25,14 +25,29 @@ from pathlib import Path
 
 import numpy as np
 
+from skills.keys import Key, names
 from skills.vision.calibration_file import (
-    check_format, field_of, number, quote, read_array, read_number, require_mapping,
+    MAX_MAGNITUDE, check_format, field_of, number, quote, read_array, read_number, require_mapping,
 )
 from skills.vision.targets import DOT_NAMES, parse_code
 from skills.yamlsource import SourceError, Where, load
 
 FORMAT = "target/1"
-_KEYS = ("format", "code", "dot_diameter_mm", "dots", "instrument", "measured")
+#: The keys of a target file; the loader refuses any other.
+TARGET_KEYS = (
+    Key("format", "text", "the file's format", range_text=FORMAT),
+    Key("code", "text", "the target's code, six digits in quotes", range_text="a valid code, the file's own name"),
+    Key("dot_diameter_mm", "number", "the dots' diameter as measured", unit="mm", range_text="> 0"),
+    Key("dots", "list of 8 dots", "the measured dots", range_text=", ".join(DOT_NAMES) + ", in this order"),
+    Key("instrument", "text", "what measured the dots (provenance)", default=""),
+    Key("measured", "text", "when they were measured", default=""),
+)
+#: One item of ``dots``.
+DOT_KEYS = (
+    Key("name", "text", "the dot's name", range_text="the next of " + ", ".join(DOT_NAMES)),
+    Key("Q_mm", "[X, Y, Z] numbers", "the dot in the target frame {M}", unit="mm", range_text=f"each within +-{MAX_MAGNITUDE:g}"),
+)
+_KEYS = names(TARGET_KEYS)
 DECIMALS = 4  # mm: an instrument measures dots to a few micrometres
 
 

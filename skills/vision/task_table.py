@@ -39,8 +39,10 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from skills import geometry
+from skills.keys import Key
 from skills.vision.calibration_file import (
-    _short, check_format, check_rotation, field_of, number, quote, read_array, read_number, require_mapping, row,
+    MAX_MAGNITUDE, _short, check_format, check_rotation, field_of, number, quote, read_array, read_number, require_mapping,
+    row,
 )
 from skills.vision.targets import DOT_NAMES, CodedTarget, parse_code
 from skills.yamlsource import SourceError, Where, load
@@ -50,6 +52,38 @@ FORMAT = "task-table/1"
 DECIMALS = {"Q_mm": 4, "q_px": 4, "R": 12, "t_mm": 6, "rotvec_deg": 6}
 ROTVEC_TOLERANCE_DEG = 2e-6
 CAMERAS = ("local", "global")
+
+# The keys of a task table, each mapping's own (every key is read; the table's writer gives them all).
+TABLE_KEYS = (
+    Key("format", "text", "the file's format", range_text=FORMAT),
+    Key("camera", "text", "the camera the table was taught with", range_text=", ".join(CAMERAS)),
+    Key("date", "text", "when the table was taught (ISO 8601, in quotes)"),
+    Key("seed", "integer or null", "the random seed of the teaching run (null on a real cell)",
+        range_text="an integer in [0, 2^63), or null"),
+    Key("targets", "list of targets", "one entry per target: the job's stations, in this order",
+        range_text="at least one, each code once"),
+    Key("notes", "text", "free text", default=""),
+)
+#: One entry of ``targets``.
+ENTRY_KEYS = (
+    Key("code", "text", "the target's code, six digits in quotes", range_text="a valid code (see the target catalogue)"),
+    Key("dot_diameter_mm", "number", "the target's dot diameter", unit="mm", range_text="> 0"),
+    Key("dots", "list of 8 dots", "the measured dots and their image points", range_text=", ".join(DOT_NAMES) + ", in this order"),
+    Key("M2P_expected", "mapping", "the target's pose in the local camera {P} when the pin is aligned"),
+)
+#: One item of ``dots``.
+DOT_KEYS = (
+    Key("name", "text", "the dot's name", range_text="the next of " + ", ".join(DOT_NAMES)),
+    Key("Q_mm", "[X, Y, Z] numbers", "the dot measured in the target frame {M}", unit="mm", range_text=f"each within +-{MAX_MAGNITUDE:g}"),
+    Key("q_px", "[u, v] numbers", "the dot's image point in the taught view", unit="px", range_text=f"each within +-{MAX_MAGNITUDE:g}"),
+)
+#: ``M2P_expected``.
+POSE_KEYS = (
+    Key("R", "3 x 3 numbers", "the rotation, rows first", range_text="orthonormal, det +1"),
+    Key("t_mm", "[x, y, z] numbers", "the translation", unit="mm", range_text=f"each within +-{MAX_MAGNITUDE:g}"),
+    Key("rotvec_deg", "[x, y, z] numbers", "the rotation vector of R, for a person to read (checked against R)", unit="deg",
+        default="none (not checked)", range_text=f"within {ROTVEC_TOLERANCE_DEG:g} deg of R's"),
+)
 
 
 @dataclass(frozen=True)

@@ -26,6 +26,7 @@ import numpy as np
 import structlog
 
 from skills.clock import Clock
+from skills.keys import names
 from skills.vision import camera_config
 from skills.vision.frames import CameraFault, Frame
 
@@ -331,9 +332,9 @@ class VideoCaptureCamera:
             self._capture.release()
 
 
-# A task's cell.cameras.NAME keys, by kind of camera.
-FILE_KEYS = ("files", "loop", "timeout_s")
-DEVICE_KEYS = ("device", "width", "height", "exposure", "latency_ms", "max_frame_age_ms", "timeout_s", "reconnect_attempts")
+# A task's cell.cameras.NAME keys, by kind of camera (declared in camera_config).
+FILE_KEYS = names(camera_config.FILE_KEYS)
+DEVICE_KEYS = names(camera_config.DEVICE_KEYS)
 
 
 def camera_from_config(name: str, config: Mapping[str, Any], base_dir: Path, clock: Clock):
@@ -356,7 +357,7 @@ def camera_from_config(name: str, config: Mapping[str, Any], base_dir: Path, clo
     if not isinstance(config, Mapping):
         msg = f"{name} camera: expected a mapping (files: GLOB, device: SOURCE or genicam: {{...}}), found {config!r}"
         raise ValueError(msg)
-    camera_config.check_keys(name, "", config, {*FILE_KEYS, *DEVICE_KEYS, "genicam"})
+    camera_config.check_keys(name, "", config, {*FILE_KEYS, *DEVICE_KEYS, camera_config.GENICAM.name})
     if "genicam" in config:
         if len(config) > 1:
             msg = (f"{name} camera: 'genicam' takes its settings inside it (cti, device, features, stream_features, trigger, "

@@ -10,6 +10,8 @@ import difflib
 from collections.abc import Iterable, Mapping
 from typing import Any
 
+from skills.keys import Key
+
 # The freshness settings a live camera takes (OpenCV sources and GenICam), with their defaults:
 #   latency_ms         the longest delay from the start of an exposure to the frame's arrival on the host
 #                      (exposure, readout, encoding, transfer), ms, 0-10000, default 0;
@@ -22,6 +24,53 @@ from typing import Any
 DEFAULT_TIMEOUT_S = 2.0
 DEFAULT_RECONNECT_ATTEMPTS = 5
 MAX_AGE_OVER_LATENCY_MS = 1000.0
+TRIGGERS = ("auto", "software", "free_run")
+
+# The keys of a task's cell.cameras.NAME entry, by backend; each backend refuses any other key.
+_LATENCY = Key("latency_ms", "number", "the longest delay from the start of an exposure to the frame's arrival on the host",
+               unit="ms", default=0.0, range_text="[0, 10000]")
+_MAX_AGE = Key("max_frame_age_ms", "number", "the oldest a returned frame may be (now less its exposure start)", unit="ms",
+               default=f"latency_ms + {MAX_AGE_OVER_LATENCY_MS:g}", range_text="in (0, 60000], above latency_ms")
+_TIMEOUT = Key("timeout_s", "number", "how long a capture waits for a fresh frame", unit="s", default=DEFAULT_TIMEOUT_S,
+               range_text="[0.01, 600], above latency_ms")
+#: A recorded session: image files replayed in name order.
+FILE_KEYS = (
+    Key("files", "text (a glob)", "the image files, relative to the task file's folder", range_text="matches at least one file"),
+    Key("loop", "boolean", "start again at the first file after the last", default=False),
+    Key("timeout_s", "number", "the longest a file may take to read (a hung share)", unit="s", default=DEFAULT_TIMEOUT_S,
+        range_text="[0.01, 600]"),
+)
+#: A source OpenCV opens: a device index or path, a network stream, a video file.
+DEVICE_KEYS = (
+    Key("device", "integer or text", "a device index, a device path, a URL or a video file"),
+    Key("width", "integer", "the frame width set on the device", unit="px", default="the device's"),
+    Key("height", "integer", "the frame height set on the device", unit="px", default="the device's"),
+    Key("exposure", "number", "the exposure set on the device (OpenCV's CAP_PROP_EXPOSURE, the driver's unit)",
+        default="the device's"),
+    _LATENCY,
+    _MAX_AGE,
+    _TIMEOUT,
+    Key("reconnect_attempts", "integer", "reopenings of a lost live source before captures fail for good",
+        default=DEFAULT_RECONNECT_ATTEMPTS, range_text="[0, 100]"),
+)
+#: A GenICam camera through a GenTL producer: the keys inside ``genicam:``.
+GENICAM_KEYS = (
+    Key("cti", "text (a path)", "the camera maker's GenTL producer (.cti), relative to the task file's folder"),
+    Key("device", "text or integer", "which device: its id, serial number, user-defined name or index",
+        default="the only one"),
+    Key("features", "mapping", "GenICam device features and values, set in order before acquisition", default={}),
+    Key("stream_features", "mapping", "data stream features and values (e.g. StreamBufferHandlingMode: NewestOnly)",
+        default={}),
+    Key("trigger", "text", "software: fire a trigger per capture; free_run: the first frame after the call; auto: "
+        "software where the device has it", default="auto", range_text=", ".join(TRIGGERS)),
+    _LATENCY,
+    _MAX_AGE,
+    _TIMEOUT,
+    Key("software_trigger", "boolean", "the former switch: true is trigger: software, false is trigger: free_run",
+        default=None),
+)
+#: The key that selects the GenICam backend (its settings go inside it).
+GENICAM = Key("genicam", "mapping", "a GenICam camera (USB3 Vision, GigE Vision); see its keys")
 
 
 def check_keys(name: str, where: str, config: Mapping[str, Any], known: Iterable[str]) -> None:

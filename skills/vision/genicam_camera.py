@@ -37,6 +37,7 @@ import cv2
 import numpy as np
 
 from skills.clock import Clock
+from skills.keys import names
 from skills.vision import camera_config
 from skills.vision.frames import CameraFault, Frame
 
@@ -55,9 +56,8 @@ _FORMATS: dict[str, tuple[int, Any, int | None]] = {
     "BayerGB8": (1, np.uint8, cv2.COLOR_BayerGB2GRAY),
     "BayerBG8": (1, np.uint8, cv2.COLOR_BayerBG2GRAY),
 }
-CONFIG_KEYS = ("cti", "device", "features", "stream_features", "trigger", "latency_ms", "max_frame_age_ms", "timeout_s",
-               "software_trigger")
-TRIGGERS = ("auto", "software", "free_run")
+CONFIG_KEYS = names(camera_config.GENICAM_KEYS)
+TRIGGERS = camera_config.TRIGGERS
 _SOFTWARE_TRIGGER = (("TriggerMode", "On"), ("TriggerSource", "Software"))
 # How long a drain waits for one more buffered frame (s): buffered frames are there at once.
 _DRAIN_WAIT_S = 0.0005

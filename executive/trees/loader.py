@@ -1,6 +1,6 @@
 """Behaviour trees as YAML: load, expand subtrees, check everything, then build py_trees nodes.
 
-A tree file (full reference: ``executive/trees/TREE_FORMAT.md``)::
+A tree file (full reference: ``docs/reference/tree-format.md``)::
 
     format: tree/1
     doc: One station, instantiated once per task-table entry.
@@ -52,16 +52,51 @@ from executive.trees.problems import Problem, TreeError, dedupe, describe, in_fi
 from executive.trees.registry import REGISTRY, RESERVED, Registry
 from executive.trees.substitute import SubstitutionError, placeholder_name, placeholder_names, substitute
 from skills import yamlsource
+from skills.keys import Key, names as key_names
 from skills.yamlsource import SourceError, Where
 
 __all__ = ["TREE_FORMAT", "Problem", "StandIn", "Tree", "TreeError", "find_node", "load_tree", "loads_tree",
            "stand_in_class"]
 
 TREE_FORMAT = "tree/1"
-_TREE_KEYS = ("format", "doc", "params", "root")
-_PARAM_KEYS = ("type", "default", "unit", "doc")
 _TYPES: dict[str, type] = {"str": str, "int": int, "float": float, "bool": bool, "list": list, "dict": dict,
                            "any": object}
+# The keys of a tree file and of its structural nodes; the loader refuses any other (the reference lists these).
+TREE_KEYS = (
+    Key("format", "text", "the file's format", range_text=TREE_FORMAT),
+    Key("doc", "text", "what the tree does, for a reader", default=""),
+    Key("params", "mapping name -> declaration", "what the file takes when used as a subtree", default={},
+        range_text="names are identifiers"),
+    Key("root", "a node", "the tree's one root node"),
+)
+#: One declaration under ``params:``.
+PARAM_KEYS = (
+    Key("type", "text", "the value's type (ints pass as floats)", default="any", range_text=", ".join(_TYPES)),
+    Key("default", "a value of the type", "the value when neither the caller nor the task gives one",
+        default="none: the parameter is required"),
+    Key("unit", "text", "the unit, for readers", default=""),
+    Key("doc", "text", "what the parameter is for", default=""),
+)
+#: The options of a registered leaf.
+LEAF_OPTIONS = (
+    Key("params", "mapping name -> value", "values of the leaf's parameters (see the leaves reference)", default={}),
+    Key("ports", "mapping port -> blackboard key", "keys replacing the ports' default keys", default={},
+        range_text="keys without spaces or dots"),
+)
+#: The options of ``subtree: FILE`` (the file is relative to the tree file that names it).
+SUBTREE_OPTIONS = (
+    Key("name", "text", "renames the subtree's root", default="the root's own name"),
+    Key("params", "mapping name -> value", "values of the file's declared params", default={}),
+)
+#: The options of ``for_each: LIST`` (a list of the task context, e.g. ``stations``, or an inline list).
+FOR_EACH_OPTIONS = (
+    Key("as", "text", "the item's name while instantiating ({as.field} reads a field)", range_text="an identifier"),
+    Key("subtree", "text (a path)", "the tree file instantiated once per item, relative to this file"),
+    Key("params", "mapping name -> value", "values of the subtree's params", default="{AS: the item}"),
+    Key("name", "text", "each instance's name", default="the subtree root's own name"),
+)
+_TREE_KEYS = key_names(TREE_KEYS)
+_PARAM_KEYS = key_names(PARAM_KEYS)
 _OPTION_WORDS = frozenset({"name", "params", "ports", "children", "child", "memory", "policy", "synchronise",
                            "n", "seconds", "as", "doc"})
 
@@ -523,7 +558,7 @@ class _Loader:
     def leaf(self, cls: type[Leaf] | None, kind: str, raw: Any, keys: list[str], name: str, path: str,
              where: Where, scope: Mapping[str, Any]) -> _Spec:
         assert cls is not None
-        self.unknown_options(raw, keys, ("params", "ports"), where, path, f"leaf {kind!r}")
+        self.unknown_options(raw, keys, key_names(LEAF_OPTIONS), where, path, f"leaf {kind!r}")
         spec = _Spec(kind, "leaf", name, path, where, where, leaf_cls=cls)
         declared = {p.name: p for p in cls.PARAMS}
         given = raw.get("params") if "params" in keys else None
@@ -596,7 +631,7 @@ class _Loader:
 
     def subtree(self, raw: Any, keys: list[str], value: Any, where: Where, scope: Mapping[str, Any], parent: str,
                 tree: _TreeFile, name_override: str | None) -> _Spec | None:
-        self.unknown_options(raw, keys, ("name", "params"), where, parent, "subtree")
+        self.unknown_options(raw, keys, key_names(SUBTREE_OPTIONS), where, parent, "subtree")
         ok, file = self.subst(value, scope, where, parent, "the subtree file")
         if not ok:
             return None
@@ -630,7 +665,7 @@ class _Loader:
     def for_each(self, raw: Any, keys: list[str], value: Any, where: Where, scope: Mapping[str, Any], parent: str,
                  tree: _TreeFile) -> list[_Spec]:
         path = _join(parent, "for_each")
-        self.unknown_options(raw, keys, ("as", "subtree", "params", "name"), where, path, "for_each")
+        self.unknown_options(raw, keys, key_names(FOR_EACH_OPTIONS), where, path, "for_each")
         ok = True
         alias = raw.get("as") if "as" in keys else None
         if not isinstance(alias, str) or not alias.isidentifier():

@@ -50,6 +50,7 @@ import numpy as np
 
 from executive.trees.problems import Problem, TreeError, describe, in_file_order, suggest
 from skills import yamlsource
+from skills.keys import Key, names
 from skills.robot.arm import ArmFault, MotionResult, MotionStatus, approach_keyword
 from skills.vision.frames import CameraFault
 from skills.yamlsource import SourceError, Where
@@ -87,9 +88,53 @@ __all__ = [
 ]
 
 FAULTS_FORMAT = "faults/1"
-CAMERA_EFFECTS = ("lose_target", "timeout", "wrong_target", "second_target", "hide_code")
-ARM_EFFECTS = ("stop_short", "protective_stop", "disconnect", "emergency_stop", "drop_stream", "stall",
-               "controller_restart")
+#: The largest tick, occurrence or frame count a faults file may name (a run of line3 is ~2000 ticks).
+MAX_COUNT = 10**9
+_FRAMES = f"[1, {MAX_COUNT}]"
+# The keys of a faults file, each mapping's own; the loader refuses any other (the reference lists these).
+FILE_KEYS = (
+    Key("format", "text", "the file's format", range_text=FAULTS_FORMAT),
+    Key("doc", "text", "what the faults are for, for a reader", default=""),
+    Key("faults", "list of faults", "the faults, each a mapping with when and one subject"),
+)
+#: One fault: ``when`` and exactly one subject.
+FAULT_KEYS = (
+    Key("when", "mapping", "when the fault fires", default="before the first tick"),
+    Key("global_camera", "text or {effect: value}", "a fault of the global camera (a camera effect)", default=None),
+    Key("local_camera", "text or {effect: value}", "a fault of the local camera (a camera effect)", default=None),
+    Key("arm", "text or {stop_short: fraction}", "a fault of the arm (an arm effect)", default=None),
+)
+SUBJECTS = names(FAULT_KEYS)[1:]
+#: ``when:``: a tick, or a node becoming RUNNING.
+WHEN_KEYS = (
+    Key("tick", "integer", "fire just before this tick (1 is the first)", default="none (with running)", range_text=_FRAMES),
+    Key("running", "text (a glob)", "fire just before a node whose path matches becomes RUNNING (only * is special)",
+        default="none (with tick)"),
+    Key("occurrence", "integer", "with running: fire the n-th time a matching node starts", default=1, range_text=_FRAMES),
+)
+#: A camera's effects and their value (``{lose_target: 3}``, or the bare name for the default).
+CAMERA_EFFECT_KEYS = (
+    Key("lose_target", "integer", "frames without the station targets", unit="frames", default=1, range_text=_FRAMES),
+    Key("timeout", "integer", "captures that raise a camera fault (no frame)", unit="captures", default=1, range_text=_FRAMES),
+    Key("wrong_target", "integer", "frames with another code where the target was", unit="frames", default=1,
+        range_text=_FRAMES),
+    Key("second_target", "integer", "frames with a second target beside the real one", unit="frames", default=1,
+        range_text=_FRAMES),
+    Key("hide_code", "text", "a code the camera never shows: that station is not found", range_text='a code in quotes, "031012"'),
+)
+#: The arm's effects; only ``stop_short`` takes a value.
+ARM_EFFECT_KEYS = (
+    Key("stop_short", "number", "the next move ends this far along its path", unit="fraction", default=0.5,
+        range_text="[0, 1)"),
+    Key("protective_stop", "no value", "the move under way ends in a protective stop", default=None),
+    Key("disconnect", "no value", "the connection to the controller is lost: every arm call fails", default=None),
+    Key("emergency_stop", "no value", "like a protective stop, as an emergency stop", default=None),
+    Key("drop_stream", "no value", "the state stream drops: like disconnect", default=None),
+    Key("stall", "no value", "the move does not finish in time: like a protective stop", default=None),
+    Key("controller_restart", "no value", "the controller restarts: like disconnect", default=None),
+)
+CAMERA_EFFECTS = names(CAMERA_EFFECT_KEYS)
+ARM_EFFECTS = names(ARM_EFFECT_KEYS)
 # How the arm interface shows each robot fault (what the ur-rtde backend reports for it): a stop keeps
 # the arm readable and refuses motion, a lost connection refuses every call, until the operator resets.
 ARM_FAULT_MESSAGES = {
@@ -628,10 +673,6 @@ def _where(container: Any, key: Any, fallback: Where) -> Where:
     return container.where_of(key) if hasattr(container, "where_of") else fallback
 
 
-#: The largest tick, occurrence or frame count a faults file may name (a run of line3 is ~2000 ticks).
-MAX_COUNT = 10**9
-
-
 def _int(value: Any, minimum: int) -> int | None:
     if isinstance(value, bool) or not isinstance(value, int) or not minimum <= value <= MAX_COUNT:
         return None
@@ -644,10 +685,10 @@ def _parse_when(raw: Any, at: Where, problems: list[Problem]) -> When | None:
     if not isinstance(raw, dict):
         problems.append(Problem(at, "", "bad 'when'", "{tick: N} or {running: PATH-GLOB}", describe(raw)))
         return None
-    unknown = [k for k in raw if k not in ("tick", "running", "occurrence")]
+    unknown = [k for k in raw if k not in names(WHEN_KEYS)]
     for key in unknown:
         problems.append(Problem(_where(raw, key, at), "", "unknown key in 'when'", "tick, running or occurrence",
-                                repr(key), suggest(key, ("tick", "running", "occurrence"))))
+                                repr(key), suggest(key, names(WHEN_KEYS))))
     if ("tick" in raw) == ("running" in raw):
         problems.append(Problem(at, "", "bad 'when'", "exactly one of tick: N or running: PATH-GLOB",
                                 ", ".join(sorted(k for k in raw if k in ("tick", "running"))) or "neither"))
@@ -674,7 +715,7 @@ def _parse_when(raw: Any, at: Where, problems: list[Problem]) -> When | None:
 
 
 def _parse_fault(raw: Any, at: Where, problems: list[Problem]) -> Fault | None:
-    subjects = ("global_camera", "local_camera", "arm")
+    subjects = SUBJECTS
     if not isinstance(raw, dict):
         problems.append(Problem(at, "", "bad fault", "a mapping with when and one of " + ", ".join(subjects),
                                 describe(raw)))
@@ -745,9 +786,9 @@ def parse_faults(doc: Any, file: str = "<faults>") -> FaultPlan:
         problems.append(Problem(_where(doc, "format", where), "", "unknown faults format", f"format: {FAULTS_FORMAT}",
                                 describe(doc["format"]) if "format" in doc else "no format key"))
     for key in doc:
-        if key not in ("format", "faults", "doc"):
+        if key not in names(FILE_KEYS):
             problems.append(Problem(_where(doc, key, where), "", "unknown key in a faults file", "format, doc, faults",
-                                    repr(key), suggest(key, ("format", "doc", "faults"))))
+                                    repr(key), suggest(key, names(FILE_KEYS))))
     items = doc.get("faults")
     faults = []
     if not isinstance(items, list):

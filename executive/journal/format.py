@@ -53,6 +53,7 @@ from typing import Any
 
 import numpy as np
 
+from skills.keys import Key
 from skills.yamlsource import SourceError, read_bytes
 
 __all__ = [
@@ -99,6 +100,78 @@ TIME_FIELDS = ("started",)
 _IMPORTABLE = ("skills", "executive", "numpy", "py_trees", "builtins")
 _DISTRIBUTIONS = ("station-align", "numpy", "scipy", "py_trees", "opencv-python-headless", "pyyaml",
                   "structlog", "ur-rtde")
+
+
+# The fields of each kind of journal line (the reference lists these; tests check the writer against them).
+HEADER_KEYS = (
+    Key("format", "text", "the journal's format", range_text=FORMAT),
+    Key("task", "text (a path)", "the task file, relative to the project root when inside it"),
+    Key("task_name", "text", "the task's name"),
+    Key("seed", "integer or null", "the run's seed"),
+    Key("tick_period_s", "number", "the time between ticks", unit="s"),
+    Key("clock", "text", "sim: ticks advance a simulated clock; wall: the wall clock", range_text="sim, wall"),
+    Key("files", "mapping path -> digest", "every file the run used (task, trees, calibration, task table, scene, "
+        "faults) and its SHA-256"),
+    Key("code", "text", "a SHA-256 over the executive's and the skills' source"),
+    Key("versions", "mapping name -> version", "the versions of Python and the libraries the run used"),
+    Key("recorded", "list of text", "the backends whose calls the journal records"),
+    Key("args", "mapping", "the run's options that change what runs (tree, resume, faults, only, overrides, ...)"),
+    Key("started", "text", "when the run started (UTC, ISO 8601); the one time field"),
+    Key("parameters", "mapping", "the task's parameters, --set applied", default="none (not a run-tree job)"),
+    Key("cell", "mapping", "what the cell was: kind, robot, and for a wall clock the epoch its zero stands for",
+        default="none (not a run-tree job)"),
+)
+#: A tick line (tick 0 is the setup, before the first tick).
+TICK_KEYS = (
+    Key("tick", "integer", "the tick number; every tick is written, in order", range_text=">= 0"),
+    Key("t", "number or null", "the clock's time at the start of the tick", unit="s"),
+    Key("status", "mapping path -> status", "the nodes whose status changed in this tick", default="none (no change)"),
+    Key("writes", "list of [path, key, value]", "blackboard writes: the node, the key, the value", default=[]),
+    Key("calls", "list of calls", "backend calls made by the tree's nodes, in order", default=[]),
+    Key("notes", "list of text", "information, e.g. a fault injected (replay ignores it)", default=[]),
+    Key("between", "mapping", "writes, calls and notes made between the previous tick and this one (a halt)",
+        default="none"),
+    Key("error", "value", "the exception the tick raised", default="none"),
+)
+#: One item of ``calls``.
+CALL_KEYS = (
+    Key("n", "text", "the path of the node that made the call"),
+    Key("c", "text", "backend and method, e.g. arm.move_linear; arm:1.done is a method of the first object the arm "
+        "returned that is not plain data"),
+    Key("a", "list", "the positional arguments", default=[]),
+    Key("k", "mapping", "the keyword arguments", default={}),
+    Key("get", "integer", "1 when the call read an attribute rather than calling a method", default="none"),
+    Key("r", "value", "the returned value (a call that returned)"),
+    Key("e", "value", "the raised exception (a call that raised)"),
+)
+#: The ``end`` object of the last line, written when the run ended cleanly.
+END_KEYS = (
+    Key("ticks", "integer", "the number of ticks run"),
+    Key("status", "text", "the root's final status", default="none", range_text="SUCCESS, FAILURE, RUNNING, INVALID"),
+    Key("halt", "text", "why the tree was halted between ticks (Ctrl-C, the job stopping it)", default="none"),
+    Key("halt_record", "mapping", "the writes, calls and status changes of that halt", default="none"),
+    Key("error", "value", "the exception that ended the run", default="none"),
+    Key("status_changes", "mapping path -> status", "status changes after the last tick", default="none"),
+    Key("writes", "list", "writes after the last tick", default=[]),
+    Key("calls", "list", "calls after the last tick", default=[]),
+    Key("notes", "list of text", "notes after the last tick", default=[]),
+)
+#: How a value that is not plain JSON is written: an object with ``"$"`` naming its kind.
+VALUE_TAGS = (
+    Key("nd", "{dtype, v, shape}", "a numpy array: nested lists and the dtype (floats round-trip exactly); shape when empty"),
+    Key("np", "{dtype, v}", "a numpy scalar"),
+    Key("tuple", "{v}", "a tuple"),
+    Key("map", "{v}", "a mapping whose keys are not all text: a list of [key, value]"),
+    Key("set", "{v}", "a set, its items sorted"),
+    Key("frozenset", "{v}", "a frozenset, its items sorted"),
+    Key("enum", "{type, v}", "an enum member by value"),
+    Key("dc", "{type, v}", "a dataclass, by field name"),
+    Key("exc", "{type, msg}", "an exception, by type and message"),
+    Key("path", "{v}", "a file path"),
+    Key("bytes", "{v}", "bytes, base64"),
+    Key("proxy", "{id, type}", "an object that is not plain data (a motion handle), named arm:1, arm:2, ..."),
+    Key("opaque", "{type}", "a value kept by its type only (an argument or a write that is not plain data)"),
+)
 
 
 class JournalError(ValueError):

@@ -53,7 +53,7 @@ ROBOT_CELL_KEYS = (
     Key("cameras", "mapping name -> camera", "the global and the local camera (see the cameras reference)",
         default="none (needed to run)", range_text="global and local"),
 )
-_CORNER = f"[x, y, z] numbers, each {WORKSPACE_COORDINATE.range_text()}"
+_CORNER = f"each {WORKSPACE_COORDINATE.range_text()}"
 #: ``safety:``.
 SAFETY_KEYS = (
     Key("workspace_mm", "mapping {min, max}", "the box (robot base frame) every pose must stay in", unit="mm",

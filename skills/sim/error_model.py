@@ -254,9 +254,8 @@ MAX_PARAMETER = 1e6  # written 1e6 in messages
 ERROR_MODEL_KEYS = (
     Key("profile", "text", "the starting point: every source on, or every source off", default="realistic",
         range_text=", ".join(PROFILES)),
-    *(Key(name, "true, false or a mapping of overrides", (SOURCE_TYPES[name].__doc__ or "").strip().splitlines()[0],
-          default="the profile's", range_text="overriding a parameter switches the source on unless enabled: false")
-      for name in SOURCES),
+    *(Key(name, "true, false or a mapping of overrides", " ".join((SOURCE_TYPES[name].__doc__ or "").split("\n\n")[0].split()),
+          default="the profile's") for name in SOURCES),
 )
 
 

@@ -75,6 +75,8 @@ def default_text(default: Any) -> str:
         return "none"
     if isinstance(default, str) and default and (" " in default or "'" in default):
         return default
+    if not isinstance(default, (bool, int, float, str, list, tuple, dict)):
+        return str(default)  # a marker object that says what happens, e.g. "(not given: ...)"
     return f"`{value_text(default)}`"
 
 
@@ -240,8 +242,8 @@ def leaves_page() -> str:
     parts = [table(("leaf", "what it does"), ((f"[`{n}`](#{n})", summary(REGISTRY.get(n).__doc__)) for n in job + builtin))]
     for name in job + builtin:
         cls = REGISTRY.get(name)
-        module = cls.__module__ if not cls.builtin else "built in"
-        lines = [summary(cls.__doc__), f"Defined in: `{module}`. Backends: "
+        where = "Built in (every registry has it)." if cls.builtin else f"Defined in `{cls.__module__}`."
+        lines = [summary(cls.__doc__), f"{where} Backends: "
                  + (", ".join(f"`{b}`" for b in cls.BACKENDS) if cls.BACKENDS else "none") + "."]
         lines.append(param_table(cls.PARAMS) if cls.PARAMS else "Parameters: none.")
         lines.append(table(("port", "direction", "default key", "meaning"), port_rows(cls.PORTS)) if cls.PORTS
@@ -511,16 +513,11 @@ def prose_of(path: Path, title: str) -> str:
     return f"# {title}\n\n"
 
 
-def render_all(directory: Path = REFERENCE) -> dict[Path, str]:
+def render_all(directory: Path | None = None) -> dict[Path, str]:
     """Every page as it should read: its prose kept, its tables rebuilt from the code."""
+    directory = REFERENCE if directory is None else directory
     return {directory / name: f"{prose_of(directory / name, title)}{MARKER}\n\n{build().rstrip()}\n"
             for name, title, build in PAGES}
-
-
-def stale_pages(directory: Path = REFERENCE) -> list[Path]:
-    """The pages whose text differs from what the code gives."""
-    return [path for path, text in render_all(directory).items()
-            if not path.is_file() or path.read_text(encoding="utf-8") != text]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -537,7 +534,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         for path in stale:
             print(f"out of date: {path.relative_to(ROOT)} (run python docs/generate_reference.py)", file=sys.stderr)
         return 1 if stale else 0
-    REFERENCE.mkdir(parents=True, exist_ok=True)
+    next(iter(pages)).parent.mkdir(parents=True, exist_ok=True)
     for path in stale:
         path.write_text(pages[path], encoding="utf-8")
         print(f"wrote {path.relative_to(ROOT)}")

@@ -134,7 +134,8 @@ def declared(label: str, accepted: Iterable[str], keys: Sequence[Key]) -> Sequen
         missing = sorted(set(accepted) - set(names))
         extra = sorted(set(names) - set(accepted))
         msg = (f"{label}: the loader accepts keys its declaration does not describe ({', '.join(missing) or 'none'}) "
-               f"or the declaration describes keys the loader refuses ({', '.join(extra) or 'none'})")
+               f"or the declaration describes keys the loader refuses ({', '.join(extra) or 'none'}); "
+               "describe each key in executive/trees/task_keys.py")
         raise DeclarationMismatch(msg)
     return keys
 

@@ -76,17 +76,21 @@ class TestCameraServer:
 
 
 def station_times(journal_path: Path) -> dict[str, float]:
-    """When each station's result was written, as wall time (s since the epoch), from the journal."""
+    """When each station was done, as wall time (s since the epoch), from the journal: the start of the
+    tick after the one that wrote its result (that tick's capture may end after the tick's start; the
+    arm leaves the station in a later tick)."""
     from executive.journal import read_journal
 
     journal = read_journal(journal_path)
     origin = journal.header["cell"]["wall_clock_origin_epoch_s"]
+    ticks = [record["tick"] for record in journal.ticks]
     t_of = {record["tick"]: record.get("t") for record in journal.ticks}
     out = {}
     for tick, _, key, _ in journal.writes():
         parts = key.strip("/").split("/")
-        if len(parts) == 3 and parts[0] == "station" and parts[2] == "result" and t_of.get(tick) is not None:
-            out[parts[1]] = origin + float(t_of[tick])
+        later = [t for t in ticks if t > tick]
+        if len(parts) == 3 and parts[0] == "station" and parts[2] == "result" and later and t_of.get(later[0]) is not None:
+            out[parts[1]] = origin + float(t_of[later[0]])
     return out
 
 
@@ -112,8 +116,9 @@ def embedded_lateral(tmp_path: Path, only: list[str]) -> dict[str, float]:
 
 def line3_on_the_real_path(tmp_path: Path, hosts: tuple[str, str], only: list[str]) -> None:
     """Line 3 (or some of its stations) on the real-cell path with 150 ms camera latency and 4 buffered
-    frames: every station aligns with a true error within 1.5x of the embedded run's on the same seed,
-    and no observation was exposed before the motion it follows ended."""
+    frames: every station aligns, the line's true lateral error within 1.5x of the embedded run's on the
+    same seed (each station under 0.25 mm and 0.1 deg), and no observation was exposed before the motion
+    it follows ended."""
     import json
 
     from executive.campaign.invariants import check_journal
@@ -135,9 +140,11 @@ def line3_on_the_real_path(tmp_path: Path, hosts: tuple[str, str], only: list[st
         errors = cell.pin_errors(station_times(journal))
     assert sorted(errors) == sorted(only)
     real = {code: error.lateral_mm for code, error in errors.items()}
-    assert sum(real.values()) <= 1.5 * sum(embedded.values()), (real, embedded)
+    if len(only) > 1:  # one station's error is one draw of the arm's repeatability: the line's total is compared
+        assert sum(real.values()) <= 1.5 * sum(embedded.values()), (real, embedded)
+    assert max(real.values()) < 0.25 and max(error.angle_deg for error in errors.values()) < 0.1, (real, embedded)
     found = check_journal(journal, safety_envelope(load_task(task)))
-    assert found.observations > 10 and found.stale_frames == [], found.stale_frames[:3]
+    assert found.observations >= 4 * len(only) and found.stale_frames == [], found.stale_frames[:3]
     assert found.unsafe_commands == []
 
 
@@ -152,3 +159,68 @@ class TestLine3:
     def test_the_line(self, tmp_path):
         """All three stations."""
         line3_on_the_real_path(tmp_path, ("127.0.0.86", "127.0.0.87"), ["020812", "010812", "031012"])
+
+
+def run_with_person(cell: HILCell, task: Path, tmp_path: Path, *arguments: str, answers: list[str] | None = None,
+                    timeout: float = 600.0):
+    """Run a job on the real-cell path with the simulated person answering its operator file."""
+    import os
+    import subprocess
+    import sys
+
+    from skills.sim.hil import SimulatedPerson
+
+    person = SimulatedPerson(cell, tmp_path / "operator.txt", answers)
+    with open(tmp_path / "stderr.txt", "w", encoding="utf-8") as stderr:
+        process = subprocess.Popen([sys.executable, "-m", "executive.cli", str(task), "--operator", str(person.answers_path), *arguments],
+                                   stdout=subprocess.PIPE, stderr=stderr, text=True, cwd=task.parent,
+                                   env={**os.environ, "PYTHONPATH": str(ROOT)})
+        person.follow(process.stdout)  # the person alone reads the job's console
+        try:
+            process.wait(timeout=timeout)
+        finally:
+            process.kill()
+            process.wait()
+    person.join()
+    return process.returncode, "".join(person.lines), (tmp_path / "stderr.txt").read_text(encoding="utf-8"), person
+
+
+class TestTeaching:
+    """Teaching on the real-cell path: a person seats each target, the catalogue gives its measured dots."""
+
+    def test_a_target_is_taught_with_the_operator(self, tmp_path):
+        """Two mountings of one target, each seated by the person at its prompt: the entry is close to the
+        true aligned pose (scored on the simulator's side), the prompts came in order."""
+        from skills import geometry
+        from skills.sim.catalogue import write_catalogue
+        from skills.sim.cell import build_sim_cell
+        from skills.vision.task_table import load_task_table
+
+        scene, seed = ROOT / "tasks/line3.scene.yaml", 20221213
+        write_catalogue(scene, seed, tmp_path / "catalogue")
+        output = tmp_path / "taught.yaml"
+        with HILCell(tmp_path / "hil", scene, seed, "127.0.0.88", "127.0.0.89", latency_ms=150.0, buffer_frames=4) as cell:
+            task = cell.task_file(ROOT / "tasks/teach_line3.yaml", parameters={"targets": ["010812"], "frames": 3, "output": str(output)},
+                                  cameras={name: {"latency_ms": 150, "timeout_s": 10} for name in ("global", "local")},
+                                  target_catalogue=str(tmp_path / "catalogue"))
+            code, out, err, person = run_with_person(cell, task, tmp_path, "--set", "teach_mountings=2")
+        assert code == 0, out[-2000:] + err[-2000:]
+        seats = [p for p in person.prompts if "seat target" in p]
+        assert [("010812" in p, f"mounting {k} of 2" in p) for k, p in enumerate(seats, 1)] == [(True, True)] * 2
+        entry = load_task_table(output).entries[0]
+        ideal = build_sim_cell(scene, seed).truth_M2P_expected("010812")
+        assert np.linalg.norm(entry.M2P_expected[:3, 3] - ideal[:3, 3]) < 1.0
+        assert np.degrees(geometry.rotation_angle(geometry.invert(ideal) @ entry.M2P_expected)) < 0.3
+
+    def test_without_an_operator_nothing_moves(self, tmp_path):
+        """A teaching task on a robot cell with no operator (no terminal, no file): exit 2 before it connects."""
+        import os
+        import subprocess
+        import sys
+
+        cell = HILCell(tmp_path, ROOT / "tasks/line3.scene.yaml", 20221213, "127.0.0.80", "127.0.0.81")  # never started
+        task = cell.task_file(ROOT / "tasks/teach_line3.yaml", target_catalogue=str(tmp_path))
+        result = subprocess.run([sys.executable, "-m", "executive.cli", str(task)], capture_output=True, text=True, timeout=120,
+                                stdin=subprocess.DEVNULL, cwd=tmp_path, env={**os.environ, "PYTHONPATH": str(ROOT)})
+        assert result.returncode == 2, result.stderr[-2000:]
+        assert "--operator" in result.stderr and "Traceback" not in result.stderr

@@ -304,6 +304,13 @@ def stop_arm(arm, clock, period_s: float) -> None:
             arm.close()
 
 
+def release_cameras(backends: Backends) -> None:
+    """Close the cameras that hold a device or a stream, so their threads end before the process does."""
+    vision = backends.values.get("vision")
+    if vision is not None and hasattr(vision, "close"):
+        vision.close()
+
+
 def wait_until_still(arm, clock, period_s: float, timeout_s: float = 10.0) -> bool:
     """Let a stopping arm brake to rest (simulated time advances; a wall clock is polled)."""
     deadline = clock.now() + timeout_s
@@ -438,6 +445,7 @@ def execute(task: Task, args: Any, *, tick_hooks: tuple = (), journal: bool = Tr
         fault = fault or getattr(backends.values["arm"], "fault", None)
         stop_arm(backends.values["arm"], backends.values["clock"], task.tick_period_s)
         shutdown_tree(root)
+        release_cameras(backends)
     if recording:
         recording.finish(runner, error=fault)
     return Execution(prepared, backends, runner, status, fault, recording, seed, time.perf_counter() - started)
@@ -462,6 +470,7 @@ def confirm_start(task: Task, robot: str | None, operator: Operator, backends: B
     print(f"run-tree: {message}", file=sys.stderr)
     stop_arm(backends.values["arm"], backends.values["clock"], task.tick_period_s)
     shutdown_tree(runner.root)
+    release_cameras(backends)
     if recording:
         recording.note(message)
         recording.finish(runner)

@@ -38,6 +38,8 @@ TOP_KEYS = (
         "parameters the job reads itself", default={}, range_text="names are identifiers"),
     Key("blackboard", "mapping key -> value", "blackboard keys written before the first tick", default={},
         range_text="keys without spaces, dots or braces"),
+    Key("leaves", "list of text", "modules of the task's own leaves, imported before the trees load", default=[],
+        range_text="each a .py file (relative to the task file) or a module name such as 'mycell.leaves'"),
 )
 #: ``cell:`` with ``kind: sim``.
 SIM_CELL_KEYS = (

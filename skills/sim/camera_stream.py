@@ -2,7 +2,11 @@
 
 Each camera is a free-running producer: every ``1/fps`` seconds it exposes a frame (asks its
 source for the image at that instant), encodes it, and hands it to every connected client once
-``latency_s`` after the exposure started. A client connection buffers at most ``buffer_frames``
+``latency_s`` after the exposure started. A frame that is not ready by then (its source took longer
+than the latency, as a render on a loaded machine may) is dropped, as a camera with a fixed latency
+drops what it cannot send in time: a delivered frame was always exposed ``latency_s`` before it
+arrived, the contract a reader's ``latency_ms`` relies on (``drop_late=False`` delivers late frames
+when ready instead, for a source whose timing does not matter). A client connection buffers at most ``buffer_frames``
 frames that it has not yet read; when full, newer frames are dropped (a camera in ``OldestFirst``
 buffer mode), so a reader that pauses gets old frames first, exactly as a V4L2 device or an
 FFmpeg network stream hands them out. A reader that wants the present must drain them.
@@ -39,6 +43,7 @@ class StreamSettings:
     latency_s: float = 0.0
     buffer_frames: int = 4
     jpeg_quality: int = 95
+    drop_late: bool = True
 
     def __post_init__(self) -> None:
         if not 0.1 <= self.fps <= 120.0:
@@ -91,6 +96,7 @@ class CameraStream:
         self.settings = settings
         self.state = "live"
         self.frames_exposed = 0
+        self.frames_dropped = 0
         self._clients: list[_Client] = []
         self._lock = threading.Lock()
         self._pending: collections.deque[tuple[float, bytes]] = collections.deque()
@@ -139,10 +145,13 @@ class CameraStream:
             exposed = time.monotonic()
             image = self.source()
             ok, jpeg = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, self.settings.jpeg_quality])
-            if ok:
+            due = exposed + self.settings.latency_s
+            if ok and self.settings.drop_late and time.monotonic() > due:
+                self.frames_dropped += 1
+            elif ok:
                 with self._lock:
-                    self._pending.append((exposed + self.settings.latency_s, jpeg.tobytes()))
-                self.frames_exposed += 1
+                    self._pending.append((due, jpeg.tobytes()))
+            self.frames_exposed += 1
             next_at = max(next_at + period, time.monotonic())
             self._stop.wait(max(0.0, next_at - time.monotonic()))
 

@@ -13,15 +13,17 @@ afterwards, from the truth log the camera server keeps (:meth:`HILCell.pin_error
 from __future__ import annotations
 
 import os
+import re
 import socket
 import subprocess
 import sys
+import threading
 import time
 import urllib.error
 import urllib.parse
 import urllib.request
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import yaml
 
@@ -146,6 +148,49 @@ class HILCell:
         """Evaluation only: each station's true pin-to-hole error with the arm where it truly was at wall
         time ``at[code]`` (s since the epoch)."""
         return pin_errors_at(self.scene, self.seed, self.truth_log, at)
+
+
+SEAT = re.compile(r"seat target (\d{6}) on the teaching fixture \(mounting (\d+) of (\d+)\)")
+
+
+class SimulatedPerson:
+    """The person at the simulated cell: follows a job's console, does in the simulated world what each
+    operator prompt asks (seats a target on the teaching fixture; the calibration boards and the clear
+    cell need nothing), then answers it by appending a line to the job's ``--operator`` file.
+
+    ``answers``: what to type at each prompt, in order (default Enter for every one), e.g. ``["", "s"]``.
+    """
+
+    def __init__(self, cell: HILCell, answers_path: Path, answers: list[str] | None = None) -> None:
+        self.cell = cell
+        self.answers_path = Path(answers_path)
+        self.answers_path.write_text("", encoding="utf-8")
+        self._answers = list(answers or [])
+        self.prompts: list[str] = []
+        self.lines: list[str] = []
+        self._thread: threading.Thread | None = None
+
+    def follow(self, stream: IO[str]) -> None:
+        """Read the job's standard output on a thread until it closes."""
+        self._thread = threading.Thread(target=self._read, args=(stream,), name="simulated person", daemon=True)
+        self._thread.start()
+
+    def join(self, timeout_s: float = 30.0) -> None:
+        if self._thread is not None:
+            self._thread.join(timeout_s)
+
+    def _read(self, stream: IO[str]) -> None:
+        for line in stream:
+            self.lines.append(line)
+            if not line.startswith("operator: ") or ", then Enter" not in line:
+                continue  # not a prompt (the echo of an answer, or the job's own lines)
+            self.prompts.append(line.strip())
+            seat = SEAT.search(line)
+            answer = self._answers.pop(0) if self._answers else ""
+            if seat is not None and answer == "":
+                self.cell.hold(seat.group(1), int(seat.group(2)))
+            with self.answers_path.open("a", encoding="utf-8") as answers:
+                answers.write(answer + "\n")
 
 
 def _plain(value: Any) -> Any:

@@ -79,16 +79,17 @@ class CellCameras:
         self._lock = threading.Lock()
         self._last: dict[str, tuple[np.ndarray, Any, np.ndarray]] = {}
         self.renders = {"global": 0, "local": 0}
+        self._held: tuple[str | None, int] = (None, 0)  # what the tool holds, and its mounting
 
     def image(self, name: str) -> np.ndarray:
         with self._lock:  # one render at a time: the cell's frame counter and held target are shared
             C2B = self.cell.true_C2B(name)
             last = self._last.get(name)
-            if last is not None and last[1] == self.cell.held_code and _same_pose(last[2], C2B):
+            if last is not None and last[1] == self._held and _same_pose(last[2], C2B):
                 return last[0]
             image = self.cell.cameras[name].capture().image
             self.renders[name] += 1
-            self._last[name] = (image, self.cell.held_code, C2B)
+            self._last[name] = (image, self._held, C2B)
             return image
 
     def control(self, parts: list[str], query: dict[str, str]) -> tuple[int, str] | None:
@@ -102,6 +103,7 @@ class CellCameras:
                 if code:
                     self.cell.world.station(code)
                 self.cell.hold_on_tool(code or None, mounting)
+                self._held = (code or None, mounting)
         except (KeyError, ValueError) as error:
             return 400, f"hold: {error}"
         return 200, f"holding {code} (mounting {mounting})" if code else "holding nothing"
@@ -129,6 +131,14 @@ def build_streams(scene: Path, seed: int, controller_host: str, settings: Stream
     streams = {name: CameraStream(name, lambda name=name: cameras.image(name), settings) for name in ("global", "local")}
     server = StreamServer(host, port, streams, extra_control=cameras.control)
     return server, cameras, truth
+
+
+def _sample_truth(truth: PublishedTruth, done: threading.Event, period_s: float) -> None:
+    while not done.wait(period_s):
+        try:
+            truth.simulated_true_F2B()
+        except RuntimeError:  # the controller went away; the job will say so
+            return
 
 
 def read_truth_log(path: Path) -> tuple[np.ndarray, list[np.ndarray]]:
@@ -174,7 +184,8 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--host", default="127.0.0.3", help="address to serve on (default 127.0.0.3)")
     parser.add_argument("--port", type=int, default=8080, help="port (default 8080; 0: any free port, printed)")
     parser.add_argument("--fps", type=float, default=5.0, help="frames per second each camera exposes (default 5)")
-    parser.add_argument("--latency-ms", type=float, default=0.0, help="delay from exposure to delivery (default 0)")
+    parser.add_argument("--latency-ms", type=float, default=0.0, help="delay from exposure to delivery; frames not ready "
+                        "by then are dropped (default 0: each frame goes out when rendered)")
     parser.add_argument("--buffer", type=int, default=4, help="unread frames a connection keeps, oldest first (default 4)")
     parser.add_argument("--jpeg-quality", type=int, default=95, help="JPEG quality 1-100 (default 95)")
     parser.add_argument("--truth-log", type=Path, help="append every true flange pose read here (JSON lines)")
@@ -187,13 +198,16 @@ def main(argv: list[str] | None = None) -> int:
         scene, seed = _scene_of(args.scene)
         if args.seed is not None:
             seed = args.seed
-        settings = StreamSettings(args.fps, args.latency_ms / 1000.0, args.buffer, args.jpeg_quality)
+        # With no latency to keep, every frame goes out when ready (it cannot be on time).
+        settings = StreamSettings(args.fps, args.latency_ms / 1000.0, args.buffer, args.jpeg_quality, drop_late=args.latency_ms > 0)
         server, _, truth = build_streams(scene, seed, args.controller, settings, args.host, args.port, args.truth_log)
     except (ValueError, OSError, RuntimeError, yamlsource.SourceError) as error:
         print(f"ur-sim-cameras: {error}", file=sys.stderr)
         return 2
     server.start()
     done = threading.Event()
+    if args.truth_log is not None:  # the log samples the truth on its own too, not only when a frame is exposed
+        threading.Thread(target=_sample_truth, args=(truth, done, 0.05), name="truth log", daemon=True).start()
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, lambda *_: done.set())
     print(f"ur-sim-cameras: streaming {server.url('global')} and {server.url('local')} "

@@ -161,6 +161,13 @@ class VisionService:
             raise KeyError(msg)
         return self.cameras[camera].capture()
 
+    def close(self) -> None:
+        """Release the cameras that hold a device or a stream (their reader threads stop)."""
+        for camera in self.cameras.values():
+            close = getattr(camera, "close", None)
+            if close is not None:
+                close()
+
     def _capture(self, camera: str, search: dict | None = None) -> tuple[Frame, list[Detection]]:
         frame = self._frame(camera)
         detections = detect_targets(frame.image, **search) if search is not None else []

@@ -29,7 +29,7 @@ from collections.abc import Sequence
 
 from executive.run.console import configure as configure_console
 from executive.trees.display import render_tree, show_tree
-from executive.run.preflight import check_run, operator_notes
+from executive.run.preflight import check_run, operator_notes, scene_warnings
 from executive.trees.prepare import prepare
 from executive.trees.problems import Problem, TreeError, flag, print_problems
 from skills import yamlsource
@@ -239,6 +239,8 @@ def _dispatch(argv: Sequence[str] | None) -> int:
             problems, _ = check_run(prepared, args, running=False)
             if problems:
                 raise TreeError(problems)
+            for warning in scene_warnings(prepared):
+                print(f"run-tree: warning: {warning}", file=sys.stderr)
             if args.check:
                 for note in operator_notes(prepared, args):
                     print(f"run-tree: note: {note}")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.machinery
 import json
 import sys
@@ -252,3 +253,131 @@ class TestSetReachesTheTrees:
         err = capsys.readouterr().err
         assert "--set theta_dge=0.02: task parameter 'theta_dge' is used by no tree" in err
         assert "(did you mean 'theta_deg'?)" in err
+
+
+ROOT = Path(__file__).resolve().parent.parent
+LINE3_FILES = ("line3.yaml", "line3.scene.yaml", "line3.tasktable.yaml", "rig.calibration.yaml", "teach_line3.yaml")
+
+
+@pytest.fixture
+def line3(tmp_path, monkeypatch) -> Path:
+    """A copy of the line-3 task and the job's trees in tmp_path (the working directory); returns the task."""
+    load_plugins()
+    (tmp_path / "tasks").mkdir()
+    for name in LINE3_FILES:
+        (tmp_path / "tasks" / name).write_bytes((ROOT / "tasks" / name).read_bytes())
+    (tmp_path / "trees").mkdir()
+    for path in (ROOT / "trees").glob("*.yaml"):
+        (tmp_path / "trees" / path.name).write_bytes(path.read_bytes())
+    monkeypatch.chdir(tmp_path)
+    return tmp_path / "tasks" / "line3.yaml"
+
+
+def edit(path: Path, old: str, new: str) -> None:
+    text = path.read_text()
+    assert old in text, old
+    path.write_text(text.replace(old, new, 1))
+
+
+COARSE = """                  - global_coarse_move: coarse
+                    params: {code: "{code}", skip_if_local_waypoint: true, transit: "{transit}"}
+"""
+
+
+class TestCheckFindsWhatTheRunWouldFail:
+    """--check refuses what a run would only find out later (or never): exit 2, file:line:col, expected,
+    found and what to do."""
+
+    def test_line3_is_ok(self, line3, capsys):
+        """The shipped task passes every check, warnings included."""
+        assert cli.main(["--check", str(line3)]) == 0
+        captured = capsys.readouterr()
+        assert "ok (49 nodes from 2 tree files)" in captured.out and "warning" not in captured.err
+
+    def test_next_station_before_the_align_selector(self, line3, capsys):
+        """Leaving before aligning would record every station as 'FAILED: not aligned'."""
+        station = line3.parent.parent / "trees" / "station.yaml"
+        leave = '    - next_station: leave\n      params: {code: "{code}"}\n'
+        edit(station, leave, "")
+        edit(station, "  children:\n    - selector: align_or_record_failure", "  children:\n" + leave
+             + "    - selector: align_or_record_failure")
+        assert cli.main(["--check", str(line3)]) == 2
+        err = capsys.readouterr().err
+        assert "run-tree: " in err and "1 problem" in err and "Traceback" not in err
+        assert ("trees/station.yaml:18:7: blackboard key read before any node can have written it at "
+                "job/station[020812]/leave: expected a node that writes it earlier in tick order") in err
+        assert "found 'station/020812/aligned' (port 'aligned') written only later, by local_fine_servo at " in err
+        assert "in sequence 'station[020812]', move next_station 'leave' after 'align_or_record_failure'" in err
+
+    def test_coarse_after_the_servo(self, line3, capsys):
+        """The fine servo from the start pose (the local camera cannot see the target from there)."""
+        station = line3.parent.parent / "trees" / "station.yaml"
+        edit(station, COARSE, "")
+        edit(station, "                          - failure: try_again\n",
+             "                          - failure: try_again\n" + COARSE)
+        assert cli.main(["--check", str(line3)]) == 2
+        err = capsys.readouterr().err
+        assert "found 'station/020812/steps' (port 'coarse') written only later, by global_coarse_move at coarse" in err
+        assert ("in sequence 'attempt', move 'servo_or_retreat' (which holds local_fine_servo 'fine_servo') "
+                "after 'coarse'") in err
+
+    def test_a_scene_station_without_a_task_table_entry_is_a_warning(self, line3, capsys):
+        """A station the table does not list is never run: --check says so (exit 0: a subset may be meant)."""
+        from skills.vision.task_table import load_task_table, save_task_table
+
+        table_path = line3.parent / "line3.tasktable.yaml"
+        table = load_task_table(table_path)
+        save_task_table(table_path, dataclasses.replace(table, entries=table.entries[:2]))
+        assert cli.main(["--check", str(line3)]) == 0
+        err = capsys.readouterr().err
+        assert ("run-tree: warning: tasks/line3.scene.yaml:30:11: scene station 031012 has no task-table entry: "
+                "the job never visits it: expected an entry for 031012 in line3.tasktable.yaml, found a table of "
+                "2 targets (020812, 010812); teach it") in err
+
+    def test_a_task_table_entry_without_a_scene_station(self, line3, capsys):
+        """On a simulated cell an entry the scene does not hold is an error, with what to do."""
+        edit(line3.parent / "line3.tasktable.yaml", "'031012'", "'041012'")
+        assert cli.main(["--check", str(line3)]) == 2
+        err = capsys.readouterr().err
+        assert "tasks/line3.tasktable.yaml:" in err and "station of the task table 041012 is not in the scene" in err
+        assert "add a station 041012 to line3.scene.yaml, or remove the entry" in err
+
+    def test_a_hole_out_of_reach(self, line3, capsys):
+        """A hole the pin cannot reach fails at --check, at the hole's line, with by how much."""
+        edit(line3.parent / "line3.scene.yaml", "position_mm: [950, 960, 560]", "position_mm: [1350, 1160, 560]")
+        assert cli.main(["--check", str(line3)]) == 2
+        err = capsys.readouterr().err
+        assert ("tasks/line3.scene.yaml:31:25: station 031012 is out of the arm's reach: expected a hole the arm can "
+                "bring the pin to (UR10 nominal model, from the scene's start pose), found its hole at "
+                "(1350, 1160, 560) mm; the flange pose aimed for, pin in the hole, at (1170, 860, 590) mm: ") in err
+        assert "out of reach by 208.7 mm; move the hole (or the part) nearer the arm" in err
+
+    def test_a_station_outside_the_workspace(self, line3, capsys):
+        """A reachable station whose aimed-for flange lies outside safety.workspace_mm would be refused by the
+        envelope mid-run: refused at --check."""
+        edit(line3, "max: [1400, 1400, 1600]", "max: [1400, 600, 1600]")
+        assert cli.main(["--check", str(line3)]) == 2
+        err = capsys.readouterr().err
+        assert ("tasks/line3.scene.yaml:31:25: station 031012 is outside the task's workspace: expected the flange "
+                "inside safety.workspace_mm (min [-1400, -1400, -300], max [1400, 600, 1600]), found its hole at "
+                "(950, 960, 560) mm; the flange pose aimed for, pin in the hole, at ") in err
+        assert "(y outside); widen safety.workspace_mm in line3.yaml, or move the hole" in err
+
+    def test_a_table_taught_with_the_global_camera(self, line3, capsys, monkeypatch):
+        """The fine servo measures with the local camera: a global-camera table is refused at --check and
+        before a run (exit 2, nothing moves)."""
+        import executive.run.job as job
+
+        edit(line3.parent / "line3.tasktable.yaml", "camera: 'local'", "camera: 'global'")
+        expected = ("tasks/line3.tasktable.yaml:4:9: the fine servo needs a task table taught with the local camera: "
+                    "expected camera: local (local_fine_servo measures with the local camera against the taught "
+                    "view), found camera: global")
+        assert cli.main(["--check", str(line3)]) == 2
+        assert expected in capsys.readouterr().err
+
+        def no_cell(*args, **kwargs):
+            raise AssertionError("the run got past its checks")
+
+        monkeypatch.setattr(job, "build_backends", no_cell)
+        assert cli.main([str(line3), "--journal", "j.jsonl"]) == 2
+        assert expected in capsys.readouterr().err

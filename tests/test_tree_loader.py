@@ -514,3 +514,83 @@ class TestTaskParameters:
         path = self.subtree_with_default(tmp_path)
         (problem,) = problems_of(path, registry, parameters={"code": "Z"}, read_by_task=())
         assert "task parameter 'code' is used by no tree" in str(problem)
+
+
+class TestDataFlowOrder:
+    """A key must be writable before it is read, in tick order: sequences in order, selectors' children as
+    alternatives, parallel children side by side; seeded keys count as written before the first tick."""
+
+    @pytest.fixture
+    def flow(self):
+        from executive.testing import fake_leaf
+        from executive.trees.declarations import Read, Write
+        from executive.trees.registry import Registry
+
+        registry = Registry()
+        registry.add("make", fake_leaf((), (Write("out", "k"),), name="Make"))
+        registry.add("need", fake_leaf((), (Read("in", "k"),), name="Need"))
+        registry.add("maybe", fake_leaf((), (Read("in", "k", optional=True),), name="Maybe"))
+        return registry
+
+    def load(self, tmp_path, registry, composite: str, first: str, second: str, **options):
+        path = write(tmp_path, "t.yaml", f"""
+            format: tree/1
+            root:
+              {composite}: job
+              children:
+                - {first}: a
+                - {second}: b
+            """)
+        return load_tree(path, registry=registry, **options)
+
+    @pytest.mark.parametrize("reader", ["need", "maybe"])
+    def test_a_read_before_its_writer_in_a_sequence(self, tmp_path, flow, reader):
+        """Required or optional, a read whose only writer comes later in the same sequence is refused, with
+        where, what, and which way to move it."""
+        with pytest.raises(TreeError) as info:
+            self.load(tmp_path, flow, "sequence", reader, "make")
+        (problem,) = info.value.problems
+        assert (problem.where.line, problem.path) == (5, "job/a")
+        assert str(problem).endswith(
+            "blackboard key read before any node can have written it at job/a: expected a node that writes it "
+            "earlier in tick order (sequences run in order), or a key seeded by the task, found 'k' (port 'in') "
+            f"written only later, by make at b; in sequence 'job', move {reader} 'a' after 'b'")
+
+    @pytest.mark.parametrize("composite", ["sequence", "selector"])
+    def test_a_read_after_its_writer(self, tmp_path, flow, composite):
+        """After the writer (in a sequence, or as a later alternative of a selector) the read is fine."""
+        self.load(tmp_path, flow, composite, "make", "need")
+
+    def test_a_guard_in_front_of_the_alternative_that_writes(self, tmp_path, flow):
+        """A selector's first child reading what a later alternative writes is the 'already done?' guard."""
+        self.load(tmp_path, flow, "selector", "maybe", "make")
+
+    def test_parallel_children_see_each_other(self, tmp_path, flow):
+        """Parallel children run side by side: a read in the first of what the second writes is fine."""
+        self.load(tmp_path, flow, "parallel", "need", "make")
+
+    def test_seeded_keys_count_as_written(self, tmp_path, flow):
+        """A key the task seeds (blackboard:, a resumed journal) is written before the first tick."""
+        self.load(tmp_path, flow, "sequence", "need", "make", seeded_keys=["k"])
+
+    def test_an_optional_read_nothing_writes(self, tmp_path, flow):
+        """An optional port may read a key nothing writes (an input the task may give); a required one may not."""
+        self.load(tmp_path, flow, "sequence", "maybe", "success")
+        with pytest.raises(TreeError, match="blackboard key read that nothing writes"):
+            self.load(tmp_path, flow, "sequence", "need", "success")
+
+    def test_a_retry_around_both_does_not_help_the_first_attempt(self, tmp_path, flow):
+        """Inside a retry the reader's first attempt still comes before the writer: refused."""
+        path = write(tmp_path, "t.yaml", """
+            format: tree/1
+            root:
+              retry: again
+              n: 3
+              child:
+                sequence: attempt
+                children:
+                  - maybe: a
+                  - make: b
+            """)
+        with pytest.raises(TreeError, match="in sequence 'attempt', move maybe 'a' after 'b'"):
+            load_tree(path, registry=flow)

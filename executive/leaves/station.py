@@ -15,13 +15,15 @@ from executive.leaves.common import (
     ACC, SETTLE, SPEED, TRANSIT, MotionLeaf, SingleMoveLeaf, is_path_refusal, append, log, moved_ok, standoff,
 )
 from skills.robot.arm import MotionResult
+from executive.trees.problems import Problem, display_path
 from executive.trees.registry import Param, Read, Write, register
-from skills import geometry
+from skills import geometry, yamlsource
 from skills.signatures import keywords_taken
 from skills.robot.motion import limited_correction, next_flange_pose
 from skills.vision.alignment import M2P_from_global, average_pose, converged, point_displacement, pose_deviation, table2_row
 from skills.vision.frames import CameraFault
 from skills.vision.two_views import settle_by_two_views, sideways_camera_move
+from skills.yamlsource import SourceError, Where
 
 CODE = Param("code", str, description="the station's target code (a task-table entry)")
 WAYPOINTS_R = Read("waypoints", "station/{code}/waypoints", "poses where a camera saw the target", optional=True)
@@ -365,6 +367,10 @@ class LocalFineServo(_CapturingLeaf):
               minimum=1, maximum=100),
     )
     PORTS = (
+        # The servo starts where the coarse move left the arm (near the target, in the local camera's
+        # view): declared so that --check finds a tree that servoes before the coarse move.
+        Read("coarse", "station/{code}/steps", "the coarse move's rows (step 0: its global-camera measurement); "
+             "optional: a tree may start the servo from a pose near the target without a coarse move", optional=True),
         WAYPOINTS_W, STEPS_W, FAILURE_W,
         Write("aligned", "station/{code}/aligned", "true once eq. 5 holds"),
         Write("residual", "station/{code}/residual", "the last measured dT (4x4)"),
@@ -372,6 +378,25 @@ class LocalFineServo(_CapturingLeaf):
         Write("fine_steps", "station/{code}/fine_steps", "fine moves made so far at this station"),
         Write("lost", "station/{code}/lost", "true when the servo failed because the target was lost"),
     )
+
+    @classmethod
+    def check_prepared(cls, prepared) -> list[Problem]:
+        """The servo measures with the local camera against the task table's taught view: a table taught
+        with the global camera holds another camera's expected pose and pixels (and the global camera
+        cannot focus at the local camera's distance), so it cannot be honoured: refused before a run."""
+        camera = getattr(prepared.task_table, "camera", "local")
+        if camera == "local":
+            return []
+        path = display_path(prepared.task.task_table)
+        where = Where(path, 0, 0)
+        try:
+            where = yamlsource.load(path).where_of("camera")
+        except (SourceError, AttributeError):
+            pass
+        return [Problem(where, "", "the fine servo needs a task table taught with the local camera",
+                        "camera: local (local_fine_servo measures with the local camera against the taught view)",
+                        f"camera: {camera}", hint="teach the table with the local camera (a teaching task such as "
+                        "tasks/teach_line3.yaml writes camera: local)")]
 
     def initialise(self) -> None:
         self._timeouts = 0

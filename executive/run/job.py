@@ -27,7 +27,7 @@ import structlog
 from py_trees.common import Status
 
 from executive.run.console import SINKS, console_muted, open_log_beside
-from executive.run.preflight import check_run
+from executive.run.preflight import check_run, scene_warnings
 from executive.journal.recording import Recording, journal_job
 from executive.trees.prepare import Prepared, TaskHooks, get_task_hooks, prepare
 from executive.trees.problems import Problem, TreeError, flag, print_problems
@@ -374,6 +374,8 @@ def execute(task: Task, args: Any, *, tick_hooks: tuple = (), journal: bool = Tr
     if problems:
         print_problems(TreeError(problems), str(task.path))
         return EXIT_BAD_INPUT
+    for warning in scene_warnings(prepared):
+        print(f"run-tree: warning: {warning}", file=sys.stderr)
     seed = args.seed if getattr(args, "seed", None) is not None else (task.cell.seed or 0)
     py_trees.blackboard.Blackboard.storage.clear()
     operator = make_operator(task, args)

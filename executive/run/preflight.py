@@ -16,13 +16,18 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from executive.faults import FaultPlan, load_faults
 from executive.journal import JournalError, read_journal, runs_directory
 from executive.trees.prepare import Prepared
-from executive.trees.problems import Problem, TreeError
+from executive.trees.problems import Problem, TreeError, display_path
 from executive.trees.problems import flag as flag_where
 from executive.trees.task import SEED, robot_address_problem
 from skills import yamlsource
+from skills import geometry
+from skills.robot.arm import UnreachablePose
+from skills.robot.reach import nominal_reach_check
 from skills.sim.scene import load_scene
 from skills.vision.target_catalogue import load_catalogue
 from skills.yamlsource import SourceError, Where
@@ -94,6 +99,12 @@ def check_leaf_outputs(prepared: Prepared) -> list[Problem]:
     return problems
 
 
+def check_leaf_kinds(prepared: Prepared) -> list[Problem]:
+    """What each kind of leaf in the tree checks of the prepared task itself (``Leaf.check_prepared``)."""
+    kinds = {type(node): None for node in prepared.tree.nodes.values() if hasattr(type(node), "check_prepared")}
+    return [problem for kind in kinds for problem in kind.check_prepared(prepared)]
+
+
 def check_resume(prepared: Prepared, journal_path: Any) -> list[Problem]:
     """The journal to resume is readable and comes from a run of this task."""
     where = flag_where("--resume", journal_path)
@@ -126,7 +137,7 @@ def _code_where(table_path: Path | None, code: str, fallback: Where) -> Where:
     if table_path is None:
         return fallback
     try:
-        doc = yamlsource.load(table_path)
+        doc = yamlsource.load(display_path(table_path))
         for index, entry in enumerate(doc["targets"]):
             if isinstance(entry, dict) and str(entry.get("code")) == code:
                 return entry.where_of("code")
@@ -135,22 +146,50 @@ def _code_where(table_path: Path | None, code: str, fallback: Where) -> Where:
     return Where(str(table_path), 0, 0)
 
 
-def check_scene(prepared: Prepared) -> list[Problem]:
-    """A simulated cell's scene loads, and holds every station and target the job will visit."""
+def _scene_station_where(scene_path: Path, code: str, key: str = "code") -> Where:
+    """Where the scene writes station ``code``'s ``key`` (``code``, or ``position_mm`` of its hole)."""
+    try:
+        doc = yamlsource.load(display_path(scene_path))
+        for station in doc.get("stations") or ():
+            if isinstance(station, dict) and str(station.get("code")) == code:
+                if key == "code":
+                    return station.where_of("code")
+                hole = station.get("hole")
+                return hole.where_of(key) if isinstance(hole, dict) and key in hole else station.where_of("hole")
+    except (SourceError, AttributeError, TypeError):
+        pass
+    return Where(display_path(scene_path), 0, 0)
+
+
+def _load_world(prepared: Prepared) -> tuple[Any, list[Problem]]:
+    """A simulated cell's scene (None and the problems when it does not load; None on a robot cell)."""
     task = prepared.task
     if task.cell.kind != "sim":
-        return []
+        return None, []
     if task.cell.scene is None:
         where = Where(str(task.path), 0, 0)
-        return [Problem(where, "", "a simulated cell without a scene", "cell: {kind: sim, scene: FILE}", "no scene key")]
+        return None, [Problem(where, "", "a simulated cell without a scene", "cell: {kind: sim, scene: FILE}",
+                              "no scene key")]
     try:
-        world = load_scene(task.cell.scene)
+        return load_scene(task.cell.scene), []
     except SourceError as error:
-        return [Problem(error.where, "", "bad scene file", found=error.detail)]
+        return None, [Problem(error.where, "", "bad scene file", found=error.detail)]
     except (ValueError, TypeError, KeyError) as error:
-        return [Problem(Where(str(task.cell.scene), 0, 0), "", "bad scene file", found=str(error))]
+        return None, [Problem(Where(str(task.cell.scene), 0, 0), "", "bad scene file", found=str(error))]
+
+
+def _plural(count: int, word: str, plural: str | None = None) -> str:
+    return f"{count} {word if count == 1 else plural or word + 's'}"
+
+
+def check_scene(prepared: Prepared) -> list[Problem]:
+    """A simulated cell's scene loads, holds every station and target the job will visit, and every
+    station the job visits is within the arm's reach and the task's workspace (:func:`check_reach`)."""
+    task = prepared.task
+    world, problems = _load_world(prepared)
+    if world is None:
+        return problems
     in_scene = {station.code for station in world.stations}
-    problems = []
     for name, what in (("stations", "station of the task table"), ("targets", "target to teach")):
         for item in prepared.context.get(name, ()):
             code = item.get("code") if isinstance(item, dict) else None
@@ -161,8 +200,78 @@ def check_scene(prepared: Prepared) -> list[Problem]:
                     where = task.parameter_sources.get("targets", Where(str(task.path), 0, 0))
                 problems.append(Problem(where, "", f"{what} {code} is not in the scene",
                                         f"a code of {task.cell.scene.name} ({', '.join(sorted(in_scene))})",
-                                        repr(code)))
+                                        repr(code), hint=f"add a station {code} to {task.cell.scene.name}, or "
+                                        f"remove the entry (a simulated cell has nothing to align there)"))
+    return problems + check_reach(prepared, world)
+
+
+def check_reach(prepared: Prepared, world: Any) -> list[Problem]:
+    """Each station the job visits on a simulated cell, pin in the hole: the flange pose the job aims
+    for (the scene's target, the task table's expected pose, the calibration's hand-eye) is within the
+    arm's reach by its nominal model (:func:`skills.robot.reach.nominal_reach_check`, from the scene's
+    start pose) and its flange inside the task's workspace box (what the safety envelope refuses)."""
+    task, table, calibration = prepared.task, prepared.task_table, prepared.calibration
+    F2P = getattr(getattr(calibration, "F2P", None), "matrix", None)
+    if F2P is None or not hasattr(table, "entry") or not hasattr(table, "codes"):
+        return []  # side files read without the job's hooks: nothing to aim with
+    try:
+        reach = nominal_reach_check(world.start_F2B)
+    except UnreachablePose as error:
+        return [Problem(Where(str(task.cell.scene), 0, 0), "", "the scene's start pose is out of the arm's reach",
+                        "a start_pose the arm can reach", str(error))]
+    low, high = np.asarray(task.safety.workspace_min_mm), np.asarray(task.safety.workspace_max_mm)
+    problems = []
+    for item in prepared.context.get("stations", ()):
+        code = item.get("code") if isinstance(item, dict) else None
+        if code not in table.codes or not any(s.code == code for s in world.stations):
+            continue
+        station = world.station(code)
+        F2B = station.M2B @ geometry.invert(table.entry(code).M2P_expected) @ F2P  # aligned: M2B = F2B P2F M2P
+        hole = station.H2B[:3, 3]
+        hole_text = f"its hole at ({hole[0]:.0f}, {hole[1]:.0f}, {hole[2]:.0f}) mm"
+        flange = F2B[:3, 3]
+        flange_text = f"({flange[0]:.0f}, {flange[1]:.0f}, {flange[2]:.0f}) mm"
+        where = _scene_station_where(task.cell.scene, code, "position_mm")
+        reached = reach(F2B)
+        if reached is not True:
+            problems.append(Problem(where, "", f"station {code} is out of the arm's reach",
+                                    "a hole the arm can bring the pin to (UR10 nominal model, from the scene's "
+                                    "start pose)", f"{hole_text}; the flange pose aimed for, pin in the hole, at "
+                                    f"{flange_text}: {reached}",
+                                    hint="move the hole (or the part) nearer the arm"))
+            continue
+        outside = [axis for axis, value, a, b in zip("xyz", flange, low, high) if not a <= value <= b]
+        if outside:
+            problems.append(Problem(where, "", f"station {code} is outside the task's workspace",
+                                    f"the flange inside safety.workspace_mm (min {_mm_list(low)}, max "
+                                    f"{_mm_list(high)})", f"{hole_text}; the flange pose aimed for, pin in the hole, "
+                                    f"at {flange_text} ({', '.join(outside)} outside)",
+                                    hint=f"widen safety.workspace_mm in {task.path.name}, or move the hole"))
     return problems
+
+
+def _mm_list(values: Any) -> str:
+    return "[" + ", ".join(f"{float(v):.0f}" for v in values) + "]"
+
+
+def scene_warnings(prepared: Prepared) -> list[Problem]:
+    """What a simulated cell's scene holds that the job will not visit: a station without a task-table
+    entry is silently never run (a warning; the job may align a subset on purpose)."""
+    task, table = prepared.task, prepared.task_table
+    codes = getattr(table, "codes", None)
+    if codes is None:
+        codes = [item.get("code") for item in prepared.context.get("stations", ()) if isinstance(item, dict)]
+    if task.cell.kind != "sim" or task.cell.scene is None or not codes or task.task_table is None:
+        return []
+    world, problems = _load_world(prepared)
+    if world is None:
+        return []
+    untabled = [station.code for station in world.stations if station.code not in codes]
+    return [Problem(_scene_station_where(task.cell.scene, code), "",
+                    f"scene station {code} has no task-table entry: the job never visits it",
+                    f"an entry for {code} in {task.task_table.name}", f"a table of {_plural(len(codes), 'target')} "
+                    f"({', '.join(codes)})", hint="teach it (a teaching task, e.g. tasks/teach_line3.yaml), or "
+                    "remove the station from the scene") for code in untabled]
 
 
 def _task_where(task: Any, key: str) -> Where:
@@ -282,6 +391,7 @@ def check_run(prepared: Prepared, args: Any, running: bool = True) -> tuple[list
     if running or prepared.task.cell.scene is not None:
         problems += check_scene(prepared)
     problems += check_leaf_outputs(prepared)
+    problems += check_leaf_kinds(prepared)
     problems += check_catalogue(prepared)
     problems += check_operator(prepared, args, running)
     if running and not getattr(args, "journal", None):  # the journal goes to the runs folder

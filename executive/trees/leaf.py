@@ -151,6 +151,13 @@ class Leaf(py_trees.behaviour.Behaviour):
             self.recorder.on_write(self.path, self.keys[port], value)
 
     @classmethod
+    def check_prepared(cls, prepared: Any) -> list:
+        """Problems (:class:`~executive.trees.problems.Problem`) with a prepared task that only this
+        kind of leaf knows about, e.g. a task table it cannot use; called once per leaf kind in the
+        tree by ``run-tree --check`` and before a run. None by default."""
+        return []
+
+    @classmethod
     def describe(cls) -> str:
         """A short text listing the leaf's parameters and ports (for help output)."""
         summary = (cls.__doc__ or "").strip().splitlines()[0:1]

@@ -690,29 +690,101 @@ class _Loader:
     # -- data flow -------------------------------------------------------------------------------
 
     def check_data_flow(self, root: _Spec) -> tuple[dict[str, list[str]], dict[str, list[str]]]:
+        """Every blackboard key a leaf reads can have been written before it, in tick order.
+
+        The expanded tree is walked depth first, which is tick order: a sequence's children in order,
+        a selector's children as alternatives in order (a later alternative runs after the earlier
+        ones failed, and sees what they wrote before failing), decorators pass through, and a
+        parallel's children see each other's writes. Keys the task seeds (``blackboard:``, the hooks'
+        seeded keys, a resumed journal's) are written before the first tick. A leaf's own writes do
+        not count for its own reads. A read of key K is then a problem when:
+
+        - K is written only by nodes after the reader, and they meet in a sequence: the reader runs
+          first on every path (its first tick comes before any write; a retry around both does not
+          help its first attempt). Where they meet in a selector, the read is a guard ("already
+          done?") in front of the alternative that does the work, and where they meet in a parallel
+          they run side by side: both are fine.
+        - nothing writes K and the port is required. A ``Read(..., optional=True)`` port (the leaf
+          reads it with a default) may read a key nothing writes: an input the task may give in its
+          ``blackboard:``. It must still not come before the node that writes it.
+        """
         reads: dict[str, list[str]] = {}
         writes: dict[str, list[str]] = {}
-        leaves = [s for s in _walk(root) if s.category == "leaf"]
-        for spec in leaves:
+        leaves: list[tuple[_Spec, tuple[_Spec, ...]]] = []  # each leaf in tick order, with its ancestors
+
+        def visit(spec: _Spec, ancestors: tuple[_Spec, ...]) -> None:
+            if spec.category == "leaf":
+                leaves.append((spec, ancestors))
+            for child in spec.children:
+                visit(child, (*ancestors, spec))
+
+        visit(root, ())
+        order = {id(spec): index for index, (spec, _) in enumerate(leaves)}
+        writers: dict[str, list[tuple[_Spec, tuple[_Spec, ...]]]] = {}
+        for spec, ancestors in leaves:
             for decl in spec.leaf_cls.PORTS:
                 if decl.port in spec.ports:
                     table = writes if isinstance(decl, Write) else reads
                     table.setdefault(spec.ports[decl.port], []).append(spec.path)
-        written = set(writes)
-        for key in self.seeded_keys:
-            written.add(normalise_key(key))
+                    if isinstance(decl, Write):
+                        writers.setdefault(spec.ports[decl.port], []).append((spec, ancestors))
+        seeded = {normalise_key(key) for key in self.seeded_keys}
+        written = set(writes) | seeded
         # A broken leaf (or a bad task parameter it takes) writes nothing: its readers' problems follow from it.
         follow_on = bool(self.problems) or self.others_failed
-        for spec in leaves:
+        for spec, ancestors in leaves:
+            too_early: list[tuple] = []  # port, key, writer, the node where they meet, their branches under it
             for decl in spec.leaf_cls.PORTS:
                 key = spec.ports.get(decl.port)
-                if key is not None and isinstance(decl, Read) and not decl.optional and key not in written:
-                    self.problems.append(Problem(
-                        spec.port_where.get(decl.port, spec.where), spec.path,
-                        f"blackboard key read that nothing writes (port {decl.port!r})",
-                        "a key written by a leaf or seeded by the task", repr(key.lstrip("/")),
-                        (suggest(key, written) or "").lstrip("/") or None, follow_on=follow_on))
+                if key is None or not isinstance(decl, Read) or key in seeded:
+                    continue
+                others = [(w, a) for w, a in writers.get(key, ()) if w is not spec]
+                if not others:
+                    if not decl.optional:
+                        self.problems.append(Problem(
+                            spec.port_where.get(decl.port, spec.where), spec.path,
+                            f"blackboard key read that nothing writes (port {decl.port!r})",
+                            "a key written by a leaf or seeded by the task", repr(key.lstrip("/")),
+                            (suggest(key, written) or "").lstrip("/") or None, follow_on=follow_on))
+                    continue
+                if any(order[id(w)] < order[id(spec)] for w, _ in others):
+                    continue
+                meetings = [(_meeting((*ancestors, spec), (*a, w)), w, a) for w, a in others]
+                if any(kind in ("selector", "parallel") for (kind, *_), _, _ in meetings):
+                    continue
+                (_, node, own, theirs), writer, _ = meetings[0]
+                too_early.append((decl.port, key, writer, node, own, theirs))
+            if too_early:
+                self.problems.append(self._read_too_early(spec, too_early, follow_on))
         return reads, writes
+
+    def _read_too_early(self, spec: _Spec, too_early: list, follow_on: bool) -> Problem:
+        """One problem for a leaf whose reads all come before their writers (in one sequence)."""
+        port, key, writer, node, own, theirs = too_early[0]
+        below = writer.path[len(node.path) + 1:] if writer.path.startswith(node.path + "/") else writer.path
+        found = f"{key.lstrip('/')!r} (port {port!r}) written only later, by {writer.kind} at {below}"
+        if len(too_early) > 1:
+            found += f"; also read too early: port{'s' if len(too_early) > 2 else ''} " + ", ".join(
+                repr(p) for p, *_ in too_early[1:])
+        if own is spec:
+            reader = f"{spec.kind} {spec.name!r}"
+        else:
+            reader = f"{own.name!r} (which holds {spec.kind} {spec.name!r})"
+        hint = f"in sequence {node.name!r}, move {reader} after {theirs.name!r}"
+        return Problem(spec.where, spec.path, "blackboard key read before any node can have written it",
+                       "a node that writes it earlier in tick order (sequences run in order), or a key "
+                       "seeded by the task", found, follow_on=follow_on, hint=hint)
+
+
+def _meeting(reader: tuple[_Spec, ...], writer: tuple[_Spec, ...]) -> tuple[str, _Spec, _Spec, _Spec]:
+    """Where two different leaves meet, each given as its ancestors then itself: (the meeting node's
+    kind, the node, the reader's branch under it, the writer's branch under it). Two leaves meet in a
+    composite (a decorator has one child)."""
+    depth = 0
+    while reader[depth] is writer[depth]:
+        depth += 1
+    node = reader[depth - 1]
+    return node.kind, node, reader[depth], writer[depth]
 
 
 def _walk(spec: _Spec) -> Iterable[_Spec]:

@@ -34,6 +34,8 @@ class Problem:
     follow_on: bool = False
     #: how many other instances of one template (a subtree expanded per station) had the same problem
     repeats: int = 0
+    #: what to do about it, when that is more than a closer name (``suggestion``)
+    hint: str | None = None
 
     def __str__(self) -> str:
         text = f"{self.where}: {self.message}"
@@ -45,6 +47,8 @@ class Problem:
             text += f": expected {self.expected}" if self.expected else f": {self.found}"
         if self.suggestion:
             text += f" (did you mean {self.suggestion!r}?)"
+        if self.hint:
+            text += f"; {self.hint}"
         if self.repeats:
             text += f"; the same in {self.repeats} other instance{'s' if self.repeats != 1 else ''}"
         if self.follow_on:
@@ -112,6 +116,16 @@ def describe(value: object) -> str:
     if len(text) > 60:
         text = text[:57] + "..."
     return f"{text} ({kind})"
+
+
+def display_path(path: object) -> str:
+    """A file name for messages: relative to the working directory when below it."""
+    from pathlib import Path
+
+    try:
+        return str(Path(str(path)).resolve().relative_to(Path.cwd()))
+    except (ValueError, OSError):
+        return str(path)
 
 
 def flag(option: str, value: object) -> Where:

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from types import SimpleNamespace
 
 import numpy as np
 
 from skills.robot.arm import UnreachablePose
-from skills.robot.ur_kinematics import DEFAULT_JOINT_LIMITS, inverse
+from skills.robot.ur_kinematics import DEFAULT_JOINT_LIMITS, ELBOW_UP_SEED, DHParameters, inverse
 
 ReachCheck = Callable[[np.ndarray], "bool | str"]
 # Measured on calibration plans for the UR10: poses with the wrist within ~10 deg of straight made
@@ -41,4 +42,20 @@ def ik_reach_check(arm, min_singularity_deg: float = MIN_SINGULARITY_DEG) -> Rea
                 return f"near the {what} singularity: joint {joint + 1} {bend:.1f} deg from straight (< {min_singularity_deg:g} deg)"
         return True
 
+    return check
+
+
+def nominal_reach_check(start_F2B: np.ndarray, dh: DHParameters | None = None,
+                        joint_limits=DEFAULT_JOINT_LIMITS) -> ReachCheck:
+    """:func:`ik_reach_check` of an arm not built yet: the nominal model (default UR10) standing at
+    ``start_F2B`` (solved on the elbow-up branch, as the simulated cell starts), for checks before a run.
+
+    Raises:
+        UnreachablePose: the start pose itself is out of reach.
+    """
+    dh = dh or DHParameters.ur10()
+    q_start = inverse(dh, start_F2B, ELBOW_UP_SEED, joint_limits=joint_limits, name="start pose")
+    arm = SimpleNamespace(dh_nominal=dh, joint_limits=joint_limits, joints=lambda: q_start)
+    check = ik_reach_check(arm)
+    assert check is not None
     return check

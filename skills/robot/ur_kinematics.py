@@ -21,6 +21,8 @@ from scipy.spatial.transform import Rotation
 from skills.geometry import check_transform, invert
 from skills.robot.arm import UnreachablePose
 
+#: The joints an arm starts near (elbow up, wrist down): the branch a scene's start pose is solved on.
+ELBOW_UP_SEED = np.radians([0.0, -100.0, 100.0, -90.0, -90.0, 0.0])
 #: Nominal UR10 CB3 parameters (mm, rad), from Universal Robots' published DH table.
 UR10_A_MM = (0.0, -612.0, -572.3, 0.0, 0.0, 0.0)
 UR10_D_MM = (127.3, 0.0, 0.0, 163.941, 115.7, 92.2)

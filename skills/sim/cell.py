@@ -28,7 +28,7 @@ import numpy as np
 from skills import geometry
 from skills.clock import SimClock
 from skills.robot.sim_arm import ArmErrors, SimArm
-from skills.robot.ur_kinematics import DHParameters, inverse
+from skills.robot.ur_kinematics import ELBOW_UP_SEED, DHParameters, inverse
 from skills.sim import error_effects
 from skills.sim.boards import CalibrationScene, manufacturing_offsets
 from skills.sim.error_model import ErrorModel, realistic
@@ -47,7 +47,6 @@ BLUR_STEP_PX = 0.5
 BLUR_MAX_SAMPLES = 16
 
 # A usual UR working configuration (shoulder left, elbow up, wrist down), to pick IK branches.
-ELBOW_UP_SEED = np.radians([0.0, -100.0, 100.0, -90.0, -90.0, 0.0])
 
 
 @dataclass

@@ -20,10 +20,10 @@ the tree halted at the next tick, the arm braked to rest). Input problems are pr
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import importlib
 import importlib.util
 import sys
+from importlib import metadata
 from collections.abc import Sequence
 
 
@@ -31,16 +31,26 @@ from executive.run.console import configure as configure_console
 from executive.trees.display import render_tree, show_tree
 from executive.run.preflight import check_run, operator_notes, scene_warnings
 from executive.trees.prepare import prepare
-from executive.trees.problems import Problem, TreeError, flag, print_problems
-from skills import yamlsource
-from skills.yamlsource import SourceError
+from executive.trees.problems import TreeError, print_problems
 from executive.trees.registry import load_plugins
-from executive.trees.task import load_task, plain_data
+from executive.trees.task import load_task, with_overrides  # noqa: F401  (with_overrides: part of the CLI's API)
 from executive.journal.tolerance import DEFAULT as DEFAULT_TOLERANCE, Tolerance
 from executive.run.exit_codes import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK
 
 
 JOB_MODULE = "executive.run.job"
+
+
+#: The options that choose what run-tree does; at most one of them (none: run the job).
+MODES = ("check", "check_cell", "show_tree", "render_tree", "skills", "replay")
+
+
+def package_version() -> str:
+    """The installed package's version (its metadata), or a note that it is not installed."""
+    try:
+        return metadata.version("station-align")
+    except metadata.PackageNotFoundError:
+        return "(unknown: the station-align package is not installed)"
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -49,97 +59,83 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run, check or show a behaviour-tree task (default: the simulated cell).",
         epilog="exit codes: 0 ok, 1 a station failed, 2 bad input, 3 robot or camera fault, 130 interrupted (Ctrl-C)")
     parser.add_argument("task", metavar="TASK.yaml", nargs="?", help="the task file (not with --replay)")
-    mode = parser.add_mutually_exclusive_group()
-    mode.add_argument("--check", action="store_true",
-                      help="validate the task, its trees, calibration and task table, then exit")
-    mode.add_argument("--show-tree", action="store_true", help="print the expanded tree and exit")
-    mode.add_argument("--check-cell", action="store_true",
-                      help="check the task's cell is ready (robot, cameras, files; nothing moves): exit 0, or 2 if any check fails")
-    mode.add_argument("--render-tree", metavar="FILE", help="write the tree as FILE.dot (and FILE.svg)")
-    parser.add_argument("--seed", type=int, help="seed everything (overrides the task's cell seed)")
-    parser.add_argument("--realtime", action="store_true", help="pace ticks to the wall clock")
-    parser.add_argument("--log-format", choices=("console", "json"), default="console",
-                        help="structlog output on stderr with -v (json: always on stderr, one object per line)")
-    parser.add_argument("-v", "--verbose", action="store_true",
-                        help="the structured log on stderr too (it always goes to the .log file beside the journal)")
-    parser.add_argument("--summary-json", metavar="FILE", help="write the run's summary as JSON")
-    parser.add_argument("--save-frames", metavar="DIR", help="save every captured frame as PNG")
-    parser.add_argument("--journal", metavar="FILE", help="write the run journal (JSON lines)")
-    parser.add_argument("--robot", metavar="ur://HOST", help="drive a UR arm through ur-rtde (default: the task's cell)")
-    parser.add_argument("--only", metavar="CODE", action="append", default=[],
-                        help="run only this station of the task table (repeatable)")
-    parser.add_argument("--set", metavar="NAME=VALUE", action="append", default=[], dest="overrides",
-                        help="override a task parameter for this run, e.g. --set theta_deg=0.02 (YAML value)")
-    parser.add_argument("--resume", metavar="JOURNAL", help="continue a stopped job: stations the journal "
-                        "completed are skipped")
-    parser.add_argument("--faults", metavar="FILE", help="inject the faults of a faults/1 YAML file")
-    parser.add_argument("--operator", metavar="FILE", help="answer the operator's prompts from FILE, one line each as "
-                        "they come (an empty line = Enter, s = skip the target, q = stop); read as it grows. "
-                        "Default: the terminal on a robot cell, automatic answers on a simulated one")
-    mode.add_argument("--skills", action="store_true",
-                      help="list every leaf a tree can use, with its parameters and blackboard ports (no task)")
-    mode.add_argument("--replay", metavar="JOURNAL", help="re-execute a journal against its recorded "
-                      "observations and compare (no task argument)")
-    parser.add_argument("--report", metavar="FILE.html",
+    parser.add_argument("--version", action="version", version=f"run-tree {package_version()}",
+                        help="print run-tree's version and exit")
+    run = parser.add_argument_group("run", "run-tree TASK.yaml [options]: run the job (simulated cell unless the "
+                                    "task or --robot names a real one)")
+    run.add_argument("--seed", type=int, help="seed everything (overrides the task's cell seed)")
+    run.add_argument("--realtime", action="store_true", help="pace ticks to the wall clock")
+    run.add_argument("--robot", metavar="ur://HOST", help="drive a UR arm through ur-rtde (default: the task's cell)")
+    run.add_argument("--only", metavar="CODE", action="append", default=[],
+                     help="run (or show) only this station of the task table (repeatable)")
+    run.add_argument("--set", metavar="NAME=VALUE", action="append", default=[], dest="overrides",
+                     help="override a task parameter for this run, e.g. --set theta_deg=0.02 (YAML value); with "
+                          "--replay: a what-if replay with the changed parameters")
+    run.add_argument("--resume", metavar="JOURNAL", help="continue a stopped job: stations the journal "
+                     "completed are skipped")
+    run.add_argument("--faults", metavar="FILE", help="inject the faults of a faults/1 YAML file")
+    run.add_argument("--operator", metavar="FILE", help="answer the operator's prompts from FILE, one line each as "
+                     "they come (an empty line = Enter, s = skip the target, q = stop); read as it grows. "
+                     "Default: the terminal on a robot cell, automatic answers on a simulated one")
+    run.add_argument("--journal", metavar="FILE", help="write the run journal (JSON lines)")
+    run.add_argument("--summary-json", metavar="FILE", help="write the run's summary as JSON")
+    run.add_argument("--save-frames", metavar="DIR", help="save every captured frame as PNG")
+    run.add_argument("--log-format", choices=("console", "json"), default="console",
+                     help="structlog output on stderr with -v (json: always on stderr, one object per line)")
+    run.add_argument("-v", "--verbose", action="store_true",
+                     help="the structured log on stderr too (it always goes to the .log file beside the journal)")
+    check = parser.add_argument_group("check", "validate before anything moves: exit 0, or 2 with one line per problem")
+    check.add_argument("--check", action="store_true",
+                       help="validate the task, its trees (blackboard reads in tick order), calibration, task table "
+                            "and scene (every station in reach), then exit")
+    check.add_argument("--check-cell", action="store_true",
+                       help="check the task's cell is ready (robot, cameras, files; nothing moves): exit 0, or 2 if any check fails")
+    replay = parser.add_argument_group("replay", "run-tree --replay JOURNAL: re-execute a journal against its recorded "
+                                       "observations (exit 0 identical, 1 not)")
+    replay.add_argument("--replay", metavar="JOURNAL", help="re-execute a journal against its recorded "
+                        "observations and compare (no task argument)")
+    replay.add_argument("--tree", metavar="FILE", help="with --replay: replay against this edited tree (what-if)")
+    replay.add_argument("--every-tick", action="store_true",
+                        help="with --replay: re-execute every tick (no fast-forward through repeated waits)")
+    replay.add_argument("--rtol", type=float, default=DEFAULT_TOLERANCE.rel, metavar="R",
+                        help=f"with --replay: relative tolerance for floats (default {DEFAULT_TOLERANCE.rel:g})")
+    replay.add_argument("--atol", type=float, default=DEFAULT_TOLERANCE.abs, metavar="A",
+                        help=f"with --replay: absolute tolerance for floats, mm / rad / s (default {DEFAULT_TOLERANCE.abs:g})")
+    replay.add_argument("--bit-exact", action="store_true",
+                        help="with --replay: floats must match bit for bit (same machine and libraries)")
+    report = parser.add_argument_group("report", "after a run, or of a JOURNAL given instead of the task")
+    report.add_argument("--report", metavar="FILE.html",
                         help="write a self-contained HTML run report: after the run, or of JOURNAL given instead of a task")
-    parser.add_argument("--export-mcap", metavar="FILE.mcap",
+    report.add_argument("--export-mcap", metavar="FILE.mcap",
                         help="write the run's (or JOURNAL's) poses, frames, residuals and node statuses as MCAP (Foxglove schemas)")
-    parser.add_argument("--frames", metavar="DIR",
+    report.add_argument("--frames", metavar="DIR",
                         help="with --report/--export-mcap JOURNAL: the frames that run saved (--save-frames DIR); "
                              "default: re-rendered in simulation")
-    parser.add_argument("--tree", metavar="FILE", help="with --replay: replay against this edited tree (what-if)")
-    parser.add_argument("--every-tick", action="store_true",
-                        help="with --replay: re-execute every tick (no fast-forward through repeated waits)")
-    parser.add_argument("--rtol", type=float, default=DEFAULT_TOLERANCE.rel, metavar="R",
-                        help=f"with --replay: relative tolerance for floats (default {DEFAULT_TOLERANCE.rel:g})")
-    parser.add_argument("--atol", type=float, default=DEFAULT_TOLERANCE.abs, metavar="A",
-                        help=f"with --replay: absolute tolerance for floats, mm / rad / s (default {DEFAULT_TOLERANCE.abs:g})")
-    parser.add_argument("--bit-exact", action="store_true",
-                        help="with --replay: floats must match bit for bit (same machine and libraries)")
+    inspect = parser.add_argument_group("inspect", "look at a task's tree or the leaves trees can use; nothing runs")
+    inspect.add_argument("--show-tree", action="store_true",
+                         help="print the expanded tree (each leaf's skill and parameters as set, a legend; "
+                              "--only CODE for some stations) and exit")
+    inspect.add_argument("--render-tree", metavar="FILE",
+                         help="write the tree as FILE.dot, and FILE.svg when Graphviz's dot is installed")
+    inspect.add_argument("--skills", action="store_true",
+                         help="list every leaf a tree can use, with its parameters and blackboard ports (no task)")
     return parser
+
+
+def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    """The parsed command line; two modes at once (--check and --replay, ...) are a usage error (exit 2)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    chosen = [name for name in MODES if getattr(args, name)]
+    if len(chosen) > 1:
+        first, second = ("--" + name.replace("_", "-") for name in chosen[:2])
+        parser.error(f"argument {second}: not allowed with argument {first}")
+    return args
 
 
 def configure_logging(log_format: str, stream=None, verbose: bool = False) -> None:
     """Stage lines on stdout; the structured log to the journal's folder, and on stderr with -v or json."""
     configure_console(log_format, verbose=verbose, stream=stream)
-
-
-def with_overrides(task, overrides: Sequence[str]):
-    """The task with ``NAME=VALUE`` parameter overrides applied.
-
-    A value is read as YAML (``0.02``, ``2e-2``, ``[0, 0, 70]``, ``pan``); loading the task's trees
-    then checks it against the declaration of every parameter it feeds, and a problem names the
-    ``--set`` that gave it. A name the task file does not list may set a parameter a tree declares
-    (its default then gives way); a name no tree uses is a problem.
-    """
-    parameters = dict(task.parameters)
-    sources = dict(task.parameter_sources)
-    problems = []
-    for item in overrides:
-        name, sep, text = item.partition("=")
-        origin = flag("--set", item)
-        if not sep or not name:
-            problems.append(Problem(origin, "", "bad --set", expected="NAME=VALUE", found=repr(item)))
-            continue
-        if not name.isidentifier():
-            problems.append(Problem(origin, "", "bad --set name", expected="a parameter name (an identifier)",
-                                    found=repr(name)))
-            continue
-        # A name the task file does not list is added: loading the trees then checks that a tree uses it
-        # (a tree parameter such as the station tree's `attempts`), and names the closest one if not.
-        try:
-            parameters[name] = plain_data(yamlsource.loads(text, "--set")) if text.strip() else None
-        except SourceError as error:
-            problems.append(Problem(origin, "", "unreadable --set value", "a YAML value such as 0.02, pan or [0, 0, 70]",
-                                    error.detail))
-            continue
-        if parameters[name] is None:
-            problems.append(Problem(origin, "", "empty --set value", f"{name}=VALUE", repr(item)))
-            continue
-        sources[name] = origin
-    if problems:
-        raise TreeError(problems)
-    return dataclasses.replace(task, parameters=parameters, parameter_sources=sources)
 
 
 def is_journal(path: str) -> bool:
@@ -194,7 +190,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _dispatch(argv: Sequence[str] | None) -> int:
     try:
-        args = build_parser().parse_args(argv)
+        args = parse_args(argv)
     except SystemExit as stop:  # argparse: --help (0) or a usage error (2)
         return int(stop.code or 0)
     configure_logging(args.log_format, verbose=args.verbose)
@@ -218,7 +214,8 @@ def _dispatch(argv: Sequence[str] | None) -> int:
         except ValueError as error:
             print(f"run-tree: --rtol / --atol: {error}", file=sys.stderr)
             return EXIT_BAD_INPUT
-        return replay_main(args.replay, tree=args.tree, every_tick=args.every_tick, tolerance=tolerance)
+        return replay_main(args.replay, tree=args.tree, every_tick=args.every_tick, tolerance=tolerance,
+                           overrides=args.overrides)
     missing = missing_extras(args)
     if missing:
         print(f"run-tree: {missing} is missing for --report/--export-mcap: pip install 'station-align[report,mcap]'",
@@ -249,8 +246,11 @@ def _dispatch(argv: Sequence[str] | None) -> int:
             elif args.show_tree:
                 print(show_tree(prepared.tree.root))
             else:
-                for path in render_tree(prepared.tree.root, args.render_tree):
+                written, missing = render_tree(prepared.tree.root, args.render_tree)
+                for path in written:
                     print(f"run-tree: wrote {path}")
+                if missing:
+                    print(f"run-tree: {missing}")
             return EXIT_OK
         task = with_overrides(load_task(args.task), args.overrides)
     except TreeError as error:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import importlib.machinery
 import json
+import re
 import sys
 import textwrap
 import types
@@ -381,3 +382,58 @@ class TestCheckFindsWhatTheRunWouldFail:
         monkeypatch.setattr(job, "build_backends", no_cell)
         assert cli.main([str(line3), "--journal", "j.jsonl"]) == 2
         assert expected in capsys.readouterr().err
+
+
+class TestRenderTree:
+    def test_without_graphviz_it_says_what_it_wrote_and_how_to_get_the_svg(self, task, tmp_path, capsys, monkeypatch):
+        """No Graphviz: FILE.dot is written and the output says so, that dot was not found and the command."""
+        import executive.trees.display as display
+
+        monkeypatch.setattr(display.shutil, "which", lambda name: None)
+        out_base = tmp_path / "out" / "job"
+        assert cli.main(["--render-tree", str(out_base), str(task)]) == 0
+        lines = capsys.readouterr().out.splitlines()
+        assert lines == [f"run-tree: wrote {out_base}.dot",
+                         f"run-tree: no {out_base}.svg: Graphviz's dot was not found on PATH; install Graphviz "
+                         f"(e.g. apt install graphviz), then run: dot -Tsvg {out_base}.dot -o {out_base}.svg"]
+        assert not (tmp_path / "out" / "job.svg").exists()
+
+    def test_help_promises_what_it_does(self, capsys):
+        """--help says the svg needs Graphviz."""
+        assert cli.main(["--help"]) == 0
+        assert "FILE.svg when Graphviz" in " ".join(capsys.readouterr().out.split())
+
+
+class TestVersionAndHelp:
+    def test_version_from_the_package_metadata(self, capsys):
+        """--version prints 'run-tree X.Y.Z' as the installed package says, and exits 0."""
+        from importlib import metadata
+
+        assert cli.main(["--version"]) == 0
+        out = capsys.readouterr().out
+        assert out == f"run-tree {metadata.version('station-align')}\n"
+        assert re.fullmatch(r"run-tree \d+\.\d+\.\d+\n", out)
+
+    def test_the_project_is_at_0_2_0(self):
+        """pyproject.toml names the version this branch releases."""
+        import tomllib
+
+        assert tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"] == "0.2.0"
+
+    def test_help_is_grouped_by_mode(self, capsys):
+        """--help lists the options under run, check, replay, report and inspect, each with a description."""
+        assert cli.main(["--help"]) == 0
+        out = capsys.readouterr().out
+        headings = [line for line in out.splitlines() if re.fullmatch(r"[a-z]+:", line)]
+        assert headings[-5:] == ["run:", "check:", "replay:", "report:", "inspect:"]
+        sections = dict(re.findall(r"^([a-z]+):\n  (.+)$", out, flags=re.M))
+        assert set(sections) >= {"run", "check", "replay", "report", "inspect"} and all(sections.values())
+        inspect = out.split("\ninspect:\n", 1)[1]
+        assert "--show-tree" in inspect and "--render-tree" in inspect and "--skills" in inspect
+        check = out.split("\ncheck:\n", 1)[1].split("\nreplay:\n")[0]
+        assert "--check " in check and "--check-cell" in check
+
+    def test_two_modes_at_once_is_a_usage_error(self, capsys):
+        """The modes still exclude each other: exit 2 and argparse's message."""
+        assert cli.main(["--check", "--replay", "x.jsonl"]) == 2
+        assert "argument --replay: not allowed with argument --check" in capsys.readouterr().err

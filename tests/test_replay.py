@@ -432,3 +432,28 @@ def test_replay_tolerance_on_the_command_line(tmp_path, capsys):
     assert main(["--replay", str(below), "--bit-exact"]) == 1
     assert main(["--replay", str(below), "--rtol", "-1"]) == 2
     assert "tolerance rel must be a finite number >= 0" in capsys.readouterr().err
+
+
+class TestReplayWithSet:
+    """--replay JOURNAL --set NAME=VALUE is a what-if with the changed parameters, never a silent no-op."""
+
+    GOLDEN = REPLAYS / "line3_nominal.jsonl.gz"
+
+    def test_a_tighter_threshold_leaves_the_recorded_run_where_it_differs(self, capsys):
+        """theta_deg 0.005 makes the first servo go on where the recorded one stopped: exit 1, the tick, and
+        the output says it is a what-if with the changed parameter."""
+        load_plugins()
+        assert main(["--replay", str(self.GOLDEN), "--set", "theta_deg=0.005"]) == 1
+        out = capsys.readouterr().out
+        assert "run-tree: what-if: the recorded run's observations, theta_deg 0.1 -> 0.005" in out
+        assert (f"run-tree: what-if replay of {self.GOLDEN} with --set theta_deg=0.005: stopped after 868 ticks: "
+                "tick 869: job/station[020812]/") in out
+        assert "identical" not in out
+
+    def test_a_name_no_tree_takes_is_refused(self, capsys):
+        """A misspelt --set would change nothing: exit 2 with the closest name."""
+        load_plugins()
+        assert main(["--replay", str(self.GOLDEN), "--set", "theta_dge=0.005"]) == 2
+        err = capsys.readouterr().err
+        assert "with --set theta_dge=0.005: bad --set (1 problem)" in err
+        assert "task parameter 'theta_dge' is used by no tree" in err and "(did you mean 'theta_deg'?)" in err

@@ -273,6 +273,10 @@ class ReplayResult:
     recorded_ticks: int = 0
     skipped: int = 0
     exact: bool = True
+    #: what ran in a what-if replay, for the summary
+    subject: str = "the edited tree"
+    #: task parameters changed from the recorded run's (``--set``): name -> (recorded, replayed)
+    changed: dict = field(default_factory=dict)
 
     def summary(self) -> str:
         """One or a few lines for a person."""
@@ -282,7 +286,7 @@ class ReplayResult:
             return self.divergence.describe()
         if self.exact:
             return f"identical, {self.ticks} ticks"
-        text = (f"the edited tree ran {self.ticks} ticks on the recorded observations only and ended "
+        text = (f"{self.subject} ran {self.ticks} ticks on the recorded observations only and ended "
                 f"{self.status.value} (recorded: {self.recorded_ticks} ticks)")
         if self.divergence is not None:
             text += "; its first status difference with the recording " + self.divergence.describe()

@@ -26,24 +26,29 @@ def dot_text(root: py_trees.behaviour.Behaviour) -> str:
     return graph.to_string()
 
 
-def render_tree(root: py_trees.behaviour.Behaviour, file: str | Path) -> list[Path]:
+def render_tree(root: py_trees.behaviour.Behaviour, file: str | Path) -> tuple[list[Path], str | None]:
     """Write ``FILE.dot`` (and ``FILE.svg`` when graphviz ``dot`` is on PATH).
 
     Args:
         file: the output name; a ``.dot`` or ``.svg`` suffix is replaced.
 
     Returns:
-        the files written.
+        the files written, and why there is no svg (with the command that makes it), or None.
     """
     file = Path(file)
     base = file.with_suffix("") if file.suffix in (".dot", ".svg") else file
     base.parent.mkdir(parents=True, exist_ok=True)
     dot_file = base.with_name(base.name + ".dot")
     dot_file.write_text(dot_text(root), encoding="utf-8")
-    written = [dot_file]
+    svg_file = base.with_name(base.name + ".svg")
+    command = f"dot -Tsvg {dot_file} -o {svg_file}"
     dot = shutil.which("dot")
-    if dot is not None:
-        svg_file = base.with_name(base.name + ".svg")
+    if dot is None:
+        return [dot_file], (f"no {svg_file}: Graphviz's dot was not found on PATH; install Graphviz "
+                            f"(e.g. apt install graphviz), then run: {command}")
+    try:
         subprocess.run([dot, "-Tsvg", str(dot_file), "-o", str(svg_file)], check=True, capture_output=True)
-        written.append(svg_file)
-    return written
+    except (subprocess.CalledProcessError, OSError) as error:
+        detail = (getattr(error, "stderr", b"") or b"").decode(errors="replace").strip() or str(error)
+        return [dot_file], f"no {svg_file}: Graphviz's dot failed ({detail.splitlines()[-1][:200]}); try: {command}"
+    return [dot_file, svg_file], None

@@ -21,14 +21,16 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from executive.trees.declarations import REQUIRED, Param, normalise_key
-from executive.trees.problems import Problem, TreeError, describe, in_file_order, suggest
+from executive.trees.problems import Problem, TreeError, describe, flag, in_file_order, suggest
 from skills import yamlsource
 from skills.yamlsource import SourceError, Where
 
@@ -365,3 +367,41 @@ def load_task(path: str | Path) -> Task:
                 calibration=calibration, task_table=task_table, target_catalogue=target_catalogue,
                 parameters=parameters, blackboard=blackboard,
                 parameter_sources=sources)
+
+
+def with_overrides(task: Task, overrides: Sequence[str]) -> Task:
+    """The task with ``NAME=VALUE`` parameter overrides applied.
+
+    A value is read as YAML (``0.02``, ``2e-2``, ``[0, 0, 70]``, ``pan``); loading the task's trees
+    then checks it against the declaration of every parameter it feeds, and a problem names the
+    ``--set`` that gave it. A name the task file does not list may set a parameter a tree declares
+    (its default then gives way); a name no tree uses is a problem.
+    """
+    parameters = dict(task.parameters)
+    sources = dict(task.parameter_sources)
+    problems = []
+    for item in overrides:
+        name, sep, text = item.partition("=")
+        origin = flag("--set", item)
+        if not sep or not name:
+            problems.append(Problem(origin, "", "bad --set", expected="NAME=VALUE", found=repr(item)))
+            continue
+        if not name.isidentifier():
+            problems.append(Problem(origin, "", "bad --set name", expected="a parameter name (an identifier)",
+                                    found=repr(name)))
+            continue
+        # A name the task file does not list is added: loading the trees then checks that a tree uses it
+        # (a tree parameter such as the station tree's `attempts`), and names the closest one if not.
+        try:
+            parameters[name] = plain_data(yamlsource.loads(text, "--set")) if text.strip() else None
+        except SourceError as error:
+            problems.append(Problem(origin, "", "unreadable --set value", "a YAML value such as 0.02, pan or [0, 0, 70]",
+                                    error.detail))
+            continue
+        if parameters[name] is None:
+            problems.append(Problem(origin, "", "empty --set value", f"{name}=VALUE", repr(item)))
+            continue
+        sources[name] = origin
+    if problems:
+        raise TreeError(problems)
+    return dataclasses.replace(task, parameters=parameters, parameter_sources=sources)

@@ -135,14 +135,41 @@ def _check_size(file: str, root: yaml.Node) -> None:
     measure(root, 0)
 
 
+class WrittenInt(int):
+    """An integer whose unquoted YAML text reads otherwise: ``040711`` (YAML 1.1 reads a leading 0 as
+    octal: 16841), ``1_000``, ``0x1F``. ``written`` keeps the text, so a message can say to quote it."""
+
+    written: str
+
+    def __new__(cls, value: int, written: str = "") -> WrittenInt:
+        number = super().__new__(cls, value)
+        number.written = written
+        return number
+
+
+def unquoted_number_note(value: Any) -> str | None:
+    """For an integer read from an unquoted scalar (a code or a name written as digits): how to keep it as
+    text, e.g. ``the unquoted 040711 reads as the octal number 16841: write it in quotes: '040711'``."""
+    if isinstance(value, bool) or not isinstance(value, int):
+        return None
+    written = getattr(value, "written", "") or str(value)
+    if written.lstrip("+-").startswith("0") and written.strip("+-") != "0" and written.isdigit():
+        return f"the unquoted {written} reads as the octal number {int(value)}: write it in quotes: '{written}'"
+    return f"write it in quotes: '{written}'"
+
+
 def _scalar(file: str, node: yaml.Node, constructor: yaml.constructor.SafeConstructor) -> Any:
     """A scalar's value; a tag or value YAML cannot construct (a 5000-digit integer, a bad date, an
-    unknown tag) is a SourceError at its position."""
+    unknown tag) is a SourceError at its position. An unquoted integer whose text is not its value
+    (``040711`` is octal 16841) is a :class:`WrittenInt` that remembers the text."""
     try:
-        return constructor.construct_object(node, deep=True)
+        value = constructor.construct_object(node, deep=True)
     except (yaml.YAMLError, ValueError, TypeError, OverflowError) as error:
         problem = getattr(error, "problem", None) or str(error)
         raise SourceError(_mark(file, node), f"cannot read this value: {problem}") from None
+    if type(value) is int and not node.style and str(node.value).strip() != str(value):  # plain: libyaml says ""
+        return WrittenInt(value, str(node.value).strip())
+    return value
 
 
 def _convert(file: str, node: yaml.Node, constructor: yaml.constructor.SafeConstructor) -> Any:
@@ -264,7 +291,9 @@ def _describe(value: Any) -> str:
         return f"boolean {value}"
     if isinstance(value, (int, float)):
         text = str(value)
-        return f"number {text if len(text) <= 40 else text[:20] + '...(' + str(len(text)) + ' digits)'}"
+        text = f"number {text if len(text) <= 40 else text[:20] + '...(' + str(len(text)) + ' digits)'}"
+        written = getattr(value, "written", None)
+        return f"{text} ({unquoted_number_note(value)})" if written else text
     if isinstance(value, str):
         return f"string {value!r}"
     if isinstance(value, dict):

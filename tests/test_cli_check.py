@@ -437,3 +437,61 @@ class TestVersionAndHelp:
         """The modes still exclude each other: exit 2 and argparse's message."""
         assert cli.main(["--check", "--replay", "x.jsonl"]) == 2
         assert "argument --replay: not allowed with argument --check" in capsys.readouterr().err
+
+
+class TestMessagesSayWhatIsWrong:
+    """Refusals name the real cause (ids out of range, an octal number, a value out of range)."""
+
+    def test_a_code_with_ids_out_of_range(self, line3, capsys):
+        """'123456' is six digits in quotes: the message says which ids are out of range and the valid range."""
+        teach = line3.parent / "teach_line3.yaml"
+        edit(teach, '["020812", "010812", "031012"]', "['123456', '020812']")
+        assert cli.main(["--check", str(teach)]) == 2
+        err = capsys.readouterr().err
+        assert ("tasks/teach_line3.yaml:14:12: bad task parameter 'targets': expected a list of valid target codes "
+                "(target code 123456: ids 34 and 56 out of range: expected three candidate ids 01-15") in err
+        assert "(not '123456')" not in err
+
+    @pytest.mark.parametrize("file, old, where, start", [
+        ("line3.tasktable.yaml", "  - code: '020812'", "tasks/line3.tasktable.yaml:8:11",
+         "bad task table file: key 'targets[0].code': expected six digits in quotes such as '061015', found the number 16841"),
+        ("line3.scene.yaml", '  - code: "020812"', "tasks/line3.scene.yaml:16:11",
+         "bad scene file: station 0: key 'code': expected a string, found number 16841"),
+    ])
+    def test_an_unquoted_octal_code(self, line3, capsys, file, old, where, start):
+        """An unquoted 040711 is YAML 1.1's octal 16841: the message says so and to write it in quotes."""
+        edit(line3.parent / file, old, "  - code: 040711")
+        assert cli.main(["--check", str(line3)]) == 2
+        err = capsys.readouterr().err
+        assert f"{where}: {start} (the unquoted 040711 reads as the octal number 16841: write it in quotes: '040711')" in err
+
+    def test_an_unquoted_octal_code_to_teach(self, line3, capsys):
+        """The same in a teaching task's list of targets."""
+        teach = line3.parent / "teach_line3.yaml"
+        edit(teach, '["020812", "010812", "031012"]', "[040711, '020812']")
+        assert cli.main(["--check", str(teach)]) == 2
+        assert ("each six digits in quotes such as '020812' (the unquoted 040711 reads as the octal number 16841: "
+                "write it in quotes: '040711')") in capsys.readouterr().err
+
+    def test_a_value_out_of_range_from_the_command_line(self, line3, capsys):
+        """Not 'mistyped': out of range, with the range and the value."""
+        assert cli.main(["--check", str(line3), "--set", "L_mm=200000"]) == 2
+        err = capsys.readouterr().err
+        assert "mistyped" not in err
+        assert ("--set L_mm=200000: task parameter 'L_mm' out of range (parameter 'L_mm' of 'local_fine_servo', "
+                "trees/station.yaml:41:82) at ") in err
+        assert ": expected 0-100 mm (more than 0), found 200000 (integer)" in err
+
+    def test_a_value_out_of_range_in_a_tree_file(self, line3, capsys):
+        """A literal in a tree file: the parameter, the range and the value, at its line."""
+        edit(line3.parent.parent / "trees" / "station.yaml", 'theta_deg: "{theta_deg}"', "theta_deg: 50")
+        assert cli.main(["--check", str(line3)]) == 2
+        err = capsys.readouterr().err
+        assert ("trees/station.yaml:41:61: parameter 'theta_deg' of 'local_fine_servo' out of range at "
+                "job/station[020812]/") in err and ": expected 0-10 deg (more than 0), found 50 (integer)" in err
+
+    def test_a_task_parameter_the_job_reads_out_of_range(self, line3, capsys):
+        """The job's own parameters (payload_kg) say the same."""
+        assert cli.main(["--check", str(line3), "--set", "payload_kg=100"]) == 2
+        assert "--set payload_kg=100: task parameter 'payload_kg' out of range: expected 0-35 kg, found 100 (integer)" \
+            in capsys.readouterr().err

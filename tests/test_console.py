@@ -85,3 +85,58 @@ class TestProgress:
             "residual_tool_mm": 0.0661234567, "true_lateral_mm": 0.06299999999, "sim_time_s": 8.4123})
         assert out.getvalue() == ("station 020812: aligned after 2 fine steps, residual 0.00 deg, 0.066 mm at the "
                                   "pin tip (true 0.063 mm), 8.4 s\n")
+
+
+class TestReadableLines:
+    """Console lines name what a person needs and keep the cause; counts are plural only when plural."""
+
+    REASON = ("target 020812: no nearer view of it to measure from: arm: move_linear target unreachable: F2B "
+              "unreachable: t = (1170.4123, 860.1, 589.8) mm, rotvec = (-92.21, 25.61, -23.56) deg: out of reach by 85.4 mm")
+    PATH = "job/station[020812]/align_or_record_failure/align/relocalise/attempt/coarse"
+
+    def test_a_long_warning_keeps_its_cause(self):
+        """The pose text and the middle go, the station, the leaf and the end of the reason stay."""
+        out = io.StringIO()
+        Console(out, io.StringIO()).event("leaf_failed", {"level": "warning", "path": self.PATH, "reason": self.REASON})
+        line = out.getvalue().rstrip("\n")
+        assert len(line) <= 120
+        assert line.startswith("warning: station 020812 / coarse: failed: target 020812: ")
+        assert line.endswith("out of reach by 85.4 mm") and " ... " in line and "rotvec" not in line
+
+    def test_node_paths_are_shortened_to_station_and_leaf(self):
+        """A 70-character path reads 'station 020812 / coarse'; other paths keep their last two names."""
+        from executive.run.console import short_path
+
+        assert short_path(self.PATH) == "station 020812 / coarse"
+        assert short_path("job/station[020812]") == "station 020812"
+        assert short_path("teach/teach[031012]/measure") == "teach 031012 / measure"
+        assert short_path("calibrate/local_intrinsics/capture") == "local_intrinsics / capture"
+        out = io.StringIO()
+        Console(out, io.StringIO()).event("retreat", {"path": "job/station[010812]/a/b/c/retreat", "camera": "local"})
+        assert out.getvalue() == "station 010812 / retreat: target lost, retreat to the nearest waypoint (local camera)\n"
+
+    def test_the_full_path_stays_in_the_log_file(self, tmp_path):
+        """The structured log keeps the whole path; only the console shortens it."""
+        from executive.run.console import LogSinks
+
+        sinks = LogSinks()
+        sinks.console = Console(io.StringIO(), io.StringIO())
+        sinks.open_file(tmp_path / "run.log")
+        import pytest
+        import structlog
+
+        with pytest.raises(structlog.DropEvent):
+            sinks(None, "warning", {"event": "leaf_failed", "level": "warning", "path": self.PATH, "reason": "x"})
+        sinks.close_file()
+        assert json.loads((tmp_path / "run.log").read_text())["path"] == self.PATH
+
+    def test_counts_are_plural_only_when_plural(self):
+        """'1 station', '1 view', '1 frame', but '2 views'."""
+        out = io.StringIO()
+        console = Console(out, io.StringIO())
+        console.event("job_started", {"task": "tasks/line3.yaml", "seed": 3, "lists": {"stations": 1}})
+        console.event("search_done", {"poses": 1, "found": ["020812"], "missing": []})
+        console.event("taught", {"code": "020812", "frames": 1})
+        console.event("calibration_views_captured", {"purpose": "local", "views": 2})
+        assert out.getvalue().splitlines() == ["line3: seed 3, 1 station", "search: 1 view, found 020812",
+                                               "taught 020812 from 1 frame", "calibration local: 2 views captured"]

@@ -54,7 +54,7 @@ class TestLoadScene:
     @pytest.mark.parametrize(
         ("old", "new", "pattern"),
         [
-            ('code: "020812"', 'code: "020816"', r"scene.yaml:5:\d+: station 0: target code 020816: .*unknown id"),
+            ('code: "020812"', 'code: "020816"', r"scene.yaml:5:\d+: station 0: target code 020816: id 16 out of range"),
             ("diameter_mm: 10.04", "diameter_mm: big", r"scene.yaml:6:\d+: station 020812 hole: key 'diameter_mm': expected a number, found string 'big'"),
             ("facing: [-1.0, 0.55, 0.2]", "facing: [-1.0, 0.55]", r"scene.yaml:6:\d+: .*'facing': expected a list of 3 numbers"),
             ("spin_deg: 25", "spinn_deg: 25", r"scene.yaml:7:\d+: .*unknown key 'spinn_deg' \(did you mean 'spin_deg'\?\)"),

@@ -74,7 +74,7 @@ class TestCodedTarget:
         """Malformed codes say what was expected and what came."""
         with pytest.raises(ValueError, match="six digits"):
             targets.parse_code("6105")
-        with pytest.raises(ValueError, match="unknown id"):
+        with pytest.raises(ValueError, match=r"id 16 out of range: expected three candidate ids 01-15"):
             targets.parse_code("061016")
         with pytest.raises(ValueError, match="increasing order"):
             targets.parse_code("100615")

@@ -270,7 +270,7 @@ class TestErrors:
                   children: [success]
             """)
         low, missing, no_child, misplaced = problems_of(path, registry)
-        assert str(low).endswith("bad option 'n' of retry at job/again: expected integer in [1, 1000000], found 0 (integer)")
+        assert str(low).endswith("option 'n' of retry out of range at job/again: expected 1-1000000, found 0 (integer)")
         assert (missing.where.line, str(missing).split(" at ")[0].split(": ", 1)[1]) == (8, "missing option 'seconds' of timeout")
         assert (misplaced.where.line, misplaced.suggestion) == (11, "child")
         assert "inverter without a child" in str(no_child)

@@ -12,6 +12,7 @@ from executive.trees.prepare import TaskHooks, set_task_hooks
 from skills.vision.calibration_file import load_calibration
 from skills.vision.targets import parse_code
 from skills.vision.task_table import load_task_table
+from skills.yamlsource import unquoted_number_note
 
 
 def _context(task, table):
@@ -29,10 +30,15 @@ def _placeholder(task):
 
 def _codes(value) -> str | None:
     for code in value:
-        try:
-            parse_code(code if isinstance(code, str) else "")
-        except ValueError:
+        note = unquoted_number_note(code)
+        if note is not None:  # an unquoted code: YAML read a number (040711 as the octal 16841)
+            return f"a list of target codes, each six digits in quotes such as '020812' ({note})"
+        if not isinstance(code, str):
             return f"a list of target codes, each six digits in quotes such as '020812' (not {code!r})"
+        try:
+            parse_code(code)
+        except ValueError as error:  # six digits in quotes, but not a code: say what is wrong with it
+            return f"a list of valid target codes ({error})"
     return None if value else "a list of at least one target code"
 
 

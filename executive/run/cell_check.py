@@ -51,7 +51,7 @@ import structlog
 from executive.run.exit_codes import EXIT_BAD_INPUT, EXIT_OK
 from executive.run.preflight import check_scene
 from executive.trees.prepare import get_task_hooks, prepare
-from executive.trees.problems import TreeError
+from executive.trees.problems import TreeError, plural
 from executive.trees.task import Task, robot_address_problem
 from skills.clock import Clock, WallClock
 from skills.robot.arm import ArmFault, ArmStatus
@@ -537,7 +537,7 @@ def _judge_table(files: list[tuple[str, str, str]], task: Task, table: Any, cali
     if not codes:
         files.append((FAIL, "files", f"task table: {task.task_table.name} holds no targets: teach them first"))
         return
-    files.append((PASS, "files", f"task table: {task.task_table.name} loads: {len(codes)} targets ({', '.join(codes)})"))
+    files.append((PASS, "files", f"task table: {task.task_table.name} loads: {plural(len(codes), 'target')} ({', '.join(codes)})"))
     camera = getattr(table, "camera", "local")
     if calibration is not None and camera in calibration.cameras:
         size = calibration.cameras[camera]

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import re
 import sys
 import time
 from collections.abc import Callable, Iterator, Mapping
@@ -21,21 +22,48 @@ from typing import Any, TextIO
 
 import structlog
 
+from executive.trees.problems import plural
+
 WIDTH = 120
 # Environment variables CI services set: no progress line there even if a pseudo-terminal is attached.
 CI_VARIABLES = ("CI", "GITHUB_ACTIONS", "GITLAB_CI", "BUILDKITE", "JENKINS_URL")
 
 
-def _short(path: Any) -> str:
-    """The readable tail of a node path: ``job/station[020812]/.../fine_servo`` -> ``station[020812] fine_servo``."""
-    parts = str(path or "").split("/")
-    station = next((p for p in parts if p.startswith("station[")), None)
-    tail = parts[-1] if parts else ""
-    return f"{station} {tail}" if station and station != tail else tail
+def short_path(path: Any) -> str:
+    """What a person needs of a node path: ``job/station[020812]/.../fine_servo`` -> ``station 020812 /
+    fine_servo`` (the innermost instance, e.g. ``teach[020812]``, and the node); a path without one keeps
+    its last two names. The structured log keeps the full path."""
+    parts = [p for p in str(path or "").split("/") if p]
+    if not parts:
+        return ""
+    tail = parts[-1]
+    instance = next((p for p in reversed(parts) if _INSTANCE.fullmatch(p)), None)
+    if instance is not None:
+        name, code = _INSTANCE.fullmatch(instance).groups()
+        return f"{name} {code}" if instance == tail else f"{name} {code} / {tail}"
+    return " / ".join(parts[-2:])
+
+
+_INSTANCE = re.compile(r"([^\[\]/]+)\[([^\]]+)\]")
+# A pose in a message (the arm's and the envelope's): long, and not what a person acts on.
+_POSE = re.compile(r"t = \([^)]*\) mm, rotvec = \([^)]*\) deg:? ?")
+_LONG_NUMBER = re.compile(r"(?<![\w.])(-?\d+\.\d{3})\d+")
 
 
 def _clip(text: str, width: int = WIDTH) -> str:
-    return text if len(text) <= width else text[: width - 3] + "..."
+    """A line that fits ``width``, its end (the cause) kept: poses and long decimals shortened first,
+    then the middle cut."""
+    if len(text) <= width:
+        return text
+    text = _LONG_NUMBER.sub(r"\1", _POSE.sub("", text))
+    if len(text) <= width:
+        return text
+    # Cut at spaces: the start (where, what) and the end (the cause) both read as words.
+    head = text.rfind(" ", 0, width // 2)
+    head = head if head > 0 else width // 2
+    start = text.find(" ", len(text) - (width - head - 5))
+    start = start + 1 if 0 < start < len(text) - 1 else len(text) - (width - head - 5)
+    return f"{text[:head]} ... {text[start:]}"
 
 
 def _codes(codes: Any) -> str:
@@ -51,7 +79,7 @@ def _mm(value: Any) -> str:
 
 
 def _search_done(e: Mapping[str, Any]) -> str:
-    text = f"search: {e.get('poses')} views, found {_codes(e.get('found'))}"
+    text = f"search: {plural(int(e.get('poses') or 0), 'view')}, found {_codes(e.get('found'))}"
     return text + (f"; NOT FOUND: {_codes(e['missing'])}" if e.get("missing") else "")
 
 
@@ -70,21 +98,21 @@ def _station_done(e: Mapping[str, Any]) -> str:
 # Stage events -> the one line a person reads when the stage ends (rounded to what the numbers mean).
 STAGE_LINES: dict[str, Callable[[Mapping[str, Any]], str]] = {
     "job_started": lambda e: f"{Path(str(e.get('task'))).stem}: seed {e.get('seed')}"
-                             + "".join(f", {n} {k}" for k, n in (e.get("lists") or {}).items() if n),
+                             + "".join(f", {plural(n, k.removesuffix('s'))}" for k, n in (e.get("lists") or {}).items() if n),
     "search_done": _search_done,
-    "retreat": lambda e: f"{_short(e.get('path'))}: target lost, retreat to the nearest waypoint ({e.get('camera')} camera)",
+    "retreat": lambda e: f"{short_path(e.get('path'))}: target lost, retreat to the nearest waypoint ({e.get('camera')} camera)",
     "station_done": _station_done,
     "calibration_boards_located": lambda e: "calibration: boards located",
-    "calibration_planned": lambda e: f"calibration {e.get('purpose')}: {e.get('poses')} poses planned"
+    "calibration_planned": lambda e: f"calibration {e.get('purpose')}: {plural(int(e.get('poses') or 0), 'pose')} planned"
                                      + (f" ({e['skipped']} unreachable, skipped)" if e.get("skipped") else ""),
-    "calibration_views_captured": lambda e: f"calibration {e.get('purpose')}: {e.get('views')} views captured"
+    "calibration_views_captured": lambda e: f"calibration {e.get('purpose')}: {plural(int(e.get('views') or 0), 'view')} captured"
                                             + (f", {e['skipped']} skipped" if e.get("skipped") else ""),
-    "intrinsics_calibrated": lambda e: f"{e.get('camera')} intrinsics: {e.get('views')} views, RMS "
+    "intrinsics_calibrated": lambda e: f"{e.get('camera')} intrinsics: {plural(int(e.get('views') or 0), 'view')}, RMS "
                                        f"{float(e.get('rms_px', 0.0)):.3f} px, f {float(e.get('focal_px', 0.0)):.1f} px",
-    "extrinsics_calibrated": lambda e: f"extrinsics: {e.get('poses')} poses, G2P t {e.get('G2P_t_mm')} mm, "
+    "extrinsics_calibrated": lambda e: f"extrinsics: {plural(int(e.get('poses') or 0), 'pose')}, G2P t {e.get('G2P_t_mm')} mm, "
                                        f"F2P t {e.get('F2P_t_mm')} mm",
     "calibration_written": lambda e: f"calibration written: {e.get('file')}",
-    "taught": lambda e: f"taught {e.get('code')} from {e.get('frames')} frames",
+    "taught": lambda e: f"taught {e.get('code')} from {plural(int(e.get('frames') or 0), 'frame')}",
     "teach_skipped": lambda e: f"target {e.get('code')}: skipped by the operator, not taught",
     "task_table_written": lambda e: f"task table written: {e.get('file')} ({_codes(e.get('targets'))})",
 }
@@ -166,7 +194,9 @@ class Console:
                 self.progress(*step)
         elif fields.get("level") in ("warning", "error"):
             reason = fields.get("reason", fields.get("status", ""))
-            self.say(f"warning: {_short(fields.get('path'))}: {name}" + (f": {reason}" if reason else ""))
+            where = short_path(fields.get("path"))
+            what = "failed" if name == "leaf_failed" else name.replace("_", " ")
+            self.say(f"warning: {where + ': ' if where else ''}{what}" + (f": {reason}" if reason else ""))
 
 
 class LogSinks:

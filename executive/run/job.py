@@ -26,11 +26,11 @@ import py_trees
 import structlog
 from py_trees.common import Status
 
-from executive.run.console import SINKS, console_muted, open_log_beside
+from executive.run.console import SINKS, console_muted, open_log_beside, short_path
 from executive.run.preflight import check_run, scene_warnings
 from executive.journal.recording import Recording, journal_job
 from executive.trees.prepare import Prepared, TaskHooks, get_task_hooks, prepare
-from executive.trees.problems import Problem, TreeError, flag, print_problems
+from executive.trees.problems import Problem, TreeError, flag, plural, print_problems
 from executive.run.report import station_summary, station_table, summary
 from executive.trees.runner import Runner, setup_tree, shutdown_tree
 from executive.trees.task import Task, load_task
@@ -235,14 +235,14 @@ def print_report(prepared: Prepared, results: list[dict], search: dict | None, o
     if search is not None and search_from is not None:
         print(f"search: not run (resumed); the start poses come from {search_from}", file=out)
     elif search is not None:
-        print(f"search ({search['strategy']}): {search['poses']} camera poses, saw {', '.join(search['codes_seen']) or 'nothing'}"
+        print(f"search ({search['strategy']}): {plural(int(search['poses']), 'camera pose')}, saw {', '.join(search['codes_seen']) or 'nothing'}"
               + (f"; NOT FOUND: {', '.join(search['missing'])}" if search["missing"] else ""), file=out)
     for result in results:
         print(file=out)
         print(station_table(result["code"], storage.get(f"/station/{result['code']}/steps", [])), file=out)
         print(station_summary(result), file=out)
     aligned = sum(r["aligned"] for r in results)
-    print(f"\n{prepared.task.name}: {aligned}/{len(results)} stations aligned", file=out)
+    print(f"\n{prepared.task.name}: {aligned}/{plural(len(results), 'station')} aligned", file=out)
 
 
 def baseline_grid_poses(prepared: Prepared, seed: int) -> int | None:
@@ -273,10 +273,10 @@ def report_other_job(prepared: Prepared, runner: Runner, root, backends: Backend
     for node in root.iterate():
         message = getattr(node, "feedback_message", "")
         if message and node.status in (Status.SUCCESS, Status.FAILURE) and not node.children:
-            print(f"{getattr(node, 'path', node.name)}: {node.status.value}: {message}")
+            print(f"{short_path(getattr(node, 'path', node.name))}: {node.status.value}: {message}")
     ok = root.status == Status.SUCCESS
     outcome = "done" if ok else "stopped" if runner.halted else "FAILED"
-    print(f"{prepared.task.name}: {outcome}; {runner.tick_count} ticks, "
+    print(f"{prepared.task.name}: {outcome}; {plural(runner.tick_count, 'tick')}, "
           f"{backends.values['clock'].now():.1f} s simulated, {wall_s:.1f} s wall")
     if runner.halted:
         print_halt(runner)
@@ -507,7 +507,7 @@ def run_job(task: Task, args: Any, *, tick_hooks: tuple = (), frame_sink: Any = 
     seeded = getattr(run.recording, "seeded", {}) if run.recording else {}
     search_from = str(args.resume) if "/search" in seeded and seeded["/search"] is search else None
     print_report(prepared, results, search, search_from=search_from)
-    print(f"{runner.tick_count} ticks, {backends.values['clock'].now():.1f} s simulated, {run.wall_s:.1f} s wall")
+    print(f"{plural(runner.tick_count, 'tick')}, {backends.values['clock'].now():.1f} s simulated, {run.wall_s:.1f} s wall")
     if runner.halted:
         print_halt(runner)
     if getattr(args, "summary_json", None):

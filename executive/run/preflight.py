@@ -21,7 +21,7 @@ import numpy as np
 from executive.faults import FaultPlan, load_faults
 from executive.journal import JournalError, read_journal, runs_directory
 from executive.trees.prepare import Prepared
-from executive.trees.problems import Problem, TreeError, display_path
+from executive.trees.problems import Problem, TreeError, display_path, plural
 from executive.trees.problems import flag as flag_where
 from executive.trees.task import SEED, robot_address_problem
 from skills import yamlsource
@@ -178,10 +178,6 @@ def _load_world(prepared: Prepared) -> tuple[Any, list[Problem]]:
         return None, [Problem(Where(str(task.cell.scene), 0, 0), "", "bad scene file", found=str(error))]
 
 
-def _plural(count: int, word: str, plural: str | None = None) -> str:
-    return f"{count} {word if count == 1 else plural or word + 's'}"
-
-
 def check_scene(prepared: Prepared) -> list[Problem]:
     """A simulated cell's scene loads, holds every station and target the job will visit, and every
     station the job visits is within the arm's reach and the task's workspace (:func:`check_reach`)."""
@@ -269,7 +265,7 @@ def scene_warnings(prepared: Prepared) -> list[Problem]:
     untabled = [station.code for station in world.stations if station.code not in codes]
     return [Problem(_scene_station_where(task.cell.scene, code), "",
                     f"scene station {code} has no task-table entry: the job never visits it",
-                    f"an entry for {code} in {task.task_table.name}", f"a table of {_plural(len(codes), 'target')} "
+                    f"an entry for {code} in {task.task_table.name}", f"a table of {plural(len(codes), 'target')} "
                     f"({', '.join(codes)})", hint="teach it (a teaching task, e.g. tasks/teach_line3.yaml), or "
                     "remove the station from the scene") for code in untabled]
 

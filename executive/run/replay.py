@@ -13,6 +13,7 @@ from executive.journal.replay import ReplayResult, check_files, replay_tree
 from executive.journal.tolerance import DEFAULT, Tolerance
 from executive.run import job
 from executive.trees.prepare import prepare
+from executive.trees.problems import plural
 from executive.trees.task import load_task, with_overrides
 
 
@@ -147,7 +148,7 @@ def main(journal_path: str | Path, *, tree: str | Path | None = None, every_tick
         changes = "; ".join(f"{name} {_value(old)} -> {_value(new)}" for name, (old, new) in result.changed.items())
         print(f"run-tree: what-if: the recorded run's observations, {changes or 'no parameter changed'}", file=out)
     if result.identical:
-        detail = f"{result.ticks - result.skipped} re-executed, {result.skipped} repeated waits fast-forwarded; " \
+        detail = f"{result.ticks - result.skipped} re-executed, {plural(result.skipped, 'repeated wait')} fast-forwarded; " \
             if result.skipped else ""
         floats = "bit-exact" if tolerance.is_exact else f"floats within {tolerance.describe()}"
         print(f"run-tree: {what}: {result.summary()} ({detail}{floats}; {result.wall_s:.2f} s, "

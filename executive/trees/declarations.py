@@ -120,6 +120,25 @@ class Param:
         bounds = self.range_text()
         return f"{text} {bounds}" if bounds else text
 
+    def out_of_range(self, value: Any) -> bool:
+        """True when ``value`` has the right type but lies outside the declared bounds."""
+        ok, converted = coerce(self.type, value)
+        return ok and self.choices is None and isinstance(converted, (int, float)) and not self.in_range(converted)
+
+    def range_expected(self) -> str:
+        """The bounds as ``MIN-MAX unit`` for an out-of-range message: ``0-100 mm (more than 0)``."""
+        unit = f" {self.unit}" if self.unit else ""
+        low = self.above if self.above is not None else self.minimum
+        if low is not None and self.maximum is not None:
+            text = f"{_bound(low)}-{_bound(self.maximum)}{unit}"
+        elif self.maximum is not None:
+            return f"at most {_bound(self.maximum)}{unit}"
+        elif low is not None:
+            return f"{'more than' if self.above is not None else 'at least'} {_bound(low)}{unit}"
+        else:
+            return self.expected()
+        return f"{text} (more than {_bound(self.above)})" if self.above is not None else text
+
     def in_range(self, value: Any) -> bool:
         """True when a number lies within the declared bounds (anything else passes)."""
         if isinstance(value, bool) or not isinstance(value, (int, float)):

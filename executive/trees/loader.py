@@ -219,6 +219,8 @@ class _Loader:
         file line (or the ``--set``) that gave it, with the tree line that uses it in the message."""
         name = placeholder_name(raw_value)
         if name in self.parameter_sources and scope.get(name) is self.parameters.get(name):
+            if what.endswith(" out of range"):
+                return self.parameter_sources[name], f"task parameter {name!r} out of range ({what[:-13]}, {at})"
             return self.parameter_sources[name], f"bad task parameter {name!r} ({what}, {at})"
         return at, what
 
@@ -349,8 +351,9 @@ class _Loader:
                 expected, value = param.check(args[name])
                 if expected:
                     raw = args_raw.get(name) if isinstance(args_raw, dict) else None
+                    what, expected = _value_problem(param, args[name], f"parameter {name!r} of {tree.path.name}", expected)
                     source, message = self.source_of(raw, _where(args_raw, name, where), arg_scope or self.parameters,
-                                                     f"mistyped parameter {name!r} of {tree.path.name}")
+                                                     what)
                     self.problem(source, path, message, expected, describe(args[name]))
                     ok = False
                 scope[name] = value
@@ -474,9 +477,11 @@ class _Loader:
             if not good:
                 ok = False
                 continue
+            checked = value
             expected, value = param.check(value)
             if expected:
-                source, message = self.source_of(raw[param.name], at, scope, f"bad option {param.name!r} of {kind}")
+                what, expected = _value_problem(param, checked, f"option {param.name!r} of {kind}", expected, "bad")
+                source, message = self.source_of(raw[param.name], at, scope, what)
                 self.problem(source, path, message, expected, describe(value), suggest(value, param.choices or ()))
                 ok = False
             values[param.name] = value
@@ -544,7 +549,8 @@ class _Loader:
                 continue
             expected, converted = declared[pname].check(value)
             if expected:
-                source, message = self.source_of(given[pname], at, scope, f"mistyped parameter {pname!r} of {kind!r}")
+                what, expected = _value_problem(declared[pname], value, f"parameter {pname!r} of {kind!r}", expected)
+                source, message = self.source_of(given[pname], at, scope, what)
                 self.problem(source, path, message, expected, describe(value),
                              suggest(value, declared[pname].choices or ()))
             spec.params[pname] = converted
@@ -785,6 +791,14 @@ def _meeting(reader: tuple[_Spec, ...], writer: tuple[_Spec, ...]) -> tuple[str,
         depth += 1
     node = reader[depth - 1]
     return node.kind, node, reader[depth], writer[depth]
+
+
+def _value_problem(param: Param, value: Any, what: str, expected: str, wrong: str = "mistyped") -> tuple[str, str]:
+    """The message and expected text for a value its declaration refuses: a number outside the bounds
+    is ``... out of range`` (expected ``MIN-MAX``), anything else ``mistyped ...`` (or ``bad ...``)."""
+    if param.out_of_range(value):
+        return f"{what} out of range", param.range_expected()
+    return f"{wrong} {what}", expected
 
 
 def _walk(spec: _Spec) -> Iterable[_Spec]:

@@ -106,8 +106,10 @@ def check_task_parameters(task: Task, declared: Iterable[Param]) -> list[Problem
             expected, _ = param.check(task.parameters[param.name])
             if expected:
                 where = task.parameter_sources.get(param.name, Where(str(task.path), 0, 0))
-                problems.append(Problem(where, "", f"bad task parameter {param.name!r}", expected,
-                                        describe(task.parameters[param.name])))
+                message = f"bad task parameter {param.name!r}"
+                if param.out_of_range(task.parameters[param.name]):
+                    message, expected = f"task parameter {param.name!r} out of range", param.range_expected()
+                problems.append(Problem(where, "", message, expected, describe(task.parameters[param.name])))
     return problems
 
 

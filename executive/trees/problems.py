@@ -13,7 +13,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
-from skills.yamlsource import Where
+from skills.yamlsource import Where, unquoted_number_note
 
 
 @dataclass(frozen=True)
@@ -111,11 +111,19 @@ def describe(value: object) -> str:
     """A short 'found' text: the value and its YAML-ish type."""
     names = {bool: "boolean", int: "integer", float: "number", str: "string", type(None): "null"}
     kind = "list" if isinstance(value, list) else "mapping" if isinstance(value, dict) else None
-    kind = kind or names.get(type(value), type(value).__name__)
+    kind = kind or names.get(type(value)) or next(
+        (name for kind_type, name in names.items() if isinstance(value, kind_type)), type(value).__name__)
     text = repr(value)
     if len(text) > 60:
         text = text[:57] + "..."
+    if getattr(value, "written", None):  # an unquoted 040711, read as the octal number 16841
+        return f"{text} ({kind}; {unquoted_number_note(value)})"
     return f"{text} ({kind})"
+
+
+def plural(count: int, word: str, many: str | None = None) -> str:
+    """``1 station``, ``3 stations``: the plural only when plural (``many`` for an irregular one)."""
+    return f"{count} {word if count == 1 else many or word + 's'}"
 
 
 def display_path(path: object) -> str:

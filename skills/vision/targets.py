@@ -90,7 +90,10 @@ def parse_code(code: str) -> tuple[int, int, int]:
     ids = (int(text[0:2]), int(text[2:4]), int(text[4:6]))
     unknown = [i for i in ids if i not in CANDIDATES_MM]
     if unknown:
-        msg = f"target code {text}: expected candidate ids 01-{max(CANDIDATES_MM):02d}, got unknown id(s) {unknown}"
+        listed = " and ".join(f"{i:02d}" for i in unknown)
+        msg = (f"target code {text}: id{'s' if len(unknown) > 1 else ''} {listed} out of range: expected three "
+               f"candidate ids {min(CANDIDATES_MM):02d}-{max(CANDIDATES_MM):02d} (two digits each, increasing, "
+               f"such as '020812')")
         raise ValueError(msg)
     if not (ids[0] < ids[1] < ids[2]):
         msg = f"target code {text}: expected three distinct ids in increasing order, got {ids}"

@@ -43,7 +43,7 @@ from skills.vision.calibration_file import (
     _short, check_format, check_rotation, field_of, number, quote, read_array, read_number, require_mapping, row,
 )
 from skills.vision.targets import DOT_NAMES, CodedTarget, parse_code
-from skills.yamlsource import SourceError, Where, load
+from skills.yamlsource import SourceError, Where, load, unquoted_number_note
 
 FORMAT = "task-table/1"
 # Decimals written: far below what each quantity is known to (dots ~0.01 mm, image points ~0.01 px).
@@ -188,7 +188,8 @@ def load_task_table(path: str | Path) -> TaskTable:
 def _read_entry(node, key: str) -> TaskEntry:
     code = field_of(node, "code", key)
     if isinstance(code, int) and not isinstance(code, bool):
-        raise SourceError(node.where_of("code"), f"key '{key}.code': expected six digits in quotes such as '061015', found the number {code}")
+        raise SourceError(node.where_of("code"), f"key '{key}.code': expected six digits in quotes such as '061015', "
+                          f"found the number {int(code)} ({unquoted_number_note(code)})")
     try:
         parse_code(str(code))
     except ValueError as error:

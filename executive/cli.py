@@ -4,13 +4,15 @@
 
     run-tree --check TASK.yaml              # validate task, trees, calibration, task table; exit 0 or 2
     run-tree --check-cell TASK.yaml [--robot ur://HOST]   # is the cell ready? robot, cameras, files; moves nothing
-    run-tree --show-tree TASK.yaml          # print the expanded tree
-    run-tree --render-tree FILE TASK.yaml   # write FILE.dot (and FILE.svg with graphviz)
+    run-tree --show-tree TASK.yaml [--only CODE]   # the expanded tree: skills, parameters, a legend
+    run-tree --render-tree FILE TASK.yaml   # write FILE.dot (and FILE.svg when Graphviz's dot is installed)
+    run-tree --version                      # run-tree X.Y.Z, from the installed package
     run-tree TASK.yaml [--seed N] [--realtime] [--log-format console|json] [--summary-json FILE]
              [--save-frames DIR] [--journal FILE]   # run the job (executive.run.job.run_job)
     run-tree TASK.yaml --resume JOURNAL     # continue a stopped job from its first station not completed
     run-tree TASK.yaml --operator FILE      # the operator's answers from FILE (a robot cell without a terminal)
     run-tree --replay JOURNAL [--tree FILE] [--every-tick]   # re-execute a journal (exit 0 identical, 1 not)
+    run-tree --replay JOURNAL --set NAME=VALUE   # what-if: the recorded tree with changed parameters
 
 Exit codes: 0 ok, 1 a station failed, 2 bad input, 3 robot or camera fault, 130 interrupted (Ctrl-C:
 the tree halted at the next tick, the arm braked to rest). Input problems are printed one per line
@@ -30,7 +32,7 @@ from collections.abc import Sequence
 from executive.run.console import configure as configure_console
 from executive.trees.display import render_tree, show_tree
 from executive.run.preflight import check_run, operator_notes, scene_warnings
-from executive.trees.prepare import prepare
+from executive.trees.prepare import only_stations, prepare
 from executive.trees.problems import TreeError, print_problems
 from executive.trees.registry import load_plugins
 from executive.trees.task import load_task, with_overrides  # noqa: F401  (with_overrides: part of the CLI's API)
@@ -232,7 +234,8 @@ def _dispatch(argv: Sequence[str] | None) -> int:
 
             return check_cell(with_overrides(load_task(args.task), args.overrides), robot=args.robot, seed=args.seed)
         if args.check or args.show_tree or args.render_tree:
-            prepared = prepare(with_overrides(load_task(args.task), args.overrides))
+            hooks = only_stations(list(args.only)) if args.only else None
+            prepared = prepare(with_overrides(load_task(args.task), args.overrides), hooks)
             problems, _ = check_run(prepared, args, running=False)
             if problems:
                 raise TreeError(problems)

@@ -495,3 +495,41 @@ class TestMessagesSayWhatIsWrong:
         assert cli.main(["--check", str(line3), "--set", "payload_kg=100"]) == 2
         assert "--set payload_kg=100: task parameter 'payload_kg' out of range: expected 0-35 kg, found 100 (integer)" \
             in capsys.readouterr().err
+
+
+class TestShowTree:
+    """--show-tree: each node's glyph and name, a leaf's skill and parameters as set, a legend; --only."""
+
+    LINE3 = ROOT / "tasks" / "line3.yaml"
+
+    def test_leaves_show_their_skill_and_parameters(self, capsys):
+        """A leaf line reads 'NAME: SKILL (non-default parameters)'; a decorator its kind and options."""
+        load_plugins()
+        assert cli.main(["--show-tree", str(self.LINE3), "--only", "010812"]) == 0
+        lines = capsys.readouterr().out.splitlines()
+        assert lines[0] == "{-} job"
+        assert "        --> start_poses_known: check_blackboard (key=start_poses)" in lines
+        assert "                -^- relocalise: retry n=3" in lines
+        assert ("                        --> coarse: global_coarse_move (code=010812, skip_if_local_waypoint=true)"
+                in lines)
+        assert ("                            --> fine_servo: local_fine_servo (code=010812, aim_fraction=0.5, "
+                "approach_mm=0.5)") in lines
+
+    def test_only_shows_just_those_stations(self, capsys):
+        """--only CODE (repeatable) keeps those stations of the task table, in its order."""
+        load_plugins()
+        assert cli.main(["--show-tree", str(self.LINE3), "--only", "031012", "--only", "020812"]) == 0
+        out = capsys.readouterr().out
+        assert [line.split()[1] for line in out.splitlines() if " station[" in line] == [
+            "station[020812]", "station[031012]"]
+        assert cli.main(["--show-tree", str(self.LINE3), "--only", "999999"]) == 2
+        assert "--only 999999: station not in the task table" in capsys.readouterr().err
+
+    def test_a_legend_of_the_glyphs(self, capsys):
+        """Every glyph used is explained at the end."""
+        load_plugins()
+        assert cli.main(["--show-tree", str(self.LINE3)]) == 0
+        out = capsys.readouterr().out
+        legend = out.split("\nlegend:\n", 1)[1].splitlines()
+        assert [line.split()[0] for line in legend] == ["{-}", "{o}", "/_/", "-^-", "-->"]
+        assert "  {-} sequence   ticks its children in order while they succeed" in legend

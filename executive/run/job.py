@@ -12,7 +12,6 @@ simulated cell) automatic answers. On a real cell the job asks the operator once
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import sys
 import time
@@ -29,8 +28,8 @@ from py_trees.common import Status
 from executive.run.console import SINKS, console_muted, open_log_beside, short_path
 from executive.run.preflight import check_run, scene_warnings
 from executive.journal.recording import Recording, journal_job
-from executive.trees.prepare import Prepared, TaskHooks, get_task_hooks, prepare
-from executive.trees.problems import Problem, TreeError, flag, plural, print_problems
+from executive.trees.prepare import Prepared, only_stations, prepare
+from executive.trees.problems import TreeError, plural, print_problems
 from executive.run.report import station_summary, station_table, summary
 from executive.trees.runner import Runner, setup_tree, shutdown_tree
 from executive.trees.task import Task, load_task
@@ -321,25 +320,6 @@ def exit_code(results: list[dict]) -> int:
     if any(str(r.get("reason", "")).startswith(FAULT_PREFIXES) for r in results):
         return EXIT_FAULT
     return EXIT_STATION_FAILED
-
-
-def only_stations(codes: list[str]) -> TaskHooks:
-    """The installed task hooks, with the for_each station list cut down to ``codes`` (all if empty)."""
-    hooks = get_task_hooks()
-    if not codes:
-        return hooks
-
-    def context(task: Task, table: Any) -> dict[str, Any]:
-        full = dict(hooks.context(task, table))
-        known = [item["code"] for item in full.get("stations", [])]
-        unknown = [code for code in codes if code not in known]
-        if unknown:
-            raise TreeError([Problem(flag("--only", code), "", "station not in the task table",
-                                     "one of " + ", ".join(known), repr(code)) for code in unknown])
-        full["stations"] = [item for item in full["stations"] if item["code"] in codes]
-        return full
-
-    return dataclasses.replace(hooks, context=context)
 
 
 @dataclass

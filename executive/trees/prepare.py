@@ -15,13 +15,14 @@ task table's top-level lists are the ``for_each`` lists (``stations: [...]`` giv
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from executive.trees.declarations import Param
-from executive.trees.problems import Problem, TreeError, describe
+from executive.trees.problems import Problem, TreeError, describe, flag
 from executive.trees.registry import Registry
 from executive.trees.task import Task, load_task
 from executive.trees.loader import StandInFactory, Tree, load_tree
@@ -163,3 +164,22 @@ def prepare(task: Task | str | Path, hooks: TaskHooks | None = None, *, registry
         raise TreeError(problems)
     assert tree is not None and context is not None
     return Prepared(task, calibration, task_table, context, tree)
+
+
+def only_stations(codes: list[str]) -> TaskHooks:
+    """The installed task hooks, with the for_each station list cut down to ``codes`` (all if empty)."""
+    hooks = get_task_hooks()
+    if not codes:
+        return hooks
+
+    def context(task: Task, table: Any) -> dict[str, Any]:
+        full = dict(hooks.context(task, table))
+        known = [item["code"] for item in full.get("stations", [])]
+        unknown = [code for code in codes if code not in known]
+        if unknown:
+            raise TreeError([Problem(flag("--only", code), "", "station not in the task table",
+                                     "one of " + ", ".join(known), repr(code)) for code in unknown])
+        full["stations"] = [item for item in full["stations"] if item["code"] in codes]
+        return full
+
+    return dataclasses.replace(hooks, context=context)

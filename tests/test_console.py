@@ -41,8 +41,11 @@ class TestLine3Console:
     def test_verbose_puts_the_structured_log_on_stderr(self, tmp_path, capsys):
         """-v: the log events on stderr as well, in console format; --log-format json: JSON objects."""
         assert main([str(ROOT / "tasks/line3.yaml"), "--only", "020812", "-v", "--journal", str(tmp_path / "a.jsonl")]) == 0
-        err = capsys.readouterr().err
+        captured = capsys.readouterr()
+        err = captured.err
         assert "station_done" in err and "[info" in err
+        # One station: counted in the singular (not "1 stations").
+        assert "line3: seed 3, 1 station\n" in captured.out and "line3: 1/1 station aligned" in captured.out
         assert main([str(ROOT / "tasks/line3.yaml"), "--only", "020812", "--log-format", "json",
                      "--journal", str(tmp_path / "b.jsonl")]) == 0
         err_lines = [line for line in capsys.readouterr().err.splitlines() if line.startswith("{")]

@@ -92,7 +92,7 @@ class TestTeachingWithAnOperator:
         assert "operator: seat target 020812 on the teaching fixture (mounting 1 of 1), then Enter [s: skip, q: stop]" in out
         assert f"operator: s (skip), from {file}:2" in out
         assert "target 010812: skipped by the operator, not taught" in out
-        assert "teach[010812]: SUCCESS: target 010812 skipped by the operator" in out
+        assert "teach 010812: SUCCESS: target 010812 skipped by the operator" in out
         # The prompts are the fixture's (hold -> the prompt proxied as fixture:N); their answers come back as data.
         answered = [c["r"]["v"] for c in journal_calls(journal, "fixture:1.answer") + journal_calls(journal, "fixture:2.answer")
                     if c["r"] is not None]

@@ -11,6 +11,7 @@ a missing directory) or in the middle of one (a fault glob that matches no node)
 from __future__ import annotations
 
 import copy
+import hashlib
 import os
 import sys
 from pathlib import Path
@@ -161,6 +162,9 @@ def _scene_station_where(scene_path: Path, code: str, key: str = "code") -> Wher
     return Where(display_path(scene_path), 0, 0)
 
 
+_LAST_WORLD: dict[str, Any] = {}
+
+
 def _load_world(prepared: Prepared) -> tuple[Any, list[Problem]]:
     """A simulated cell's scene (None and the problems when it does not load; None on a robot cell)."""
     task = prepared.task
@@ -171,7 +175,14 @@ def _load_world(prepared: Prepared) -> tuple[Any, list[Problem]]:
         return None, [Problem(where, "", "a simulated cell without a scene", "cell: {kind: sim, scene: FILE}",
                               "no scene key")]
     try:
-        return load_scene(task.cell.scene), []
+        # One scene parse per check (check_scene and scene_warnings both need it; 100 stations: ~0.3 s),
+        # keyed by the file's content.
+        key = (task.cell.scene, hashlib.sha1(yamlsource.read_bytes(task.cell.scene)).hexdigest())
+        if _LAST_WORLD.get("key") != key:
+            world = load_scene(task.cell.scene)
+            _LAST_WORLD.clear()
+            _LAST_WORLD.update(key=key, world=world)
+        return _LAST_WORLD["world"], []
     except SourceError as error:
         return None, [Problem(error.where, "", "bad scene file", found=error.detail)]
     except (ValueError, TypeError, KeyError) as error:
@@ -227,10 +238,9 @@ def check_reach(prepared: Prepared, world: Any) -> list[Problem]:
         hole_text = f"its hole at ({hole[0]:.0f}, {hole[1]:.0f}, {hole[2]:.0f}) mm"
         flange = F2B[:3, 3]
         flange_text = f"({flange[0]:.0f}, {flange[1]:.0f}, {flange[2]:.0f}) mm"
-        where = _scene_station_where(task.cell.scene, code, "position_mm")
         reached = reach(F2B)
-        if reached is not True:
-            problems.append(Problem(where, "", f"station {code} is out of the arm's reach",
+        if reached is not True:  # (the scene is read again for a position only when there is a problem)
+            problems.append(Problem(_scene_station_where(task.cell.scene, code, "position_mm"), "", f"station {code} is out of the arm's reach",
                                     "a hole the arm can bring the pin to (UR10 nominal model, from the scene's "
                                     "start pose)", f"{hole_text}; the flange pose aimed for, pin in the hole, at "
                                     f"{flange_text}: {reached}",
@@ -238,7 +248,8 @@ def check_reach(prepared: Prepared, world: Any) -> list[Problem]:
             continue
         outside = [axis for axis, value, a, b in zip("xyz", flange, low, high) if not a <= value <= b]
         if outside:
-            problems.append(Problem(where, "", f"station {code} is outside the task's workspace",
+            problems.append(Problem(_scene_station_where(task.cell.scene, code, "position_mm"), "",
+                                    f"station {code} is outside the task's workspace",
                                     f"the flange inside safety.workspace_mm (min {_mm_list(low)}, max "
                                     f"{_mm_list(high)})", f"{hole_text}; the flange pose aimed for, pin in the hole, "
                                     f"at {flange_text} ({', '.join(outside)} outside)",

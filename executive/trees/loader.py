@@ -801,12 +801,6 @@ def _value_problem(param: Param, value: Any, what: str, expected: str, wrong: st
     return f"{wrong} {what}", expected
 
 
-def _walk(spec: _Spec) -> Iterable[_Spec]:
-    yield spec
-    for child in spec.children:
-        yield from _walk(child)
-
-
 # -- building ----------------------------------------------------------------------------------------
 
 def _build(spec: _Spec, stand_ins: bool | StandInFactory) -> py_trees.behaviour.Behaviour:

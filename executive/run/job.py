@@ -12,7 +12,6 @@ simulated cell) automatic answers. On a real cell the job asks the operator once
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import sys
 import time
@@ -26,11 +25,11 @@ import py_trees
 import structlog
 from py_trees.common import Status
 
-from executive.run.console import SINKS, console_muted, open_log_beside
-from executive.run.preflight import check_run
+from executive.run.console import SINKS, console_muted, open_log_beside, short_path
+from executive.run.preflight import check_run, scene_warnings
 from executive.journal.recording import Recording, journal_job
-from executive.trees.prepare import Prepared, TaskHooks, get_task_hooks, prepare
-from executive.trees.problems import Problem, TreeError, flag, print_problems
+from executive.trees.prepare import Prepared, only_stations, prepare
+from executive.trees.problems import TreeError, plural, print_problems
 from executive.run.report import station_summary, station_table, summary
 from executive.trees.runner import Runner, setup_tree, shutdown_tree
 from executive.trees.task import Task, load_task
@@ -235,14 +234,14 @@ def print_report(prepared: Prepared, results: list[dict], search: dict | None, o
     if search is not None and search_from is not None:
         print(f"search: not run (resumed); the start poses come from {search_from}", file=out)
     elif search is not None:
-        print(f"search ({search['strategy']}): {search['poses']} camera poses, saw {', '.join(search['codes_seen']) or 'nothing'}"
+        print(f"search ({search['strategy']}): {plural(int(search['poses']), 'camera pose')}, saw {', '.join(search['codes_seen']) or 'nothing'}"
               + (f"; NOT FOUND: {', '.join(search['missing'])}" if search["missing"] else ""), file=out)
     for result in results:
         print(file=out)
         print(station_table(result["code"], storage.get(f"/station/{result['code']}/steps", [])), file=out)
         print(station_summary(result), file=out)
     aligned = sum(r["aligned"] for r in results)
-    print(f"\n{prepared.task.name}: {aligned}/{len(results)} stations aligned", file=out)
+    print(f"\n{prepared.task.name}: {aligned}/{plural(len(results), 'station')} aligned", file=out)
 
 
 def baseline_grid_poses(prepared: Prepared, seed: int) -> int | None:
@@ -273,10 +272,10 @@ def report_other_job(prepared: Prepared, runner: Runner, root, backends: Backend
     for node in root.iterate():
         message = getattr(node, "feedback_message", "")
         if message and node.status in (Status.SUCCESS, Status.FAILURE) and not node.children:
-            print(f"{getattr(node, 'path', node.name)}: {node.status.value}: {message}")
+            print(f"{short_path(getattr(node, 'path', node.name))}: {node.status.value}: {message}")
     ok = root.status == Status.SUCCESS
     outcome = "done" if ok else "stopped" if runner.halted else "FAILED"
-    print(f"{prepared.task.name}: {outcome}; {runner.tick_count} ticks, "
+    print(f"{prepared.task.name}: {outcome}; {plural(runner.tick_count, 'tick')}, "
           f"{backends.values['clock'].now():.1f} s simulated, {wall_s:.1f} s wall")
     if runner.halted:
         print_halt(runner)
@@ -330,25 +329,6 @@ def exit_code(results: list[dict]) -> int:
     return EXIT_STATION_FAILED
 
 
-def only_stations(codes: list[str]) -> TaskHooks:
-    """The installed task hooks, with the for_each station list cut down to ``codes`` (all if empty)."""
-    hooks = get_task_hooks()
-    if not codes:
-        return hooks
-
-    def context(task: Task, table: Any) -> dict[str, Any]:
-        full = dict(hooks.context(task, table))
-        known = [item["code"] for item in full.get("stations", [])]
-        unknown = [code for code in codes if code not in known]
-        if unknown:
-            raise TreeError([Problem(flag("--only", code), "", "station not in the task table",
-                                     "one of " + ", ".join(known), repr(code)) for code in unknown])
-        full["stations"] = [item for item in full["stations"] if item["code"] in codes]
-        return full
-
-    return dataclasses.replace(hooks, context=context)
-
-
 @dataclass
 class Execution:
     """A finished run: what was prepared, the backends, the runner, how it ended, its journal."""
@@ -381,6 +361,8 @@ def execute(task: Task, args: Any, *, tick_hooks: tuple = (), journal: bool = Tr
     if problems:
         print_problems(TreeError(problems), str(task.path))
         return EXIT_BAD_INPUT
+    for warning in scene_warnings(prepared):
+        print(f"run-tree: warning: {warning}", file=sys.stderr)
     seed = args.seed if getattr(args, "seed", None) is not None else (task.cell.seed or 0)
     py_trees.blackboard.Blackboard.storage.clear()
     operator = make_operator(task, args)
@@ -514,7 +496,7 @@ def run_job(task: Task, args: Any, *, tick_hooks: tuple = (), frame_sink: Any = 
     seeded = getattr(run.recording, "seeded", {}) if run.recording else {}
     search_from = str(args.resume) if "/search" in seeded and seeded["/search"] is search else None
     print_report(prepared, results, search, search_from=search_from)
-    print(f"{runner.tick_count} ticks, {backends.values['clock'].now():.1f} s simulated, {run.wall_s:.1f} s wall")
+    print(f"{plural(runner.tick_count, 'tick')}, {backends.values['clock'].now():.1f} s simulated, {run.wall_s:.1f} s wall")
     if runner.halted:
         print_halt(runner)
     if getattr(args, "summary_json", None):

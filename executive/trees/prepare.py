@@ -15,6 +15,7 @@ task table's top-level lists are the ``for_each`` lists (``stations: [...]`` giv
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import importlib
 import importlib.util
@@ -27,7 +28,7 @@ from types import ModuleType
 from typing import Any
 
 from executive.trees.declarations import Param
-from executive.trees.problems import Problem, TreeError, describe
+from executive.trees.problems import Problem, TreeError, describe, flag
 from executive.trees.registry import REGISTRY, Registry, import_error_text
 from executive.trees.task import LeafModule, Task, load_task
 from executive.trees.loader import StandInFactory, Tree, load_tree
@@ -112,8 +113,10 @@ def check_task_parameters(task: Task, declared: Iterable[Param]) -> list[Problem
             expected, _ = param.check(task.parameters[param.name])
             if expected:
                 where = task.parameter_sources.get(param.name, Where(str(task.path), 0, 0))
-                problems.append(Problem(where, "", f"bad task parameter {param.name!r}", expected,
-                                        describe(task.parameters[param.name])))
+                message = f"bad task parameter {param.name!r}"
+                if param.out_of_range(task.parameters[param.name]):
+                    message, expected = f"task parameter {param.name!r} out of range", param.range_expected()
+                problems.append(Problem(where, "", message, expected, describe(task.parameters[param.name])))
     return problems
 
 
@@ -249,3 +252,22 @@ def prepare(task: Task | str | Path, hooks: TaskHooks | None = None, *, registry
         raise TreeError(problems)
     assert tree is not None and context is not None
     return Prepared(task, calibration, task_table, context, tree)
+
+
+def only_stations(codes: list[str]) -> TaskHooks:
+    """The installed task hooks, with the for_each station list cut down to ``codes`` (all if empty)."""
+    hooks = get_task_hooks()
+    if not codes:
+        return hooks
+
+    def context(task: Task, table: Any) -> dict[str, Any]:
+        full = dict(hooks.context(task, table))
+        known = [item["code"] for item in full.get("stations", [])]
+        unknown = [code for code in codes if code not in known]
+        if unknown:
+            raise TreeError([Problem(flag("--only", code), "", "station not in the task table",
+                                     "one of " + ", ".join(known), repr(code)) for code in unknown])
+        full["stations"] = [item for item in full["stations"] if item["code"] in codes]
+        return full
+
+    return dataclasses.replace(hooks, context=context)

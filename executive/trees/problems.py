@@ -13,7 +13,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
-from skills.yamlsource import Where
+from skills.yamlsource import Where, unquoted_number_note
 
 
 @dataclass(frozen=True)
@@ -34,6 +34,8 @@ class Problem:
     follow_on: bool = False
     #: how many other instances of one template (a subtree expanded per station) had the same problem
     repeats: int = 0
+    #: what to do about it, when that is more than a closer name (``suggestion``)
+    hint: str | None = None
 
     def __str__(self) -> str:
         text = f"{self.where}: {self.message}"
@@ -45,6 +47,8 @@ class Problem:
             text += f": expected {self.expected}" if self.expected else f": {self.found}"
         if self.suggestion:
             text += f" (did you mean {self.suggestion!r}?)"
+        if self.hint:
+            text += f"; {self.hint}"
         if self.repeats:
             text += f"; the same in {self.repeats} other instance{'s' if self.repeats != 1 else ''}"
         if self.follow_on:
@@ -107,11 +111,29 @@ def describe(value: object) -> str:
     """A short 'found' text: the value and its YAML-ish type."""
     names = {bool: "boolean", int: "integer", float: "number", str: "string", type(None): "null"}
     kind = "list" if isinstance(value, list) else "mapping" if isinstance(value, dict) else None
-    kind = kind or names.get(type(value), type(value).__name__)
+    kind = kind or names.get(type(value)) or next(
+        (name for kind_type, name in names.items() if isinstance(value, kind_type)), type(value).__name__)
     text = repr(value)
     if len(text) > 60:
         text = text[:57] + "..."
+    if getattr(value, "written", None):  # an unquoted 040711, read as the octal number 16841
+        return f"{text} ({kind}; {unquoted_number_note(value)})"
     return f"{text} ({kind})"
+
+
+def plural(count: int, word: str, many: str | None = None) -> str:
+    """``1 station``, ``3 stations``: the plural only when plural (``many`` for an irregular one)."""
+    return f"{count} {word if count == 1 else many or word + 's'}"
+
+
+def display_path(path: object) -> str:
+    """A file name for messages: relative to the working directory when below it."""
+    from pathlib import Path
+
+    try:
+        return str(Path(str(path)).resolve().relative_to(Path.cwd()))
+    except (ValueError, OSError):
+        return str(path)
 
 
 def flag(option: str, value: object) -> Where:

@@ -121,8 +121,8 @@ class TestTaskLeaves:
         assert cli.main(["--check", str(task)]) == 2
         err = capsys.readouterr().err
         assert "Traceback" not in err
-        assert f"{tmp_path / 'count.tree.yaml'}:4:19: mistyped parameter 'ticks' of 'count_ticks' at count: " \
-               "expected integer in [1, 100], found 0 (integer)" in err
+        assert f"{tmp_path / 'count.tree.yaml'}:4:19: parameter 'ticks' of 'count_ticks' out of range at count: " \
+               "expected 1-100, found 0 (integer)" in err
         assert "unknown parameter of 'count_ticks' at count: expected one of ticks, found 'tick' (did you mean 'ticks'?)" in err
 
     def test_a_missing_file_is_a_problem_at_the_tasks_line(self, tmp_path, cleanup, capsys):

@@ -1,6 +1,6 @@
 """The real-cell path run against the simulated cell: ur-rtde to ur-sim-controller, cv2.VideoCapture to
 ur-sim-cameras' MJPEG streams (with a camera's latency and buffers), an operator; the true error is
-scored outside the job, from the camera server's truth log. Addresses 127.0.0.80-89 are this module's.
+scored outside the job, from the camera server's truth log. Addresses 127.0.0.80-98 are this module's.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 import pytest
 
-from skills.sim.hil import HILCell
+from skills.sim.hil import HILCell, station_done_times
 from skills.vision.calibration_file import load_calibration
 from skills.vision.frames import Frame
 from skills.vision.service import VisionService
@@ -75,25 +75,6 @@ class TestCameraServer:
                 cell.set_stream("local", "sleepy")
 
 
-def station_times(journal_path: Path) -> dict[str, float]:
-    """When each station was done, as wall time (s since the epoch), from the journal: the start of the
-    tick after the one that wrote its result (that tick's capture may end after the tick's start; the
-    arm leaves the station in a later tick)."""
-    from executive.journal import read_journal
-
-    journal = read_journal(journal_path)
-    origin = journal.header["cell"]["wall_clock_origin_epoch_s"]
-    ticks = [record["tick"] for record in journal.ticks]
-    t_of = {record["tick"]: record.get("t") for record in journal.ticks}
-    out = {}
-    for tick, _, key, _ in journal.writes():
-        parts = key.strip("/").split("/")
-        later = [t for t in ticks if t > tick]
-        if len(parts) == 3 and parts[0] == "station" and parts[2] == "result" and later and t_of.get(later[0]) is not None:
-            out[parts[1]] = origin + float(t_of[later[0]])
-    return out
-
-
 def run_job(task: Path, *arguments: str, timeout: float = 600.0, cwd: Path | None = None):
     import os
     import subprocess
@@ -137,7 +118,7 @@ def line3_on_the_real_path(tmp_path: Path, hosts: tuple[str, str], only: list[st
         stations = json.loads(summary.read_text())["stations"]
         assert [s["aligned"] for s in stations] == [True] * len(only)
         assert all("true_lateral_mm" not in s for s in stations)  # the job knows no truth
-        errors = cell.pin_errors(station_times(journal))
+        errors = cell.pin_errors(station_done_times(journal))
     assert sorted(errors) == sorted(only)
     real = {code: error.lateral_mm for code, error in errors.items()}
     if len(only) > 1:  # one station's error is one draw of the arm's repeatability: the line's total is compared
@@ -224,3 +205,52 @@ class TestTeaching:
                                 stdin=subprocess.DEVNULL, cwd=tmp_path, env={**os.environ, "PYTHONPATH": str(ROOT)})
         assert result.returncode == 2, result.stderr[-2000:]
         assert "--operator" in result.stderr and "Traceback" not in result.stderr
+
+
+class TestCalibration:
+    """Calibration on the real-cell path: the person places the boards, the tree visits its views."""
+
+    def test_a_small_calibration(self, tmp_path):
+        """Six views per stage through ur-rtde and the streams: the file is close to the simulator's truth
+        (the bounds of the embedded six-view test, tests/test_calibrate_tree.py)."""
+        from test_calibrate_tree import check_against_truth
+
+        scene, seed = ROOT / "tasks/calibration.scene.yaml", 20221213
+        output = tmp_path / "rig.calibration.yaml"
+        with HILCell(tmp_path / "hil", scene, seed, "127.0.0.90", "127.0.0.91", latency_ms=150.0, buffer_frames=4) as cell:
+            task = cell.task_file(ROOT / "tasks/calibrate.yaml", parameters={"intrinsic_views": 6, "extrinsic_poses": 6, "output": str(output)},
+                                  cameras={name: {"latency_ms": 150, "timeout_s": 10} for name in ("global", "local")})
+            code, out, err, person = run_with_person(cell, task, tmp_path)
+        assert code == 0, out[-2000:] + err[-2000:]
+        assert any("place the calibration boards" in p for p in person.prompts)
+        check_against_truth(output, G2P_bounds=(0.05, 1.0), F2P_bounds=(0.1, 3.0), focal_bound=2e-3)
+
+
+class TestCellCheck:
+    """run-tree --check-cell on the real-cell path."""
+
+    def run_check(self, task: Path):
+        return run_job(task, "--check-cell", timeout=300)
+
+    def test_the_cell_passes_then_fails_with_a_stream_stopped(self, tmp_path):
+        """A ready cell passes; with the local stream closed, the check fails on a line naming that camera."""
+        with HILCell(tmp_path / "hil", SCENE, 3, "127.0.0.92", "127.0.0.93", latency_ms=150.0) as cell:
+            task = cell.task_file(ROOT / "tasks/line3.yaml", cameras={name: {"latency_ms": 150, "timeout_s": 10} for name in ("global", "local")})
+            ready = self.run_check(task)
+            assert ready.returncode == 0, ready.stdout[-3000:] + ready.stderr[-2000:]
+            assert "PASS  robot" in ready.stdout and "PASS  local camera" in ready.stdout
+            cell.set_stream("local", "closed")
+            stopped = self.run_check(task)
+        assert stopped.returncode == 2, stopped.stdout[-3000:]
+        failed = [line for line in stopped.stdout.splitlines() if line.startswith("FAIL")]
+        assert failed and all("local camera" in line for line in failed), failed
+
+    def test_local_control_fails(self, tmp_path):
+        """The pendant in local control: the check fails on the remote-control line."""
+        with HILCell(tmp_path / "hil", SCENE, 3, "127.0.0.94", "127.0.0.95", latency_ms=150.0,
+                     controller_options=("--local-control",)) as cell:
+            task = cell.task_file(ROOT / "tasks/line3.yaml", cameras={name: {"latency_ms": 150, "timeout_s": 10} for name in ("global", "local")})
+            result = self.run_check(task)
+        assert result.returncode == 2, result.stdout[-3000:]
+        failed = [line for line in result.stdout.splitlines() if line.startswith("FAIL")]
+        assert failed and all("remote control" in line for line in failed), failed

@@ -12,6 +12,7 @@ afterwards, from the truth log the camera server keeps (:meth:`HILCell.pin_error
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import socket
@@ -148,6 +149,26 @@ class HILCell:
         """Evaluation only: each station's true pin-to-hole error with the arm where it truly was at wall
         time ``at[code]`` (s since the epoch)."""
         return pin_errors_at(self.scene, self.seed, self.truth_log, at)
+
+
+def station_done_times(journal_path: Path) -> dict[str, float]:
+    """When each station of a robot-cell run was done, as wall time (s since the epoch), read from its
+    journal (JSON lines): the start of the tick after the one that wrote the station's result (that
+    tick's capture may end after the tick began; the arm leaves the station in a later tick)."""
+    lines = Path(journal_path).read_text(encoding="utf-8").splitlines()
+    header = json.loads(lines[0])
+    origin = float(header["cell"]["wall_clock_origin_epoch_s"])
+    records = [json.loads(line) for line in lines[1:] if line.strip()]
+    ticks = [(r["tick"], r.get("t")) for r in records if "tick" in r]
+    out = {}
+    for index, record in enumerate(records):
+        for _, key, _ in record.get("writes", ()):
+            parts = key.strip("/").split("/")
+            if len(parts) == 3 and parts[0] == "station" and parts[2] == "result":
+                later = [t for tick, t in ticks if tick > record.get("tick", -1) and t is not None]
+                if later:
+                    out[parts[1]] = origin + float(later[0])
+    return out
 
 
 SEAT = re.compile(r"seat target (\d{6}) on the teaching fixture \(mounting (\d+) of (\d+)\)")

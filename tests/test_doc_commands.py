@@ -14,6 +14,8 @@ The conventions (docs/index.md, "Commands in these pages"):
   names must exist in pyproject.toml. ``python -m pytest -q`` alone is the whole suite, this test
   among it: CI runs it, this test does not run it again.
 - A block whose info string has ``file=PATH`` shows part of that file: its text must be in the file.
+- A ``text output`` block shows what the sh block before it printed: its lines must appear in that
+  output, in order (``...`` skips lines; a line ending in ``...`` matches by its beginning).
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ COMMAND_PAGES = sorted([ROOT / "README.md", *(ROOT / "docs").rglob("*.md")])
 PROSE_PAGES = sorted({*COMMAND_PAGES, ROOT / "CHANGELOG.md"})
 SHELL_LANGUAGES = {"", "sh", "bash", "shell", "console", "zsh", "shell-session"}
 MARKERS = {"slow", "no-run"}
+TEXT_MARKERS = {"output"}
 # Pages other parts of the documentation provide (generated, or written beside these): a link to one
 # that does not exist yet is not an error; once it exists it is checked like every other.
 PROVIDED_ELSEWHERE = {"docs/how-to/bring-up.md", "docs/how-to/write-a-leaf.md", "docs/examples/gauge_leaf"} | {
@@ -150,19 +153,68 @@ def environment(copy: Path) -> dict[str, str]:
     return env
 
 
+TIMESTAMP = re.compile(r"\d{8}T\d{6}Z")
+HOME = "/home/me/station-align"  # what an absolute path into the repository reads like in a page
+
+
+def shown_output_problems(block: Block, output: str, copy: Path) -> list[str]:
+    """Where a ``text output`` block differs from what its commands printed.
+
+    The block's lines must appear in the output in order; a line ``...`` skips output lines, a line
+    ending in ``...`` matches any output line that starts with the rest. Journal timestamps and the
+    repository's path are not compared."""
+    def normal(text: str) -> str:
+        return TIMESTAMP.sub("<time>", text.replace(str(copy), HOME)).rstrip()
+
+    lines = [normal(line) for line in output.splitlines()]
+    problems, position = [], 0
+    for offset, wanted in enumerate(block.text.splitlines(), start=1):
+        wanted = normal(wanted)
+        if wanted == "..." or not wanted:
+            continue
+        prefix = wanted[:-3] if wanted.endswith("...") else None
+        for k in range(position, len(lines)):
+            if (lines[k].startswith(prefix) if prefix is not None else lines[k] == wanted):
+                position = k + 1
+                break
+        else:
+            problems.append(f"{block.where}+{offset}: shown output {wanted!r} is not in what the commands printed "
+                            f"(after line {position})")
+            break
+    return problems
+
+
 def run_page(page: Path, tmp_path: Path, include_slow: bool) -> None:
+    """Run the page's commands in order in a fresh copy; check exit codes and the output it shows."""
     copy = fresh_copy(tmp_path)
     env = environment(copy)
-    for command in page_commands(page, include_slow):
-        line = runnable(command)
-        if line is None:
+    output: str | None = None  # what the last sh block that ran printed
+    for block in blocks(page):
+        if block.language == "text" and "output" in block.words:
+            if output is not None:
+                problems = shown_output_problems(block, output, copy)
+                assert not problems, "\n".join(problems) + "\n--- printed:\n" + output[-3000:]
             continue
-        done = subprocess.run(["bash", "-c", line], cwd=copy, env=env, capture_output=True, text=True,
-                              timeout=1800)
-        if done.returncode != command.exit_code:
-            tail = "\n".join((done.stdout + done.stderr).splitlines()[-25:])
-            pytest.fail(f"{command.where}: `{command.text}` exited {done.returncode}, expected "
-                        f"{command.exit_code}; its last output:\n{tail}")
+        if block.language != "sh" or "no-run" in block.words:
+            continue
+        if "slow" in block.words and not include_slow:
+            output = None
+            continue
+        printed, ran = [], False
+        for command in commands(block):
+            line = runnable(command)
+            if line is None:
+                continue
+            ran = True
+            done = subprocess.run(["bash", "-c", line], cwd=copy, env=env, capture_output=True, text=True,
+                                  timeout=1800)
+            printed.append(done.stdout + done.stderr)
+            if done.returncode != command.exit_code:
+                tail = "\n".join((done.stdout + done.stderr).splitlines()[-25:])
+                pytest.fail(f"{command.where}: `{command.text}` exited {done.returncode}, expected "
+                            f"{command.exit_code}; its last output:\n{tail}")
+        if ran:
+            output = "".join(printed)
 
 
 def _ids(pages: list[Path]) -> list[str]:
@@ -195,6 +247,9 @@ class TestConventions:
             if block.language in SHELL_LANGUAGES and block.language != "sh":
                 bad.append(f"{block.where}: a ```{block.language} block: mark it ```sh, ```sh slow or ```sh no-run "
                            f"(or ```text for output)")
+            elif block.language == "text" and set(block.words) - TEXT_MARKERS:
+                bad.append(f"{block.where}: unknown marker(s) {sorted(set(block.words) - TEXT_MARKERS)} on a text "
+                           f"block; expected {sorted(TEXT_MARKERS)}")
             elif block.language == "sh" and set(block.words) - MARKERS:
                 bad.append(f"{block.where}: unknown marker(s) {sorted(set(block.words) - MARKERS)}; "
                            f"expected {sorted(MARKERS)}")
@@ -333,3 +388,14 @@ class TestTheConventionsThemselves:
         assert runnable(Command("x", "python -m pytest -q docs/examples/t.py", 0, False)) == "python -m pytest -q docs/examples/t.py"
         with pytest.raises(AssertionError, match="not in pyproject.toml"):
             runnable(Command("x", "pip install -e '.[nonesuch]'", 0, False))
+
+    def test_shown_output_is_compared_line_by_line(self, tmp_path):
+        """Shown lines appear in order; '...' skips; a trailing '...' matches a beginning; timestamps do not count."""
+        page = tmp_path / "page.md"
+        page.write_text("```text output\nline3: seed 3\n...\njournal: runs/line3-20261224T184421Z.jsonl\n"
+                        "done in ...\n```\n", encoding="utf-8")
+        block = blocks(page)[0]
+        printed = "line3: seed 3\nsearch: 3 views\njournal: runs/line3-20990101T000000Z.jsonl\ndone in 9.3 s\n"
+        assert shown_output_problems(block, printed, tmp_path) == []
+        problems = shown_output_problems(block, printed.replace("seed 3", "seed 4"), tmp_path)
+        assert len(problems) == 1 and "'line3: seed 3' is not in what the commands printed" in problems[0]

@@ -217,7 +217,7 @@ class TestTask:
 
 
 def test_the_readme_example():
-    """The README's example runs as written: target lost in the fine servo, retreat, aligned."""
+    """Line 3's fine servo loses the target, retreats and aligns (the fault example of tutorial step 4)."""
     from executive.faults import FaultPlan, camera_loses_target, when_running
 
     structlog.configure(wrapper_class=structlog.make_filtering_bound_logger(logging.ERROR))

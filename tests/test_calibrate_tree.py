@@ -51,7 +51,7 @@ def errors(estimate: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
 
 
 def check_against_truth(path: Path, G2P_bounds: tuple[float, float], F2P_bounds: tuple[float, float], focal_bound: float = 1e-3,
-                        principal_bound_px: float = 3.0) -> None:
+                        principal_bound_px: float = 3.0, seed: int = 20221213, task_file: str = "calibrate.yaml") -> None:
     """Calibrated rig against the simulator's truth. The true lenses carry a thin-prism term the
     5-coefficient model lacks (source lens_model_mismatch); the fit absorbs it partly into the
     principal point (Weng et al. 1992), which therefore lands within ~2 px of the lens's own."""
@@ -65,8 +65,8 @@ def check_against_truth(path: Path, G2P_bounds: tuple[float, float], F2P_bounds:
     assert rotation < G2P_bounds[0] and translation < G2P_bounds[1]
     rotation, translation = errors(calibration.F2P.matrix, rig.F2P)
     assert rotation < F2P_bounds[0] and translation < F2P_bounds[1]
-    assert calibration.seed == 20221213
-    assert "calibrated by run-tree calibrate.yaml" in calibration.notes
+    assert calibration.seed == seed
+    assert f"calibrated by run-tree {task_file}" in calibration.notes
 
 
 def plan_harness(purpose: str = "extrinsics", max_tilt_deg: float = 25.0, max_aim_deg: float | None = None) -> Harness:

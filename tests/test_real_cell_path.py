@@ -223,7 +223,7 @@ class TestCalibration:
             code, out, err, person = run_with_person(cell, task, tmp_path)
         assert code == 0, out[-2000:] + err[-2000:]
         assert any("place the calibration boards" in p for p in person.prompts)
-        check_against_truth(output, G2P_bounds=(0.05, 1.0), F2P_bounds=(0.1, 3.0), focal_bound=2e-3)
+        check_against_truth(output, G2P_bounds=(0.05, 1.0), F2P_bounds=(0.1, 3.0), focal_bound=2e-3, seed=0, task_file="real.yaml")
 
 
 class TestCellCheck:

@@ -44,10 +44,13 @@ class HILCell:
         controller_host, camera_host: loopback addresses of their own (127.0.0.x).
         speedup: simulated seconds per wall second of the controller.
         latency_ms, buffer_frames, fps: how the cameras stream.
+        payload_kg, payload_cog_mm: the controller installation's payload, as set on its pendant (the
+            rig of the shipped tasks by default).
     """
 
     def __init__(self, workdir: Path, scene: Path, seed: int, controller_host: str, camera_host: str, *,
                  speedup: float = 10.0, latency_ms: float = 150.0, buffer_frames: int = 4, fps: float = 5.0,
+                 payload_kg: float = 1.6, payload_cog_mm: tuple[float, float, float] = (0.0, 0.0, 70.0),
                  controller_options: tuple[str, ...] = ()) -> None:
         self.workdir = Path(workdir)
         self.scene = Path(scene).resolve()
@@ -57,6 +60,7 @@ class HILCell:
         self.truth_log = self.workdir / "truth.jsonl"
         self._controller_command = [sys.executable, "-m", "skills.sim.ur_controller", "--host", controller_host,
                                     "--scene", str(self.scene), "--seed", str(self.seed), "--speedup", f"{speedup:g}",
+                                    "--payload", f"{payload_kg:g}", "--payload-cog", ",".join(f"{v:g}" for v in payload_cog_mm),
                                     *controller_options]
         self._cameras_command = [sys.executable, "-m", "skills.sim.stream_cameras", str(self.scene), "--seed", str(self.seed),
                                  "--controller", controller_host, "--host", camera_host, "--port", str(STREAM_PORT),

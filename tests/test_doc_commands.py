@@ -7,7 +7,8 @@ The conventions (docs/index.md, "Commands in these pages"):
   one copy, so a later command may use an earlier one's files. Each must exit 0, or the code a
   trailing ``# exit N`` names. Lines starting with ``#`` are comments.
 - ``sh slow`` blocks run only under ``pytest -m slow`` (then with the rest of their page, in order).
-- ``sh no-run`` blocks need a real cell, a camera or a running service: never run, but marked.
+- ``sh no-run`` blocks need a real cell, a camera or a running service, or install a package into the
+  environment: never run, but marked.
 - Any other block that looks like a shell (``bash``, ``shell``, ``console``, ``zsh``, or no language)
   is an error, and so is a command in an indented code block: every command is either run or marked.
 - ``pip install`` is not run (it would change the environment these tests run in); each extra it
@@ -15,7 +16,8 @@ The conventions (docs/index.md, "Commands in these pages"):
   among it: CI runs it, this test does not run it again.
 - A block whose info string has ``file=PATH`` shows part of that file: its text must be in the file.
 - A ``text output`` block shows what the sh block before it printed: its lines must appear in that
-  output, in order (``...`` skips lines; a line ending in ``...`` matches by its beginning).
+  output, in order (``...`` skips lines; a line ending in ``...`` matches by its beginning). After a
+  block that did not run (``no-run``, or ``slow`` in the default run) it is not checked.
 """
 
 from __future__ import annotations
@@ -195,10 +197,10 @@ def run_page(page: Path, tmp_path: Path, include_slow: bool) -> None:
                 problems = shown_output_problems(block, output, copy)
                 assert not problems, "\n".join(problems) + "\n--- printed:\n" + output[-3000:]
             continue
-        if block.language != "sh" or "no-run" in block.words:
+        if block.language != "sh":
             continue
-        if "slow" in block.words and not include_slow:
-            output = None
+        if "no-run" in block.words or ("slow" in block.words and not include_slow):
+            output = None  # what it prints may be shown; it is not what the block before printed
             continue
         printed, ran = [], False
         for command in commands(block):
@@ -399,3 +401,17 @@ class TestTheConventionsThemselves:
         assert shown_output_problems(block, printed, tmp_path) == []
         problems = shown_output_problems(block, printed.replace("seed 3", "seed 4"), tmp_path)
         assert len(problems) == 1 and "'line3: seed 3' is not in what the commands printed" in problems[0]
+
+    def test_output_shown_after_a_block_not_run_is_not_checked(self, tmp_path):
+        """Output shown after an ``sh no-run`` block (or, in the default run, an ``sh slow`` one) is not compared
+        with what an earlier block printed; output shown after a block that ran is."""
+        page = tmp_path / "page.md"
+        page.write_text("```sh\necho ran\n```\n\n```text output\nran\n```\n\n"
+                        "```sh no-run\nrun-tree tasks/my_cell.yaml --robot ur://HOST\n```\n\n"
+                        "```text output\nmy_cell: seed 3, 3 stations\n```\n\n"
+                        "```sh slow\necho slow\n```\n\n```text output\nslow\n```\n", encoding="utf-8")
+        run_page(page, tmp_path / "default", include_slow=False)
+        run_page(page, tmp_path / "slow", include_slow=True)
+        page.write_text(page.read_text(encoding="utf-8").replace("echo slow", "echo fast"), encoding="utf-8")
+        with pytest.raises(AssertionError, match="shown output 'slow' is not in what the commands printed"):
+            run_page(page, tmp_path / "fast", include_slow=True)

@@ -22,22 +22,29 @@ from executive.trees.registry import REGISTRY, load_plugins
 ROOT = Path(__file__).resolve().parents[1]
 PAGE = ROOT / "docs" / "how-to" / "write-a-leaf.md"
 EXAMPLE = ROOT / "docs" / "examples" / "gauge_leaf"
-BLOCK = re.compile(r"^```(\w+)\n(.*?)^```", re.MULTILINE | re.DOTALL)
+BLOCK = re.compile(r"^```(\w+)([^\n]*)\n(.*?)^```", re.MULTILINE | re.DOTALL)
+
+
+def page_blocks() -> list[tuple[str, list[str], str]]:
+    """The page's fenced blocks in order: language, the info string's other words, body."""
+    return [(lang, words.split(), body) for lang, words, body in BLOCK.findall(PAGE.read_text(encoding="utf-8"))]
 
 
 def blocks(language: str) -> list[str]:
-    return [body for lang, body in BLOCK.findall(PAGE.read_text(encoding="utf-8")) if lang == language]
+    return [body for lang, _, body in page_blocks() if lang == language]
 
 
-def commands() -> list[tuple[str, list[str]]]:
-    """The page's commands (``$ ...`` in console blocks), each with the output lines shown after it."""
-    found: list[tuple[str, list[str]]] = []
-    for body in blocks("console"):
-        for line in body.splitlines():
-            if line.startswith("$ "):
-                found.append((line[2:], []))
-            else:
-                found[-1][1].append(line)
+def commands() -> list[tuple[str, list[str], bool]]:
+    """The page's commands (one per line of its ``sh`` blocks, as tests/test_doc_commands.py reads them), each
+    with the lines of the ``text output`` block after its block (for the block's last command) and whether its
+    block is marked ``no-run``."""
+    found: list[tuple[str, list[str], bool]] = []
+    for lang, words, body in page_blocks():
+        if lang == "sh":
+            lines = [line for line in body.splitlines() if line.strip() and not line.lstrip().startswith("#")]
+            found.extend((line, [], "no-run" in words) for line in lines)
+        elif lang == "text" and "output" in words and found and not found[-1][1]:
+            found[-1][1].extend(body.splitlines())
     return found
 
 
@@ -85,10 +92,18 @@ class TestThePage:
         assert checked >= 6
 
     def test_the_commands_are_run_tree_python_and_pip(self):
-        """The page's commands use only the programs the tests know how to run."""
-        programs = [shlex.split(command)[0] for command, _ in commands()]
+        """The page's commands use only the programs the tests know how to run; from `pip install` on they are
+        marked ``no-run`` (they would change the environment), and none before it is."""
+        found = commands()
+        programs = [shlex.split(command)[0] for command, _, _ in found]
         assert set(programs) == {"run-tree", "python", "pip"}
-        assert programs.index("pip") > 0  # something runs before installing (the fast test runs that part)
+        first_pip = programs.index("pip")
+        assert first_pip > 0  # something runs before installing (the fast test runs that part)
+        assert [no_run for _, _, no_run in found] == [k >= first_pip for k in range(len(found))]
+
+    def test_every_command_shows_its_output(self):
+        """Each ``sh`` block of the page has one command and a ``text output`` block after it."""
+        assert all(shown for _, shown, _ in commands())
 
 
 @pytest.fixture
@@ -102,12 +117,13 @@ def forget_gauge_leaf():
 
 
 def test_the_commands_before_installing(tmp_path, monkeypatch, capsys, forget_gauge_leaf):
-    """Up to `pip install`: run-tree --skills, --check and the run (in this process), the example's tests."""
+    """Up to `pip install` (the blocks not marked ``no-run``): run-tree --skills, --check and the run (in this
+    process), the example's tests."""
     monkeypatch.chdir(copy_example(tmp_path))
     ran = 0
-    for command, shown in commands():
+    for command, shown, no_run in commands():
         program, *args = shlex.split(command)
-        if program == "pip":
+        if no_run:
             break
         if program == "run-tree":
             code = cli.main(args)
@@ -145,7 +161,7 @@ def test_every_command_in_a_new_environment(tmp_path):
     programs = {"run-tree": [python, "-m", "executive.cli"], "python": [python],
                 # --no-deps: station-align is this checkout (PYTHONPATH); no isolation, no index: offline
                 "pip": [python, "-m", "pip", "--disable-pip-version-check"]}
-    for command, shown in commands():
+    for command, shown, _ in commands():
         program, *args = shlex.split(command)
         if program == "pip":
             args = [*args, "--no-deps", "--no-build-isolation", "--no-index", "--no-cache-dir"]

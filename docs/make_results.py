@@ -212,6 +212,31 @@ def alignment_table(data: dict[str, Any]) -> list[str]:
     return lines
 
 
+REAL_PATH_SHOWN = [  # key, label, decimals, target
+    ("aligned_real", "stations aligned on the real-cell path", 0, "all"),
+    ("aligned_embedded", "stations aligned, embedded", 0, "all"),
+    ("lateral_mm_median_real", "true lateral error, median, real-cell path, mm", 3, ""),
+    ("lateral_mm_median_embedded", "true lateral error, median, embedded, mm", 3, ""),
+    ("lateral_sum_ratio", "total true lateral error, real-cell path over embedded", 2, "≤ 1.5"),
+    ("stale_frames", "frames exposed before the motion they follow ended", 0, "0"),
+    ("observations", "camera observations checked", 0, ""),
+    ("wall_s_per_station_real", "wall time per station, real-cell path, s", 1, ""),
+    ("wall_s_per_station_embedded", "wall time per station, embedded, s", 1, ""),
+]
+
+
+def real_path_table(data: dict[str, Any]) -> list[str]:
+    results = data["results"]
+    lines = [f"Line 3 on seeds {', '.join(str(s) for s in results['seeds'])}: each seed's cell run embedded and on the "
+             f"real-cell path (ur-rtde to the controller simulator, OpenCV on MJPEG streams with "
+             f"{results['latency_ms']:g} ms latency and {results['buffer_frames']} buffered frames, an operator file), "
+             f"{results['stations_run']} stations each way.", ""]
+    lines += markdown_table(["metric", "key", "measured", "target"],
+                            [[label, f"`{key}`", fixed(results.get(key), decimals), target]
+                             for key, label, decimals, target in REAL_PATH_SHOWN if key in results])
+    return lines
+
+
 BENCHES: dict[str, Bench] = {
     "ticks": Bench("Executive overhead per tick", ("bench/ticks.py", "--json", "{json}"),
                    "What one tick of the job tree costs, beside py_trees' own tick.", ticks_table),
@@ -226,6 +251,10 @@ BENCHES: dict[str, Bench] = {
                         "--workers", "1"),
                        "The true pin-to-hole error on the realistic simulated cell (a short run: the bench's "
                        "defaults are 20 line 3 repeats and 50 repeats of station 1).", alignment_table),
+    "real_path": Bench("The real-cell path", ("bench/real_path.py", "--json", "{json}"),
+                       "Line 3 through ur-rtde, network camera streams and an operator, beside the embedded run "
+                       "of the same seeds: the same stations aligned, the error no worse, no stale frame.",
+                       real_path_table),
 }
 
 

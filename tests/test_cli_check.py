@@ -359,9 +359,9 @@ class TestCheckFindsWhatTheRunWouldFail:
         edit(line3, "max: [1400, 1400, 1600]", "max: [1400, 600, 1600]")
         assert cli.main(["--check", str(line3)]) == 2
         err = capsys.readouterr().err
-        assert ("tasks/line3.scene.yaml:31:25: station 031012 is outside the task's workspace: expected the flange "
+        assert ("tasks/line3.yaml:11:17: station 031012 is outside the task's workspace: expected the flange "
                 "inside safety.workspace_mm (min [-1400, -1400, -300], max [1400, 600, 1600]), found its hole at "
-                "(950, 960, 560) mm; the flange pose aimed for, pin in the hole, at ") in err
+                "(950, 960, 560) mm (tasks/line3.scene.yaml:31:25); the flange pose aimed for, pin in the hole, at ") in err
         assert "(y outside); widen safety.workspace_mm in line3.yaml, or move the hole" in err
 
     def test_a_table_taught_with_the_global_camera(self, line3, capsys, monkeypatch):

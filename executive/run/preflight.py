@@ -162,6 +162,18 @@ def _scene_station_where(scene_path: Path, code: str, key: str = "code") -> Wher
     return Where(display_path(scene_path), 0, 0)
 
 
+def _workspace_where(task_path: Path) -> Where:
+    """Where the task file writes ``safety.workspace_mm`` (the task file itself when it cannot tell)."""
+    try:
+        doc = yamlsource.load(display_path(task_path))
+        safety = doc.get("safety")
+        if isinstance(safety, dict) and "workspace_mm" in safety:
+            return safety.where_of("workspace_mm")
+    except (SourceError, AttributeError, TypeError):
+        pass
+    return Where(display_path(task_path), 0, 0)
+
+
 _LAST_WORLD: dict[str, Any] = {}
 
 
@@ -247,12 +259,13 @@ def check_reach(prepared: Prepared, world: Any) -> list[Problem]:
                                     hint="move the hole (or the part) nearer the arm"))
             continue
         outside = [axis for axis, value, a, b in zip("xyz", flange, low, high) if not a <= value <= b]
-        if outside:
-            problems.append(Problem(_scene_station_where(task.cell.scene, code, "position_mm"), "",
+        if outside:  # at the workspace the task declares (the hole's line in the scene is in the message)
+            at = _scene_station_where(task.cell.scene, code, "position_mm")
+            problems.append(Problem(_workspace_where(task.path), "",
                                     f"station {code} is outside the task's workspace",
                                     f"the flange inside safety.workspace_mm (min {_mm_list(low)}, max "
-                                    f"{_mm_list(high)})", f"{hole_text}; the flange pose aimed for, pin in the hole, "
-                                    f"at {flange_text} ({', '.join(outside)} outside)",
+                                    f"{_mm_list(high)})", f"{hole_text} ({at}); the flange pose aimed for, pin in "
+                                    f"the hole, at {flange_text} ({', '.join(outside)} outside)",
                                     hint=f"widen safety.workspace_mm in {task.path.name}, or move the hole"))
     return problems
 

@@ -121,8 +121,9 @@ def line3_on_the_real_path(tmp_path: Path, hosts: tuple[str, str], only: list[st
         errors = cell.pin_errors(station_done_times(journal))
     assert sorted(errors) == sorted(only)
     real = {code: error.lateral_mm for code, error in errors.items()}
-    if len(only) > 1:  # one station's error is one draw of the arm's repeatability: the line's total is compared
-        assert sum(real.values()) <= 1.5 * sum(embedded.values()), (real, embedded)
+    # The same seed's cell both ways: the errors agree closely (bench/real_path.py); 0.02 mm of room for a
+    # station whose embedded error is itself tiny.
+    assert sum(real.values()) <= 1.5 * sum(embedded.values()) + 0.02, (real, embedded)
     assert max(real.values()) < 0.25 and max(error.angle_deg for error in errors.values()) < 0.1, (real, embedded)
     found = check_journal(journal, safety_envelope(load_task(task)))
     assert found.observations >= 4 * len(only) and found.stale_frames == [], found.stale_frames[:3]

@@ -34,7 +34,7 @@ from executive.run.console import configure as configure_console
 from executive.trees.display import render_tree, show_tree
 from executive.run.preflight import check_run, operator_notes, scene_warnings
 from executive.trees.prepare import only_stations, prepare
-from executive.trees.problems import TreeError, print_problems
+from executive.trees.problems import TreeError, plural, print_problems
 from executive.trees.registry import REGISTRY, PluginError, load_plugins, skills_text
 from executive.trees.prepare import load_task_leaves
 from executive.trees.task import load_task, with_overrides  # noqa: F401  (with_overrides: part of the CLI's API)
@@ -263,7 +263,7 @@ def _dispatch(argv: Sequence[str] | None) -> int:
                 for note in operator_notes(prepared, args):
                     print(f"run-tree: note: {note}")
                 nodes = len(prepared.tree.nodes)
-                print(f"run-tree: {args.task}: ok ({nodes} nodes from {len(prepared.tree.files)} tree files)")
+                print(f"run-tree: {args.task}: ok ({plural(nodes, 'node')} from {plural(len(prepared.tree.files), 'tree file')})")
             elif args.show_tree:
                 print(show_tree(prepared.tree.root))
             else:

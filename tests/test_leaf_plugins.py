@@ -96,7 +96,7 @@ class TestTaskLeaves:
         assert "  param ticks: integer in [1, 100], default 3. how many ticks to run" in out
         assert "\nwait: " in out and "  from: built-in" in out  # everything else is still listed
         assert cli.main(["--check", str(task)]) == 0
-        assert "ok (1 nodes from 1 tree files)" in capsys.readouterr().out
+        assert "ok (1 node from 1 tree file)" in capsys.readouterr().out
         harness = Harness.from_task(task, backends="none")
         assert harness.tick(2) == Status.RUNNING
         assert harness.tick() == Status.SUCCESS

@@ -163,15 +163,13 @@ def station_done_times(journal_path: Path) -> dict[str, float]:
     header = json.loads(lines[0])
     origin = float(header["cell"]["wall_clock_origin_epoch_s"])
     records = [json.loads(line) for line in lines[1:] if line.strip()]
-    ticks = [(r["tick"], r.get("t")) for r in records if "tick" in r]
+    timed = [r for r in records if "tick" in r and r.get("t") is not None]  # in tick order
     out = {}
-    for index, record in enumerate(records):
+    for index, record in enumerate(timed):
         for _, key, _ in record.get("writes", ()):
             parts = key.strip("/").split("/")
-            if len(parts) == 3 and parts[0] == "station" and parts[2] == "result":
-                later = [t for tick, t in ticks if tick > record.get("tick", -1) and t is not None]
-                if later:
-                    out[parts[1]] = origin + float(later[0])
+            if len(parts) == 3 and parts[0] == "station" and parts[2] == "result" and index + 1 < len(timed):
+                out[parts[1]] = origin + float(timed[index + 1]["t"])
     return out
 
 

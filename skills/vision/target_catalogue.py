@@ -27,9 +27,10 @@ import numpy as np
 
 from skills.keys import Key, names
 from skills.vision.calibration_file import (
-    MAX_MAGNITUDE, check_format, field_of, number, quote, read_array, read_number, require_mapping,
+    MAX_MAGNITUDE, check_format, field_of, number, quote, require_mapping,
 )
 from skills.vision.targets import DOT_NAMES, parse_code
+from skills.vision.task_table import read_dots
 from skills.yamlsource import SourceError, Where, load
 
 FORMAT = "target/1"
@@ -117,21 +118,7 @@ def load_target(path: str | Path) -> MeasuredTarget:
     if str(code) != path.stem:
         raise SourceError(root.where_of("code"), f"key 'code': expected {path.stem!r} (the file is named after its target), "
                           f"found {str(code)!r}")
-    diameter = read_number(root, "dot_diameter_mm", minimum=0.0)
-    if diameter <= 0:
-        raise SourceError(root.where_of("dot_diameter_mm"), f"key 'dot_diameter_mm': expected a positive number, found {diameter}")
-    dots = field_of(root, "dots")
-    if not isinstance(dots, list) or len(dots) != len(DOT_NAMES):
-        found = f"{len(dots)} dots" if isinstance(dots, list) else type(dots).__name__
-        raise SourceError(root.where_of("dots"), f"key 'dots': expected {len(DOT_NAMES)} dots ({', '.join(DOT_NAMES)}), found {found}")
-    Q = []
-    for j, (dot, name) in enumerate(zip(dots, DOT_NAMES)):
-        key = f"dots[{j}]"
-        dot = require_mapping(dot, key, dots.where_of(j))
-        found_name = field_of(dot, "name", key)
-        if str(found_name) != name:
-            raise SourceError(dot.where_of("name"), f"key '{key}.name': expected {name} (order {', '.join(DOT_NAMES)}), found {found_name!r}")
-        Q.append(read_array(dot, "Q_mm", (3,), key))
+    diameter, Q, _ = read_dots(root)
     provenance = {}
     for key in ("instrument", "measured"):
         value = root.get(key, "")

@@ -219,6 +219,38 @@ def load_task_table(path: str | Path) -> TaskTable:
     return TaskTable(tuple(entries), camera, date, seed, "" if notes is None else str(notes))
 
 
+def read_dots(node, key: str = "", image_points: bool = False) -> tuple[float, list, list | None]:
+    """A target's dot diameter and its 8 dots, ``dots: [{name, Q_mm[, q_px]}, ...]`` in the order of
+    :data:`~skills.vision.targets.DOT_NAMES`, from the mapping at ``key`` (``""``: the file's top level;
+    a task-table entry and a target-catalogue file write them alike). Returns the diameter, the 8 ``Q_mm``
+    and, with ``image_points``, the 8 ``q_px`` (else None).
+
+    Raises:
+        SourceError: ``file:line:column: key 'KEY.dots[3].Q_mm': expected 3 numbers, found ...``.
+    """
+    def named(sub: str) -> str:
+        return f"{key}.{sub}" if key else sub
+
+    diameter = read_number(node, "dot_diameter_mm", key, minimum=0.0)
+    if diameter <= 0:
+        raise SourceError(node.where_of("dot_diameter_mm"), f"key '{named('dot_diameter_mm')}': expected a positive number, found {diameter}")
+    dots = field_of(node, "dots", key)
+    if not isinstance(dots, list) or len(dots) != len(DOT_NAMES):
+        found = f"{len(dots)} dots" if isinstance(dots, list) else type(dots).__name__
+        raise SourceError(node.where_of("dots"), f"key '{named('dots')}': expected {len(DOT_NAMES)} dots ({', '.join(DOT_NAMES)}), found {found}")
+    Q, q = [], []
+    for j, (dot, name) in enumerate(zip(dots, DOT_NAMES)):
+        dot_key = named(f"dots[{j}]")
+        dot = require_mapping(dot, dot_key, dots.where_of(j))
+        found_name = field_of(dot, "name", dot_key)
+        if str(found_name) != name:
+            raise SourceError(dot.where_of("name"), f"key '{dot_key}.name': expected {name} (order {', '.join(DOT_NAMES)}), found {found_name!r}")
+        Q.append(read_array(dot, "Q_mm", (3,), dot_key))
+        if image_points:
+            q.append(read_array(dot, "q_px", (2,), dot_key))
+    return diameter, Q, (q if image_points else None)
+
+
 def _read_entry(node, key: str) -> TaskEntry:
     code = field_of(node, "code", key)
     if isinstance(code, int) and not isinstance(code, bool):
@@ -228,22 +260,7 @@ def _read_entry(node, key: str) -> TaskEntry:
         parse_code(str(code))
     except ValueError as error:
         raise SourceError(node.where_of("code"), f"key '{key}.code': {error}") from None
-    diameter = read_number(node, "dot_diameter_mm", key, minimum=0.0)
-    if diameter <= 0:
-        raise SourceError(node.where_of("dot_diameter_mm"), f"key '{key}.dot_diameter_mm': expected a positive number, found {diameter}")
-    dots = field_of(node, "dots", key)
-    if not isinstance(dots, list) or len(dots) != len(DOT_NAMES):
-        found = f"{len(dots)} dots" if isinstance(dots, list) else type(dots).__name__
-        raise SourceError(node.where_of("dots"), f"key '{key}.dots': expected {len(DOT_NAMES)} dots ({', '.join(DOT_NAMES)}), found {found}")
-    Q, q = [], []
-    for j, (dot, name) in enumerate(zip(dots, DOT_NAMES)):
-        dot_key = f"{key}.dots[{j}]"
-        dot = require_mapping(dot, dot_key, dots.where_of(j))
-        found_name = field_of(dot, "name", dot_key)
-        if str(found_name) != name:
-            raise SourceError(dot.where_of("name"), f"key '{dot_key}.name': expected {name} (order {', '.join(DOT_NAMES)}), found {found_name!r}")
-        Q.append(read_array(dot, "Q_mm", (3,), dot_key))
-        q.append(read_array(dot, "q_px", (2,), dot_key))
+    diameter, Q, q = read_dots(node, key, image_points=True)
     pose = require_mapping(field_of(node, "M2P_expected", key), f"{key}.M2P_expected", node.where_of("M2P_expected"))
     pose_key = f"{key}.M2P_expected"
     R = read_array(pose, "R", (3, 3), pose_key)

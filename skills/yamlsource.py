@@ -135,6 +135,15 @@ def _check_size(file: str, root: yaml.Node) -> None:
     measure(root, 0)
 
 
+def plain(value: Any) -> Any:
+    """Loaded YAML as plain dicts and lists (no positions; scalars as loaded)."""
+    if isinstance(value, dict):
+        return {k: plain(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [plain(v) for v in value]
+    return value
+
+
 class WrittenInt(int):
     """An integer whose unquoted YAML text reads otherwise: ``040711`` (YAML 1.1 reads a leading 0 as
     octal: 16841), ``1_000``, ``0x1F``. ``written`` keeps the text, so a message can say to quote it."""

@@ -373,13 +373,7 @@ class _Checker:
         return path
 
 
-def plain_data(value: Any) -> Any:
-    """Loaded YAML as plain dicts and lists (no positions)."""
-    if isinstance(value, dict):
-        return {k: plain_data(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [plain_data(v) for v in value]
-    return value
+plain_data = yamlsource.plain  # loaded YAML as plain dicts and lists (no positions)
 
 
 def load_task(path: str | Path) -> Task:

@@ -134,8 +134,7 @@ class HILCell:
         ``cameras`` adds settings to each camera's ``{device: URL}``; ``keys`` set other top-level keys.
         """
         base_task = Path(base_task).resolve()
-        data = yamlsource.load(base_task)
-        data = yaml.safe_load(yaml.safe_dump(_plain(data)))
+        data = yamlsource.plain(yamlsource.load(base_task))
         for key in ("tree", "calibration", "task_table", "target_catalogue"):
             if key in data and data[key]:
                 data[key] = str((base_task.parent / str(data[key])).resolve())
@@ -214,16 +213,6 @@ class SimulatedPerson:
                 self.cell.hold(seat.group(1), int(seat.group(2)))
             with self.answers_path.open("a", encoding="utf-8") as answers:
                 answers.write(answer + "\n")
-
-
-def _plain(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    if isinstance(value, str):
-        return str(value)
-    return value
 
 
 def _listening(host: str, port: int) -> bool:

@@ -25,7 +25,6 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -33,17 +32,11 @@ import numpy as np
 
 from skills import yamlsource
 from skills.clock import WallClock
-from skills.geometry import from_rotvec
+from skills.robot.ur_rtde_arm import tcp_pose_to_transform
 from skills.sim.camera_stream import CameraStream, StreamServer, StreamSettings
 from skills.sim.cell import SimCell, build_sim_cell
 
 TRUTH_REGISTERS = tuple(range(12, 18))
-
-
-def pose_to_transform(pose: Sequence[float]) -> np.ndarray:
-    """A UR pose (m, rotation vector) as a 4x4 transform in mm."""
-    values = np.asarray(pose, dtype=np.float64).reshape(6)
-    return from_rotvec(values[3:], values[:3] * 1000.0)
 
 
 class PublishedTruth:
@@ -63,7 +56,7 @@ class PublishedTruth:
             if self._log is not None:
                 self._log.write(json.dumps({"wall": time.time(), "pose": pose}) + "\n")
                 self._log.flush()
-        return pose_to_transform(pose)
+        return tcp_pose_to_transform(pose)
 
     def close(self) -> None:
         self._receive.disconnect()
@@ -148,7 +141,7 @@ def read_truth_log(path: Path) -> tuple[np.ndarray, list[np.ndarray]]:
         if line.strip():
             entry = json.loads(line)
             times.append(float(entry["wall"]))
-            poses.append(pose_to_transform(entry["pose"]))
+            poses.append(tcp_pose_to_transform(entry["pose"]))
     return np.asarray(times), poses
 
 

@@ -63,13 +63,19 @@ _SOFTWARE_TRIGGER = (("TriggerMode", "On"), ("TriggerSource", "Software"))
 _DRAIN_WAIT_S = 0.0005
 
 
-def _info(info: Any, key: str) -> str | None:
-    """A device-information field, or None when the producer does not offer it (GenTL raises)."""
+def _optional(source: Any, key: str, kind: type = str) -> Any:
+    """A field a GenTL producer may not offer (reading it raises), as ``kind``; None when it is not there:
+    a device's information (serial, model), a buffer's frame id or device timestamp."""
     try:
-        value = getattr(info, key)
+        value = getattr(source, key)
     except Exception:  # genicam's NotAvailableException and kin
         return None
-    return None if value is None else str(value)
+    return None if value is None else kind(value)
+
+
+def _info(info: Any, key: str) -> str | None:
+    """A device-information field, or None when the producer does not offer it."""
+    return _optional(info, key, str)
 
 
 # One Harvester per GenTL producer in a process: a producer is loaded once, and a second Harvester on
@@ -103,12 +109,8 @@ def _close_producer(cti: str) -> None:
 
 
 def _buffer_info(buffer: Any, key: str) -> int | None:
-    """A buffer's frame id or device timestamp, or None when the producer does not give it (GenTL raises)."""
-    try:
-        value = getattr(buffer, key)
-    except Exception:  # genicam's NotAvailableException and kin
-        return None
-    return None if value is None else int(value)
+    """A buffer's frame id or device timestamp, or None when the producer does not give it."""
+    return _optional(buffer, key, int)
 
 
 def _newer(arrival: float, threshold: float, frame_id: int | None, dropped_id: int | None, stamp: int | None,

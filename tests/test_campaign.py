@@ -99,3 +99,40 @@ def test_run_processes_import_this_checkout_first(monkeypatch):
     first, *rest = run_environment()["PYTHONPATH"].split(os.pathsep)
     assert Path(first) == Path(executive.__file__).resolve().parents[1] == Path(skills.__file__).resolve().parents[1]
     assert rest == ["/elsewhere"]
+
+
+def _quick_run(campaign: Campaign, variation: Variation, directory: Path) -> dict:
+    """A run that starts no process: what a worker got for it."""
+    return {"task": str(campaign.task), "seed_seen": variation.seed}
+
+
+class _MeasuringClient:
+    """A Dask client that records the pickled size of each task it is given."""
+
+    def __init__(self, client) -> None:
+        self.client, self.sizes = client, []
+
+    def submit(self, function, *args, **kwargs):
+        import pickle
+
+        self.sizes.append(len(pickle.dumps((function, args))))
+        return self.client.submit(function, *args, **kwargs)
+
+
+def test_a_task_does_not_carry_the_whole_campaign(tmp_path):
+    """What each run's task sends to a worker is its own variation, not all of them: a 1000-run campaign
+    whose every task pickled all 1000 variations sent about a gigabyte through the scheduler."""
+    from distributed import Client
+
+    from executive.campaign.runner import iter_campaign
+
+    with Client(processes=False, n_workers=1, threads_per_worker=1, dashboard_address=None) as client:
+        sizes = {}
+        for runs in (4, 400):
+            variations = [Variation(f"v{i:04d}", i, tags={"plan": [{"kind": "occlusion", "tick": i}] * 3}) for i in range(runs)]
+            measuring = _MeasuringClient(client)
+            results = list(iter_campaign(Campaign(TASK, variations, run=_quick_run), tmp_path / f"r{runs}.jsonl",
+                                         client=measuring, progress=None))
+            assert sorted(r["seed_seen"] for r in results) == list(range(runs))
+            sizes[runs] = max(measuring.sizes)
+    assert sizes[400] < 1.1 * sizes[4], sizes

@@ -31,7 +31,7 @@ import sys
 import time
 import traceback
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -416,7 +416,10 @@ def iter_campaign(campaign: Campaign, results_path: str | Path, *, workers: int 
     if own:
         client, cluster = open_client(workers, scheduler)
     try:
-        futures = [client.submit(execute_variation, campaign, v, str(scratch.resolve()), pure=False)
+        # Each task carries the campaign without its variations: with them, every one of N tasks pickled
+        # all N (a 1000-run campaign sent about a gigabyte through the scheduler and kept it in memory).
+        runner = replace(campaign, variations=())
+        futures = [client.submit(execute_variation, runner, v, str(scratch.resolve()), pure=False)
                    for v in todo]
         with results_path.open("a") as out:
             for future in as_completed(futures):

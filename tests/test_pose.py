@@ -7,6 +7,8 @@ import re
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from skills import geometry
@@ -245,6 +247,32 @@ class TestPoseInputs:
     def test_bad_inputs(self, points, dots, sigmas, message):
         with pytest.raises(ValueError, match=message):
             estimate_pose(self.points() if points is None else points, self.dots if dots is None else dots, LOCAL, sigmas)
+
+    @pytest.mark.parametrize(("which", "shape"), [("image points", "coincide"), ("image points", "lie on one line"),
+                                                  ("dots_mm", "coincide"), ("dots_mm", "lie on one line")])
+    def test_degenerate_points_or_dots(self, which, shape):
+        """Points or dots on one line, or all at one place, are a ValueError that says so: never OpenCV's
+        assertion from inside SQPnP or numpy's failed SVD (what a caller catching ValueError would miss)."""
+        points, dots = self.points(), self.dots.copy()
+        values = points if which == "image points" else dots
+        if shape == "coincide":
+            values[:] = values[0]
+        else:
+            values[:] = values[0] + np.outer(np.linspace(0.0, 1.0, len(values)), values[-1] - values[0])
+        with pytest.raises(ValueError, match=rf"^estimate_pose: expected {which} not all on one line, got 8 that {shape} "):
+            estimate_pose(points, dots, LOCAL)
+
+    @settings(max_examples=40, deadline=None)
+    @given(st.floats(1e-12, 1.0), st.integers(0, 2**32 - 1))
+    def test_nearly_collinear_points_give_a_pose_or_a_value_error(self, scatter_px, seed):
+        """Points a hair off one line: a pose, or a ValueError, and nothing else."""
+        rng = np.random.default_rng(seed)
+        along = np.linspace(100.0, 900.0, len(self.dots))
+        points = np.c_[along, 500.0 + 0.3 * along] + rng.normal(0.0, scatter_px, (len(self.dots), 2))
+        try:
+            estimate_pose(points, self.dots, LOCAL)
+        except ValueError:
+            pass
 
     def test_non_finite_points_or_dots(self):
         bad_points, bad_dots = self.points(), self.dots.copy()

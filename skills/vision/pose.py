@@ -25,6 +25,9 @@ from skills.vision.images import check_image_for_camera
 _MAX_ITERATIONS = 12
 _STEP_TOLERANCE = 1e-10
 _BIAS_ROUNDS = 2
+# Points (or dots) whose second spread is below this share of the first (or of 1 px / 1 mm) lie on one
+# line, as far as double precision can tell: no pose follows from them (SQPnP asserts, the SVD fails).
+_DEGENERATE_SPREAD = 1e-9
 # Two-fold ambiguity of a small flat target (IPPE's two solutions): the worse one is ruled out when
 # its chi-square exceeds the better one's by this much (or by this factor without centre sigmas)...
 AMBIGUITY_CHI2_MARGIN = 25.0
@@ -125,7 +128,8 @@ def estimate_pose(
             like ``R_prior``, on the angle between each solution's normal and it. Ignored with ``R_prior``.
 
     Raises:
-        ValueError: on mismatched or non-finite shapes, fewer than 4 points, or non-positive sigmas.
+        ValueError: on mismatched or non-finite shapes, fewer than 4 points, points or dots that coincide
+            or lie on one line, non-positive sigmas, or points no solver finds a pose for.
     """
     points, obj, sigmas = _check_inputs(points_px, dots_mm, sigmas_px)
     if dot_diameter_mm is not None and not dot_diameter_mm > 0:
@@ -171,7 +175,10 @@ def _solutions(points, obj, weights, camera, dot_diameter_mm):
     """
     K, dist = camera.K, camera.dist
     starts = []
-    ok, rvec, tvec = cv2.solvePnP(obj, points, K, dist, flags=cv2.SOLVEPNP_SQPNP)
+    try:
+        ok, rvec, tvec = cv2.solvePnP(obj, points, K, dist, flags=cv2.SOLVEPNP_SQPNP)
+    except cv2.error:
+        ok = False
     if ok:
         starts.append(np.concatenate([rvec.ravel(), tvec.ravel()]))
     flat = obj.copy()
@@ -382,6 +389,13 @@ def _check_inputs(points_px, dots_mm, sigmas_px):
     if not (np.all(np.isfinite(points)) and np.all(np.isfinite(obj))):
         msg = "estimate_pose: expected finite image points and dot coordinates, got NaN or infinity"
         raise ValueError(msg)
+    for name, values, unit in (("image points", points, "px"), ("dots_mm", obj, "mm")):
+        spread = np.linalg.svd(values - values.mean(axis=0), compute_uv=False)
+        if not spread[1] > _DEGENERATE_SPREAD * max(spread[0], 1.0):
+            shape = "coincide" if not spread[0] > _DEGENERATE_SPREAD else "lie on one line"
+            msg = (f"estimate_pose: expected {name} not all on one line, got {len(values)} that {shape} "
+                   f"(spreads {spread[0]:.3g} and {spread[1]:.3g} {unit}): no pose can be solved from them")
+            raise ValueError(msg)
     sigmas = None
     if sigmas_px is not None:
         sigmas = np.asarray(sigmas_px, dtype=np.float64).ravel()

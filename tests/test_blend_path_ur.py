@@ -1,4 +1,4 @@
-"""ur-rtde's moveL(path) through the real ur-rtde client against the controller simulator, on 127.0.0.130:
+"""ur-rtde's moveL(path) through the real ur-rtde client against the controller simulator, on the session's loopback 130 (tests/addresses.py):
 the client stops the control script, uploads it again with the path's movel lines in exec_move_path,
 and sends the path command; the simulator parses those lines, runs the blended path on the simulated
 arm, and takes the next command as before."""
@@ -18,7 +18,9 @@ from skills.robot.ursim.control_script import parse_move_path
 from skills.robot.ursim.process import SimulatorProcess
 from skills.robot.ursim.testing import hang_guard, run_bounded
 
-HOST = "127.0.0.130"
+from addresses import loopback
+
+HOST = loopback(130)
 SPEED, ACC = 200.0, 1000.0
 
 

@@ -3,6 +3,7 @@ ones against the MJPEG camera emulator (latency, buffered frames, hung and close
 
 from __future__ import annotations
 
+import re
 import threading
 import time
 
@@ -20,6 +21,8 @@ from skills.vision.camera_backends import ImageFileCamera, VideoCaptureCamera, c
 from skills.vision.frames import CameraFault
 from skills.vision.service import VisionService
 from skills.vision.targets import CodedTarget
+
+from addresses import loopback
 
 
 @pytest.fixture
@@ -147,10 +150,10 @@ LATENCY_MS = 180.0
 
 @pytest.fixture
 def stream():
-    """A 10 fps camera stream with 150 ms latency and 4 buffered frames on 127.0.0.70 (any free port)."""
+    """A 10 fps camera stream with 150 ms latency and 4 buffered frames on the session's loopback 70 (any free port)."""
     source = CountingSource()
     camera = CameraStream("global", source, StreamSettings(fps=10.0, latency_s=LATENCY_S, buffer_frames=4))
-    server = StreamServer("127.0.0.70", 0, {"global": camera})
+    server = StreamServer(loopback(70), 0, {"global": camera})
     server.start()
     yield server.url("global"), camera, source
     server.stop()
@@ -212,7 +215,7 @@ class TestLiveStream:
         time.sleep(0.5)  # frames pile up on the way (the old reader returned 9 of them after the stop)
         emulator.set_state("hang")
         started = time.monotonic()
-        with pytest.raises(CameraFault, match=r"global camera: no fresh frame from video source 'http://127.0.0.70:\d+/global' "
+        with pytest.raises(CameraFault, match=r"global camera: no fresh frame from video source 'http://" + re.escape(loopback(70)) + r":\d+/global' "
                                               r"within timeout_s 1 s \(waited 1\.\d\d s; the last frame arrived"):
             camera.capture()
         assert time.monotonic() - started < 1.0 + 5.0

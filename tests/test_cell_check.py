@@ -2,7 +2,7 @@
 client against ur-sim-controller in its own process, cameras from recorded image files), the robot
 judged from its status, and the image measures. Nothing may move in any case.
 
-Addresses 127.0.0.60-127.0.0.62 are this module's own.
+The session's loopback addresses 60-62 are this module's own (tests/addresses.py).
 """
 
 from __future__ import annotations
@@ -28,11 +28,13 @@ from skills.robot.sim_arm import SimArm
 from skills.robot.ursim.testing import hang_guard
 from skills.vision.image_quality import clipped_shares, edge_blur_px, image_quality, time_per_frame_s
 
+from addresses import loopback
+
 ROOT = Path(__file__).resolve().parents[1]
 LINE3 = ROOT / "tasks" / "line3.yaml"
-HOST = "127.0.0.60"
-LOCAL_CONTROL_HOST = "127.0.0.61"
-NOBODY_HOST = "127.0.0.62"  # no controller listens here
+HOST = loopback(60)
+LOCAL_CONTROL_HOST = loopback(61)
+NOBODY_HOST = loopback(62)  # no controller listens here
 
 
 def lines_of(text: str, status: str, item: str) -> list[str]:

@@ -1,4 +1,4 @@
-"""Insertion through ur-rtde: the real ur-rtde client against the controller simulator (127.0.0.100-101).
+"""Insertion through ur-rtde: the real ur-rtde client against the controller simulator (the session's loopback 100-101, tests/addresses.py).
 
 The simulator's arm stands with its pin at a hole's entrance (skills.sim.contact.arm_before_hole); the
 backend's forceMode, speedL, zeroFtSensor and actual_TCP_force carry the insertion, on the wall clock.
@@ -21,9 +21,11 @@ from skills.robot.ursim.process import SimulatorProcess
 from skills.robot.ursim.testing import hang_guard, run_bounded
 from skills.sim.contact import arm_before_hole
 
+from addresses import loopback
+
 pytest.importorskip("rtde_control")
 
-HOST, HOST_LOW_LIMIT = "127.0.0.100", "127.0.0.101"
+HOST, HOST_LOW_LIMIT = loopback(100), loopback(101)
 
 
 @pytest.fixture(autouse=True)

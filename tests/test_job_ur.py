@@ -1,7 +1,7 @@
 """line3 through the real ur-rtde client, against the controller simulator in its own process.
 
 The simulator (ur-sim-controller) builds the same simulated arm as the direct simulation; the job's
-cameras render from the true pose it publishes. Address 127.0.0.24 is this module's own.
+cameras render from the true pose it publishes. Its addresses are the session's loopback 24-49 (tests/addresses.py).
 """
 
 from __future__ import annotations
@@ -19,10 +19,12 @@ import pytest
 
 from skills.robot.ursim.testing import hang_guard
 
+from addresses import loopback
+
 pytest.importorskip("rtde_control")
 
 ROOT = Path(__file__).resolve().parents[1]
-HOST = "127.0.0.24"
+HOST = loopback(24)
 
 
 # The controller's ports (RTDE, script, dashboard): it is ready once all three accept a connection.
@@ -81,14 +83,14 @@ def test_a_station_through_ur_rtde(controller, tmp_path):
 def test_unreachable_controller_is_a_fault(tmp_path):
     """No controller at the address: exit code 3, a message, no traceback; no hang (the run is bounded by
     a generous slow-machine timeout, not timed: a connection refused on loopback ends it at once)."""
-    result = run_tree("--robot", "ur://127.0.0.25", "--only", "010812", timeout=180)
+    result = run_tree("--robot", f"ur://{loopback(25)}", "--only", "010812", timeout=180)
     assert result.returncode == 3
     assert "run-tree: robot:" in result.stderr and "Traceback" not in result.stderr
 
 
 def test_protective_stop_mid_job_is_a_fault(tmp_path):
     """A protective stop during the job: the station fails with the reason, run-tree exits 3, no hang."""
-    host = "127.0.0.26"
+    host = loopback(26)
     process = start_controller(host, "--fault", "protective_stop@move=4")
     try:
         with hang_guard(150.0):
@@ -103,8 +105,8 @@ def test_protective_stop_mid_job_is_a_fault(tmp_path):
         process.wait(timeout=10)
 
 
-@pytest.mark.parametrize(("host", "fault"), [("127.0.0.42", "close_stream@move=4"), ("127.0.0.43", "die@move=4"),
-                                             pytest.param("127.0.0.49", "kill", marks=pytest.mark.slow)])
+@pytest.mark.parametrize(("host", "fault"), [(loopback(42), "close_stream@move=4"), (loopback(43), "die@move=4"),
+                                             pytest.param(loopback(49), "kill", marks=pytest.mark.slow)])
 def test_lost_connection_mid_job_is_a_fault(tmp_path, host, fault):
     """The controller closes the RTDE sockets, or its process dies mid-move (die@move=4), or is killed
     from outside: run-tree reports the lost connection and exits 3; it never crashes (ur-rtde's
@@ -149,7 +151,7 @@ MATRIX = [
 def test_run_tree_under_each_controller_behaviour(tmp_path, options, code, text):
     """One station through run-tree under each case of bench/ur.py's fault matrix: exit 3 with a clear
     message (no traceback, no crash), or success where the arm can go on (slider, PolyScope versions)."""
-    host = "127.0.0.48"
+    host = loopback(48)
     process = start_controller(host, *options)
     try:
         with hang_guard(200.0):
@@ -166,7 +168,7 @@ def test_run_tree_under_each_controller_behaviour(tmp_path, options, code, text)
 def test_simulated_cameras_need_the_simulator_truth(tmp_path):
     """A simulated cell with a controller that does not publish the true pose (any real robot): refused
     before any motion, exit 2, with why and what to do."""
-    host = "127.0.0.44"
+    host = loopback(44)
     process = start_controller(host, "--no-truth")
     try:
         result = subprocess.run([sys.executable, "-m", "executive.cli", str(ROOT / "tasks/line3.yaml"), "--robot", f"ur://{host}"],
@@ -192,7 +194,7 @@ def test_line3_through_ur_rtde(controller, tmp_path):
 def test_line3_at_real_speed(tmp_path):
     """All three stations through ur-rtde with the controller simulator at 1x: wall-clock deadlines meet
     real durations (the default suite runs the job 10x faster)."""
-    host = "127.0.0.47"
+    host = loopback(47)
     process = start_controller(host, "--speedup", "1")
     try:
         summary = tmp_path / "summary.json"
@@ -218,7 +220,7 @@ class TestRealCellTask:
 
     def write(self, tmp_path, cameras: str) -> Path:
         text = (ROOT / "tasks/line3.yaml").read_text()
-        text = text.replace("cell: {kind: sim, scene: line3.scene.yaml, seed: 3}", f"cell: {{kind: robot, robot: 'ur://127.0.0.28', cameras: {cameras}}}")
+        text = text.replace("cell: {kind: sim, scene: line3.scene.yaml, seed: 3}", f"cell: {{kind: robot, robot: 'ur://{loopback(28)}', cameras: {cameras}}}")
         for name in ("rig.calibration.yaml", "line3.tasktable.yaml"):
             (tmp_path / name).write_text((ROOT / "tasks" / name).read_text())
         (tmp_path / "trees").mkdir()
@@ -245,7 +247,7 @@ class TestRealCellTask:
         cti = Path(genicam.__file__).parent / "viky.cti"
         if not cti.is_file():
             pytest.skip(f"the genicam wheel ships no viky.cti here ({cti})")
-        host = "127.0.0.28"
+        host = loopback(28)
         process = start_controller(host)
         try:
             camera = "{{genicam: {{cti: '{cti}', device: {device}, features: {{PixelFormat: Mono8}}}}}}"
@@ -274,7 +276,7 @@ class TestRealCellTask:
 
     def test_no_operator_and_no_terminal_exits_2_before_connecting(self, tmp_path):
         """The same task without --operator, stdin not a terminal: exit 2 saying why and what to pass. It
-        fails before connecting to the arm (no controller listens at 127.0.0.28: a connection attempt
+        fails before connecting to the arm (no controller listens at the session's loopback 28: a connection attempt
         would be the robot fault of the test above, exit 3), so before any motion."""
         import cv2
         import numpy as np

@@ -1,6 +1,6 @@
 """The real-cell path run against the simulated cell: ur-rtde to ur-sim-controller, cv2.VideoCapture to
 ur-sim-cameras' MJPEG streams (with a camera's latency and buffers), an operator; the true error is
-scored outside the job, from the camera server's truth log. Addresses 127.0.0.80-98 are this module's.
+scored outside the job, from the camera server's truth log. The session's loopback addresses 80-98 are this module's (tests/addresses.py).
 """
 
 from __future__ import annotations
@@ -17,6 +17,8 @@ from skills.sim.hil import HILCell, station_done_times
 from skills.vision.calibration_file import load_calibration
 from skills.vision.frames import Frame
 from skills.vision.service import VisionService
+
+from addresses import loopback
 
 pytest.importorskip("rtde_control")
 
@@ -78,7 +80,7 @@ class TestCameraServer:
     def test_streams_show_the_cell_where_the_arm_truly_is(self, tmp_path):
         """From the start pose the global stream shows line 3's targets, decoded by the job's own vision;
         a target seated on the tool appears in the local stream; the truth log scores a pin error."""
-        with HILCell(tmp_path, SCENE, 3, "127.0.0.80", "127.0.0.81", latency_ms=0.0) as cell:
+        with HILCell(tmp_path, SCENE, 3, loopback(80), loopback(81), latency_ms=0.0) as cell:
             calibration = load_calibration(TASKS / "rig.calibration.yaml")
             models = {name: calibration.cameras[name].camera_model() for name in ("global", "local")}
             image = _grab(cell.url("global"))
@@ -95,7 +97,7 @@ class TestCameraServer:
 
     def test_a_stream_can_hang_and_close(self, tmp_path):
         """The fault controls a test uses: hang keeps the connection and sends nothing, closed refuses."""
-        with HILCell(tmp_path, SCENE, 3, "127.0.0.82", "127.0.0.83", latency_ms=0.0) as cell:
+        with HILCell(tmp_path, SCENE, 3, loopback(82), loopback(83), latency_ms=0.0) as cell:
             assert cell.set_stream("local", "closed") == "local: closed"
             capture = cv2.VideoCapture(cell.url("local"), cv2.CAP_FFMPEG, [cv2.CAP_PROP_OPEN_TIMEOUT_MSEC, 3000])
             assert not capture.isOpened()
@@ -163,12 +165,12 @@ class TestLine3:
 
     def test_a_station(self, tmp_path):
         """One station (CI's short version of the line)."""
-        line3_on_the_real_path(tmp_path, ("127.0.0.84", "127.0.0.85"), ["010812"])
+        line3_on_the_real_path(tmp_path, (loopback(84), loopback(85)), ["010812"])
 
     @pytest.mark.slow
     def test_the_line(self, tmp_path):
         """All three stations."""
-        line3_on_the_real_path(tmp_path, ("127.0.0.86", "127.0.0.87"), ["020812", "010812", "031012"])
+        line3_on_the_real_path(tmp_path, (loopback(86), loopback(87)), ["020812", "010812", "031012"])
 
 
 def run_with_person(cell: HILCell, task: Path, tmp_path: Path, *arguments: str, answers: list[str] | None = None,
@@ -209,7 +211,7 @@ class TestTeaching:
         scene, seed = TASKS / "line3.scene.yaml", 20221213
         write_catalogue(scene, seed, tmp_path / "catalogue")
         output = tmp_path / "taught.yaml"
-        with HILCell(tmp_path / "hil", scene, seed, "127.0.0.88", "127.0.0.89", latency_ms=150.0, buffer_frames=4) as cell:
+        with HILCell(tmp_path / "hil", scene, seed, loopback(88), loopback(89), latency_ms=150.0, buffer_frames=4) as cell:
             task = cell.task_file(TASKS / "teach_line3.yaml", parameters={"targets": ["010812"], "frames": 3, "output": str(output)},
                                   cameras={name: {"latency_ms": 150, "timeout_s": 10} for name in ("global", "local")},
                                   target_catalogue=str(tmp_path / "catalogue"))
@@ -228,7 +230,7 @@ class TestTeaching:
         import subprocess
         import sys
 
-        cell = HILCell(tmp_path, TASKS / "line3.scene.yaml", 20221213, "127.0.0.80", "127.0.0.81")  # never started
+        cell = HILCell(tmp_path, TASKS / "line3.scene.yaml", 20221213, loopback(80), loopback(81))  # never started
         task = cell.task_file(TASKS / "teach_line3.yaml", target_catalogue=str(tmp_path))
         result = subprocess.run([sys.executable, "-m", "executive.cli", str(task)], capture_output=True, text=True, timeout=120,
                                 stdin=subprocess.DEVNULL, cwd=tmp_path, env={**os.environ, "PYTHONPATH": str(ROOT)})
@@ -246,7 +248,7 @@ class TestCalibration:
 
         scene, seed = TASKS / "calibration.scene.yaml", 20221213
         output = tmp_path / "rig.calibration.yaml"
-        with HILCell(tmp_path / "hil", scene, seed, "127.0.0.90", "127.0.0.91", latency_ms=150.0, buffer_frames=4) as cell:
+        with HILCell(tmp_path / "hil", scene, seed, loopback(90), loopback(91), latency_ms=150.0, buffer_frames=4) as cell:
             task = cell.task_file(TASKS / "calibrate.yaml", parameters={"intrinsic_views": 6, "extrinsic_poses": 6, "output": str(output)},
                                   cameras={name: {"latency_ms": 150, "timeout_s": 10} for name in ("global", "local")})
             code, out, err, person = run_with_person(cell, task, tmp_path)
@@ -263,7 +265,7 @@ class TestCellCheck:
 
     def test_the_cell_passes_then_fails_with_a_stream_stopped(self, tmp_path):
         """A ready cell passes; with the local stream closed, the check fails on a line naming that camera."""
-        with HILCell(tmp_path / "hil", SCENE, 3, "127.0.0.92", "127.0.0.93", latency_ms=150.0) as cell:
+        with HILCell(tmp_path / "hil", SCENE, 3, loopback(92), loopback(93), latency_ms=150.0) as cell:
             task = cell.task_file(TASKS / "line3.yaml", cameras={name: {"latency_ms": 150, "timeout_s": 10} for name in ("global", "local")})
             ready = self.run_check(task)
             assert ready.returncode == 0, ready.stdout[-3000:] + ready.stderr[-2000:]
@@ -276,7 +278,7 @@ class TestCellCheck:
 
     def test_local_control_fails(self, tmp_path):
         """The pendant in local control: the check fails on the remote-control line."""
-        with HILCell(tmp_path / "hil", SCENE, 3, "127.0.0.94", "127.0.0.95", latency_ms=150.0,
+        with HILCell(tmp_path / "hil", SCENE, 3, loopback(94), loopback(95), latency_ms=150.0,
                      controller_options=("--local-control",)) as cell:
             task = cell.task_file(TASKS / "line3.yaml", cameras={name: {"latency_ms": 150, "timeout_s": 10} for name in ("global", "local")})
             result = self.run_check(task)

@@ -1,4 +1,4 @@
-"""The ur-rtde backend against the controller simulator: real ur-rtde client, TCP on 127.0.0.22.
+"""The ur-rtde backend against the controller simulator: real ur-rtde client, TCP on the session's loopback 22 and others (tests/addresses.py).
 
 One simulator for the module (child process) and one connected URRTDEArm shared by the tests; a test
 that faults the arm resets it before it ends. Each test runs under a hang guard, and calls that could
@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import functools
 import os
+import re
 import time
 
 import numpy as np
@@ -33,9 +34,11 @@ from skills.robot.ursim.arms import ur10_sim_arm
 from skills.robot.ursim.process import SimulatorProcess
 from skills.robot.ursim.testing import hang_guard, run_bounded
 
+from addresses import loopback
+
 pytest.importorskip("rtde_control")
 
-HOST = "127.0.0.22"
+HOST = loopback(22)
 SPEEDUP = 4.0
 TCP2F = from_rotvec([0.0, 0.0, 0.3], [0.0, 0.0, 120.0])
 SPEED, ACC = 200.0, 1000.0
@@ -137,8 +140,8 @@ class TestConnection:
 
     def test_unreachable_host_fails_fast(self):
         """Nothing listening at the address: ControllerUnreachable, well within 5 s."""
-        with pytest.raises(ControllerUnreachable, match=r"cannot reach a UR controller at 127\.0\.0\.99:30004"):
-            run_bounded(lambda: URRTDEArm("127.0.0.99", connect_timeout_s=2.0), 5.0, "URRTDEArm(unreachable)")
+        with pytest.raises(ControllerUnreachable, match=rf"cannot reach a UR controller at {re.escape(loopback(99))}:30004"):
+            run_bounded(lambda: URRTDEArm(loopback(99), connect_timeout_s=2.0), 5.0, "URRTDEArm(unreachable)")
 
     def test_robot_uri_is_parsed(self):
         """ur://HOST gives the host; a port is refused since UR ports are fixed."""
@@ -233,7 +236,7 @@ class TestFaults:
         assert result.status is MotionStatus.FAULT
         assert "protective stop" in result.message
         moves = sim.call("moves_started")
-        with pytest.raises(ProtectiveStop, match=r"protective stop on 127\.0\.0\.22 \(safety status bits 0x404\)"):
+        with pytest.raises(ProtectiveStop, match=rf"protective stop on {re.escape(HOST)} \(safety status bits 0x404\)"):
             healthy.move_linear(healthy.F2B(), SPEED, ACC)
         assert sim.call("moves_started") == moves
         with pytest.raises(ProtectiveStop, match=r"cannot be unlocked yet \(.*5s after occurrence.*\); a UR controller refuses for 5 s"):
@@ -434,9 +437,9 @@ class TestOperatorStates:
     def test_fieldbus_needs_the_upper_register_range(self):
         """A fieldbus owning input registers 0-23: ControllerBusy naming the option; with
         ur://HOST?registers=upper the backend uses 24-47 and moves."""
-        host = "127.0.0.46"
+        host = loopback(46)
         with SimulatorProcess(host, functools.partial(ur10_sim_arm, seed=5), speedup=SPEEDUP, fieldbus=True):
-            with pytest.raises(ControllerBusy, match=r"registers 0-23; if a fieldbus .* ur://127\.0\.0\.46\?registers=upper"):
+            with pytest.raises(ControllerBusy, match=rf"registers 0-23; if a fieldbus .* ur://{re.escape(host)}\?registers=upper"):
                 run_bounded(lambda: URRTDEArm(host), 15.0, "URRTDEArm() with a fieldbus")
             arm = run_bounded(lambda: URRTDEArm.from_uri(f"ur://{host}?registers=upper"), 15.0, "URRTDEArm(upper range)")
             try:
@@ -463,7 +466,7 @@ class TestPolyScopeVersions:
         go on, and an unreachable target is still refused before moving."""
         from skills.robot.ur_kinematics import DHParameters
 
-        host = "127.0.0.45"
+        host = loopback(45)
         with SimulatorProcess(host, functools.partial(ur10_sim_arm, seed=5), speedup=SPEEDUP, controller_version=version) as sim:
             arm = run_bounded(lambda: URRTDEArm(host, path_model=DHParameters.ur10()), 15.0, "URRTDEArm()")
             try:
@@ -513,7 +516,7 @@ class TestDroppedConnection:
 
         root = Path(__file__).resolve().parents[1]
         child = subprocess.run(
-            [sys.executable, __file__, "drop-cycles", "127.0.0.40", "6"],
+            [sys.executable, __file__, "drop-cycles", loopback(40), "6"],
             capture_output=True, text=True, timeout=150, cwd=root, env={**os.environ, "PYTHONPATH": str(root)},
         )
         assert child.returncode == 0, f"exit {child.returncode}: {child.stdout[-1500:]} {child.stderr[-1500:]}"
@@ -537,7 +540,7 @@ def test_console_script_with_a_scheduled_fault():
     from pathlib import Path
 
     task = Path(__file__).resolve().parents[1] / "tasks" / "line3.yaml"
-    host = "127.0.0.23"
+    host = loopback(23)
     process = subprocess.Popen(
         ["ur-sim-controller", "--host", host, "--speedup", "4", "--fault", "protective_stop@move=2+0.05", str(task)],
         stderr=subprocess.PIPE,

@@ -27,7 +27,9 @@ from skills.robot.ursim.rtde_fields import recipe_struct
 from skills.robot.ursim.script_server import split_programs
 from skills.robot.ursim.testing import hang_guard, run_bounded
 
-HOST = "127.0.0.21"
+from addresses import loopback
+
+HOST = loopback(21)
 SPEEDUP = 4.0
 
 rtde_control = pytest.importorskip("rtde_control")
@@ -401,7 +403,7 @@ class TestCommandLine:
 
     def test_cli_without_a_scene_exits_2(self, capsys):
         """ur-sim-controller with no task or scene prints the reason and exits 2 (nothing is bound)."""
-        assert cli_main(["--host", "127.0.0.29"]) == 2
+        assert cli_main(["--host", loopback(29)]) == 2
         assert "give a TASK.yaml" in capsys.readouterr().err
 
 

@@ -41,7 +41,7 @@ class HILCell:
     Args:
         workdir: where task files, logs and the truth log go.
         scene, seed: the simulated cell (the controller's arm and the cameras' world).
-        controller_host, camera_host: loopback addresses of their own (127.0.0.x).
+        controller_host, camera_host: loopback addresses of their own (127.x.y.z).
         speedup: simulated seconds per wall second of the controller.
         latency_ms, buffer_frames, fps: how the cameras stream.
         payload_kg, payload_cog_mm: the controller installation's payload, as set on its pendant (the

@@ -68,7 +68,7 @@ class SimulatorProcess:
     """A controller simulator on ``host`` in a child process.
 
     Args:
-        host: the 127.0.0.x address to bind.
+        host: the loopback (127.x.y.z) or other address to bind.
         arm_factory: a picklable callable ``(clock) -> arm`` run in the child.
         start_timeout_s: how long to wait for the child to listen.
         **options: keyword arguments for :class:`ControllerSimulator` (speedup, controller_version, ...).

@@ -8,40 +8,38 @@ target (061015) beside it and 14 stray blobs: 30 discs. Timings are single-threa
 (``cv2.setNumThreads(1)``). With ``--save DIR`` the first frame of each case is written as
 ``local_near.png``, ``local_far.png``, ``global_near.png`` and ``global_far.png``.
 
-The second part builds line 3's cell (``tasks/line3.scene.yaml``: 58 discs, 8 panels, the realistic
-error profile, the cell's seed from ``tasks/line3.yaml``) and records the frames its cameras render:
-both cameras at the start pose, then at each station the arm moved to 15 mm short of alignment and
-both cameras captured after the wait the job's fine servo makes before it captures (``settle_s``,
-read from ``tasks/line3.yaml``'s parameters: the arm's first mode still rings a little and the
-floor's vibration goes on, so the cell blurs these frames over the exposure), and again at 1 s
-(a later frame of the same pose: the floor's vibration alone). Each
-frame is rendered ``--cell-repeats`` times by each path, alternating, from the same rng (the default
-path without the undistorted pixels kept from earlier frames, so what a station's later frames gain
-from them is not counted); the table
-shows the median milliseconds per frame (CPU time of this single thread, which other processes on
-the machine do not inflate; wall time beside it in the JSON), the ratio and the largest pixel
-difference. ``speedup_vs_full`` is the full path's total time over the default path's for the same
-frames; ``max_abs_diff_dn`` the largest difference of any pixel.
+The second part records every frame one run of line 3 renders (``run-tree tasks/line3.yaml``, run in
+this process on its simulated cell: the realistic error profile, 58 discs, 8 panels), each at the moment
+the job captures it, after the waits its leaves compute (a frame blurred by a settling arm is blurred
+here as in the job). Each frame is rendered ``--cell-repeats`` times by each path, alternating, from the
+same rng (the default path without the undistorted pixels kept from earlier frames, so what a station's
+later frames gain from them is not counted); the table shows the median milliseconds per frame (CPU time
+of this single thread, which other processes on the machine do not inflate; wall time beside it in the
+JSON), the ratio and the largest pixel difference. ``speedup_vs_full`` is the full path's total time
+over the default path's for the same frames; ``max_abs_diff_dn`` the largest difference of any pixel.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import copy
+import io
 import json
 import math
+import os
 import pathlib
 import statistics
 import sys
+import tempfile
 import time
 from unittest import mock
 
 import cv2
 import numpy as np
-import yaml
 
-from skills.geometry import from_rotvec, invert, make_transform
+from skills.geometry import from_rotvec
 from skills.sim import cell as cell_module
-from skills.sim.cell import build_sim_cell
 from skills.sim.render import clutter_discs, forget_pixel_rays, projected_ellipse, render, target_discs
 from skills.sim.rig import default_rig
 from skills.vision.targets import CodedTarget
@@ -49,8 +47,6 @@ from skills.vision.targets import CodedTarget
 DISTANCES_MM = {"near": 300.0, "far": 1500.0}
 TARGET_BUDGET_MS = 100.0
 LINE3_TASK = pathlib.Path(__file__).resolve().parents[1] / "tasks" / "line3.yaml"
-STANDOFF_MM = 15.0  # the close-up stops this far back along the local camera's axis (a coarse move's residual)
-LATER_WAIT_S = 1.0  # a later capture of the same pose: the floor's vibration alone
 TARGET_SPEEDUP = 5.0
 
 
@@ -146,43 +142,27 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def line3_task() -> tuple[pathlib.Path, int, float]:
-    """Line 3's scene file, cell seed and fine-servo ``settle_s``, as ``tasks/line3.yaml`` declares them."""
-    task = yaml.safe_load(LINE3_TASK.read_text())
-    return LINE3_TASK.parent / task["cell"]["scene"], int(task["cell"]["seed"]), float(task["parameters"]["settle_s"])
+def record_job_frames() -> list[tuple[str, dict]]:
+    """The render calls of one run of line 3 (``run-tree tasks/line3.yaml`` on its simulated cell, in this
+    process, journal in a temporary folder): (what, the arguments of ``render``) for every frame the job
+    captures, at the moments its leaves capture them (after the waits the fine servo computes)."""
+    from executive import cli
+    from executive.journal import RUNS_ENV
 
-
-def record_cell_frames() -> list[tuple[str, dict]]:
-    """The render calls of line 3's cell: (what, the arguments of ``render``) for each captured frame."""
-    scene_path, seed, settle_s = line3_task()
-    cell = build_sim_cell(scene_path, seed)
-    calls: list[dict] = []
+    real_render = cell_module.render
+    frames: list[tuple[str, dict]] = []
 
     def recording(camera, W2C, discs, rng, settings, sensor=None, panels=(), W2C_exposure=()):
-        calls.append(dict(camera=camera, W2C=W2C, discs=discs, rng_state=rng.bit_generator.state, settings=settings,
-                          sensor=sensor, panels=panels, W2C_exposure=W2C_exposure))
-        return np.zeros((camera.height, camera.width), np.uint8)  # the bench renders it, both ways
+        frames.append((f"{camera.name} frame {sum(camera.name in what for what, _ in frames) + 1}",
+                       dict(camera=camera, W2C=W2C, discs=discs, rng_state=copy.deepcopy(rng.bit_generator.state),
+                            settings=settings, sensor=sensor, panels=panels, W2C_exposure=W2C_exposure)))
+        return real_render(camera, W2C, discs, rng, settings, sensor, panels=panels, W2C_exposure=W2C_exposure)
 
-    frames = []
-    with mock.patch.object(cell_module, "render", recording):
-        for name in ("global", "local"):
-            cell.cameras[name].capture()
-            frames.append((f"{name} start pose", calls[-1]))
-        for station in cell.world.stations:
-            # The local camera 15 mm back from where it is when the pin is in the hole (placed from the
-            # simulator's truth: this is the renderer's bench, not the job).
-            P2B = cell.station_M2B[station.code] @ invert(cell.truth_M2P_expected(station.code))
-            P2B = P2B @ make_transform(np.eye(3), (0.0, 0.0, -STANDOFF_MM))
-            handle = cell.arm.move_joint(P2B @ invert(cell.rig.P2F), 250.0, 1000.0)
-            while not handle.done():
-                cell.clock.advance(0.02)
-            waited = 0.0
-            for wait in (settle_s, max(LATER_WAIT_S, settle_s)):
-                cell.clock.advance(wait - waited)
-                waited = wait
-                for name in ("local", "global"):
-                    cell.cameras[name].capture()
-                    frames.append((f"{name} {station.code} +{wait:g} s", calls[-1]))
+    with tempfile.TemporaryDirectory() as runs, mock.patch.dict(os.environ, {RUNS_ENV: runs}), \
+            mock.patch.object(cell_module, "render", recording), contextlib.redirect_stdout(io.StringIO()) as console:
+        code = cli.main([str(LINE3_TASK)])
+    if code != 0:
+        raise SystemExit(f"bench/render.py: run-tree {LINE3_TASK.name} exited {code}:\n{console.getvalue()[-2000:]}")
     return frames
 
 
@@ -203,7 +183,7 @@ def render_recorded(call: dict, reference: bool) -> tuple[np.ndarray, float, flo
 def realistic_cell(repeats: int) -> dict:
     """Line 3's frames by the full and the default path, side by side (see the module's docstring)."""
     rows = []
-    frames = record_cell_frames()
+    frames = record_job_frames()
     for _, call in frames[:2]:  # warm-up, both cameras, both paths: panel textures, ray grids, kernels
         render_recorded(call, True)
         render_recorded(call, False)

@@ -28,7 +28,6 @@ from functools import cached_property, lru_cache
 import cv2
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.signal import convolve2d
 from scipy.spatial.transform import Rotation
 from scipy.special import ndtri
 
@@ -732,6 +731,10 @@ def _lens_kernel(diameter_key: int, spread_key: tuple) -> np.ndarray:
     pillbox = _pillbox_kernel_cached(diameter_key)
     if pillbox.shape[0] == 1:
         return spread
+    # Imported here: scipy.signal (and the scipy.stats it imports) takes 0.6 s, which every run-tree
+    # command paid at start-up, --check and the others that render nothing included.
+    from scipy.signal import convolve2d
+
     return convolve2d(pillbox, spread, mode="full").astype(np.float32)
 
 

@@ -102,10 +102,18 @@ STATION_TESTS = ("tests/test_retreat.py", "tests/test_servo_quality.py", "tests/
                      "test_lateral_aim_judges_the_tip_error_across_the_pin",
                      "test_a_holes_tighter_thresholds_do_not_tighten_the_frame_gate")))
 
+#: The envelope's checks of what the arm is asked besides single moves: a blended path (its segments and
+#: the corners the blend cuts) and the insertion's force mode and wrench limits.
+SAFETY_UNITS = ("tests/test_safety.py", "tests/test_blend_path.py::TestSafety",
+                *(f"tests/test_insert.py::TestInsertionOnTheSimulatedArm::{name}" for name in (
+                    "test_a_push_at_or_above_the_limit_is_refused", "test_the_envelope_refuses_limits_beyond_the_sensor",
+                    "test_the_wrench_check_names_the_limit")))
+
 MODULES = (
-    Module("alignment", "skills/vision/alignment.py", ("tests/test_alignment.py",)),
+    # With the residual's sigmas (the fine servo's frame averaging), tested in test_servo_averaging.py.
+    Module("alignment", "skills/vision/alignment.py", ("tests/test_alignment.py", "tests/test_servo_averaging.py::TestResidualSigmas")),
     Module("motion", "skills/robot/motion.py", ("tests/test_motion.py",)),
-    Module("safety", "skills/robot/safety.py", ("tests/test_safety.py",)),
+    Module("safety", "skills/robot/safety.py", SAFETY_UNITS),
     Module("declarations", "executive/trees/declarations.py", ("tests/test_declarations.py", "tests/test_tree_loader.py")),
     # The quick ideal-dot tests first: a mutant they kill stops there, before the rendered frames.
     Module("decode", "skills/vision/decode.py", ("tests/test_decode_choices.py", "tests/test_decode.py")),

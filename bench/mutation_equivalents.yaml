@@ -1557,3 +1557,39 @@
     +        waypoints = self.read("waypoints", None)
   reason: >-
     None and [] are both falsy: 'if not waypoints' refuses the same way.
+- mutant: skills.robot.safety.xǁSafetyEnvelopeǁ_check_along__mutmut_14
+  diff: |-
+    -            self._check_in_box("flange", pose[:3, 3], when)
+    +            self._check_in_box("flange", pose[:4, 3], when)
+  reason: >-
+    _check_in_box reads axes 0-2 only (for axis in range(3)); the fourth element, the homogeneous 1, is never read.
+- mutant: skills.robot.safety.xǁSafetyEnvelopeǁcheck_wrench__mutmut_16
+  diff: |-
+    -        force, torque = float(np.linalg.norm(reading[:3])), float(np.linalg.norm(reading[3:6]))
+    +        force, torque = float(np.linalg.norm(reading[:3])), float(np.linalg.norm(reading[3:7]))
+  reason: >-
+    A reading has six entries (reshape(-1) of the 6-vector); slicing 3:7 of six entries is 3:6.
+- mutant: skills.robot.safety.xǁSafetyEnvelopeǁcheck_wrench__mutmut_2
+  diff: |-
+    -        reading = np.asarray(wrench, dtype=np.float64).reshape(-1)
+    +        reading = np.asarray(wrench, dtype=np.float64).reshape(None)
+  reason: >-
+    reshape(None) of the 1-D reading of a 6-vector leaves it as it is, the same as reshape(-1); only a 2-D reading would differ, and every caller passes the sensor's flat 6-vector.
+- mutant: skills.robot.safety.xǁSafetyEnvelopeǁcheck_wrench__mutmut_4
+  diff: |-
+    -        reading = np.asarray(wrench, dtype=np.float64).reshape(-1)
+    +        reading = np.asarray(wrench, dtype=None).reshape(-1)
+  reason: >-
+    Without the dtype an integer reading stays integer; np.linalg.norm converts to float64 itself, so the norms and the messages are the same.
+- mutant: skills.robot.safety.xǁSafetyEnvelopeǁcheck_wrench__mutmut_6
+  diff: |-
+    -        reading = np.asarray(wrench, dtype=np.float64).reshape(-1)
+    +        reading = np.asarray(wrench, ).reshape(-1)
+  reason: >-
+    The same as mutant 4: no dtype leaves numpy's default, and the norm is computed in float64 either way.
+- mutant: skills.robot.safety.xǁSafetyEnvelopeǁcheck_wrench__mutmut_8
+  diff: |-
+    -        reading = np.asarray(wrench, dtype=np.float64).reshape(-1)
+    +        reading = np.asarray(wrench, dtype=np.float64).reshape(-2)
+  reason: >-
+    numpy takes any negative size in reshape as the unknown one: reshape(-2) flattens like reshape(-1).

@@ -412,3 +412,95 @@ class TestFromATaskFile:
         with pytest.raises(yamlsource.SourceError, match=r"safety\b.*workspace_mm"):
             SafetyEnvelope.from_mapping(yamlsource.loads(YAML.replace("  workspace_mm: {min: [-1200, -1200, 0], max: [1200, 1200, 1500]}\n", ""),
                                                          "cell.yaml")["safety"])
+
+
+class TestBlendedPathChecks:
+    """check_blended_path's refusals, each with its exact wording: what, where on the path, the value."""
+
+    # Two 200 mm segments with a right-angle corner, tool pointing down.
+    PATH = (START @ from_rotvec((0.0, 0.0, 0.0), (200.0, 0.0, 0.0)), START @ from_rotvec((0.0, 0.0, 0.0), (200.0, 200.0, 0.0)))
+
+    def check(self, envelope, poses=PATH, speed=100.0, acc=500.0, blend=20.0, start=START):
+        envelope.check_blended_path(start, list(poses), speed, acc, blend)
+
+    def test_an_ordinary_path_passes(self, envelope):
+        self.check(envelope)
+
+    @pytest.mark.parametrize(("speed", "acc", "message"), [
+        (251.0, 500.0, r"speed 251\.000 mm/s exceeds max_speed_mm_s 250\.000 mm/s"),
+        (0.0, 500.0, r"expected a positive finite speed, got 0\.0"),
+        (100.0, 1201.0, r"acceleration 1201\.000 mm/s\^2 exceeds max_acc_mm_s2 1200\.000 mm/s\^2"),
+        (100.0, 0.0, r"expected a positive finite acceleration, got 0\.0"),
+    ])
+    def test_speed_and_acceleration(self, envelope, speed, acc, message):
+        with pytest.raises(EnvelopeViolation, match=rf"^safety envelope: {message}$"):
+            self.check(envelope, speed=speed, acc=acc)
+
+    def test_each_segment_is_held_to_the_step_limits_by_its_number(self, envelope):
+        """A second segment of 320 mm, or one turning 31 deg, is refused as segment 2 (the first passes)."""
+        long = (self.PATH[0], START @ from_rotvec((0.0, 0.0, 0.0), (200.0, 320.0, 0.0)))
+        with pytest.raises(EnvelopeViolation, match=r"^safety envelope: segment 2 translation 320\.000 mm exceeds max_step_mm 300\.000 mm$"):
+            self.check(envelope, long)
+        turned = (self.PATH[0], START @ from_rotvec((0.0, 0.0, math.radians(31.0)), (200.0, 200.0, 0.0)))
+        with pytest.raises(EnvelopeViolation, match=r"^safety envelope: segment 2 rotation 31\.000 deg exceeds max_step_deg 30\.000 deg$"):
+            self.check(envelope, turned)
+        three = (*self.PATH, START @ from_rotvec((0.0, 0.0, 0.0), (0.0, 200.0, 0.0)), START @ from_rotvec((0.0, 0.0, 0.0), (0.0, 520.0, 0.0)))
+        with pytest.raises(EnvelopeViolation, match=r"^safety envelope: segment 4 translation 320\.000 mm exceeds max_step_mm 300\.000 mm$"):
+            self.check(envelope, three)
+
+    def test_a_bad_pose_is_named_by_its_place(self, envelope):
+        bad = np.eye(4)
+        bad[3, 3] = 2.0
+        with pytest.raises(ValueError, match=r"^path pose 2: expected last row \(0, 0, 0, 1\)"):
+            self.check(envelope, (self.PATH[0], bad))
+        with pytest.raises(ValueError, match=r"^F2B_current: expected last row \(0, 0, 0, 1\)"):
+            self.check(envelope, start=bad)
+
+    def test_a_keep_out_box_says_how_far_along_the_path(self, envelope):
+        """A box over the second segment's middle: refused at about 75 % of the whole path, flange first."""
+        middle = (self.PATH[0][:3, 3] + self.PATH[1][:3, 3]) / 2.0
+        boxed = SafetyEnvelope(envelope.workspace_min_mm, envelope.workspace_max_mm, envelope.max_step_mm, envelope.max_step_rad,
+                               envelope.max_speed_mm_s, envelope.max_acc_mm_s2, envelope.tool_point_mm,
+                               (KeepOutBox("clamp", middle - 5.0, middle + 5.0),))
+        with pytest.raises(EnvelopeViolation) as refused:
+            self.check(boxed)
+        match = re.fullmatch(r"safety envelope: flange \(-400\.0, -?[\d.]+, 700\.0\) mm at (\d+)% of the blended path is inside "
+                             r"keep-out box 'clamp' \(\[.*\] to \[.*\] mm\)", str(refused.value))
+        assert match is not None, str(refused.value)
+        assert 70 <= int(match.group(1)) <= 80
+
+
+class TestForceModeChecks:
+    """check_force_mode and check_wrench: each limit by name, with its value and the value found."""
+
+    @pytest.mark.parametrize(("args", "message"), [
+        ((251.0, 10.0, 50.0, 5.0), r"force-mode speed 251\.000 mm/s exceeds max_speed_mm_s 250\.000 mm/s"),
+        ((0.0, 10.0, 50.0, 5.0), r"expected a positive finite force-mode speed, got 0\.0"),
+        ((5.0, 10.0, 101.0, 5.0), r"force limit 101\.000 N exceeds max_force_n 100\.000 N"),
+        ((5.0, 10.0, 0.0, 5.0), r"expected a positive finite force limit, got 0\.0"),
+        ((5.0, 10.0, 50.0, 10.5), r"torque limit 10\.500 N m exceeds max_torque_nm 10\.000 N m"),
+        ((5.0, 10.0, 50.0, 0.0), r"expected a positive finite torque limit, got 0\.0"),
+        ((5.0, 0.0, 50.0, 5.0), r"expected a positive finite push, got 0\.0"),
+        ((5.0, 50.0, 50.0, 5.0), r"push 50\.000 N must stay below the force limit 50\.000 N"),
+        ((5.0, 60.0, 50.0, 5.0), r"push 60\.000 N exceeds the force limit 50\.000 N"),
+    ])
+    def test_force_mode_refusals(self, envelope, args, message):
+        with pytest.raises(EnvelopeViolation, match=rf"^safety envelope: {message}$"):
+            envelope.check_force_mode(*args)
+
+    def test_force_mode_within_the_limits_passes(self, envelope):
+        envelope.check_force_mode(250.0, 49.9, 100.0, 10.0)
+
+    @pytest.mark.parametrize(("wrench", "message"), [
+        ([30.0, 40.0, 0.1, 0, 0, 0], r"tool force 50\.0 N exceeds the force limit 50\.0 N"),
+        ([0, 0, np.nan, 0, 0, 0], r"tool force nan N exceeds the force limit 50\.0 N"),
+        ([0, 0, 0, 3.0, 4.0, 0.01], r"tool torque 5\.00 N m exceeds the torque limit 5\.00 N m"),
+        ([0, 0, 0, 0, 0, np.inf], r"tool torque inf N m exceeds the torque limit 5\.00 N m"),
+    ])
+    def test_wrench_refusals(self, wrench, message):
+        with pytest.raises(EnvelopeViolation, match=rf"^safety envelope: {message}$"):
+            SafetyEnvelope.check_wrench(wrench, 50.0, 5.0)
+
+    def test_a_wrench_at_the_limits_passes(self):
+        """At the limit is not above it: force and torque exactly at their limits pass."""
+        SafetyEnvelope.check_wrench([30.0, 40.0, 0.0, 3.0, 4.0, 0.0], 50.0, 5.0)

@@ -259,20 +259,21 @@ class TestPoseInputs:
             values[:] = values[0]
         else:
             values[:] = values[0] + np.outer(np.linspace(0.0, 1.0, len(values)), values[-1] - values[0])
-        with pytest.raises(ValueError, match=rf"^estimate_pose: expected {which} not all on one line, got 8 that {shape} "):
+        unit = "px" if which == "image points" else "mm"
+        # Coincident: both spreads at rounding level; on a line: the first one long (tens of px or mm).
+        spreads = r"\S+ and \S+" if shape == "coincide" else r"[1-9]\d+(\.\d+)? and \S+"
+        with pytest.raises(ValueError, match=rf"^estimate_pose: expected {which} not all on one line, got 8 that {shape} "
+                                             rf"\(spreads {spreads} {unit}\): no pose can be solved from them$"):
             estimate_pose(points, dots, LOCAL)
 
-    @settings(max_examples=40, deadline=None)
-    @given(st.floats(1e-12, 1.0), st.integers(0, 2**32 - 1))
-    def test_nearly_collinear_points_give_a_pose_or_a_value_error(self, scatter_px, seed):
-        """Points a hair off one line: a pose, or a ValueError, and nothing else."""
-        rng = np.random.default_rng(seed)
-        along = np.linspace(100.0, 900.0, len(self.dots))
-        points = np.c_[along, 500.0 + 0.3 * along] + rng.normal(0.0, scatter_px, (len(self.dots), 2))
-        try:
+    def test_a_line_off_by_a_hundred_millionth_of_a_pixel_is_still_a_line(self):
+        """Points 1e-8 px off a 400 px line: the second spread is below 1e-9 of the first, refused as a
+        line, with the spread found (what double precision cannot tell from one)."""
+        along = np.linspace(100.0, 500.0, len(self.dots))
+        points = np.c_[along, np.full(len(self.dots), 300.0)]
+        points[::2, 1] += 1e-8
+        with pytest.raises(ValueError, match=r"got 8 that lie on one line \(spreads 370 and 1\.\d+e-08 px\)"):
             estimate_pose(points, self.dots, LOCAL)
-        except ValueError:
-            pass
 
     def test_non_finite_points_or_dots(self):
         bad_points, bad_dots = self.points(), self.dots.copy()
@@ -287,3 +288,17 @@ class TestPoseInputs:
         without = estimate_pose(self.points(), self.dots, LOCAL)
         np.testing.assert_allclose(with_nan.M2C, without.M2C, atol=1e-9)
         np.testing.assert_allclose(with_nan.covariance, without.covariance, rtol=1e-9)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(1e-12, 1.0), st.integers(0, 2**32 - 1))
+def test_nearly_collinear_points_give_a_pose_or_a_value_error(scatter_px, seed):
+    """Points a hair off one line: a pose, or a ValueError, and nothing else."""
+    dots = targets.nominal_dots("020711")
+    rng = np.random.default_rng(seed)
+    along = np.linspace(100.0, 900.0, len(dots))
+    points = np.c_[along, 500.0 + 0.3 * along] + rng.normal(0.0, scatter_px, (len(dots), 2))
+    try:
+        estimate_pose(points, dots, LOCAL)
+    except ValueError:
+        pass

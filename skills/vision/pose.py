@@ -175,10 +175,7 @@ def _solutions(points, obj, weights, camera, dot_diameter_mm):
     """
     K, dist = camera.K, camera.dist
     starts = []
-    try:
-        ok, rvec, tvec = cv2.solvePnP(obj, points, K, dist, flags=cv2.SOLVEPNP_SQPNP)
-    except cv2.error:
-        ok = False
+    ok, rvec, tvec = cv2.solvePnP(obj, points, K, dist, flags=cv2.SOLVEPNP_SQPNP)
     if ok:
         starts.append(np.concatenate([rvec.ravel(), tvec.ravel()]))
     flat = obj.copy()

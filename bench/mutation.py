@@ -76,7 +76,7 @@ JOINT_MOVE_UNITS = tuple(f"tests/test_joint_moves.py::{name}" for name in (
     "TestJointPathRates", "TestArmModel"))
 
 FAULT_UNITS = tuple(f"tests/test_faults.py::{name}" for name in (
-    "TestYaml", "TestTriggers", "TestFaultyVision", "TestFaultyArm", "TestFaultyArmJointMoves", "TestFaultyVisionSurvey",
+    "TestYaml", "TestTriggers", "TestFaultyVision", "TestFaultyArm", "TestFaultyArmBlendedPath", "TestFaultyArmJointMoves", "TestFaultyVisionSurvey",
     "TestFaultyVisionLocate", "TestProxyTargetAndWrap", "TestFaultsInWords", "TestFaultRefusals", "TestFaultFileErrors",
     "TestSimulatedCell::test_faults_flip_the_cells_switches", "TestSimulatedCell::test_camera_faults_add_up_on_the_cells_switches",
     "TestSimulatedCell::test_other_robot_faults_use_the_same_switches_with_their_message"))

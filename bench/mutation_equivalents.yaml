@@ -1593,3 +1593,27 @@
     +        reading = np.asarray(wrench, dtype=np.float64).reshape(-2)
   reason: >-
     numpy takes any negative size in reshape as the unknown one: reshape(-2) flattens like reshape(-1).
+- mutant: skills.vision.pose.x__check_inputs__mutmut_47
+  diff: |-
+    -        spread = np.linalg.svd(values - values.mean(axis=0), compute_uv=False)
+    +        spread = np.linalg.svd(values - values.mean(axis=0), compute_uv=None)
+  reason: >-
+    numpy's svd reads compute_uv for its truth: None, like False, returns the singular values alone.
+- mutant: skills.vision.pose.x__check_inputs__mutmut_56
+  diff: |-
+    -        if not spread[1] > _DEGENERATE_SPREAD * max(spread[0], 1.0):
+    +        if not spread[1] >= _DEGENERATE_SPREAD * max(spread[0], 1.0):
+  reason: >-
+    The limit is at least 1e-9 (the floor of 1 px or 1 mm), so > and >= differ only for a second spread exactly equal to it; coincident points (0) are refused either way.
+- mutant: skills.vision.pose.x__check_inputs__mutmut_63
+  diff: |-
+    -        if not spread[1] > _DEGENERATE_SPREAD * max(spread[0], 1.0):
+    +        if not spread[1] > _DEGENERATE_SPREAD * max(spread[0], 2.0):
+  reason: >-
+    The floor only sets the limit when the first spread is below it: points or dots spanning under 2 px or 2 mm, which a target's eight dots never do (they span tens of px and mm).
+- mutant: skills.vision.pose.x__check_inputs__mutmut_71
+  diff: |-
+    -            shape = "coincide" if not spread[0] > _DEGENERATE_SPREAD else "lie on one line"
+    +            shape = "coincide" if not spread[0] >= _DEGENERATE_SPREAD else "lie on one line"
+  reason: >-
+    Only the wording for a first spread exactly equal to 1e-9 changes; coincident points have a first spread at rounding level, far below it.

@@ -358,6 +358,73 @@ class _JointToyArm(ToyArm):
         return self.move_linear(F2B_target, speed_mm_s, acc_mm_s2)
 
 
+class TestFaultyArmBlendedPath:
+    """FaultyArm.move_path: the wrapped arm's blended path, with the faults acting on it as on any move."""
+
+    @pytest.fixture
+    def arm(self):
+        from skills.clock import SimClock
+        from skills.robot.ursim.arms import ur10_sim_arm
+
+        clock = SimClock()
+        return clock, FaultyArm(ur10_sim_arm(clock, seed=3))
+
+    @staticmethod
+    def corner(faulty) -> list:
+        """80 mm along the flange's x, then 80 mm along its y."""
+        start, first, second = faulty.F2B(), np.eye(4), np.eye(4)
+        first[0, 3] = second[0, 3] = second[1, 3] = 80.0
+        return [start @ first, start @ second]
+
+    @staticmethod
+    def finish(clock, handle, limit_s: float = 20.0):
+        while not handle.done() and limit_s > 0:
+            clock.advance(0.02)
+            limit_s -= 0.02
+        return handle.result()
+
+    def test_the_path_is_the_wrapped_arms_to_its_last_pose(self, arm):
+        clock, faulty = arm
+        poses = self.corner(faulty)
+        result = self.finish(clock, faulty.move_path(poses, 100.0, 500.0, 20.0))
+        assert result.status == MotionStatus.REACHED
+        np.testing.assert_allclose(faulty.F2B()[:3, 3], poses[-1][:3, 3], atol=0.5)
+
+    def test_a_pending_stop_short_refuses_the_path_and_moves_nothing(self, arm):
+        """The caller then moves segment by segment, and the stop-short acts on the first segment."""
+        from skills.robot.arm import UnreachablePose
+
+        clock, faulty = arm
+        before = faulty.F2B()
+        faulty.inject(arm_stops_short(0.25))
+        with pytest.raises(UnreachablePose, match=r"^FaultyArm: blended path not available \(a stop-short fault is pending, "
+                                                  r"or the arm has none\)$"):
+            faulty.move_path(self.corner(faulty), 100.0, 500.0, 20.0)
+        clock.advance(1.0)
+        np.testing.assert_allclose(faulty.F2B(), before, atol=1e-6)
+        result = self.finish(clock, faulty.move_linear(self.corner(faulty)[0], 100.0, 500.0))
+        assert result.status == MotionStatus.STOPPED_SHORT
+
+    def test_an_arm_without_paths_refuses_them(self):
+        from skills.robot.arm import UnreachablePose
+
+        faulty = FaultyArm(ToyArm(TestClock()))
+        with pytest.raises(UnreachablePose, match="blended path not available"):
+            faulty.move_path([translation(10.0), translation(20.0)], 100.0, 500.0, 5.0)
+
+    def test_a_protective_stop_ends_the_path_and_refuses_the_next(self, arm):
+        clock, faulty = arm
+        handle = faulty.move_path(self.corner(faulty), 100.0, 500.0, 20.0)
+        clock.advance(0.4)
+        faulty.inject(arm_protective_stop())
+        assert handle.done() and handle.result().status == MotionStatus.FAULT
+        with pytest.raises(ArmFault, match=r"no motion until reset\(\)$"):
+            faulty.move_path(self.corner(faulty), 100.0, 500.0, 20.0)
+        faulty.reset()
+        clock.advance(1.0)  # the wrapped arm's own stop
+        assert self.finish(clock, faulty.move_path(self.corner(faulty), 100.0, 500.0, 20.0)).status == MotionStatus.REACHED
+
+
 class TestFaultyArmJointMoves:
     @pytest.fixture
     def arm(self):

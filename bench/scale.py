@@ -409,7 +409,7 @@ def campaign_speedup(runs: int, scratch: Path, repeats: int = 2) -> dict:
     walls: dict[int, list[float]] = {1: [], 2: []}
     busy: dict[int, list[float]] = {1: [], 2: []}   # the share of the campaign's wall its workers spent in runs
     out: dict = {"runs": runs, "repeats": repeats, "load_before": os.getloadavg()}
-    clusters = {w: LocalCluster(n_workers=w, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=40)
+    clusters = {w: LocalCluster(n_workers=w, threads_per_worker=1, processes=True, dashboard_address=":0", silence_logs=40)
                 for w in (1, 2)}
     clients = {w: Client(c) for w, c in clusters.items()}
     try:

@@ -136,3 +136,29 @@ def test_a_task_does_not_carry_the_whole_campaign(tmp_path):
             assert sorted(r["seed_seen"] for r in results) == list(range(runs))
             sizes[runs] = max(measuring.sizes)
     assert sizes[400] < 1.1 * sizes[4], sizes
+
+
+def test_a_campaign_beside_another_takes_no_fixed_port():
+    """A second campaign on the machine (here: a socket on 8787, Dask's default) neither fails nor warns:
+    the scheduler's HTTP server takes a free port."""
+    import socket
+    import warnings
+
+    from executive.campaign.runner import open_client
+
+    with socket.socket() as held:
+        held.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            held.bind(("", 8787))
+        except OSError:
+            pytest.skip("port 8787 is taken already: the case this test sets up")
+        held.listen()
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            client, cluster = open_client(workers=1)
+            try:
+                assert client.submit(sum, [1, 2]).result() == 3
+            finally:
+                client.close()
+                cluster.close()
+    assert not [w for w in caught if "8787" in str(w.message)]

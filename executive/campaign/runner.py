@@ -377,8 +377,10 @@ def open_client(workers: int | None = None, scheduler: str | None = None) -> tup
     dask.config.set({"distributed.comm.timeouts.connect": "180s", "distributed.comm.timeouts.tcp": "900s"})
     if scheduler is not None:
         return Client(scheduler), None
+    # The scheduler's HTTP server on any free port (":0"): with None it takes 8787 and warns when another
+    # campaign (or test suite) on the machine holds it.
     cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=50)  # CRITICAL only: a task's error reaches
+                           dashboard_address=":0", silence_logs=50)  # CRITICAL only: a task's error reaches
     # the client as its future's exception; at ERROR, the workers' failed heartbeats to a scheduler that has
     # just closed printed two tracebacks at the end of a finished 1000-run campaign
     return Client(cluster), cluster

@@ -22,6 +22,7 @@ over the default path's for the same frames; ``max_abs_diff_dn`` the largest dif
 from __future__ import annotations
 
 import argparse
+import collections
 import contextlib
 import copy
 import io
@@ -151,9 +152,11 @@ def record_job_frames() -> list[tuple[str, dict]]:
 
     real_render = cell_module.render
     frames: list[tuple[str, dict]] = []
+    captured: collections.Counter[str] = collections.Counter()  # frames so far, per camera
 
     def recording(camera, W2C, discs, rng, settings, sensor=None, panels=(), W2C_exposure=()):
-        frames.append((f"{camera.name} frame {sum(camera.name in what for what, _ in frames) + 1}",
+        captured[camera.name] += 1
+        frames.append((f"{camera.name} frame {captured[camera.name]}",
                        dict(camera=camera, W2C=W2C, discs=discs, rng_state=copy.deepcopy(rng.bit_generator.state),
                             settings=settings, sensor=sensor, panels=panels, W2C_exposure=W2C_exposure)))
         return real_render(camera, W2C, discs, rng, settings, sensor, panels=panels, W2C_exposure=W2C_exposure)

@@ -212,3 +212,45 @@ class TestTilesTogether:
         # A patch reaching out of the box is served by the tiles, with the same values.
         beyond = boxed.patch(x0 - 10, y0, width, height)
         np.testing.assert_array_equal(beyond[0], render_module.PixelRays(camera).patch(x0 - 10, y0, width, height)[0])
+
+
+class TestRaggedRimOnlyNearTheRim:
+    """The ragged rim's offset is computed only for pixels near the smooth rim (the rest are decided without
+    it): each pixel off the sub-sampled edge is inside or outside as the ragged conic says, and the bound the
+    skip relies on holds. The rim is far more ragged than a real dot's (0.5 mm rms on a 2.5 mm radius,
+    several pixels here), so that the offset decides pixels beyond the edge and a wrong skip shows."""
+
+    SURFACE = DotSurface(edge_sigma_mm=0.5, edge_correlation_mm=1.0, bead_contrast=0.0, bead_pitch_mm=0.05)
+
+    def plan(self, camera, tilt: float):
+        target = CodedTarget.nominal("020812")
+        M2C = geometry.make_transform(FACING, (5.0, -3.0, 420.0)) @ geometry.from_rotvec((tilt, 0.2 * tilt, 0.0), (0, 0, 0))
+        disc = target_discs(target, M2C)[0]
+        disc = disc.__class__(**{**disc.__dict__, "surface_seed": 1234})
+        return render_module._disc_plan(camera, np.eye(4), disc, RenderSettings(dot_surface=self.SURFACE, supersample=4))
+
+    @pytest.mark.parametrize("tilt", [0.0, 0.6])
+    def test_pixels_off_the_edge_are_inside_or_outside_the_ragged_rim(self, camera, tilt):
+        plan = self.plan(camera, tilt)
+        x0, y0, x1, y1 = plan.box
+        coverage = render_module._coverage(camera, plan.conic, x0, y0, x1 - x0, y1 - y0, 4, False, plan.surface).ravel()
+        # The ragged conic at every pixel, written out here: its value and its distance to the rim.
+        gx, gy = np.meshgrid(np.arange(x0, x1, dtype=np.float64), np.arange(y0, y1, dtype=np.float64))
+        u, v, (m00, m01, m10, m11) = render_module._undistort_pixel_grid(camera, gx.ravel(), gy.ravel())
+        value, gu, gv = render_module._conic_terms(plan.conic, u, v)
+        value = value + plan.surface.rim_offset(u, v)
+        distance = value / np.hypot(m00 * gu + m10 * gv, m01 * gu + m11 * gv)
+        off_edge = np.abs(distance) > render_module.EDGE_MARGIN_PX
+        np.testing.assert_array_equal(coverage[off_edge], (value[off_edge] < 0).astype(np.float32))
+        smooth = render_module._conic_terms(plan.conic, u, v)[0]
+        flipped = off_edge & ((smooth < 0) != (value < 0))
+        assert np.count_nonzero(flipped) > 5  # the ragged rim, not the smooth one, decides some of them
+
+    def test_the_bound_bounds_the_offset(self):
+        rng = np.random.default_rng(11)
+        H_inv = np.linalg.inv(np.array([[600.0, 20.0, 320.0], [-15.0, 590.0, 250.0], [0.02, -0.01, 1.0]]))
+        drawing = render_module._DotSurfaceDrawing(H_inv, -2.5e-4, 1.5, 77, self.SURFACE, 0.05)
+        u, v = rng.uniform(0.0, 640.0, 20_000), rng.uniform(0.0, 512.0, 20_000)
+        offset, bound = np.abs(drawing.rim_offset(u, v)), drawing.rim_offset_bound(u, v)
+        assert np.all(offset <= bound)
+        assert float(np.max(offset / bound)) > 0.9  # and is close: the rim's largest deviation is met somewhere

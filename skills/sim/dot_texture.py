@@ -70,6 +70,13 @@ def rim_deviation(seed: int, radius_mm: float, surface: DotSurface, phi: np.ndar
     return table[lower] * (1.0 - frac) + table[(lower + 1) % RIM_TABLE] * frac
 
 
+def rim_deviation_bound(seed: int, radius_mm: float, surface: DotSurface) -> float:
+    """The largest radial deviation (mm) of the rim anywhere around the dot: ``rim_deviation`` interpolates
+    its table linearly, so no angle exceeds the table's largest magnitude."""
+    table = rim_table(seed, round(radius_mm, 6), surface.edge_sigma_mm, surface.edge_correlation_mm)
+    return float(np.max(np.abs(table)))
+
+
 def bead_brightness(seed: int, a_mm: np.ndarray, b_mm: np.ndarray, footprint_mm: float | np.ndarray,
                     surface: DotSurface) -> np.ndarray:
     """Relative brightness (mean 1) of the dot at its plane coordinates, as a pixel of ``footprint_mm`` sees it.

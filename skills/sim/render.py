@@ -33,7 +33,7 @@ from scipy.special import ndtri
 
 from skills.geometry import check_transform, transform_points
 from skills.sim.depth_order import paint_order
-from skills.sim.dot_texture import DotSurface, bead_brightness, rim_deviation
+from skills.sim.dot_texture import DotSurface, bead_brightness, rim_deviation, rim_deviation_bound
 from skills.sim.optics import LensSpread
 from skills.vision.camera import CameraModel
 from skills.vision.targets import CodedTarget
@@ -620,6 +620,14 @@ class _DotSurfaceDrawing:
         deviation = rim_deviation(self.seed, self.radius_mm, self.surface, np.arctan2(b, a))
         return -self.conic_scale * w * w * (2.0 * self.radius_mm * deviation + deviation * deviation)
 
+    def rim_offset_bound(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """An upper bound of ``rim_offset``'s magnitude at (u, v), from the rim's largest deviation: cheap
+        (no angle, no table)."""
+        H = self.H_inv
+        w = H[2, 0] * u + H[2, 1] * v + H[2, 2]
+        largest = rim_deviation_bound(self.seed, self.radius_mm, self.surface)
+        return abs(self.conic_scale) * w * w * (2.0 * self.radius_mm * largest + largest * largest)
+
     # The same dot seen from each pose of an exposure it is drawn once for (``_compose_unlit``): the bead
     # texture, constant per bead cell, is then the mean of what each pose's pixel centre falls on
     # (each pose's homography and pixel footprint).
@@ -668,14 +676,24 @@ def _coverage(camera: CameraModel | None, conic: np.ndarray, x0: int, y0: int, w
         else:
             u, v, (m00, m01, m10, m11) = _undistort_pixel_grid(camera, gx, gy)
     value, gu, gv = _conic_terms(conic, u, v)
-    rough = surface is not None and surface.surface.edge_sigma_mm > 0
-    if rough:
-        value = value + surface.rim_offset(u, v)
     # Gradient with respect to distorted pixels: J^T grad, J = d(undistorted)/d(distorted).
     gpx = m00 * gu + m10 * gv
     gpy = m01 * gu + m11 * gv
+    gradient = np.hypot(gpx, gpy)
+    rough = surface is not None and surface.surface.edge_sigma_mm > 0
+    if rough and not everywhere:
+        # The ragged rim moves the conic's value by at most its bound: a pixel farther than that and the
+        # edge margin from the smooth rim is inside or outside, and off the edge, with the rim or without
+        # it. Only the others pay for the rim's angle and table: the same coverage and edge (with
+        # ``everywhere`` every pixel is sub-sampled, and this value is not used).
+        bound = surface.rim_offset_bound(u, v)
+        bound *= 1.001
+        bound += (EDGE_MARGIN_PX * 1.000001) * gradient
+        near = ~(np.abs(value) > bound)  # NaN: near, decided as before
+        del bound
+        value[near] += surface.rim_offset(u[near], v[near])
     with np.errstate(divide="ignore", invalid="ignore"):
-        distance = value / np.hypot(gpx, gpy)
+        distance = value / gradient
     coverage = (value < 0).astype(np.float32)
     edge = np.ones(value.shape, bool) if everywhere else ~(np.abs(distance) > EDGE_MARGIN_PX)
     if np.any(edge):
@@ -966,7 +984,10 @@ def _add_noise(signal: np.ndarray, noise: np.ndarray, settings: RenderSettings, 
     signal += noise
 
 
-_BLOCK_ROWS = 64  # rows read out at a time: a block's arrays stay in cache (even: see _read_out_by_rows)
+# Rows read out at a time (even: see _read_out_by_rows). A block's three float32 arrays (the signal, the
+# noise, its sigma) stay in a core's L2 cache: 32 rows of a 2448-pixel frame are 3 x 313 KB, within the
+# 1 MB per core of current x86 server and desktop cores; 64 rows (1.9 MB) spilled to L3.
+_BLOCK_ROWS = 32
 
 
 def _read_out_by_rows(signal: np.ndarray, rng: np.random.Generator, settings: RenderSettings, sensor,
@@ -1158,9 +1179,12 @@ def _composite_unlit(signal: np.ndarray, coverage_half: np.ndarray, premultiplie
     # Into this thread's kept work arrays: a panel filling the frame would otherwise page in two fresh
     # full-size temporaries per layer and frame (the same values either way).
     stretched = _work_array("composite", (size[1], size[0]))
-    stretched = cv2.resize(np.float32(1.0) - coverage_half, size, dst=stretched, interpolation=cv2.INTER_LINEAR)
+    half = _work_array("composite_half", coverage_half.shape)  # the half-size operands likewise
+    np.subtract(np.float32(1.0), coverage_half, out=half)
+    stretched = cv2.resize(half, size, dst=stretched, interpolation=cv2.INTER_LINEAR)
     part *= stretched[:full_h, :full_w]
-    stretched = cv2.resize(premultiplied_half * np.float32(exposure), size, dst=stretched, interpolation=cv2.INTER_LINEAR)
+    np.multiply(premultiplied_half, np.float32(exposure), out=half)
+    stretched = cv2.resize(half, size, dst=stretched, interpolation=cv2.INTER_LINEAR)
     part += stretched[:full_h, :full_w]
 
 

@@ -42,7 +42,9 @@ from skills.yamlsource import SourceError, reject_unknown_keys, vector
 from skills.yamlsource import field as yaml_field
 
 TEXTURE_MARGIN_TEXELS = 4
-RASTER_BLOCK_ROWS = 64  # half-resolution rows a bounded raster computes at a time (its arrays stay in cache)
+# Half-resolution rows a bounded raster computes at a time: its half-dozen float32 arrays stay in a core's
+# L2 cache (32 rows of a 1224-pixel half frame: 6 x 157 KB, within 1 MB; 64 rows spilled to L3).
+RASTER_BLOCK_ROWS = 32
 _OUTLINE_SAMPLES = 16  # points per panel edge when bounding its image
 
 # The dot pattern's extent in {M} (every candidate and frame dot), for sizing backing plates.

@@ -16,7 +16,7 @@ from skills.robot.ur_rtde_arm import URRTDEArm, transform_to_tcp_pose
 from skills.robot.ursim.arms import ur10_sim_arm
 from skills.robot.ursim.control_script import parse_move_path
 from skills.robot.ursim.process import SimulatorProcess
-from skills.robot.ursim.testing import hang_guard, run_bounded
+from skills.robot.ursim.testing import BUSY_MACHINE_COMMAND_TIMEOUT_S, hang_guard, run_bounded
 
 from addresses import loopback
 
@@ -67,7 +67,7 @@ def sim():
 
 @pytest.fixture(scope="module")
 def arm(sim):
-    backend = run_bounded(lambda: URRTDEArm(HOST), 15.0, "URRTDEArm()")
+    backend = run_bounded(lambda: URRTDEArm(HOST, command_timeout_s=BUSY_MACHINE_COMMAND_TIMEOUT_S), 15.0, "URRTDEArm()")
     yield backend
     run_bounded(backend.close, 10.0, "close()")
 

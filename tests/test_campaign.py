@@ -126,7 +126,7 @@ def test_a_task_does_not_carry_the_whole_campaign(tmp_path):
 
     from executive.campaign.runner import iter_campaign
 
-    with Client(processes=False, n_workers=1, threads_per_worker=1, dashboard_address=None) as client:
+    with Client(processes=False, n_workers=1, threads_per_worker=1, dashboard_address=":0") as client:
         sizes = {}
         for runs in (4, 400):
             variations = [Variation(f"v{i:04d}", i, tags={"plan": [{"kind": "occlusion", "tick": i}] * 3}) for i in range(runs)]

@@ -214,6 +214,28 @@ class TestCameraLines:
         ]
         assert released.is_set()  # closed after the failure
 
+    def test_a_capture_within_the_cameras_own_timeout_is_not_a_hang(self, monkeypatch):
+        """A camera with ``timeout_s`` 2 whose frames take 0.4 s passes the frames line although the check's
+        own bound is 0.2 s: a slow camera (or a camera simulator on a busy machine) is not a hung one."""
+        from executive.run import cell_check
+
+        class Slow:
+            timeout_s = 2.0
+
+            def capture(self):
+                time.sleep(0.4)
+                return type("Frame", (), {"image": np.zeros((8, 8), np.uint8)})()
+
+        monkeypatch.setattr(cell_check, "camera_from_config", lambda name, config, base, clock: Slow())
+        monkeypatch.setattr(cell_check, "CAPTURE_TIMEOUT_S", 0.2)
+        monkeypatch.setattr(cell_check, "CAPTURES", 1)
+        task = load_task(LINE3)
+        cell = type(task.cell)("robot", robot="ur://127.0.0.99", cameras={"local": {"device": "http://127.0.0.99:8080/stream"}})
+        task = type(task)(**{**task.__dict__, "cell": cell})
+        checklist = Checklist(io.StringIO())
+        cell_check._check_camera(checklist, "local", task, None, None, cell_check.WallClock())
+        assert (PASS, "frames: 1 of 1 delivered") in [(line.status, line.text) for line in checklist.lines]
+
 
 # --- a robot cell: ur-sim-controller in its own process -------------------------------------------
 class Controller:
@@ -363,3 +385,44 @@ class TestRobotCell:
         assert code == 2
         assert any("reachable: no:" in line and NOBODY_HOST in line for line in lines_of(out, FAIL, "robot")), out
         assert lines_of(out, PASS, "local camera") and lines_of(out, PASS, "files")
+
+
+class TestFrameRateThreshold:
+    """A camera's ``min_frame_rate_hz`` sets the rate the check passes (a triggered camera, a camera
+    simulator on a busy machine); without it, 1 frame/s."""
+
+    def judge(self, per_frame_s: float, min_rate: float | None = None) -> list:
+        from executive.run.cell_check import _judge_rate
+
+        checklist = Checklist(io.StringIO())
+        if min_rate is None:
+            _judge_rate(checklist, "global camera", per_frame_s, 3, simulated=False)
+        else:
+            _judge_rate(checklist, "global camera", per_frame_s, 3, simulated=False, min_rate_hz=min_rate)
+        return [(line.status, line.text) for line in checklist.lines]
+
+    def test_the_default_fails_a_camera_below_one_frame_a_second(self):
+        [(status, text)] = self.judge(1.25)
+        assert status == FAIL and text.startswith("frame rate: 0.8 frames/s (1250 ms a frame over 2 captures), below 1 frame/s")
+        [(status, _)] = self.judge(0.9)
+        assert status == PASS
+
+    def test_the_camera_sets_its_own_threshold(self):
+        assert self.judge(1.25, min_rate=0.5)[0][0] == PASS
+        [(status, text)] = self.judge(0.1, min_rate=20.0)
+        assert status == FAIL and "10.0 frames/s" in text and "below 20 frame/s" in text
+
+    def test_the_setting_is_read_and_checked_where_the_camera_keeps_its_settings(self):
+        from skills.vision import camera_config
+
+        assert camera_config.min_frame_rate("local", {"device": 0}) == 1.0
+        assert camera_config.min_frame_rate("local", {"device": 0, "min_frame_rate_hz": 0.2}) == 0.2
+        assert camera_config.min_frame_rate("local", {"genicam": {"cti": "x.cti", "min_frame_rate_hz": 5}}) == 5.0
+        with pytest.raises(ValueError, match=r"^local camera: min_frame_rate_hz: expected a number in \(0, 1000\] frames/s, found 0$"):
+            camera_config.min_frame_rate("local", {"device": 0, "min_frame_rate_hz": 0})
+
+    def test_a_misspelt_key_is_named_with_the_setting(self):
+        from skills.vision.camera_backends import camera_from_config
+
+        with pytest.raises(ValueError, match="'min_frame_rat': did you mean 'min_frame_rate_hz'"):
+            camera_from_config("local", {"device": 0, "min_frame_rat": 1}, Path("."), None)

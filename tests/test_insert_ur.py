@@ -18,7 +18,7 @@ from skills.robot.insertion import InsertSettings, Insertion
 from skills.robot.safety import SafetyEnvelope
 from skills.robot.ur_rtde_arm import URRTDEArm
 from skills.robot.ursim.process import SimulatorProcess
-from skills.robot.ursim.testing import hang_guard, run_bounded
+from skills.robot.ursim.testing import BUSY_MACHINE_COMMAND_TIMEOUT_S, hang_guard, run_bounded
 from skills.sim.contact import arm_before_hole
 
 from addresses import loopback
@@ -52,7 +52,7 @@ def test_a_pin_goes_in_through_ur_rtde():
     saw the pin at the depth, and force mode is off at the end."""
     factory = functools.partial(arm_before_hole, lateral_mm=(0.8, 0.0))
     with SimulatorProcess(HOST, factory) as sim:
-        arm = run_bounded(lambda: URRTDEArm(HOST), 15.0, "URRTDEArm()")
+        arm = run_bounded(lambda: URRTDEArm(HOST, command_timeout_s=BUSY_MACHINE_COMMAND_TIMEOUT_S), 15.0, "URRTDEArm()")
         try:
             reading = arm.tcp_force()
             assert reading.shape == (6,) and np.all(np.isfinite(reading))
@@ -71,7 +71,7 @@ def test_a_protective_stop_on_force_is_a_robot_fault():
     stop); the backend raises ArmFault and refuses motion until reset."""
     factory = functools.partial(arm_before_hole, lateral_mm=(5.0, 0.0), force_limit_n=15.0)
     with SimulatorProcess(HOST_LOW_LIMIT, factory):
-        arm = run_bounded(lambda: URRTDEArm(HOST_LOW_LIMIT), 15.0, "URRTDEArm()")
+        arm = run_bounded(lambda: URRTDEArm(HOST_LOW_LIMIT, command_timeout_s=BUSY_MACHINE_COMMAND_TIMEOUT_S), 15.0, "URRTDEArm()")
         try:
             with pytest.raises(ArmFault, match="(?i)protective stop"):
                 insert(arm)

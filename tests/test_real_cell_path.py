@@ -260,13 +260,17 @@ class TestCalibration:
 class TestCellCheck:
     """run-tree --check-cell on the real-cell path."""
 
+    # The camera server renders every frame it streams: well below 1 frame/s on a busy machine, so the
+    # frame-rate line would fail on how busy the machine is, not on the cell.
+    CAMERAS = {name: {"latency_ms": 150, "timeout_s": 10, "min_frame_rate_hz": 0.05} for name in ("global", "local")}
+
     def run_check(self, task: Path):
         return run_job(task, "--check-cell", timeout=300)
 
     def test_the_cell_passes_then_fails_with_a_stream_stopped(self, tmp_path):
         """A ready cell passes; with the local stream closed, the check fails on a line naming that camera."""
         with HILCell(tmp_path / "hil", SCENE, 3, loopback(92), loopback(93), latency_ms=150.0) as cell:
-            task = cell.task_file(TASKS / "line3.yaml", cameras={name: {"latency_ms": 150, "timeout_s": 10} for name in ("global", "local")})
+            task = cell.task_file(TASKS / "line3.yaml", cameras=self.CAMERAS)
             ready = self.run_check(task)
             assert ready.returncode == 0, ready.stdout[-3000:] + ready.stderr[-2000:]
             assert "PASS  robot" in ready.stdout and "PASS  local camera" in ready.stdout
@@ -280,7 +284,7 @@ class TestCellCheck:
         """The pendant in local control: the check fails on the remote-control line."""
         with HILCell(tmp_path / "hil", SCENE, 3, loopback(94), loopback(95), latency_ms=150.0,
                      controller_options=("--local-control",)) as cell:
-            task = cell.task_file(TASKS / "line3.yaml", cameras={name: {"latency_ms": 150, "timeout_s": 10} for name in ("global", "local")})
+            task = cell.task_file(TASKS / "line3.yaml", cameras=self.CAMERAS)
             result = self.run_check(task)
         assert result.returncode == 2, result.stdout[-3000:]
         failed = [line for line in result.stdout.splitlines() if line.startswith("FAIL")]

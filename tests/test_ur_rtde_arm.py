@@ -32,7 +32,7 @@ from skills.robot.ur_rtde_arm import (
 )
 from skills.robot.ursim.arms import ur10_sim_arm
 from skills.robot.ursim.process import SimulatorProcess
-from skills.robot.ursim.testing import hang_guard, run_bounded
+from skills.robot.ursim.testing import BUSY_MACHINE_COMMAND_TIMEOUT_S, hang_guard, run_bounded
 
 from addresses import loopback
 
@@ -61,7 +61,7 @@ def sim():
 @pytest.fixture(scope="module")
 def arm(sim):
     """One connected backend for the module, with a TCP offset and a payload."""
-    backend = run_bounded(lambda: URRTDEArm(HOST, TCP2F=TCP2F, payload_kg=1.2, payload_cog_mm=(0, 0, 40)), 15.0, "URRTDEArm()")
+    backend = run_bounded(lambda: URRTDEArm(HOST, TCP2F=TCP2F, payload_kg=1.2, payload_cog_mm=(0, 0, 40), command_timeout_s=BUSY_MACHINE_COMMAND_TIMEOUT_S), 15.0, "URRTDEArm()")
     yield backend
     run_bounded(backend.close, 10.0, "close()")
 
@@ -292,7 +292,7 @@ class TestFaults:
         with pytest.raises(ControlScriptNotRunning, match="another client took the controller"):
             healthy.move_linear(healthy.F2B(), SPEED, ACC)
         with pytest.raises(ControllerBusy, match="another RTDE client holds its input registers"):
-            run_bounded(lambda: URRTDEArm(HOST), 15.0, "a second URRTDEArm()")
+            run_bounded(lambda: URRTDEArm(HOST, command_timeout_s=BUSY_MACHINE_COMMAND_TIMEOUT_S), 15.0, "a second URRTDEArm()")
 
     def test_script_stopped_from_the_dashboard(self, healthy, sim):
         """A program stopped on the controller (dashboard 'stop') is reported as ControlScriptNotRunning."""
@@ -430,7 +430,7 @@ class TestOperatorStates:
         sim.call("set_remote_control", False)
         try:
             with pytest.raises(RemoteControlOff, match="in local control: switch the pendant to remote control"):
-                run_bounded(lambda: URRTDEArm(HOST), 15.0, "URRTDEArm() in local control")
+                run_bounded(lambda: URRTDEArm(HOST, command_timeout_s=BUSY_MACHINE_COMMAND_TIMEOUT_S), 15.0, "URRTDEArm() in local control")
         finally:
             sim.call("set_remote_control", True)
 
@@ -440,7 +440,7 @@ class TestOperatorStates:
         host = loopback(46)
         with SimulatorProcess(host, functools.partial(ur10_sim_arm, seed=5), speedup=SPEEDUP, fieldbus=True):
             with pytest.raises(ControllerBusy, match=rf"registers 0-23; if a fieldbus .* ur://{re.escape(host)}\?registers=upper"):
-                run_bounded(lambda: URRTDEArm(host), 15.0, "URRTDEArm() with a fieldbus")
+                run_bounded(lambda: URRTDEArm(host, command_timeout_s=BUSY_MACHINE_COMMAND_TIMEOUT_S), 15.0, "URRTDEArm() with a fieldbus")
             arm = run_bounded(lambda: URRTDEArm.from_uri(f"ur://{host}?registers=upper"), 15.0, "URRTDEArm(upper range)")
             try:
                 assert arm.upper_range_registers

@@ -23,8 +23,10 @@ robot
     (a note when it differs: the job sets the flange as TCP when it connects).
 camera (each of global, local)
     opens within :data:`OPEN_TIMEOUT_S`; delivers :data:`CAPTURES` frames, each within
-    :data:`CAPTURE_TIMEOUT_S` (a recorded session: as many as it holds, up to that); frame size as the
-    calibration file says; at least :data:`MIN_FRAME_RATE_HZ` frames/s (a note on a simulated camera:
+    :data:`CAPTURE_TIMEOUT_S` or the camera's own ``timeout_s`` and a second (a recorded session: as many
+    as it holds, up to that); frame size as the
+    calibration file says; at least :data:`MIN_FRAME_RATE_HZ` frames/s or the camera's own
+    ``min_frame_rate_hz`` (a note on a simulated camera:
     the time is the renderer's); at most :data:`MAX_CLIPPED_HIGH` of the pixels at the top of the range
     and :data:`MAX_CLIPPED_LOW` at 0; focus: the strongest edges' blur at most :data:`MAX_EDGE_BLUR_PX`
     (above it a note: the camera may look at nothing at its focus distance, as the local camera does
@@ -58,6 +60,7 @@ from skills.robot.arm import ArmFault, ArmStatus
 from skills.robot.ur_rtde_arm import URRTDEArm, controller_has_inverse_kinematics, parse_polyscope_version
 from skills.sim.cell import build_sim_cell
 from skills.vision.calibration.board import board_named
+from skills.vision import camera_config
 from skills.vision.camera_backends import camera_from_config
 from skills.vision.image_quality import ImageQuality, image_quality, in_view, time_per_frame_s
 from skills.yamlsource import SourceError
@@ -85,8 +88,8 @@ CAPTURE_TIMEOUT_S = 2.0
 SIMULATED_CAPTURE_TIMEOUT_S = 60.0
 #: How long opening a camera may take (a GenICam producer enumerates devices, a stream connects).
 OPEN_TIMEOUT_S = 10.0
-#: The slowest camera that passes: the fine servo captures after every move.
-MIN_FRAME_RATE_HZ = 1.0
+#: The slowest camera that passes unless its entry sets ``min_frame_rate_hz``: the fine servo captures after every move.
+MIN_FRAME_RATE_HZ = camera_config.DEFAULT_MIN_FRAME_RATE_HZ
 #: The largest share of pixels at the top of the range: saturated dots lose their edge profile; a
 #: share this large is glare or overexposure (a frame's dots cover about 0.2 %).
 MAX_CLIPPED_HIGH = 0.01
@@ -391,6 +394,11 @@ def _check_camera(checklist: Checklist, name: str, task: Task, cell: Any, calibr
         if opened is None:
             return
         camera, source = opened
+        # The camera opened, so its entry's keys and values were checked. A capture may take as long as
+        # the camera's own timeout_s (it then fails by itself), and a second more before it counts as hung.
+        own = getattr(camera, "timeout_s", None)
+        timeout_s = CAPTURE_TIMEOUT_S if own is None else max(CAPTURE_TIMEOUT_S, float(own) + 1.0)
+    min_rate = MIN_FRAME_RATE_HZ if simulated else camera_config.min_frame_rate(name, task.cell.cameras[name])
     try:
         frames, ends = [], []
         wanted = _captures_wanted(camera)
@@ -406,7 +414,7 @@ def _check_camera(checklist: Checklist, name: str, task: Task, cell: Any, calibr
         checklist.add(PASS, item, f"frames: {len(frames)} of {wanted} delivered")
         image = frames[-1].image
         _judge_size(checklist, item, name, image, calibration, task)
-        _judge_rate(checklist, item, time_per_frame_s(ends), len(frames), simulated)
+        _judge_rate(checklist, item, time_per_frame_s(ends), len(frames), simulated, min_rate)
         quality = image_quality(image)
         _judge_exposure(checklist, item, quality)
         _judge_focus(checklist, item, quality)
@@ -431,7 +439,8 @@ def _judge_size(checklist: Checklist, item: str, name: str, image: np.ndarray, c
                                   f"({task.calibration.name}): set the camera's resolution or recalibrate")
 
 
-def _judge_rate(checklist: Checklist, item: str, per_frame_s: float | None, count: int, simulated: bool) -> None:
+def _judge_rate(checklist: Checklist, item: str, per_frame_s: float | None, count: int, simulated: bool,
+                min_rate_hz: float = MIN_FRAME_RATE_HZ) -> None:
     if per_frame_s is None:
         checklist.add(NOTE, item, f"frame rate: not measured ({count} frame{'s' if count != 1 else ''})")
         return
@@ -439,10 +448,10 @@ def _judge_rate(checklist: Checklist, item: str, per_frame_s: float | None, coun
     text = f"{rate:.1f} frames/s ({per_frame_s * 1000:.0f} ms a frame over {count - 1} captures)"
     if simulated:
         checklist.add(NOTE, item, f"frame rate: simulated, rendering takes {per_frame_s:.2f} s a frame")
-    elif rate >= MIN_FRAME_RATE_HZ:
+    elif rate >= min_rate_hz:
         checklist.add(PASS, item, f"frame rate: {text}", frames_per_s=rate)
     else:
-        checklist.add(FAIL, item, f"frame rate: {text}, below {MIN_FRAME_RATE_HZ:g} frame/s: check the exposure time, "
+        checklist.add(FAIL, item, f"frame rate: {text}, below {min_rate_hz:g} frame/s: check the exposure time, "
                                   "the trigger and the link's bandwidth", frames_per_s=rate)
 
 

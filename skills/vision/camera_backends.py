@@ -361,7 +361,7 @@ def camera_from_config(name: str, config: Mapping[str, Any], base_dir: Path, clo
     if "genicam" in config:
         if len(config) > 1:
             msg = (f"{name} camera: 'genicam' takes its settings inside it (cti, device, features, stream_features, trigger, "
-                   f"latency_ms, max_frame_age_ms, timeout_s), found also {sorted(set(config) - {'genicam'})}")
+                   f"latency_ms, max_frame_age_ms, timeout_s, min_frame_rate_hz), found also {sorted(set(config) - {'genicam'})}")
             raise ValueError(msg)
         from skills.vision.genicam_camera import genicam_from_config
 

@@ -33,6 +33,11 @@ _MAX_AGE = Key("max_frame_age_ms", "number", "the oldest a returned frame may be
                default=f"latency_ms + {MAX_AGE_OVER_LATENCY_MS:g}", range_text="in (0, 60000], above latency_ms")
 _TIMEOUT = Key("timeout_s", "number", "how long a capture waits for a fresh frame", unit="s", default=DEFAULT_TIMEOUT_S,
                range_text="[0.01, 600], above latency_ms")
+#: The slowest camera ``run-tree --check-cell`` passes, by default: the fine servo captures after every move.
+DEFAULT_MIN_FRAME_RATE_HZ = 1.0
+_MIN_RATE = Key("min_frame_rate_hz", "number", "the lowest frame rate run-tree --check-cell passes (a triggered camera, "
+                "or a camera simulator on a busy machine, may need less); captures do not use it", unit="frames/s",
+                default=DEFAULT_MIN_FRAME_RATE_HZ, range_text="(0, 1000]")
 #: A recorded session: image files replayed in name order.
 FILE_KEYS = (
     Key("files", "text (a glob)", "the image files, relative to the task file's folder", range_text="matches at least one file"),
@@ -52,6 +57,7 @@ DEVICE_KEYS = (
     _TIMEOUT,
     Key("reconnect_attempts", "integer", "reopenings of a lost live source before captures fail for good",
         default=DEFAULT_RECONNECT_ATTEMPTS, range_text="[0, 100]"),
+    _MIN_RATE,
 )
 #: A GenICam camera through a GenTL producer: the keys inside ``genicam:``.
 GENICAM_KEYS = (
@@ -68,6 +74,7 @@ GENICAM_KEYS = (
     _TIMEOUT,
     Key("software_trigger", "boolean", "the former switch: true is trigger: software, false is trigger: free_run",
         default=None),
+    _MIN_RATE,
 )
 #: The key that selects the GenICam backend (its settings go inside it).
 GENICAM = Key("genicam", "mapping", "a GenICam camera (USB3 Vision, GigE Vision); see its keys")
@@ -103,6 +110,13 @@ def number(name: str, key: str, value: Any, low: float, high: float, unit: str, 
         msg = f"{name} camera: {key}: expected {expected}, found {value:g}"
         raise ValueError(msg)
     return value
+
+
+def min_frame_rate(name: str, config: Mapping[str, Any]) -> float:
+    """The checked ``min_frame_rate_hz`` of a camera's entry (inside ``genicam:`` for a GenICam camera), frames/s."""
+    inner = config.get(GENICAM.name) if isinstance(config.get(GENICAM.name), Mapping) else config
+    return number(name, "min_frame_rate_hz", inner.get("min_frame_rate_hz", DEFAULT_MIN_FRAME_RATE_HZ), 0.0, 1000.0,
+                  "frames/s", low_open=True)
 
 
 def freshness(name: str, latency_ms: Any = 0.0, max_frame_age_ms: Any = None, timeout_s: Any = DEFAULT_TIMEOUT_S) -> tuple[float, float, float]:

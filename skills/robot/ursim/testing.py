@@ -11,6 +11,11 @@ from typing import TypeVar
 
 T = TypeVar("T")
 
+#: A control call's bound (``URRTDEArm(command_timeout_s=...)``) against the controller simulator: a real
+#: controller answers in milliseconds and the backend's 2 s says it stopped answering, but the simulator
+#: shares a 2-core machine with the test suite (and perhaps a second one), where an answer can take seconds.
+BUSY_MACHINE_COMMAND_TIMEOUT_S = 10.0
+
 
 def run_bounded(function: Callable[[], T], timeout_s: float, what: str) -> T:
     """Run ``function`` on a thread and return its result; raise TimeoutError if it outlasts ``timeout_s``.

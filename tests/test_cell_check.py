@@ -187,11 +187,24 @@ def test_simulated_line3_passes_and_moves_nothing(monkeypatch, capsys):
 
 
 class TestCameraLines:
+    @staticmethod
+    def check_local_camera(monkeypatch, camera) -> list[tuple[str, str]]:
+        """The lines of the local camera's check on a robot cell whose camera opens as ``camera``, with the
+        check's own capture bound at 0.2 s."""
+        import executive.run.cell_check as cell_check
+
+        monkeypatch.setattr(cell_check, "camera_from_config", lambda name, config, base, clock: camera)
+        monkeypatch.setattr(cell_check, "CAPTURE_TIMEOUT_S", 0.2)
+        task = load_task(LINE3)
+        cell = type(task.cell)("robot", robot="ur://127.0.0.99", cameras={"local": {"device": "http://127.0.0.99:8080/stream"}})
+        task = type(task)(**{**task.__dict__, "cell": cell})
+        checklist = Checklist(io.StringIO())
+        cell_check._check_camera(checklist, "local", task, None, None, cell_check.WallClock())
+        return [(line.status, line.text) for line in checklist.lines]
+
     def test_a_camera_that_gives_no_frame_in_time_fails_by_name(self, monkeypatch):
         """A camera that opens but whose capture hangs: one FAIL line naming the camera, its source and
         the timeout; the check does not wait for it."""
-        import executive.run.cell_check as cell_check
-
         released = threading.Event()
 
         class Hanging:
@@ -201,14 +214,7 @@ class TestCameraLines:
             def close(self):
                 released.set()
 
-        monkeypatch.setattr(cell_check, "camera_from_config", lambda name, config, base, clock: Hanging())
-        monkeypatch.setattr(cell_check, "CAPTURE_TIMEOUT_S", 0.2)
-        task = load_task(LINE3)
-        cell = type(task.cell)("robot", robot="ur://127.0.0.99", cameras={"local": {"device": "http://127.0.0.99:8080/stream"}})
-        task = type(task)(**{**task.__dict__, "cell": cell})
-        checklist = Checklist(io.StringIO())
-        cell_check._check_camera(checklist, "local", task, None, None, cell_check.WallClock())
-        assert [(line.status, line.text) for line in checklist.lines] == [
+        assert self.check_local_camera(monkeypatch, Hanging()) == [
             (PASS, "opens: device http://127.0.0.99:8080/stream"),
             (FAIL, "frames: no frame within 0.2 s (device http://127.0.0.99:8080/stream)"),
         ]
@@ -226,15 +232,8 @@ class TestCameraLines:
                 time.sleep(0.4)
                 return type("Frame", (), {"image": np.zeros((8, 8), np.uint8)})()
 
-        monkeypatch.setattr(cell_check, "camera_from_config", lambda name, config, base, clock: Slow())
-        monkeypatch.setattr(cell_check, "CAPTURE_TIMEOUT_S", 0.2)
         monkeypatch.setattr(cell_check, "CAPTURES", 1)
-        task = load_task(LINE3)
-        cell = type(task.cell)("robot", robot="ur://127.0.0.99", cameras={"local": {"device": "http://127.0.0.99:8080/stream"}})
-        task = type(task)(**{**task.__dict__, "cell": cell})
-        checklist = Checklist(io.StringIO())
-        cell_check._check_camera(checklist, "local", task, None, None, cell_check.WallClock())
-        assert (PASS, "frames: 1 of 1 delivered") in [(line.status, line.text) for line in checklist.lines]
+        assert (PASS, "frames: 1 of 1 delivered") in self.check_local_camera(monkeypatch, Slow())
 
 
 # --- a robot cell: ur-sim-controller in its own process -------------------------------------------

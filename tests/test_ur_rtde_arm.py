@@ -562,3 +562,62 @@ def test_console_script_with_a_scheduled_fault():
 
 if __name__ == "__main__" and len(os.sys.argv) == 4 and os.sys.argv[1] == "drop-cycles":
     drop_cycles(os.sys.argv[2], int(os.sys.argv[3]))
+
+
+class TestScriptStateFromOneStream:
+    """The control script counts as running by the receive stream's robot status, the stream its runtime
+    state and safety bits come from: the control interface's own stream may lag it (after a pause and play,
+    a package older than the receive stream's PLAYING still says "not running")."""
+
+    class Receive:
+        def __init__(self, runtime_state: int, robot_status: int) -> None:
+            self.runtime_state, self.robot_status, self.timestamp = runtime_state, robot_status, 10.0
+
+        def isConnected(self):
+            return True
+
+        def getTimestamp(self):
+            self.timestamp += 0.002  # every read sees a newer package
+            return self.timestamp
+
+        def getSafetyStatusBits(self):
+            from skills.robot.ur_codes import SAFETY_NORMAL
+
+            return SAFETY_NORMAL
+
+        def getRobotMode(self):
+            from skills.robot.ur_codes import RobotMode
+
+            return int(RobotMode.RUNNING)
+
+        def getRuntimeState(self):
+            return self.runtime_state
+
+        def getRobotStatus(self):
+            return self.robot_status
+
+    class LaggingControl:
+        def getRobotStatus(self):
+            from skills.robot.ur_codes import ROBOT_POWER_ON
+
+            return ROBOT_POWER_ON  # an older package: the program not running yet
+
+    def arm(self, runtime_state: int, robot_status: int):
+        arm = URRTDEArm("127.0.0.1", connect=False)
+        arm._receive, arm._control = self.Receive(runtime_state, robot_status), self.LaggingControl()
+        return arm
+
+    def test_playing_with_the_program_running_is_no_fault_whatever_the_control_stream_says(self):
+        from skills.robot.ur_codes import ROBOT_POWER_ON, ROBOT_PROGRAM_RUNNING, RuntimeState
+
+        arm = self.arm(int(RuntimeState.PLAYING), ROBOT_POWER_ON | ROBOT_PROGRAM_RUNNING)
+        arm._poll_faults(confirm=True)
+        assert arm._fault is None
+
+    def test_a_stopped_program_on_the_receive_stream_is_the_fault(self):
+        from skills.robot.ur_codes import ROBOT_POWER_ON, RuntimeState
+        from skills.robot.ur_rtde_arm import ControlScriptNotRunning
+
+        arm = self.arm(int(RuntimeState.STOPPED), ROBOT_POWER_ON)
+        with pytest.raises(ControlScriptNotRunning, match=r"control script is not running on 127\.0\.0\.1 \(runtime state STOPPED\)"):
+            arm._poll_faults(confirm=True)

@@ -969,7 +969,11 @@ class URRTDEArm:
         return bool(self._remote("host", "async_running", ()))
 
     def _program_running(self) -> bool:
-        return bool(int(self._control.getRobotStatus()) & ROBOT_PROGRAM_RUNNING)
+        # From the receive stream, the one the runtime state, the safety bits and the timestamp come from:
+        # the control interface's own stream may lag it, and after a pause and play it could still say
+        # "not running" in a package older than the receive one that says PLAYING (a false fault, seen
+        # with a suite beside another).
+        return bool(int(self._receive.getRobotStatus()) & ROBOT_PROGRAM_RUNNING)
 
     def _last_F2B(self) -> np.ndarray:
         if self._receive is None:

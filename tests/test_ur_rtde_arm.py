@@ -621,3 +621,14 @@ class TestScriptStateFromOneStream:
         arm = self.arm(int(RuntimeState.STOPPED), ROBOT_POWER_ON)
         with pytest.raises(ControlScriptNotRunning, match=r"control script is not running on 127\.0\.0\.1 \(runtime state STOPPED\)"):
             arm._poll_faults(confirm=True)
+
+    def test_after_an_upload_the_script_is_ready_only_when_both_streams_say_it_runs(self):
+        """reset() waits for this after re-uploading the script: the control interface refuses commands
+        until its own stream sees the program running."""
+        from skills.robot.ur_codes import ROBOT_POWER_ON, ROBOT_PROGRAM_RUNNING, RuntimeState
+
+        arm = self.arm(int(RuntimeState.PLAYING), ROBOT_POWER_ON | ROBOT_PROGRAM_RUNNING)
+        assert arm._program_running() and not arm._script_ready()
+        arm._control = type("Control", (), {"getRobotStatus": lambda self: ROBOT_POWER_ON | ROBOT_PROGRAM_RUNNING})()
+        assert arm._script_ready()
+

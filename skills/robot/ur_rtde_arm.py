@@ -914,7 +914,7 @@ class URRTDEArm:
         self._wait(lambda: not int(self._receive.getSafetyStatusBits()) & stopped, 2.0, "the protective stop to clear")
         if not self._program_running():
             self._call(lambda: self._control.reuploadScript(), "reuploadScript")
-            self._wait(self._program_running, 5.0, "the control script to run after re-upload")
+            self._wait(self._script_ready, 5.0, "the control script to run after re-upload")
         self._fault = None
         self._active = None
         self._script_down_since = None
@@ -974,6 +974,11 @@ class URRTDEArm:
         # "not running" in a package older than the receive one that says PLAYING (a false fault, seen
         # with a suite beside another).
         return bool(int(self._receive.getRobotStatus()) & ROBOT_PROGRAM_RUNNING)
+
+    def _script_ready(self) -> bool:
+        """After an upload: the program runs by both streams. The control interface takes commands once its
+        own stream says so; the receive stream alone can say it sooner (a first command then failed)."""
+        return self._program_running() and bool(int(self._control.getRobotStatus()) & ROBOT_PROGRAM_RUNNING)
 
     def _last_F2B(self) -> np.ndarray:
         if self._receive is None:

@@ -420,6 +420,13 @@ class TestFrameRateThreshold:
         with pytest.raises(ValueError, match=r"^local camera: min_frame_rate_hz: expected a number in \(0, 1000\] frames/s, found 0$"):
             camera_config.min_frame_rate("local", {"device": 0, "min_frame_rate_hz": 0})
 
+    def test_a_bad_value_is_refused_where_the_camera_opens(self):
+        """As every other value of the entry: the job and the cell check both refuse it before any capture."""
+        from skills.vision.camera_backends import camera_from_config
+
+        with pytest.raises(ValueError, match=r"^local camera: min_frame_rate_hz: expected a number in \(0, 1000\] frames/s, found 'fast'$"):
+            camera_from_config("local", {"device": 0, "min_frame_rate_hz": "fast"}, Path("."), None)
+
     def test_a_misspelt_key_is_named_with_the_setting(self):
         from skills.vision.camera_backends import camera_from_config
 

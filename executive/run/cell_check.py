@@ -394,10 +394,11 @@ def _check_camera(checklist: Checklist, name: str, task: Task, cell: Any, calibr
         if opened is None:
             return
         camera, source = opened
-        # The camera opened, so its entry's keys and values were checked. A capture may take as long as
-        # the camera's own timeout_s (it then fails by itself), and a second more before it counts as hung.
+        # A capture may take as long as the camera's own timeout_s (it then fails by itself), and a second
+        # more before it counts as hung.
         own = getattr(camera, "timeout_s", None)
         timeout_s = CAPTURE_TIMEOUT_S if own is None else max(CAPTURE_TIMEOUT_S, float(own) + 1.0)
+    # A simulated camera's rate is only noted; a real one's entry was checked when the camera opened.
     min_rate = MIN_FRAME_RATE_HZ if simulated else camera_config.min_frame_rate(name, task.cell.cameras[name])
     try:
         frames, ends = [], []

@@ -73,8 +73,13 @@ def rim_deviation(seed: int, radius_mm: float, surface: DotSurface, phi: np.ndar
 def rim_deviation_bound(seed: int, radius_mm: float, surface: DotSurface) -> float:
     """The largest radial deviation (mm) of the rim anywhere around the dot: ``rim_deviation`` interpolates
     its table linearly, so no angle exceeds the table's largest magnitude."""
-    table = rim_table(seed, round(radius_mm, 6), surface.edge_sigma_mm, surface.edge_correlation_mm)
-    return float(np.max(np.abs(table)))
+    return _table_bound(seed, round(radius_mm, 6), surface.edge_sigma_mm, surface.edge_correlation_mm)
+
+
+@lru_cache(maxsize=4096)
+def _table_bound(seed: int, radius_mm: float, sigma_mm: float, correlation_mm: float) -> float:
+    # Kept beside rim_table's cache: each dot's patch asks for it at every pose of every frame.
+    return float(np.max(np.abs(rim_table(seed, radius_mm, sigma_mm, correlation_mm))))
 
 
 def bead_brightness(seed: int, a_mm: np.ndarray, b_mm: np.ndarray, footprint_mm: float | np.ndarray,

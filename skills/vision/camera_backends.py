@@ -358,6 +358,7 @@ def camera_from_config(name: str, config: Mapping[str, Any], base_dir: Path, clo
         msg = f"{name} camera: expected a mapping (files: GLOB, device: SOURCE or genicam: {{...}}), found {config!r}"
         raise ValueError(msg)
     camera_config.check_keys(name, "", config, {*FILE_KEYS, *DEVICE_KEYS, camera_config.GENICAM.name})
+    camera_config.min_frame_rate(name, config)  # no backend uses it (the cell check does): checked here all the same
     if "genicam" in config:
         if len(config) > 1:
             msg = (f"{name} camera: 'genicam' takes its settings inside it (cti, device, features, stream_features, trigger, "
